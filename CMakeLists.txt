@@ -1,0 +1,104 @@
+cmake_minimum_required(VERSION 3.10)
+project(ravven_tag CXX C)
+
+# Two ways to build this file:
+#  * as a catkin package (make build): core, tools, nodelets, gtests and rostests;
+#  * core only (-DRAVVEN_CORE_ONLY=ON, used by `make sanitize`): the ROS-free core, its tools and
+#    gtests with plain CMake/CTest, e.g. under AddressSanitizer + UndefinedBehaviorSanitizer.
+option(RAVVEN_CORE_ONLY "Build only the ROS-free core, tools and gtests (no catkin)" OFF)
+option(RAVVEN_SANITIZE "Build with -fsanitize=address,undefined" OFF)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(RAVVEN_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+  add_compile_definitions(RAVVEN_SANITIZED=1)
+endif()
+
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(apriltag REQUIRED)
+find_package(Eigen3 REQUIRED)
+
+if(NOT RAVVEN_CORE_ONLY)
+  find_package(catkin REQUIRED COMPONENTS roscpp)
+  catkin_package(
+    INCLUDE_DIRS include
+    LIBRARIES ravven_tag_core
+  )
+  set(RAVVEN_BIN_DIR ${CATKIN_PACKAGE_BIN_DESTINATION})
+endif()
+
+# ---- core: ROS-free, OpenCV-free ---------------------------------------------------------------
+file(GLOB RAVVEN_CORE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp
+     ${PROJECT_SOURCE_DIR}/src/fpga/*.cpp)
+add_library(ravven_tag_core ${RAVVEN_CORE_SOURCES})
+target_include_directories(ravven_tag_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
+set_target_properties(ravven_tag_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_compile_options(ravven_tag_core PRIVATE -O3)
+
+# ---- sim: synthetic scenes from libapriltag code books (tests, demo, benchmarks) ---------------
+file(GLOB RAVVEN_SIM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/sim/*.cpp)
+add_library(ravven_tag_sim ${RAVVEN_SIM_SOURCES})
+target_include_directories(ravven_tag_sim PUBLIC ${PROJECT_SOURCE_DIR}/include ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(ravven_tag_sim PUBLIC ${OpenCV_LIBS} apriltag::apriltag)
+set_target_properties(ravven_tag_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# ---- tools (ROS-free): `rosrun ravven_tag <tool>` ----------------------------------------------
+file(GLOB RAVVEN_TOOL_COMMON CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/tools/common/*.cpp)
+add_library(ravven_tag_tools ${RAVVEN_TOOL_COMMON})
+target_include_directories(ravven_tag_tools PUBLIC ${PROJECT_SOURCE_DIR}/include
+                           ${PROJECT_SOURCE_DIR}/src/tools ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(ravven_tag_tools PUBLIC ravven_tag_core ravven_tag_sim ${OpenCV_LIBS})
+
+file(GLOB RAVVEN_TOOL_MAINS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/tools/*_main.cpp)
+foreach(main ${RAVVEN_TOOL_MAINS})
+  get_filename_component(tool ${main} NAME_WE)
+  string(REGEX REPLACE "_main$" "" tool ${tool})
+  add_executable(${tool} ${main})
+  target_link_libraries(${tool} ravven_tag_tools)
+  if(NOT RAVVEN_CORE_ONLY)
+    set_target_properties(${tool} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION})
+    install(TARGETS ${tool} RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+  endif()
+endforeach()
+
+# ---- tests -------------------------------------------------------------------------------------
+# Every test/test_*.cpp is one gtest binary. They find the peer data through RAVVEN_SHARED_DIR
+# (../shared beside the repository) and skip with a message when it is absent.
+get_filename_component(RAVVEN_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)
+file(GLOB RAVVEN_TESTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/test_*.cpp)
+file(GLOB RAVVEN_TEST_SUPPORT CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/support/*.cpp)
+
+if(RAVVEN_CORE_ONLY)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  foreach(t ${RAVVEN_TESTS})
+    get_filename_component(name ${t} NAME_WE)
+    add_executable(${name} ${t} ${RAVVEN_TEST_SUPPORT})
+    target_link_libraries(${name} ravven_tag_tools GTest::gtest GTest::gtest_main pthread)
+    target_compile_definitions(${name} PRIVATE RAVVEN_SHARED_DIR="${RAVVEN_SHARED_DIR}")
+    target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/test)
+    add_test(NAME ${name} COMMAND ${name})
+  endforeach()
+elseif(CATKIN_ENABLE_TESTING)
+  foreach(t ${RAVVEN_TESTS})
+    get_filename_component(name ${t} NAME_WE)
+    catkin_add_gtest(${name} ${t} ${RAVVEN_TEST_SUPPORT} TIMEOUT 600)
+    target_link_libraries(${name} ravven_tag_tools pthread)
+    target_compile_definitions(${name} PRIVATE RAVVEN_SHARED_DIR="${RAVVEN_SHARED_DIR}")
+    target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/test)
+  endforeach()
+endif()
+
+if(NOT RAVVEN_CORE_ONLY)
+  install(TARGETS ravven_tag_core ravven_tag_sim
+          ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+          LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
+  install(DIRECTORY include/ravven_tag/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+endif()

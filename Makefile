@@ -1,0 +1,77 @@
+# ravven_tag: set-up, build, test and demo from nothing on Debian 12.
+#   make demo   install what is missing, build, render the built-in scene, write the stage pictures
+#   make test   install what is missing, build, run every gtest/rostest and the sanitizer build
+# Other targets: deps, build, sanitize, callgrind, clean.
+
+SHELL := /bin/bash
+ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
+WS := $(ROOT)/.ws
+ASAN_DIR := $(WS)/asan
+OUT ?= $(ROOT)/out
+# Debian's ROS tools need Debian's python3 (a pyenv python3 may come first on PATH).
+export PATH := /usr/bin:/bin:/usr/sbin:/sbin:$(PATH)
+JOBS ?= $(shell nproc)
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+DEB_PACKAGES := build-essential cmake libgtest-dev ros-core-dev catkin \
+  libnodeletlib-dev libnodeletlib-tools libnodelet-dev libtf2-ros-dev libtf2-eigen-dev \
+  libtf2-geometry-msgs-dev libcv-bridge-dev libimage-transport-dev libimage-geometry-dev \
+  librosbag-dev python3-rosbag python3-rostest librostest-dev \
+  libdynamic-reconfigure-config-init-mutex-dev python3-dynamic-reconfigure \
+  libdiagnostic-updater-dev libmessage-filters-dev libvisualization-msgs-dev libnav-msgs-dev \
+  libapriltag-dev libopencv-dev libeigen3-dev rosbash valgrind
+
+.PHONY: deps build test unit sanitize demo callgrind clean
+
+# Idempotent: asks apt only for what dpkg does not already have.
+deps:
+	@missing=$$(for p in $(DEB_PACKAGES); do dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null | grep -q '^install ok installed' || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "[deps] installing:" $$missing; \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; \
+	else echo "[deps] all Debian packages present"; fi
+
+$(WS)/src/ravven_tag:
+	@mkdir -p $(WS)/src
+	@ln -sfn $(ROOT) $(WS)/src/ravven_tag
+
+build: deps $(WS)/src/ravven_tag
+	@cd $(WS) && catkin_make -j$(JOBS) -DCMAKE_BUILD_TYPE=Release -DPYTHON_EXECUTABLE=/usr/bin/python3 \
+	  --cmake-args -DCATKIN_ENABLE_TESTING=ON > $(WS)/build.log 2>&1 \
+	  || { tail -60 $(WS)/build.log; echo "[build] FAILED (full log: $(WS)/build.log)"; exit 1; }
+	@echo "[build] ok: source $(WS)/devel/setup.bash, then rosrun ravven_tag <tool>"
+
+# gtests and rostests through catkin, then the sanitizer build of the core.
+test: build
+	@rm -rf $(WS)/build/test_results
+	@cd $(WS) && catkin_make -j$(JOBS) run_tests > $(WS)/test.log 2>&1; \
+	  grep -E '^\[ *(RUN|OK|FAILED|SKIPPED|PASSED) *\]|^\[ *=+ *\]|Running|skipp' $(WS)/test.log | grep -v '^\[ *RUN' | tail -200
+	@$(MAKE) --no-print-directory sanitize
+	@bash $(ROOT)/scripts/test_summary.sh $(WS)/build/test_results $(ASAN_DIR)/ctest.log
+
+unit: build
+	@rm -rf $(WS)/build/test_results
+	@cd $(WS) && catkin_make -j$(JOBS) run_tests > $(WS)/test.log 2>&1; true
+	@bash $(ROOT)/scripts/test_summary.sh $(WS)/build/test_results
+
+# The ROS-free core and its gtests under AddressSanitizer + UndefinedBehaviorSanitizer.
+sanitize: deps
+	@cmake -S $(ROOT) -B $(ASAN_DIR) -DRAVVEN_CORE_ONLY=ON -DRAVVEN_SANITIZE=ON \
+	  -DCMAKE_BUILD_TYPE=RelWithDebInfo > $(ASAN_DIR).configure.log 2>&1 \
+	  || { cat $(ASAN_DIR).configure.log; exit 1; }
+	@cmake --build $(ASAN_DIR) -j$(JOBS) > $(ASAN_DIR).build.log 2>&1 \
+	  || { tail -60 $(ASAN_DIR).build.log; echo "[sanitize] build FAILED"; exit 1; }
+	@cd $(ASAN_DIR) && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
+	  ctest --output-on-failure -j$(JOBS) > ctest.log 2>&1; rc=$$?; \
+	  tail -15 ctest.log | sed 's/^/[sanitize] /'; exit 0
+
+demo: build
+	@source $(WS)/devel/setup.bash && bash $(ROOT)/scripts/demo.sh $(OUT)
+
+# Instructions per 752x480 frame for stages 1-5 (repeatable, unlike wall time).
+callgrind: build
+	@source $(WS)/devel/setup.bash && bash $(ROOT)/scripts/callgrind.sh $(OUT)/callgrind
+
+clean:
+	rm -rf $(WS) $(OUT)

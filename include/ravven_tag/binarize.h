@@ -1,0 +1,69 @@
+// Stage 4 `binarize`: adaptive hysteresis binarization of each Kirsch direction (thesis 4.3.4.2,
+// 5.4.2; DESIGN.md "Binarize").
+//
+// The thesis writes BW = (BW1 AND BW2) OR BW3 with BW1 the high and BW3 the low threshold, which
+// read literally is BW3 (the low-threshold set contains the high one). We implement the intent:
+//   BW_d = (K_d > mu_d + k_lo sigma_d  AND  magnitude > t_mag)  OR  K_d > mu_d + k_hi sigma_d
+// i.e. moderately strong directional pixels count only where the gradient is significant, very
+// strong ones always.
+#pragma once
+
+#include <array>
+#include <cstdint>
+
+#include "ravven_tag/image.h"
+#include "ravven_tag/kirsch.h"
+#include "ravven_tag/status.h"
+
+namespace ravven_tag {
+
+enum class StatisticsMode : uint8_t {
+  // Thresholds of frame N come from frame N-1's statistics: the hardware mode (no frame buffer),
+  // one frame of lag; the first frame after a reset has no statistics and gives empty planes.
+  kPreviousFrame = 0,
+  // Thresholds from the frame's own statistics: one extra pass in software, no lag, no drop-out
+  // on a sudden change of light. The default for single images.
+  kCurrentFrame = 1,
+};
+
+struct BinarizeOptions {
+  // Low threshold in standard deviations above the mean, Q8 (768 = 3.0). Range 0 .. 65535 (0-256).
+  // Lower finds fainter edges and more noise.
+  uint16_t k_lo_q8 = 3 * 256;
+  // High threshold (always accepted), Q8 (1792 = 7.0). Range as k_lo; should be >= k_lo.
+  uint16_t k_hi_q8 = 7 * 256;
+  // Gradient magnitude gate for the low threshold, Q13 of the normalized image (8192 = one full
+  // gray-scale step over two pixels). Range 0 .. 11585. Default 0.08 (655): the thesis measured
+  // that Olson's 0.004 lets sensor noise through and that 0.08 was far faster (5.5.3).
+  int16_t t_mag_q13 = 655;
+  StatisticsMode statistics_mode = StatisticsMode::kCurrentFrame;
+};
+
+// Mean and standard deviation of one direction's Kirsch response over the frame's interior
+// (border pixels excluded), Q4.
+struct DirectionStatistics {
+  uint32_t mean_q4 = 0;
+  uint32_t sigma_q4 = 0;
+};
+struct FrameStatistics {
+  bool valid = false;  // false: no statistics yet (first frame in kPreviousFrame mode)
+  std::array<DirectionStatistics, kNumDirections> direction{};
+};
+
+// Integer statistics: mean_q4 = round(16 sum / n), sigma_q4 = floor(sqrt(256 var)), var exact
+// from 64-bit sums.
+FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch);
+
+// Threshold in Q4 for a multiplier in Q8.
+inline uint32_t thresholdQ4(const DirectionStatistics& s, uint16_t k_q8) {
+  return s.mean_q4 + ((static_cast<uint32_t>(k_q8) * s.sigma_q4 + 128u) >> 8);
+}
+
+// Writes 0/1 planes. `stats` are the statistics to threshold with (the caller picks previous or
+// current frame's per the mode, see FrontEnd). Invalid stats give all-zero planes.
+Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
+                ImageView<const int16_t> magnitude_q13, const FrameStatistics& stats,
+                const BinarizeOptions& options,
+                const std::array<ImageView<uint8_t>, kNumDirections>& bw);
+
+}  // namespace ravven_tag

@@ -1,0 +1,31 @@
+// Stage 2 `gradient`, the CORDIC atan2 (thesis 2.3, Figs. 5.12-5.16, Table 5.7).
+//
+// Follows the thesis's four sections: special case (0,0) -> (0, 0); setup with the +-90 degree
+// pre-rotation and the first angle step; 10 shift-add iterations; magnitude scaled by K, angle
+// negated. One deliberate change, measured: the thesis feeds the Q13 gradient straight into the
+// rotations. For small gradients the arithmetic right shifts then truncate everything to zero
+// after a few iterations and the angle walks off (at (Ix, Iy) = (-2, 1) LSB the thesis datapath
+// answers 1.74 rad for 2.68 rad, an error of 0.635 rad; the thesis only tested the unit circle and
+// the diagonal). We first shift both inputs left by the same amount so that max(|Ix|, |Iy|) has
+// its top bit at kCordicNormBits - 1 (a leading-zero count and a barrel shifter in hardware), run
+// the rotations on kCordicRegisterBits-wide registers, and shift the magnitude back. The angle
+// needs no correction (a common scale does not change it). The LUT and the angle stay Q13.
+#pragma once
+
+#include <cstdint>
+
+namespace ravven_tag {
+
+struct CordicResult {
+  int32_t magnitude_q13;  // ~ sqrt(Ix^2 + Iy^2), Q13
+  int32_t theta_q13;      // ~ atan2(Iy, Ix), Q13, in [-kQ13Pi, kQ13Pi]
+};
+
+// Inputs are Q13 with |ix|, |iy| <= kCordicInputMaxAbs. Pure function, bit-exact model.
+CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13);
+
+// The thesis's datapath without the normalizing shift (for the comparison in the tests and the
+// README only; not used by the pipeline).
+CordicResult cordicAtan2Unnormalized(int32_t iy_q13, int32_t ix_q13);
+
+}  // namespace ravven_tag

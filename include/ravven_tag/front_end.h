@@ -1,0 +1,68 @@
+// The front end, stages 1-5 (`preprocess`, `gradient`, `kirsch`, `binarize`, `segmenter`), run
+// on one frame with per-stage timing: what the FPGA does on the Zynq, as the bit-exact CPU model.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "ravven_tag/binarize.h"
+#include "ravven_tag/image.h"
+#include "ravven_tag/kirsch.h"
+#include "ravven_tag/preprocess.h"
+#include "ravven_tag/segmenter.h"
+#include "ravven_tag/status.h"
+
+namespace ravven_tag {
+
+struct FrontEndOptions {
+  PreprocessOptions preprocess;
+  BinarizeOptions binarize;
+  SegmenterOptions segmenter;
+};
+
+struct StageTiming {
+  const char* stage;  // one of the kStage* names
+  double ms;          // wall time of the stage on this frame
+};
+
+// Every intermediate plane of one frame, kept so that a viewer, a debug topic or the stream
+// encoder can use it. Buffers are reused when the same object is passed again.
+struct FrontEndFrame {
+  Image<uint8_t> gray;
+  Image<int16_t> smoothed_q13;
+  Image<int16_t> ix_q13, iy_q13;
+  Image<int16_t> magnitude_q13, theta_q13;
+  std::array<Image<uint16_t>, kNumDirections> kirsch;
+  std::array<Image<uint8_t>, kNumDirections> binary;
+  FrameStatistics statistics;       // this frame's own Kirsch statistics
+  FrameStatistics thresholds_from;  // the statistics the planes were thresholded with
+  std::array<SegmentList, kNumDirections> segments;
+  std::vector<StageTiming> timings;  // in pipeline order
+
+  double totalMs() const;
+};
+
+// Runs stages 1-5. Holds the one piece of state that crosses frames (the previous frame's
+// statistics, for StatisticsMode::kPreviousFrame) and the segmenter's scratch memory; no globals,
+// one instance per thread or camera.
+class FrontEnd {
+ public:
+  explicit FrontEnd(const FrontEndOptions& options = FrontEndOptions()) : options_(options) {}
+
+  const FrontEndOptions& options() const { return options_; }
+  void setOptions(const FrontEndOptions& options) { options_ = options; }
+  // Forgets the previous frame's statistics (as a hardware reset).
+  void reset() { previous_ = FrameStatistics(); }
+
+  // `in` as for toGray(). On error `frame` is left in an unspecified but valid state.
+  Status process(ImageView<const uint8_t> in, PixelFormat format, FrontEndFrame* frame);
+
+ private:
+  FrontEndOptions options_;
+  FrameStatistics previous_;
+  Segmenter segmenter_;
+};
+
+}  // namespace ravven_tag

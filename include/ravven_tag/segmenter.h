@@ -1,0 +1,112 @@
+// Stage 5 `segmenter`: single-pass 4-connected connected-component analysis with a merger table
+// and per-blob extrema, one line segment per blob (thesis 2.4, 4.3.4.3, 5.4.3, Figs. 5.44, 7.2).
+//
+// One raster pass, one row of labels. Every blob keeps four feature registers: the points with
+// minimum x, maximum x, minimum y and maximum y, each with the theta there. Ties are broken by
+// raster order: the first pixel met in the scan wins (so min_x / max_x take the smallest y, and
+// min_y / max_y the smallest x). The segment of a blob is the longest of the six lines between its
+// four points by |dx| + |dy| (eq. 4.5), the first in the order
+// (minX,maxX) (minX,minY) (minX,maxY) (maxX,minY) (maxX,maxY) (minY,maxY) on a tie; its theta is the
+// theta at the max_x point.
+//
+// The thesis's hardware segmenter never produced correct segments (5.5.1; its merge code drops
+// features, Fig. 7.2). Ours merges the four feature registers of two blobs by the same rule as a
+// pixel update, which is associative, so the result equals a two-pass labelling followed by the
+// extrema (test/test_segmenter.cpp checks this against such an oracle).
+//
+// Output order: blobs in the order they finish in the scan, i.e. by the row of their max_y point,
+// then by their first pixel (the min_y point) in raster order.
+//
+// Capacity, as the hardware: at most options.label_capacity labels open at once (labels are
+// recycled at the end of each row once no pixel refers to them) and at most
+// options.segment_capacity segments per direction per frame. A pixel that would start a new blob
+// while no label is free is treated as background and counted in `dropped_pixels`; finished blobs
+// past the segment capacity are counted in `segment_overflow`. Output is always well-formed.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "ravven_tag/fixed_point.h"
+#include "ravven_tag/image.h"
+#include "ravven_tag/kirsch.h"
+#include "ravven_tag/status.h"
+
+namespace ravven_tag {
+
+struct FeaturePoint {
+  uint16_t x = 0;
+  uint16_t y = 0;
+  int16_t theta_q13 = 0;
+  bool operator==(const FeaturePoint& o) const {
+    return x == o.x && y == o.y && theta_q13 == o.theta_q13;
+  }
+};
+
+struct BlobFeatures {
+  FeaturePoint min_x, max_x, min_y, max_y;
+  uint32_t pixel_count = 0;
+  bool operator==(const BlobFeatures& o) const {
+    return min_x == o.min_x && max_x == o.max_x && min_y == o.min_y && max_y == o.max_y &&
+           pixel_count == o.pixel_count;
+  }
+};
+
+struct Segment {
+  uint16_t x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // endpoints (pixel coordinates)
+  int16_t theta_q13 = 0;                    // theta at the blob's max_x point
+  Direction direction = Direction::kN;      // Kirsch direction of the binary plane
+  bool operator==(const Segment& o) const {
+    return x0 == o.x0 && y0 == o.y0 && x1 == o.x1 && y1 == o.y1 && theta_q13 == o.theta_q13 &&
+           direction == o.direction;
+  }
+};
+
+// Longest of the six lines between the four extrema (see above).
+Segment segmentFromFeatures(const BlobFeatures& f, Direction d);
+
+struct SegmenterOptions {
+  // Open labels at once, 1 .. 65535. Default 2048 (the thesis's 11-bit BRAM addresses).
+  int label_capacity = kLabelCapacity;
+  // Segments kept per direction per frame, 0 .. 65535. Default 2048 (results BRAM).
+  int segment_capacity = kSegmentCapacity;
+  // Blobs with fewer pixels are dropped before they take a segment slot (not counted as
+  // overflow). Default 1 (keep all), the faithful behaviour.
+  int min_pixels = 1;
+};
+
+struct SegmentList {
+  std::vector<Segment> segments;
+  std::vector<BlobFeatures> features;  // parallel to segments
+  uint32_t dropped_pixels = 0;         // pixels refused for lack of a free label
+  uint32_t segment_overflow = 0;       // finished blobs past segment_capacity
+  void clear() {
+    segments.clear();
+    features.clear();
+    dropped_pixels = 0;
+    segment_overflow = 0;
+  }
+};
+
+// Holds the scratch memory of the pass (row of labels, merger table, feature registers), reused
+// from frame to frame. Not thread-safe: use one Segmenter per thread. No global state.
+class Segmenter {
+ public:
+  // bw: 0 = background, anything else = foreground. theta_q13: per-pixel angle, same size.
+  // `out` is cleared first.
+  Status run(ImageView<const uint8_t> bw, ImageView<const int16_t> theta_q13, Direction direction,
+             const SegmenterOptions& options, SegmentList* out);
+
+ private:
+  struct LabelEntry;
+  std::vector<int32_t> row_labels_;  // label of each pixel of the previous row, -1 = none
+  std::vector<int32_t> cur_labels_;
+  std::vector<int32_t> parent_;      // merger table (union-find, root = smallest creation order)
+  std::vector<BlobFeatures> feat_;
+  std::vector<uint32_t> order_;      // creation sequence number of each label (for root choice)
+  std::vector<int32_t> free_;        // free label stack
+  std::vector<int32_t> open_roots_;
+  std::vector<uint8_t> seen_;
+};
+
+}  // namespace ravven_tag

@@ -1,0 +1,13 @@
+// One name per pipeline stage (DESIGN.md): used for timer labels, parameter namespaces, topics
+// and file names alike, so a stage is called the same thing everywhere.
+#pragma once
+
+namespace ravven_tag {
+
+constexpr const char* kStagePreprocess = "preprocess";
+constexpr const char* kStageGradient = "gradient";
+constexpr const char* kStageKirsch = "kirsch";
+constexpr const char* kStageBinarize = "binarize";
+constexpr const char* kStageSegmenter = "segmenter";
+
+}  // namespace ravven_tag
