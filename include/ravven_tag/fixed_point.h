@@ -48,9 +48,10 @@ constexpr int kCordicIterations = 10;     // shift-add iterations after the setu
 constexpr int kCordicNormBits = 16;
 constexpr int kCordicRegisterBits = 19;
 constexpr int kCordicInputMaxAbs = 32767;  // |Ix|, |Iy| accepted (the pipeline produces <= 8192)
-// CORDIC gain K = prod 1/sqrt(1 + 2^-2i), i = 0..9 (= 0.6072529350 to 1e-7), in Q15.
-constexpr int kCordicGainFracBits = 15;
-constexpr int32_t kCordicGainQ15 = 19898;  // round(0.6072529350 * 32768)
+// CORDIC gain of the 10 rotations performed, K(9) = prod 1/sqrt(1 + 2^-2i), i = 0..9 =
+// 0.6072533211 (the thesis quotes the limit 0.6072529350, 6e-7 lower), in Q17.
+constexpr int kCordicGainFracBits = 17;
+constexpr int32_t kCordicGainQ17 = 79594;  // round(K(9) * 131072), an 18-bit constant
 // LUT indexed as the thesis's cordicLut(1..12): [1] = pi/2 (pre-rotation), [k] = atan(2^-(k-2)).
 constexpr int32_t kCordicLutQ13[13] = {0,    12868, 6434, 3798, 2007, 1019, 511,
                                        256,  128,   64,   32,   16,   8};

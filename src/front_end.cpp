@@ -1,0 +1,102 @@
+// The front end, stages 1-5 on one frame, each followed by a timing stamp (as AprilTag's
+// timeprofile), so the per-stage table of thesis Tables 5.19-5.22 comes for free.
+#include "ravven_tag/front_end.h"
+
+#include <chrono>
+
+#include "ravven_tag/gradient.h"
+#include "ravven_tag/stage_names.h"
+
+namespace ravven_tag {
+
+double FrontEndFrame::totalMs() const {
+  double t = 0;
+  for (const auto& s : timings) t += s.ms;
+  return t;
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+class StageClock {
+ public:
+  explicit StageClock(std::vector<StageTiming>* out) : out_(out), last_(Clock::now()) { out_->clear(); }
+  void stamp(const char* stage) {
+    const auto now = Clock::now();
+    out_->push_back({stage, std::chrono::duration<double, std::milli>(now - last_).count()});
+    last_ = now;
+  }
+
+ private:
+  std::vector<StageTiming>* out_;
+  Clock::time_point last_;
+};
+
+template <typename T, std::size_t N>
+std::array<ImageView<const T>, N> constViews(std::array<Image<T>, N>& images) {
+  std::array<ImageView<const T>, N> v;
+  for (std::size_t i = 0; i < N; ++i) v[i] = images[i].cview();
+  return v;
+}
+
+template <typename T, std::size_t N>
+std::array<ImageView<T>, N> views(std::array<Image<T>, N>& images) {
+  std::array<ImageView<T>, N> v;
+  for (std::size_t i = 0; i < N; ++i) v[i] = images[i].view();
+  return v;
+}
+
+}  // namespace
+
+Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontEndFrame* f) {
+  if (f == nullptr) return Status::Error(StatusCode::kInvalidArgument, "FrontEnd::process: null frame");
+  if (in.data == nullptr) return Status::Error(StatusCode::kInvalidArgument, "empty image (no data)");
+  Status st = checkFrameSize(in.width, in.height);
+  if (!st.ok()) return st;
+  const int w = in.width;
+  const int h = in.height;
+  f->gray.resize(w, h);
+  f->smoothed_q13.resize(w, h);
+  f->ix_q13.resize(w, h);
+  f->iy_q13.resize(w, h);
+  f->magnitude_q13.resize(w, h);
+  f->theta_q13.resize(w, h);
+  for (int d = 0; d < kNumDirections; ++d) {
+    f->kirsch[d].resize(w, h);
+    f->binary[d].resize(w, h);
+  }
+
+  StageClock clock(&f->timings);
+  st = toGray(in, format, options_.preprocess.gray_mode, f->gray.view());
+  if (st.ok()) st = gaussianSmooth(f->gray.cview(), f->smoothed_q13.view());
+  if (!st.ok()) return st;
+  clock.stamp(kStagePreprocess);
+
+  st = computeGradient(f->smoothed_q13.cview(), f->ix_q13.view(), f->iy_q13.view(),
+                       f->magnitude_q13.view(), f->theta_q13.view());
+  if (!st.ok()) return st;
+  clock.stamp(kStageGradient);
+
+  st = computeKirsch(f->gray.cview(), views(f->kirsch));
+  if (!st.ok()) return st;
+  clock.stamp(kStageKirsch);
+
+  const auto kirsch = constViews(f->kirsch);
+  f->statistics = computeStatistics(kirsch);
+  f->thresholds_from = options_.binarize.statistics_mode == StatisticsMode::kCurrentFrame ? f->statistics : previous_;
+  previous_ = f->statistics;
+  st = binarize(kirsch, f->magnitude_q13.cview(), f->thresholds_from, options_.binarize, views(f->binary));
+  if (!st.ok()) return st;
+  clock.stamp(kStageBinarize);
+
+  for (int d = 0; d < kNumDirections; ++d) {
+    st = segmenter_.run(f->binary[d].cview(), f->theta_q13.cview(), static_cast<Direction>(d),
+                        options_.segmenter, &f->segments[d]);
+    if (!st.ok()) return st;
+  }
+  clock.stamp(kStageSegmenter);
+  return Status::Ok();
+}
+
+}  // namespace ravven_tag

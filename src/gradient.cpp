@@ -1,0 +1,71 @@
+// Stage 2 `gradient`: central differences on the smoothed image (thesis 4.3.3, Fig. 4.10, 5.3.1)
+// and the CORDIC per pixel (5.3.2).
+#include "ravven_tag/gradient.h"
+
+#include <cstring>
+
+#include "ravven_tag/cordic.h"
+
+namespace ravven_tag {
+
+namespace {
+
+template <typename T>
+bool sameSize(const ImageView<T>& v, int w, int h) {
+  return !v.empty() && v.width == w && v.height == h && v.stride >= v.width;
+}
+
+template <typename T>
+void zeroRow(const ImageView<T>& v, int y) {
+  if (!v.empty()) std::memset(v.row(y), 0, sizeof(T) * static_cast<std::size_t>(v.width));
+}
+
+}  // namespace
+
+Status computeGradient(ImageView<const int16_t> s, ImageView<int16_t> ix_q13, ImageView<int16_t> iy_q13,
+                       ImageView<int16_t> magnitude_q13, ImageView<int16_t> theta_q13) {
+  if (s.empty() || s.stride < s.width) return Status::Error(StatusCode::kInvalidArgument, "computeGradient: empty input");
+  const int w = s.width;
+  const int h = s.height;
+  if (!sameSize(magnitude_q13, w, h) || !sameSize(theta_q13, w, h) ||
+      (!ix_q13.empty() && !sameSize(ix_q13, w, h)) || (!iy_q13.empty() && !sameSize(iy_q13, w, h))) {
+    return Status::Error(StatusCode::kInvalidArgument, "computeGradient: output size mismatch");
+  }
+  for (int y = 0; y < h; ++y) {
+    if (y == 0 || y == h - 1 || w < 3) {
+      zeroRow(ix_q13, y);
+      zeroRow(iy_q13, y);
+      zeroRow(magnitude_q13, y);
+      zeroRow(theta_q13, y);
+      continue;
+    }
+    const int16_t* up = s.row(y - 1);
+    const int16_t* mid = s.row(y);
+    const int16_t* dn = s.row(y + 1);
+    int16_t* mag = magnitude_q13.row(y);
+    int16_t* th = theta_q13.row(y);
+    int16_t* gx = ix_q13.empty() ? nullptr : ix_q13.row(y);
+    int16_t* gy = iy_q13.empty() ? nullptr : iy_q13.row(y);
+    mag[0] = mag[w - 1] = th[0] = th[w - 1] = 0;
+    if (gx) gx[0] = gx[w - 1] = 0;
+    if (gy) gy[0] = gy[w - 1] = 0;
+    for (int x = 1; x < w - 1; ++x) {
+      const int32_t dx = mid[x + 1] - mid[x - 1];
+      const int32_t dy = dn[x] - up[x];
+      if (gx) gx[x] = static_cast<int16_t>(dx);
+      if (gy) gy[x] = static_cast<int16_t>(dy);
+      // Flat areas are most of a frame; the (0,0) special case costs nothing here.
+      if ((dx | dy) == 0) {
+        mag[x] = 0;
+        th[x] = 0;
+        continue;
+      }
+      const CordicResult r = cordicAtan2(dy, dx);
+      mag[x] = static_cast<int16_t>(r.magnitude_q13);
+      th[x] = static_cast<int16_t>(r.theta_q13);
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace ravven_tag

@@ -1,0 +1,179 @@
+// Stage 2 `gradient`: the CORDIC against std::atan2 / std::hypot over the whole input domain the
+// gradient stage can produce (Ix, Iy in [-8192, 8192] Q13, every pair), beside thesis Table 5.7.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <thread>
+#include <vector>
+
+#include "ravven_tag/cordic.h"
+#include "ravven_tag/fixed_point.h"
+
+using namespace ravven_tag;
+
+namespace {
+
+struct ErrorStats {
+  double max_angle = 0, sum_angle = 0, sum_angle_sq = 0;
+  int worst_ix = 0, worst_iy = 0;
+  double max_mag_abs_lsb = 0;   // |mag - hypot| in Q13 LSB
+  double max_mag_rel = 0;       // relative, for |v| >= 0.03 (246 LSB; thesis 5.3.2.2)
+  double sum_mag_rel = 0;
+  long n = 0, n_rel = 0;
+  int min_theta = 0, max_theta = 0, max_mag = 0;
+
+  void merge(const ErrorStats& o) {
+    if (o.max_angle > max_angle) { max_angle = o.max_angle; worst_ix = o.worst_ix; worst_iy = o.worst_iy; }
+    sum_angle += o.sum_angle;
+    sum_angle_sq += o.sum_angle_sq;
+    max_mag_abs_lsb = std::max(max_mag_abs_lsb, o.max_mag_abs_lsb);
+    max_mag_rel = std::max(max_mag_rel, o.max_mag_rel);
+    sum_mag_rel += o.sum_mag_rel;
+    n += o.n;
+    n_rel += o.n_rel;
+    min_theta = std::min(min_theta, o.min_theta);
+    max_theta = std::max(max_theta, o.max_theta);
+    max_mag = std::max(max_mag, o.max_mag);
+  }
+};
+
+// Angular distance on the circle (the CORDIC answers +pi where atan2 may answer -pi + eps).
+double angleError(double a, double b) {
+  double e = std::fabs(a - b);
+  if (e > M_PI) e = 2 * M_PI - e;
+  return e;
+}
+
+template <typename F>
+ErrorStats sweep(F cordic, int lim, int step) {
+  const int nthreads = 2;
+  std::vector<ErrorStats> part(nthreads);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < nthreads; ++t) {
+    threads.emplace_back([&, t] {
+      ErrorStats s;
+      for (int iy = -lim + t * step; iy <= lim; iy += nthreads * step) {
+        for (int ix = -lim; ix <= lim; ix += step) {
+          if (ix == 0 && iy == 0) continue;
+          const CordicResult r = cordic(iy, ix);
+          const double a = q13ToDouble(r.theta_q13);
+          const double e = angleError(a, std::atan2(static_cast<double>(iy), static_cast<double>(ix)));
+          if (e > s.max_angle) { s.max_angle = e; s.worst_ix = ix; s.worst_iy = iy; }
+          s.sum_angle += e;
+          s.sum_angle_sq += e * e;
+          const double truth = std::hypot(static_cast<double>(ix), static_cast<double>(iy));
+          const double em = std::fabs(r.magnitude_q13 - truth);
+          s.max_mag_abs_lsb = std::max(s.max_mag_abs_lsb, em);
+          if (truth >= 0.03 * kQ13One) {
+            s.max_mag_rel = std::max(s.max_mag_rel, em / truth);
+            s.sum_mag_rel += em / truth;
+            ++s.n_rel;
+          }
+          s.min_theta = std::min(s.min_theta, r.theta_q13);
+          s.max_theta = std::max(s.max_theta, r.theta_q13);
+          s.max_mag = std::max(s.max_mag, r.magnitude_q13);
+          ++s.n;
+        }
+      }
+      part[t] = s;
+    });
+  }
+  for (auto& th : threads) th.join();
+  ErrorStats all;
+  for (const auto& p : part) all.merge(p);
+  return all;
+}
+
+#ifdef RAVVEN_SANITIZED
+constexpr int kStep = 7;  // sanitizer build: every 7th value per axis (5.5 M pairs)
+#else
+constexpr int kStep = 1;  // exhaustive: all 16385^2 - 1 pairs
+#endif
+
+}  // namespace
+
+TEST(Cordic, LutIsAtanOfPowersOfTwoInQ13) {
+  EXPECT_EQ(kCordicLutQ13[1], std::lround(M_PI / 2 * kQ13One));
+  for (int k = 2; k <= 12; ++k) {
+    EXPECT_EQ(kCordicLutQ13[k], std::lround(std::atan(std::ldexp(1.0, -(k - 2))) * kQ13One)) << k;
+  }
+  double k_gain = 1;
+  for (int i = 0; i < kCordicIterations; ++i) k_gain /= std::sqrt(1 + std::ldexp(1.0, -2 * i));
+  EXPECT_EQ(kCordicGainQ17, std::lround(k_gain * (1 << kCordicGainFracBits)));
+}
+
+TEST(Cordic, ZeroSpecialCase) {
+  const CordicResult r = cordicAtan2(0, 0);
+  EXPECT_EQ(r.magnitude_q13, 0);
+  EXPECT_EQ(r.theta_q13, 0);
+}
+
+TEST(Cordic, AxesAndQuadrants) {
+  EXPECT_NEAR(q13ToDouble(cordicAtan2(0, 8192).theta_q13), 0.0, 1.2e-3);
+  EXPECT_NEAR(q13ToDouble(cordicAtan2(8192, 0).theta_q13), M_PI / 2, 1.2e-3);
+  EXPECT_NEAR(q13ToDouble(cordicAtan2(-8192, 0).theta_q13), -M_PI / 2, 1.2e-3);
+  EXPECT_NEAR(std::fabs(q13ToDouble(cordicAtan2(0, -8192).theta_q13)), M_PI, 1.2e-3);
+  EXPECT_NEAR(q13ToDouble(cordicAtan2(1, -2).theta_q13), std::atan2(1.0, -2.0), 1.2e-3);
+  EXPECT_NEAR(cordicAtan2(4096, 4096).magnitude_q13, std::hypot(4096.0, 4096.0), 1.0);
+}
+
+// The whole domain, exhaustively: the acceptance test of the issue.
+TEST(Cordic, ExhaustiveOverGradientDomain) {
+  const ErrorStats s = sweep(cordicAtan2, kQ13One, kStep);
+  const double rms = std::sqrt(s.sum_angle_sq / s.n);
+  std::printf(
+      "[cordic] %ld input pairs (Ix, Iy in [-8192, 8192], step %d)\n"
+      "[cordic]                 this model      thesis Table 5.7\n"
+      "[cordic] angle max err   %.4e rad   1.1891e-03 rad\n"
+      "[cordic] angle mean err  %.4e rad   (MSR 5.8047e-04)\n"
+      "[cordic] angle rms err   %.4e rad\n"
+      "[cordic] worst angle at  (Ix, Iy) = (%d, %d)\n"
+      "[cordic] mag max abs err %.3f LSB (%.3e)\n"
+      "[cordic] mag max rel err %.4e (|v| >= 0.03)   5.0516e-02\n"
+      "[cordic] mag mean rel    %.4e\n"
+      "[cordic] theta range     [%d, %d] Q13 (pi = %d), max magnitude %d\n",
+      s.n, kStep, s.max_angle, s.sum_angle / s.n, rms, s.worst_ix, s.worst_iy, s.max_mag_abs_lsb,
+      s.max_mag_abs_lsb / kQ13One, s.max_mag_rel, s.sum_mag_rel / s.n_rel, s.min_theta, s.max_theta,
+      kQ13Pi, s.max_mag);
+  RecordProperty("angle_max_err", std::to_string(s.max_angle));
+  RecordProperty("angle_mean_err", std::to_string(s.sum_angle / s.n));
+  RecordProperty("mag_max_abs_err_lsb", std::to_string(s.max_mag_abs_lsb));
+  EXPECT_LE(s.max_angle, 1.2e-3);
+  EXPECT_GE(s.min_theta, -kQ13Pi);
+  EXPECT_LE(s.max_theta, kQ13Pi);
+  // Magnitude (measured: 1.315 LSB max, 2.04e-3 relative at |v| = 0.03; the output rounding alone
+  // is 0.5 LSB, the rest is truncation in the 2..15 guard bits of the registers): bound 1.5 LSB
+  // absolute everywhere, 0.25% relative above 0.03 (thesis Table 5.7: 5.05e-2).
+  EXPECT_LE(s.max_mag_abs_lsb, 1.5);
+  EXPECT_LE(s.max_mag_rel, 2.5e-3);
+  EXPECT_LE(s.max_mag, 32767);
+}
+
+// Why the normalizing shift exists: the thesis datapath fed the Q13 gradient in directly.
+TEST(Cordic, ThesisDatapathFailsOnSmallGradients) {
+  const CordicResult faithful = cordicAtan2Unnormalized(1, -2);
+  const double e_faithful = angleError(q13ToDouble(faithful.theta_q13), std::atan2(1.0, -2.0));
+  const double e_ours = angleError(q13ToDouble(cordicAtan2(1, -2).theta_q13), std::atan2(1.0, -2.0));
+  const ErrorStats s = sweep(cordicAtan2Unnormalized, 512, 1);
+  std::printf("[cordic] thesis datapath (no normalizing shift), |Ix|,|Iy| <= 512: max angle err %.4e rad at (%d, %d)\n",
+              s.max_angle, s.worst_ix, s.worst_iy);
+  EXPECT_GT(e_faithful, 0.1);
+  EXPECT_LE(e_ours, 1.2e-3);
+  // On large gradients (|v| ~ 1) both agree to the LUT's precision.
+  const CordicResult a = cordicAtan2Unnormalized(5000, 6000), b = cordicAtan2(5000, 6000);
+  EXPECT_NEAR(a.theta_q13, b.theta_q13, 4);
+}
+
+TEST(Cordic, OutOfDomainInputsAreDefined) {
+  const int big[] = {32767, -32767, 40000, -40000, 1 << 29, -(1 << 29), 2147483647, -2147483647 - 1};
+  for (int x : big) {
+    for (int y : big) {
+      const CordicResult r = cordicAtan2(y, x);
+      EXPECT_GE(r.theta_q13, -kQ13Pi);
+      EXPECT_LE(r.theta_q13, kQ13Pi);
+      EXPECT_GE(r.magnitude_q13, 0);
+    }
+  }
+}
