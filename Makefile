@@ -45,14 +45,16 @@ build: deps $(WS)/src/ravven_tag
 # gtests and rostests through catkin, then the sanitizer build of the core.
 test: build
 	@rm -rf $(WS)/build/test_results
-	@cd $(WS) && catkin_make -j$(JOBS) run_tests > $(WS)/test.log 2>&1; \
-	  grep -E '^\[ *(RUN|OK|FAILED|SKIPPED|PASSED) *\]|^\[ *=+ *\]|Running|skipp' $(WS)/test.log | grep -v '^\[ *RUN' | tail -200
+	@cd $(WS) && catkin_make -j$(JOBS) run_tests > $(WS)/test.log 2>&1 \
+	  || { grep -E -B2 -A6 'error:|Error [0-9]' $(WS)/test.log | head -60; echo "[test] catkin run_tests failed (log: $(WS)/test.log)"; }; \
+	  grep -E '^\[ *(OK|FAILED|SKIPPED|PASSED) *\]|^\[=+\]|^\[[a-z_]+\]' $(WS)/test.log | tail -250
 	@$(MAKE) --no-print-directory sanitize
 	@bash $(ROOT)/scripts/test_summary.sh $(WS)/build/test_results $(ASAN_DIR)/ctest.log
 
 unit: build
 	@rm -rf $(WS)/build/test_results
-	@cd $(WS) && catkin_make -j$(JOBS) run_tests > $(WS)/test.log 2>&1; true
+	@cd $(WS) && catkin_make -j$(JOBS) run_tests > $(WS)/test.log 2>&1 \
+	  || { grep -E -B2 -A6 'error:|Error [0-9]' $(WS)/test.log | head -60; echo "[test] catkin run_tests failed (log: $(WS)/test.log)"; }
 	@bash $(ROOT)/scripts/test_summary.sh $(WS)/build/test_results
 
 # The ROS-free core and its gtests under AddressSanitizer + UndefinedBehaviorSanitizer.

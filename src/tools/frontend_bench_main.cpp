@@ -1,0 +1,103 @@
+// `rosrun ravven_tag frontend_bench [--frames N] [--stats current|previous] [IMAGE]`
+//
+// Times stages 1-5 (the front end) per frame on the built-in 752x480 demo scene (or an image),
+// as thesis Tables 5.19-5.22: mean, min and p99 per stage over N frames. Used by
+// scripts/callgrind.sh for instruction counts (valgrind counts are repeatable, wall time is not).
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "ravven_tag/front_end.h"
+#include "ravven_tag/sim/scene.h"
+
+using namespace ravven_tag;
+
+int main(int argc, char** argv) {
+  int frames = 200;
+  std::string image_path;
+  FrontEndOptions options;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--frames" && i + 1 < argc) {
+      frames = std::atoi(argv[++i]);
+    } else if (a == "--stats" && i + 1 < argc) {
+      const std::string m = argv[++i];
+      options.binarize.statistics_mode = m == "previous" ? StatisticsMode::kPreviousFrame : StatisticsMode::kCurrentFrame;
+    } else if (a == "-h" || a == "--help") {
+      std::printf("usage: frontend_bench [--frames N] [--stats current|previous] [IMAGE]\n");
+      return 0;
+    } else if (!a.empty() && a[0] == '-') {
+      std::fprintf(stderr, "frontend_bench: unknown option %s\n", a.c_str());
+      return 2;
+    } else {
+      image_path = a;
+    }
+  }
+  if (frames < 1) {
+    std::fprintf(stderr, "frontend_bench: --frames must be >= 1\n");
+    return 2;
+  }
+  cv::Mat gray;
+  if (image_path.empty()) {
+    sim::RenderedScene scene;
+    const Status st = sim::renderScene(sim::defaultDemoScene(), &scene);
+    if (!st.ok()) {
+      std::fprintf(stderr, "frontend_bench: demo scene: %s\n", st.toString().c_str());
+      return 1;
+    }
+    gray = scene.image;
+    image_path = "built-in demo scene";
+  } else {
+    try {
+      gray = cv::imread(image_path, cv::IMREAD_GRAYSCALE);
+    } catch (const cv::Exception& e) {
+      gray.release();
+    }
+    if (gray.empty()) {
+      std::fprintf(stderr, "frontend_bench: %s: cannot read as an image\n", image_path.c_str());
+      return 1;
+    }
+  }
+  FrontEnd fe(options);
+  FrontEndFrame frame;
+  std::vector<std::string> order;
+  std::map<std::string, std::vector<double>> per_stage;
+  std::vector<double> totals;
+  for (int i = 0; i < frames; ++i) {
+    const Status st = fe.process(ImageView<const uint8_t>(gray.data, gray.cols, gray.rows, gray.step),
+                                 PixelFormat::kMono8, &frame);
+    if (!st.ok()) {
+      std::fprintf(stderr, "frontend_bench: %s: %s\n", image_path.c_str(), st.toString().c_str());
+      return 1;
+    }
+    for (const auto& t : frame.timings) {
+      if (per_stage.find(t.stage) == per_stage.end()) order.push_back(t.stage);
+      per_stage[t.stage].push_back(t.ms);
+    }
+    totals.push_back(frame.totalMs());
+  }
+  auto row = [&](const char* name, std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    double mean = 0;
+    for (double x : v) mean += x;
+    mean /= v.size();
+    const double p99 = v[std::min(v.size() - 1, static_cast<std::size_t>(0.99 * v.size()))];
+    std::printf("%-12s %9.3f %9.3f %9.3f\n", name, mean, v.front(), p99);
+    return mean;
+  };
+  std::printf("front end on %s, %dx%d, %d frames\n", image_path.c_str(), gray.cols, gray.rows, frames);
+  std::printf("%-12s %9s %9s %9s\n", "stage", "mean ms", "min ms", "p99 ms");
+  for (const auto& s : order) row(s.c_str(), per_stage[s]);
+  const double mean_total = row("total", totals);
+  std::size_t segs = 0;
+  for (const auto& l : frame.segments) segs += l.segments.size();
+  std::printf("segments per frame: %zu; %.1f frames/s on one core\n", segs, 1000.0 / mean_total);
+  return 0;
+}

@@ -1,0 +1,119 @@
+// Stage 4 `binarize`: integer statistics against double precision, the hysteresis rule
+// pixel by pixel, and the previous-frame mode's one-frame lag.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "ravven_tag/binarize.h"
+#include "ravven_tag/fixed_point.h"
+
+using namespace ravven_tag;
+
+namespace {
+
+struct Planes {
+  std::array<Image<uint16_t>, kNumDirections> k;
+  Image<int16_t> mag;
+  std::array<Image<uint8_t>, kNumDirections> bw;
+  Planes(int w, int h) {
+    for (int d = 0; d < kNumDirections; ++d) k[d].resize(w, h, 0), bw[d].resize(w, h, 0);
+    mag.resize(w, h, 0);
+  }
+  std::array<ImageView<const uint16_t>, kNumDirections> kv() const {
+    std::array<ImageView<const uint16_t>, kNumDirections> v;
+    for (int d = 0; d < kNumDirections; ++d) v[d] = k[d].cview();
+    return v;
+  }
+  std::array<ImageView<uint8_t>, kNumDirections> bwv() {
+    std::array<ImageView<uint8_t>, kNumDirections> v;
+    for (int d = 0; d < kNumDirections; ++d) v[d] = bw[d].view();
+    return v;
+  }
+};
+
+void fillRandom(Planes* p, std::mt19937* rng) {
+  const int w = p->mag.width(), h = p->mag.height();
+  std::exponential_distribution<double> e(1.0 / 150);
+  for (int d = 0; d < kNumDirections; ++d)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const bool border = x == 0 || y == 0 || x == w - 1 || y == h - 1;
+        p->k[d].at(x, y) = border ? 0 : static_cast<uint16_t>(std::min(3825.0, e(*rng)));
+      }
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) p->mag.at(x, y) = static_cast<int16_t>((*rng)() % 2000);
+}
+
+}  // namespace
+
+TEST(Binarize, StatisticsMatchDoublePrecision) {
+  std::mt19937 rng(3);
+  for (int trial = 0; trial < 20; ++trial) {
+    const int w = 8 + static_cast<int>(rng() % 300), h = 8 + static_cast<int>(rng() % 200);
+    Planes p(w, h);
+    fillRandom(&p, &rng);
+    const FrameStatistics s = computeStatistics(p.kv());
+    ASSERT_TRUE(s.valid);
+    for (int d = 0; d < kNumDirections; ++d) {
+      double sum = 0, sq = 0;
+      const double n = static_cast<double>(w - 2) * (h - 2);
+      for (int y = 1; y < h - 1; ++y)
+        for (int x = 1; x < w - 1; ++x) sum += p.k[d].at(x, y), sq += double(p.k[d].at(x, y)) * p.k[d].at(x, y);
+      const double mean = sum / n, sigma = std::sqrt(sq / n - mean * mean);
+      EXPECT_NEAR(s.direction[d].mean_q4 / 16.0, mean, 1.0 / 32 + 1e-9);
+      EXPECT_NEAR(s.direction[d].sigma_q4 / 16.0, sigma, 1.0 / 16 + 1e-6);
+    }
+  }
+}
+
+TEST(Binarize, HysteresisRulePerPixel) {
+  std::mt19937 rng(5);
+  Planes p(97, 61);
+  fillRandom(&p, &rng);
+  BinarizeOptions o;
+  const FrameStatistics s = computeStatistics(p.kv());
+  ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), s, o, p.bwv()).ok());
+  long strong_only = 0, gated = 0;
+  for (int d = 0; d < kNumDirections; ++d) {
+    const double mu = s.direction[d].mean_q4 / 16.0, sg = s.direction[d].sigma_q4 / 16.0;
+    for (int y = 0; y < 61; ++y)
+      for (int x = 0; x < 97; ++x) {
+        const double k = p.k[d].at(x, y);
+        const bool expect = k * 16 > thresholdQ4(s.direction[d], o.k_hi_q8) ||
+                            (k * 16 > thresholdQ4(s.direction[d], o.k_lo_q8) && p.mag.at(x, y) > o.t_mag_q13);
+        ASSERT_EQ(p.bw[d].at(x, y), expect ? 1 : 0);
+        // The thresholds are mu + k sigma to within a Q4 step.
+        if (k > mu + 7 * sg + 0.2) {
+          ++strong_only;
+          EXPECT_EQ(p.bw[d].at(x, y), 1);
+        }
+        if (k > mu + 3 * sg + 0.2 && k < mu + 7 * sg - 0.2 && p.mag.at(x, y) <= o.t_mag_q13) {
+          ++gated;
+          EXPECT_EQ(p.bw[d].at(x, y), 0);
+        }
+      }
+  }
+  EXPECT_GT(strong_only, 0);
+  EXPECT_GT(gated, 0);  // the magnitude gate did reject moderate pixels
+}
+
+TEST(Binarize, InvalidStatisticsGiveEmptyPlanes) {
+  std::mt19937 rng(9);
+  Planes p(20, 20);
+  fillRandom(&p, &rng);
+  ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), FrameStatistics(), BinarizeOptions(), p.bwv()).ok());
+  for (int d = 0; d < kNumDirections; ++d)
+    for (int y = 0; y < 20; ++y)
+      for (int x = 0; x < 20; ++x) EXPECT_EQ(p.bw[d].at(x, y), 0);
+}
+
+TEST(Binarize, BadOptionsAndSizes) {
+  Planes p(20, 20);
+  BinarizeOptions o;
+  o.k_lo_q8 = 2000;
+  o.k_hi_q8 = 1000;
+  EXPECT_FALSE(binarize(p.kv(), p.mag.cview(), FrameStatistics(), o, p.bwv()).ok());
+  Planes q(21, 20);
+  EXPECT_FALSE(binarize(p.kv(), q.mag.cview(), FrameStatistics(), BinarizeOptions(), p.bwv()).ok());
+}

@@ -1,0 +1,146 @@
+// The front end (stages 1-5) as one model: sizes and encodings, bit-exact determinism, the
+// previous-frame statistics lag, per-stage timing names, and that the core stays ROS-free.
+#include <gtest/gtest.h>
+
+#include <dirent.h>
+#include <fstream>
+#include <random>
+#include <regex>
+#include <string>
+#include <vector>
+
+#include "ravven_tag/front_end.h"
+#include "ravven_tag/stage_names.h"
+
+using namespace ravven_tag;
+
+namespace {
+
+std::vector<uint8_t> syntheticFrame(int w, int h, int channels, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::vector<uint8_t> img(static_cast<std::size_t>(w) * h * channels);
+  // Dark squares on a bright, noisy background: edges in every direction.
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const bool dark = ((x / 24) + (y / 24)) % 3 == 0 && (x % 24) > 4 && (y % 24) > 4;
+      const int v = (dark ? 40 : 200) + static_cast<int>(rng() % 9) - 4;
+      for (int c = 0; c < channels; ++c) img[(static_cast<std::size_t>(y) * w + x) * channels + c] = static_cast<uint8_t>(v);
+    }
+  return img;
+}
+
+}  // namespace
+
+TEST(FrontEnd, RejectsBadSizesWithoutCrashing) {
+  FrontEnd fe;
+  FrontEndFrame f;
+  std::vector<uint8_t> buf(5000 * 5000);
+  const int sizes[][2] = {{0, 0}, {1, 1}, {3, 3}, {7, 100}, {4000, 3000}, {2049, 8}};
+  for (const auto& s : sizes) {
+    const Status st = fe.process(ImageView<const uint8_t>(buf.data(), s[0], s[1], s[0]), PixelFormat::kMono8, &f);
+    EXPECT_FALSE(st.ok()) << s[0] << "x" << s[1];
+    EXPECT_FALSE(st.message.empty());
+  }
+  EXPECT_FALSE(fe.process(ImageView<const uint8_t>(nullptr, 64, 64, 64), PixelFormat::kMono8, &f).ok());
+  // stride too short for the encoding
+  EXPECT_FALSE(fe.process(ImageView<const uint8_t>(buf.data(), 64, 64, 64), PixelFormat::kRgb8, &f).ok());
+  EXPECT_FALSE(fe.process(ImageView<const uint8_t>(buf.data(), 64, 64, 64), PixelFormat::kMono8, nullptr).ok());
+}
+
+TEST(FrontEnd, OddSizesAndEncodingsWork) {
+  const int sizes[][2] = {{8, 8}, {9, 13}, {751, 479}, {752, 480}, {2048, 16}};
+  for (const auto& s : sizes) {
+    for (int channels : {1, 3}) {
+      auto img = syntheticFrame(s[0], s[1], channels, 1);
+      FrontEnd fe;
+      FrontEndFrame f;
+      const Status st = fe.process(ImageView<const uint8_t>(img.data(), s[0], s[1], s[0] * channels),
+                                   channels == 1 ? PixelFormat::kMono8 : PixelFormat::kBgr8, &f);
+      ASSERT_TRUE(st.ok()) << st.toString();
+      EXPECT_EQ(f.gray.width(), s[0]);
+      EXPECT_EQ(f.binary[3].height(), s[1]);
+    }
+  }
+}
+
+TEST(FrontEnd, BitExactAndDeterministic) {
+  auto img = syntheticFrame(752, 480, 1, 2);
+  FrontEnd a, b;
+  FrontEndFrame fa, fb;
+  ASSERT_TRUE(a.process(ImageView<const uint8_t>(img.data(), 752, 480, 752), PixelFormat::kMono8, &fa).ok());
+  ASSERT_TRUE(b.process(ImageView<const uint8_t>(img.data(), 752, 480, 752), PixelFormat::kMono8, &fb).ok());
+  // The same object again, reusing its buffers.
+  ASSERT_TRUE(b.process(ImageView<const uint8_t>(img.data(), 752, 480, 752), PixelFormat::kMono8, &fb).ok());
+  auto same = [](const auto& x, const auto& y) {
+    return std::equal(x.data(), x.data() + x.width() * x.height(), y.data());
+  };
+  EXPECT_TRUE(same(fa.smoothed_q13, fb.smoothed_q13));
+  EXPECT_TRUE(same(fa.theta_q13, fb.theta_q13));
+  size_t total = 0;
+  for (int d = 0; d < kNumDirections; ++d) {
+    EXPECT_TRUE(same(fa.kirsch[d], fb.kirsch[d]));
+    EXPECT_TRUE(same(fa.binary[d], fb.binary[d]));
+    EXPECT_EQ(fa.segments[d].segments, fb.segments[d].segments);
+    total += fa.segments[d].segments.size();
+  }
+  EXPECT_GT(total, 50u);  // the squares' edges do give segments
+  ASSERT_EQ(fa.timings.size(), 5u);
+  EXPECT_STREQ(fa.timings[0].stage, kStagePreprocess);
+  EXPECT_STREQ(fa.timings[1].stage, kStageGradient);
+  EXPECT_STREQ(fa.timings[2].stage, kStageKirsch);
+  EXPECT_STREQ(fa.timings[3].stage, kStageBinarize);
+  EXPECT_STREQ(fa.timings[4].stage, kStageSegmenter);
+}
+
+TEST(FrontEnd, PreviousFrameStatisticsLagOneFrame) {
+  FrontEndOptions o;
+  o.binarize.statistics_mode = StatisticsMode::kPreviousFrame;
+  FrontEnd fe(o);
+  auto bright = syntheticFrame(64, 48, 1, 3);
+  std::vector<uint8_t> flat(64 * 48, 128);
+  FrontEndFrame f;
+  ASSERT_TRUE(fe.process(ImageView<const uint8_t>(bright.data(), 64, 48, 64), PixelFormat::kMono8, &f).ok());
+  EXPECT_FALSE(f.thresholds_from.valid);  // first frame after reset: no statistics yet
+  for (int d = 0; d < kNumDirections; ++d) EXPECT_TRUE(f.segments[d].segments.empty());
+  const FrameStatistics first = f.statistics;
+  ASSERT_TRUE(fe.process(ImageView<const uint8_t>(flat.data(), 64, 48, 64), PixelFormat::kMono8, &f).ok());
+  ASSERT_TRUE(f.thresholds_from.valid);
+  EXPECT_EQ(f.thresholds_from.direction[0].mean_q4, first.direction[0].mean_q4);
+  EXPECT_EQ(f.statistics.direction[0].mean_q4, 0u);  // flat frame
+  fe.reset();
+  ASSERT_TRUE(fe.process(ImageView<const uint8_t>(bright.data(), 64, 48, 64), PixelFormat::kMono8, &f).ok());
+  EXPECT_FALSE(f.thresholds_from.valid);
+}
+
+// DESIGN.md: the core (include/ravven_tag, src) never includes a ROS header.
+TEST(FrontEnd, CoreIncludesNoRosHeader) {
+  const std::regex ros_include("#\\s*include\\s*[<\"](ros/|sensor_msgs/|std_msgs/|cv_bridge/|nodelet/|tf2_ros/|tf2/|image_transport/|dynamic_reconfigure/|pluginlib/|rosbag/)");
+  int files = 0;
+  std::vector<std::string> dirs = {std::string(RAVVEN_SOURCE_DIR) + "/include/ravven_tag",
+                                   std::string(RAVVEN_SOURCE_DIR) + "/src"};
+  while (!dirs.empty()) {
+    const std::string dir = dirs.back();
+    dirs.pop_back();
+    DIR* d = opendir(dir.c_str());
+    ASSERT_NE(d, nullptr) << dir;
+    while (dirent* e = readdir(d)) {
+      const std::string name = e->d_name;
+      if (name == "." || name == "..") continue;
+      const std::string path = dir + "/" + name;
+      if (e->d_type == DT_DIR) {
+        dirs.push_back(path);
+        continue;
+      }
+      std::ifstream in(path);
+      std::string line;
+      int n = 0;
+      while (std::getline(in, line)) {
+        ++n;
+        EXPECT_FALSE(std::regex_search(line, ros_include)) << path << ":" << n << ": " << line;
+      }
+      ++files;
+    }
+    closedir(d);
+  }
+  EXPECT_GT(files, 10);
+}
