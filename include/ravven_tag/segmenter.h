@@ -98,15 +98,26 @@ class Segmenter {
              const SegmenterOptions& options, SegmentList* out);
 
  private:
-  struct LabelEntry;
-  std::vector<int32_t> row_labels_;  // label of each pixel of the previous row, -1 = none
+  // One open label: its feature registers and its merger-table entry.
+  struct LabelEntry {
+    BlobFeatures features;
+    int32_t parent = 0;  // merger table (union-find); a root is its own parent
+    uint32_t order = 0;  // creation sequence number; the root of a merge is the older label
+    uint8_t seen = 0;    // root only: the blob has a pixel in the current row
+  };
+
+  int32_t findRoot(int32_t label);
+  int32_t unite(int32_t a, int32_t b);  // a, b distinct roots; returns the surviving root
+  void finishBlob(int32_t root, Direction direction, const SegmenterOptions& options,
+                  SegmentList* out);
+
+  // Labels of the previous and the current row, -1 = none; valid only where bw != 0.
+  std::vector<int32_t> row_labels_;
   std::vector<int32_t> cur_labels_;
-  std::vector<int32_t> parent_;      // merger table (union-find, root = smallest creation order)
-  std::vector<BlobFeatures> feat_;
-  std::vector<uint32_t> order_;      // creation sequence number of each label (for root choice)
-  std::vector<int32_t> free_;        // free label stack
-  std::vector<int32_t> open_roots_;
-  std::vector<uint8_t> seen_;
+  std::vector<int32_t> runs_;       // [begin, end) of each foreground run of the current row
+  std::vector<LabelEntry> labels_;  // label_capacity entries
+  std::vector<int32_t> free_;       // free label stack
+  std::vector<int32_t> open_;       // allocated labels, in creation order
 };
 
 }  // namespace ravven_tag

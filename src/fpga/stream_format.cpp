@@ -1,0 +1,482 @@
+// FPGA output format (thesis Table 7.1; DESIGN.md "FPGA backend"): encoder and decoder of the
+// pixel word and of the segment sub-stream. The specification is in
+// include/ravven_tag/fpga/stream_format.h and docs/stream_format.md.
+#include "ravven_tag/fpga/stream_format.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <string>
+
+namespace ravven_tag {
+namespace fpga {
+namespace {
+
+const char* fieldName(int f) {
+  switch (f) {
+    case 0: return "x0";
+    case 1: return "y0";
+    case 2: return "x1";
+    case 3: return "y1";
+    case 4: return "theta";
+    case 5: return "count";
+    case 6: return "overflow";
+    default: return "control";
+  }
+}
+
+const char* dirName(int d) {
+  static constexpr const char* kNames[kNumDirections] = {"N", "NW", "W", "SW"};
+  return (d >= 0 && d < kNumDirections) ? kNames[d] : "?";
+}
+
+// "0x1234 (f=2 x1, s=1 NW, payload 52)" or "0xFFFF (idle)".
+std::string describeWord(uint16_t w) {
+  char buf[96];
+  if (w == kIdleWord) {
+    std::snprintf(buf, sizeof(buf), "0xFFFF (idle)");
+  } else {
+    const int f = static_cast<int>(streamWordField(w));
+    const int s = streamWordSub(w);
+    if (f <= static_cast<int>(StreamField::kOverflow)) {
+      std::snprintf(buf, sizeof(buf), "0x%04X (f=%d %s, s=%d %s, payload %u)", w, f, fieldName(f),
+                    s, dirName(s), streamWordPayload(w));
+    } else {
+      std::snprintf(buf, sizeof(buf), "0x%04X (f=7, s=%d, payload %u)", w, s, streamWordPayload(w));
+    }
+  }
+  return buf;
+}
+
+Status corrupt(std::size_t index, const std::string& what) {
+  return Status::Error(StatusCode::kCorruptStream,
+                       "segment stream word " + std::to_string(index) + ": " + what);
+}
+
+Status corruptList(const std::string& what) {
+  return Status::Error(StatusCode::kCorruptStream, "segment stream: " + what);
+}
+
+uint32_t saturatingAdd(uint32_t a, uint32_t b) {
+  const uint64_t s = static_cast<uint64_t>(a) + b;
+  return s > kStreamCounterMax ? kStreamCounterMax : static_cast<uint32_t>(s);
+}
+
+// The one parser behind every decode entry point. WordAt(i) returns sub-stream word i < n; a
+// template so that the pixel-word variant reads bits 23..8 in place without a copy.
+template <typename WordAt>
+Status parseStream(const WordAt& word_at, std::size_t n, int width, int height,
+                   std::array<SegmentList, kNumDirections>* lists, DecodeReport* report) {
+  for (SegmentList& l : *lists) l.clear();
+  if (width < 1 || height < 1 || width > kMaxImageWidth || height > kMaxImageHeight) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "decodeSegmentStream: frame size " + std::to_string(width) + "x" +
+                             std::to_string(height) + " outside 1..2048");
+  }
+
+  uint16_t crc = kCrcInit;
+  std::size_t i = 0;
+  int current_dir = 0;
+  std::array<uint32_t, kNumDirections> records{};
+  // The first semantic error (coordinate outside the frame), reported only once structure and CRC
+  // are known good: with a bad CRC the coordinate is just a symptom of the corruption.
+  bool have_coord_error = false;
+  std::string coord_error;
+
+  // ---- Segment records, until the first f = 5 word.
+  while (true) {
+    if (i >= n) {
+      return corrupt(i, "stream ended where a segment record or the end record was expected "
+                        "(missing end record)");
+    }
+    const uint16_t first = word_at(i);
+    const StreamField f = streamWordField(first);
+    if (f == StreamField::kCount) break;
+    if (f != StreamField::kX0) {
+      std::string what = "expected f=0 (x0, start of a segment record) or f=5 (count, start of "
+                         "the end record), got " + describeWord(first);
+      if (f == StreamField::kControl) {
+        what += " (missing end record)";
+      } else if (f == StreamField::kOverflow) {
+        what += " (the end record starts with f=5)";
+      } else {
+        what += " (wrong field order)";
+      }
+      return corrupt(i, what);
+    }
+    const int d = streamWordSub(first);
+    if (d < current_dir) {
+      return corrupt(i, std::string("segment record of direction ") + dirName(d) +
+                            " after direction " + dirName(current_dir) +
+                            " (directions out of order)");
+    }
+    if (records[d] >= static_cast<uint32_t>(kMaxStreamSegmentsPerDirection)) {
+      return corrupt(i, std::string("more than 2048 segment records of direction ") + dirName(d));
+    }
+    current_dir = d;
+    uint16_t payload[kSegmentRecordWords];
+    for (int k = 0; k < kSegmentRecordWords; ++k) {
+      const std::size_t at = i + static_cast<std::size_t>(k);
+      if (at >= n) {
+        return corrupt(at, "stream ended inside a segment record (missing end record)");
+      }
+      const uint16_t w = word_at(at);
+      if (static_cast<int>(streamWordField(w)) != k) {
+        return corrupt(at, std::string("expected f=") + std::to_string(k) + " (" + fieldName(k) +
+                               ") of a segment record, got " + describeWord(w) +
+                               " (wrong field order)");
+      }
+      if (streamWordSub(w) != d) {
+        return corrupt(at, std::string("direction changes inside a segment record: the record "
+                                       "started with ") +
+                               dirName(d) + ", got " + describeWord(w));
+      }
+      payload[k] = streamWordPayload(w);
+      crc = crc16CcittFalseUpdate(crc, w);
+    }
+    if (!have_coord_error) {
+      for (int k = 0; k < 4; ++k) {
+        const int limit = (k % 2 == 0) ? width : height;
+        if (payload[k] >= limit) {
+          have_coord_error = true;
+          coord_error = "segment record at word " + std::to_string(i) + " (direction " +
+                        dirName(d) + "): " + fieldName(k) + " = " + std::to_string(payload[k]) +
+                        " outside the frame " + std::to_string(width) + "x" +
+                        std::to_string(height);
+          break;
+        }
+      }
+    }
+    Segment s;
+    s.x0 = payload[0];
+    s.y0 = payload[1];
+    s.x1 = payload[2];
+    s.y1 = payload[3];
+    s.theta_q13 = static_cast<int16_t>(theta11ToThetaQ13(signExtend11(payload[4])));
+    s.direction = static_cast<Direction>(d);
+    (*lists)[d].segments.push_back(s);
+    ++records[d];
+    i += kSegmentRecordWords;
+  }
+
+  // ---- End record: per direction two count words (f=5) and four overflow words (f=6).
+  std::array<std::array<uint32_t, 3>, kNumDirections> numbers{};  // count, overflow, dropped
+  for (int d = 0; d < kNumDirections; ++d) {
+    for (int k = 0; k < kEndWordsPerDirection; ++k) {
+      const int expected_f = k < 2 ? static_cast<int>(StreamField::kCount)
+                                   : static_cast<int>(StreamField::kOverflow);
+      if (i >= n) return corrupt(i, "stream ended inside the end record");
+      const uint16_t w = word_at(i);
+      if (static_cast<int>(streamWordField(w)) != expected_f || streamWordSub(w) != d) {
+        return corrupt(i, "end record word " + std::to_string(d * kEndWordsPerDirection + k) +
+                              ": expected f=" + std::to_string(expected_f) + " (" +
+                              fieldName(expected_f) + "), s=" + std::to_string(d) + " (" +
+                              dirName(d) + "), got " + describeWord(w));
+      }
+      // Word k: value k / 2, low half for even k.
+      const uint32_t part = streamWordPayload(w);
+      numbers[d][k / 2] |= (k % 2 == 0) ? part : (part << kStreamPayloadBits);
+      crc = crc16CcittFalseUpdate(crc, w);
+      ++i;
+    }
+  }
+
+  // ---- Check words.
+  if (i >= n) return corrupt(i, "stream ended before check word 0");
+  const uint16_t c0 = word_at(i);
+  if (streamWordField(c0) != StreamField::kControl || streamWordSub(c0) != kCheckSubLo) {
+    return corrupt(i, "expected check word 0 (f=7, s=0), got " + describeWord(c0));
+  }
+  ++i;
+  if (i >= n) return corrupt(i, "stream ended before check word 1");
+  const uint16_t c1 = word_at(i);
+  if (streamWordField(c1) != StreamField::kControl || streamWordSub(c1) != kCheckSubHi ||
+      (streamWordPayload(c1) & ~kCheckHiPayloadMask) != 0) {
+    return corrupt(i, "expected check word 1 (f=7, s=1, payload bits 10..5 zero), got " +
+                          describeWord(c1));
+  }
+  ++i;
+  const uint16_t crc_rx = static_cast<uint16_t>(
+      streamWordPayload(c0) | (static_cast<uint32_t>(streamWordPayload(c1)) << kStreamPayloadBits));
+  if (crc_rx != crc) {
+    char buf[96];
+    std::snprintf(buf, sizeof(buf),
+                  "CRC mismatch: check words say 0x%04X, the %zu words give 0x%04X", crc_rx,
+                  i - kCheckWords, crc);
+    return corruptList(buf);
+  }
+
+  // ---- Semantics, now that the words are known to be those that were sent.
+  for (int d = 0; d < kNumDirections; ++d) {
+    const uint32_t count = numbers[d][0];
+    if (count > static_cast<uint32_t>(kMaxStreamSegmentsPerDirection)) {
+      return corruptList(std::string("direction ") + dirName(d) + ": count " +
+                         std::to_string(count) + " exceeds 2048");
+    }
+    if (count != records[d]) {
+      return corruptList(std::string("direction ") + dirName(d) +
+                         ": count mismatch: end record says " + std::to_string(count) +
+                         " segments, the stream carries " + std::to_string(records[d]));
+    }
+  }
+  if (have_coord_error) return corruptList(coord_error);
+  const std::size_t list_words = i;
+  for (; i < n; ++i) {
+    const uint16_t w = word_at(i);
+    if (w != kIdleWord) {
+      return corrupt(i, "word after the check words is not idle (0xFFFF): " + describeWord(w));
+    }
+  }
+
+  for (int d = 0; d < kNumDirections; ++d) {
+    (*lists)[d].segment_overflow = numbers[d][1];
+    (*lists)[d].dropped_pixels = numbers[d][2];
+  }
+  if (report != nullptr) {
+    report->list_words = list_words;
+    report->idle_words = n - list_words;
+  }
+  return Status::Ok();
+}
+
+// On error the parser may have filled part of the lists; leave them empty instead.
+template <typename WordAt>
+Status parseAndClearOnError(const WordAt& word_at, std::size_t n, int width, int height,
+                            std::array<SegmentList, kNumDirections>* lists, DecodeReport* report) {
+  Status st = parseStream(word_at, n, width, height, lists, report);
+  if (!st.ok()) {
+    for (SegmentList& l : *lists) l.clear();
+  }
+  return st;
+}
+
+}  // namespace
+
+uint16_t crc16CcittFalse(const uint16_t* words, std::size_t n) {
+  uint16_t crc = kCrcInit;
+  for (std::size_t i = 0; i < n; ++i) crc = crc16CcittFalseUpdate(crc, words[i]);
+  return crc;
+}
+
+Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
+                           std::size_t capacity_words, std::vector<uint16_t>* out,
+                           EncodeReport* report) {
+  if (out == nullptr) {
+    return Status::Error(StatusCode::kInvalidArgument, "encodeSegmentStream: null output");
+  }
+  out->clear();
+  if (capacity_words < static_cast<std::size_t>(kListOverheadWords)) {
+    return Status::Error(StatusCode::kCapacityExceeded,
+                         "encodeSegmentStream: capacity of " + std::to_string(capacity_words) +
+                             " words is below the 26 words of an empty list (end record + check)");
+  }
+  for (int d = 0; d < kNumDirections; ++d) {
+    const std::vector<Segment>& segs = lists[d].segments;
+    for (std::size_t j = 0; j < segs.size(); ++j) {
+      const Segment& s = segs[j];
+      if (static_cast<int>(s.direction) != d) {
+        return Status::Error(StatusCode::kInvalidArgument,
+                             std::string("encodeSegmentStream: segment ") + std::to_string(j) +
+                                 " of the " + dirName(d) + " list has direction " +
+                                 dirName(static_cast<int>(s.direction)));
+      }
+      if (s.x0 >= (1u << kCoordBits) || s.y0 >= (1u << kCoordBits) ||
+          s.x1 >= (1u << kCoordBits) || s.y1 >= (1u << kCoordBits)) {
+        return Status::Error(StatusCode::kInvalidArgument,
+                             std::string("encodeSegmentStream: segment ") + std::to_string(j) +
+                                 " of direction " + dirName(d) +
+                                 " has a coordinate >= 2048 (11-bit stream)");
+      }
+    }
+  }
+
+  // Records kept, in stream order: the first `budget` of the (capped) lists. Dropping from the end
+  // is what a BRAM reader does when it stops early, and keeps the earlier directions whole.
+  std::size_t budget = (capacity_words - kListOverheadWords) / kSegmentRecordWords;
+  std::array<uint32_t, kNumDirections> written{};
+  std::array<uint32_t, kNumDirections> dropped{};
+  std::size_t total = 0;
+  for (int d = 0; d < kNumDirections; ++d) {
+    const std::size_t available = lists[d].segments.size();
+    const std::size_t capped =
+        std::min(available, static_cast<std::size_t>(kMaxStreamSegmentsPerDirection));
+    const std::size_t kept = std::min(capped, budget);
+    budget -= kept;
+    written[d] = static_cast<uint32_t>(kept);
+    const std::size_t lost = available - kept;
+    dropped[d] = lost > 0xFFFFFFFFu ? 0xFFFFFFFFu : static_cast<uint32_t>(lost);
+    total += kept;
+  }
+
+  out->reserve(total * kSegmentRecordWords + kListOverheadWords);
+  for (int d = 0; d < kNumDirections; ++d) {
+    for (uint32_t j = 0; j < written[d]; ++j) {
+      const Segment& s = lists[d].segments[j];
+      out->push_back(makeStreamWord(StreamField::kX0, d, s.x0));
+      out->push_back(makeStreamWord(StreamField::kY0, d, s.y0));
+      out->push_back(makeStreamWord(StreamField::kX1, d, s.x1));
+      out->push_back(makeStreamWord(StreamField::kY1, d, s.y1));
+      // Two's complement in 11 bits: masking the int keeps the low bits (makeStreamWord masks).
+      out->push_back(makeStreamWord(StreamField::kTheta, d,
+                                    static_cast<uint32_t>(thetaQ13ToTheta11(s.theta_q13))));
+    }
+  }
+  for (int d = 0; d < kNumDirections; ++d) {
+    const uint32_t values[3] = {written[d], saturatingAdd(lists[d].segment_overflow, dropped[d]),
+                                std::min(lists[d].dropped_pixels, kStreamCounterMax)};
+    for (int k = 0; k < kEndWordsPerDirection; ++k) {
+      const StreamField f = k < 2 ? StreamField::kCount : StreamField::kOverflow;
+      const uint32_t v = values[k / 2];
+      out->push_back(makeStreamWord(f, d, (k % 2 == 0) ? v : (v >> kStreamPayloadBits)));
+    }
+  }
+  const uint16_t crc = crc16CcittFalse(out->data(), out->size());
+  out->push_back(makeStreamWord(StreamField::kControl, kCheckSubLo, crc));
+  out->push_back(makeStreamWord(StreamField::kControl, kCheckSubHi, crc >> kStreamPayloadBits));
+
+  if (report != nullptr) {
+    report->list_words = out->size();
+    report->segments_written = written;
+    report->segments_dropped = dropped;
+  }
+  return Status::Ok();
+}
+
+Status encodeFrame(const FrontEndFrame& frame_n,
+                   const std::array<SegmentList, kNumDirections>& segments_of_previous_frame,
+                   std::vector<uint64_t>* words, EncodeReport* report) {
+  if (words == nullptr) {
+    return Status::Error(StatusCode::kInvalidArgument, "encodeFrame: null output");
+  }
+  const int width = frame_n.gray.width();
+  const int height = frame_n.gray.height();
+  if (width < 1 || height < 1) {
+    return Status::Error(StatusCode::kInvalidArgument, "encodeFrame: empty gray image");
+  }
+  if (width > kMaxImageWidth || height > kMaxImageHeight) {
+    return Status::Error(StatusCode::kImageTooLarge,
+                         "encodeFrame: " + std::to_string(width) + "x" + std::to_string(height) +
+                             " exceeds 2048x2048 (11-bit stream coordinates)");
+  }
+  for (int d = 0; d < kNumDirections; ++d) {
+    if (frame_n.kirsch[d].width() != width || frame_n.kirsch[d].height() != height) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           std::string("encodeFrame: Kirsch ") + dirName(d) + " plane is " +
+                               std::to_string(frame_n.kirsch[d].width()) + "x" +
+                               std::to_string(frame_n.kirsch[d].height()) + ", gray is " +
+                               std::to_string(width) + "x" + std::to_string(height));
+    }
+    // The list must decode against this frame's size (the camera does not change size between
+    // two frames), so reject here what decodeFrame would call corrupt.
+    for (const Segment& s : segments_of_previous_frame[d].segments) {
+      if (s.x0 >= width || s.x1 >= width || s.y0 >= height || s.y1 >= height) {
+        return Status::Error(StatusCode::kInvalidArgument,
+                             std::string("encodeFrame: a segment of direction ") + dirName(d) +
+                                 " lies outside the " + std::to_string(width) + "x" +
+                                 std::to_string(height) + " frame");
+      }
+    }
+  }
+  const std::size_t n = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
+  std::vector<uint16_t> stream;
+  Status st = encodeSegmentStream(segments_of_previous_frame, n, &stream, report);
+  if (!st.ok()) return st;
+
+  words->resize(n);
+  uint64_t* w = words->data();
+  std::size_t i = 0;
+  for (int y = 0; y < height; ++y) {
+    const uint8_t* g = &frame_n.gray.at(0, y);
+    const uint16_t* k0 = &frame_n.kirsch[0].at(0, y);
+    const uint16_t* k1 = &frame_n.kirsch[1].at(0, y);
+    const uint16_t* k2 = &frame_n.kirsch[2].at(0, y);
+    const uint16_t* k3 = &frame_n.kirsch[3].at(0, y);
+    for (int x = 0; x < width; ++x, ++i) {
+      const uint16_t seg = i < stream.size() ? stream[i] : kIdleWord;
+      w[i] = packPixelWord(g[x], kirschByte(k0[x]), kirschByte(k1[x]), kirschByte(k2[x]),
+                           kirschByte(k3[x]), seg);
+    }
+  }
+  return Status::Ok();
+}
+
+Status decodeSegmentStream(const uint16_t* words, std::size_t n, int width, int height,
+                           std::array<SegmentList, kNumDirections>* lists, DecodeReport* report) {
+  if (lists == nullptr) {
+    return Status::Error(StatusCode::kInvalidArgument, "decodeSegmentStream: null output");
+  }
+  if (words == nullptr && n != 0) {
+    for (SegmentList& l : *lists) l.clear();
+    return Status::Error(StatusCode::kInvalidArgument, "decodeSegmentStream: null words");
+  }
+  return parseAndClearOnError([words](std::size_t i) { return words[i]; }, n, width, height,
+                              lists, report);
+}
+
+Status decodeSegmentStreamFromPixels(const uint64_t* pixel_words, std::size_t n, int width,
+                                     int height, std::array<SegmentList, kNumDirections>* lists,
+                                     DecodeReport* report) {
+  if (lists == nullptr) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "decodeSegmentStreamFromPixels: null output");
+  }
+  if (pixel_words == nullptr && n != 0) {
+    for (SegmentList& l : *lists) l.clear();
+    return Status::Error(StatusCode::kInvalidArgument, "decodeSegmentStreamFromPixels: null words");
+  }
+  return parseAndClearOnError(
+      [pixel_words](std::size_t i) { return pixelWordSegmentField(pixel_words[i]); }, n, width,
+      height, lists, report);
+}
+
+Status decodeFrame(ImageView<const uint64_t> words, DecodedFrame* out) {
+  if (out == nullptr) {
+    return Status::Error(StatusCode::kInvalidArgument, "decodeFrame: null output");
+  }
+  const int width = words.width;
+  const int height = words.height;
+  if (words.data == nullptr || width < 1 || height < 1 || width > kMaxImageWidth ||
+      height > kMaxImageHeight || words.stride < width) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "decodeFrame: need non-null words, 1..2048 per side and stride >= width "
+                         "(got " + std::to_string(width) + "x" + std::to_string(height) +
+                             ", stride " + std::to_string(words.stride) + ")");
+  }
+  out->gray.resize(width, height);
+  for (Image<uint8_t>& k : out->kirsch) k.resize(width, height);
+  const std::size_t n = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
+  out->segment_fields.resize(n);
+  std::size_t i = 0;
+  for (int y = 0; y < height; ++y) {
+    const uint64_t* row = words.row(y);
+    uint8_t* g = &out->gray.at(0, y);
+    uint8_t* k0 = &out->kirsch[0].at(0, y);
+    uint8_t* k1 = &out->kirsch[1].at(0, y);
+    uint8_t* k2 = &out->kirsch[2].at(0, y);
+    uint8_t* k3 = &out->kirsch[3].at(0, y);
+    for (int x = 0; x < width; ++x, ++i) {
+      const uint64_t w = row[x];
+      if ((w & kPixelReservedMask) != 0) {
+        char buf[128];
+        std::snprintf(buf, sizeof(buf),
+                      "decodeFrame: pixel (%d, %d) has reserved byte 0x%02X (must be 0)", x, y,
+                      static_cast<unsigned>(w & kPixelReservedMask));
+        return Status::Error(StatusCode::kCorruptStream, buf);
+      }
+      g[x] = static_cast<uint8_t>(w >> kPixelGrayShift);
+      k0[x] = static_cast<uint8_t>(w >> pixelKirschShift(0));
+      k1[x] = static_cast<uint8_t>(w >> pixelKirschShift(1));
+      k2[x] = static_cast<uint8_t>(w >> pixelKirschShift(2));
+      k3[x] = static_cast<uint8_t>(w >> pixelKirschShift(3));
+      out->segment_fields[i] = pixelWordSegmentField(w);
+    }
+  }
+  return decodeSegmentStream(out->segment_fields.data(), n, width, height, &out->segments,
+                             &out->stream);
+}
+
+Status decodeFrame(const uint64_t* words, int width, int height, DecodedFrame* out) {
+  return decodeFrame(ImageView<const uint64_t>(words, width, height, width), out);
+}
+
+}  // namespace fpga
+}  // namespace ravven_tag

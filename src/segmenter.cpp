@@ -1,0 +1,308 @@
+// Stage 5 `segmenter`: single-pass 4-connected connected-component analysis with a merger table
+// and per-blob extrema, one line segment per blob (thesis 2.4, 4.3.4.3, Fig. 7.2).
+//
+// The pass mirrors the streaming hardware: pixels arrive in raster order, only the labels of the
+// previous row are kept, equivalences go to a merger table, and a blob is emitted at the end of
+// the first row that has none of its pixels. Unlike the thesis's hardware (Fig. 7.2), a merge
+// combines all four feature registers with the same strict comparisons as a pixel update, so the
+// result does not depend on the order in which the merges happen.
+#include "ravven_tag/segmenter.h"
+
+#include <algorithm>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <utility>
+
+namespace ravven_tag {
+namespace {
+
+// "First pixel in raster order wins": each comparison is strict, so for a point that ties on the
+// primary coordinate the earlier one (smaller y for the x registers, smaller x for the y
+// registers) is kept. Each is a strict total order on distinct pixels, so keeping the best of two
+// registers is associative and commutative: merges may happen in any order.
+inline bool betterMinX(int x, int y, const FeaturePoint& p) {
+  return x < p.x || (x == p.x && y < p.y);
+}
+inline bool betterMaxX(int x, int y, const FeaturePoint& p) {
+  return x > p.x || (x == p.x && y < p.y);
+}
+inline bool betterMinY(int x, int y, const FeaturePoint& p) {
+  return y < p.y || (y == p.y && x < p.x);
+}
+inline bool betterMaxY(int x, int y, const FeaturePoint& p) {
+  return y > p.y || (y == p.y && x < p.x);
+}
+
+inline FeaturePoint makePoint(int x, int y, int16_t theta) {
+  FeaturePoint p;
+  p.x = static_cast<uint16_t>(x);
+  p.y = static_cast<uint16_t>(y);
+  p.theta_q13 = theta;
+  return p;
+}
+
+inline void addPixel(BlobFeatures* f, int x, int y, int16_t theta) {
+  if (betterMinX(x, y, f->min_x)) f->min_x = makePoint(x, y, theta);
+  if (betterMaxX(x, y, f->max_x)) f->max_x = makePoint(x, y, theta);
+  if (betterMinY(x, y, f->min_y)) f->min_y = makePoint(x, y, theta);
+  if (betterMaxY(x, y, f->max_y)) f->max_y = makePoint(x, y, theta);
+  ++f->pixel_count;
+}
+
+inline void mergeFeatures(BlobFeatures* into, const BlobFeatures& from) {
+  if (betterMinX(from.min_x.x, from.min_x.y, into->min_x)) into->min_x = from.min_x;
+  if (betterMaxX(from.max_x.x, from.max_x.y, into->max_x)) into->max_x = from.max_x;
+  if (betterMinY(from.min_y.x, from.min_y.y, into->min_y)) into->min_y = from.min_y;
+  if (betterMaxY(from.max_y.x, from.max_y.y, into->max_y)) into->max_y = from.max_y;
+  into->pixel_count += from.pixel_count;
+}
+
+inline int manhattan(const FeaturePoint& a, const FeaturePoint& b) {
+  return std::abs(static_cast<int>(a.x) - static_cast<int>(b.x)) +
+         std::abs(static_cast<int>(a.y) - static_cast<int>(b.y));
+}
+
+// Index of the first (lowest-address) nonzero byte of a word read with memcpy; 0 when the byte
+// order is unknown (the caller then finishes byte by byte).
+inline int firstNonzeroByte(uint64_t word) {
+#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+  return __builtin_ctzll(word) >> 3;
+#elif defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
+  return __builtin_clzll(word) >> 3;
+#else
+  (void)word;
+  return 0;
+#endif
+}
+
+template <typename T>
+Status checkView(const ImageView<T>& v, const char* name) {
+  if (v.empty()) {
+    return Status::Error(StatusCode::kInvalidArgument, std::string(name) + " is empty");
+  }
+  if (v.stride < v.width) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         std::string(name) + " stride is smaller than its width");
+  }
+  if (v.width > kMaxImageWidth || v.height > kMaxImageHeight) {
+    return Status::Error(StatusCode::kImageTooLarge, std::string(name) + " is larger than " +
+                                                         std::to_string(kMaxImageWidth) + "x" +
+                                                         std::to_string(kMaxImageHeight));
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Segment segmentFromFeatures(const BlobFeatures& f, Direction d) {
+  const FeaturePoint* pairs[6][2] = {{&f.min_x, &f.max_x}, {&f.min_x, &f.min_y},
+                                     {&f.min_x, &f.max_y}, {&f.max_x, &f.min_y},
+                                     {&f.max_x, &f.max_y}, {&f.min_y, &f.max_y}};
+  int best = 0;
+  int best_len = manhattan(*pairs[0][0], *pairs[0][1]);
+  for (int i = 1; i < 6; ++i) {
+    const int len = manhattan(*pairs[i][0], *pairs[i][1]);
+    if (len > best_len) {  // strict: the first of equally long pairs wins
+      best = i;
+      best_len = len;
+    }
+  }
+  Segment s;
+  s.x0 = pairs[best][0]->x;
+  s.y0 = pairs[best][0]->y;
+  s.x1 = pairs[best][1]->x;
+  s.y1 = pairs[best][1]->y;
+  s.theta_q13 = f.max_x.theta_q13;
+  s.direction = d;
+  return s;
+}
+
+int32_t Segmenter::findRoot(int32_t label) {
+  // Path halving. Chains are short: every non-root label is freed at the end of the row in which
+  // it was merged, so a chain only holds merges of the current row.
+  while (labels_[label].parent != label) {
+    const int32_t grand = labels_[labels_[label].parent].parent;
+    labels_[label].parent = grand;
+    label = grand;
+  }
+  return label;
+}
+
+int32_t Segmenter::unite(int32_t a, int32_t b) {
+  // The older label survives, so a root always holds the blob's first pixel in raster order and
+  // open_ (kept in creation order) stays sorted by first pixel.
+  if (labels_[b].order < labels_[a].order) std::swap(a, b);
+  mergeFeatures(&labels_[a].features, labels_[b].features);
+  labels_[b].parent = a;
+  labels_[a].seen = 1;
+  return a;
+}
+
+void Segmenter::finishBlob(int32_t root, Direction direction, const SegmenterOptions& options,
+                           SegmentList* out) {
+  const BlobFeatures& f = labels_[root].features;
+  if (f.pixel_count < static_cast<uint32_t>(options.min_pixels)) return;
+  if (out->segments.size() >= static_cast<std::size_t>(options.segment_capacity)) {
+    ++out->segment_overflow;
+    return;
+  }
+  out->features.push_back(f);
+  out->segments.push_back(segmentFromFeatures(f, direction));
+}
+
+Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> theta_q13,
+                      Direction direction, const SegmenterOptions& options, SegmentList* out) {
+  if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "segmenter: out is null");
+  out->clear();
+  Status st = checkView(bw, "segmenter: bw");
+  if (!st.ok()) return st;
+  st = checkView(theta_q13, "segmenter: theta");
+  if (!st.ok()) return st;
+  if (bw.width != theta_q13.width || bw.height != theta_q13.height) {
+    return Status::Error(StatusCode::kInvalidArgument, "segmenter: bw and theta sizes differ");
+  }
+  if (static_cast<int>(direction) >= kNumDirections) {
+    return Status::Error(StatusCode::kInvalidArgument, "segmenter: bad direction");
+  }
+  if (options.label_capacity < 1 || options.label_capacity > 65535) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "segmenter: label_capacity must be in 1 .. 65535");
+  }
+  if (options.segment_capacity < 0 || options.segment_capacity > 65535) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "segmenter: segment_capacity must be in 0 .. 65535");
+  }
+  if (options.min_pixels < 0) {
+    return Status::Error(StatusCode::kInvalidArgument, "segmenter: min_pixels must be >= 0");
+  }
+
+  const int width = bw.width;
+  const int height = bw.height;
+  const int capacity = options.label_capacity;
+  // resize() keeps the allocations of earlier calls; nothing below allocates per pixel.
+  row_labels_.resize(width);
+  cur_labels_.resize(width);
+  runs_.reserve(static_cast<std::size_t>(width) + 1);
+  labels_.resize(capacity);
+  open_.reserve(capacity);
+  open_.clear();
+  free_.resize(capacity);
+  // Stack of free labels; popping from the back hands out 0, 1, 2, ... first.
+  for (int i = 0; i < capacity; ++i) free_[i] = capacity - 1 - i;
+  const std::size_t reserve = static_cast<std::size_t>(std::min(options.segment_capacity, 4096));
+  out->segments.reserve(reserve);
+  out->features.reserve(reserve);
+
+  uint32_t next_order = 0;
+  for (int y = 0; y < height; ++y) {
+    const uint8_t* bw_row = bw.row(y);
+    const uint8_t* bw_above = y > 0 ? bw.row(y - 1) : nullptr;
+    const int16_t* theta_row = theta_q13.row(y);
+    const int32_t* above = row_labels_.data();
+    int32_t* cur = cur_labels_.data();
+    bool merged = false;
+    runs_.clear();
+
+    int x = 0;
+    while (x < width) {
+      // Skip background 8 pixels at a time. A background pixel does nothing: its label is never
+      // read (readers check bw first) and blobs finish at the end of the row, not per pixel.
+      while (x + 8 <= width) {
+        uint64_t word;
+        std::memcpy(&word, bw_row + x, sizeof(word));
+        if (word != 0) {
+          x += firstNonzeroByte(word);
+          break;
+        }
+        x += 8;
+      }
+      while (x < width && bw_row[x] == 0) ++x;
+      if (x >= width) break;
+
+      // One foreground run. `left` is the (root) label of the pixel to the left, -1 at the start
+      // of the run or after a dropped pixel. `last_up` is the last above label already merged
+      // into `left`, so a run lying under one blob looks it up once.
+      runs_.push_back(x);
+      int32_t left = -1;
+      int32_t last_up = -1;
+      for (; x < width && bw_row[x] != 0; ++x) {
+        int32_t label = left;
+        if (bw_above != nullptr && bw_above[x] != 0) {
+          const int32_t up = above[x];
+          if (up >= 0 && up != last_up) {
+            last_up = up;
+            const int32_t up_root = findRoot(up);
+            if (label < 0) {
+              label = up_root;
+            } else if (up_root != label) {
+              label = unite(label, up_root);
+              merged = true;
+            }
+          }
+        }
+        if (label < 0) {
+          if (free_.empty()) {  // no free label: the pixel is treated as background
+            ++out->dropped_pixels;
+            cur[x] = -1;
+            left = -1;
+            last_up = -1;
+            continue;
+          }
+          label = free_.back();
+          free_.pop_back();
+          LabelEntry& e = labels_[label];
+          const FeaturePoint p = makePoint(x, y, theta_row[x]);
+          e.features.min_x = e.features.max_x = e.features.min_y = e.features.max_y = p;
+          e.features.pixel_count = 1;
+          e.parent = label;
+          e.order = next_order++;
+          open_.push_back(label);
+        } else {
+          addPixel(&labels_[label].features, x, y, theta_row[x]);
+        }
+        labels_[label].seen = 1;
+        cur[x] = label;
+        left = label;
+      }
+      runs_.push_back(x);
+    }
+
+    // Merges of this row may have left aliases in the row buffer; rewrite it to roots so that no
+    // pixel refers to a non-root label and all of those can be freed below.
+    if (merged) {
+      for (std::size_t r = 0; r < runs_.size(); r += 2) {
+        for (int i = runs_[r]; i < runs_[r + 1]; ++i) {
+          if (cur[i] >= 0) cur[i] = findRoot(cur[i]);
+        }
+      }
+    }
+
+    // End of row: free merged aliases, emit and free roots without a pixel in this row. open_ is
+    // in creation order, which for roots is the order of their first pixels, so the blobs that
+    // finish here come out sorted by first pixel; compaction keeps that order.
+    std::size_t kept = 0;
+    for (std::size_t i = 0; i < open_.size(); ++i) {
+      const int32_t label = open_[i];
+      LabelEntry& e = labels_[label];
+      if (e.parent != label) {
+        free_.push_back(label);
+      } else if (e.seen) {
+        e.seen = 0;
+        open_[kept++] = label;
+      } else {
+        finishBlob(label, direction, options, out);
+        free_.push_back(label);
+      }
+    }
+    open_.resize(kept);
+    row_labels_.swap(cur_labels_);
+  }
+
+  // End of frame: every open root finishes on the last row, in first-pixel order.
+  for (const int32_t label : open_) finishBlob(label, direction, options, out);
+  open_.clear();
+  return Status::Ok();
+}
+
+}  // namespace ravven_tag
