@@ -77,6 +77,66 @@ CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13) {
   return {magnitude, angle};
 }
 
+namespace {
+inline int32_t negIf(int32_t v, int32_t mask) { return (v ^ mask) - mask; }  // mask 0 or -1
+// Conditional left shift by k where mask is -1 (a blend, so it vectorizes without variable shifts).
+inline int32_t shlIf(int32_t v, int k, int32_t mask) {
+  return (v & ~mask) | (static_cast<int32_t>(static_cast<uint32_t>(v) << k) & mask);
+}
+}  // namespace
+
+// Why this shape: cordicAtan2 is the readable specification; this is the same arithmetic without
+// branches or variable shifts. The normalizing shift becomes a binary search of five conditional
+// shifts (8, 4, 2, 1, 1); the K multiply (up to 35 bits) is split into two 32-bit products,
+// floor((256A + B) / 2^17) = floor((A + floor(B / 256)) / 2^9), exact because x >= 0.
+__attribute__((target_clones("avx2", "default")))
+void cordicRow(const int32_t* __restrict ix_q13, const int32_t* __restrict iy_q13, int n,
+               int16_t* __restrict magnitude_q13, int16_t* __restrict theta_q13) {
+  for (int i = 0; i < n; ++i) {
+    int32_t x = ix_q13[i];
+    int32_t y = iy_q13[i];
+    const int32_t ax = x < 0 ? -x : x;
+    const int32_t ay = y < 0 ? -y : y;
+    int32_t m = ax > ay ? ax : ay;
+    int32_t s = 0;
+    int32_t c = -static_cast<int32_t>(m < (1 << 7));
+    m = shlIf(m, 8, c), x = shlIf(x, 8, c), y = shlIf(y, 8, c), s += 8 & c;
+    c = -static_cast<int32_t>(m < (1 << 11));
+    m = shlIf(m, 4, c), x = shlIf(x, 4, c), y = shlIf(y, 4, c), s += 4 & c;
+    c = -static_cast<int32_t>(m < (1 << 13));
+    m = shlIf(m, 2, c), x = shlIf(x, 2, c), y = shlIf(y, 2, c), s += 2 & c;
+    c = -static_cast<int32_t>(m < (1 << 14));
+    m = shlIf(m, 1, c), x = shlIf(x, 1, c), y = shlIf(y, 1, c), s += 1 & c;
+    c = -static_cast<int32_t>(m < (1 << 15));
+    x = shlIf(x, 1, c), y = shlIf(y, 1, c), s += 1 & c;
+    const int32_t sy = y >> 31;
+    int32_t xo = negIf(y, sy);
+    int32_t yo = -negIf(x, sy);
+    int32_t z = -negIf(kCordicLutQ13[1], sy);
+    z -= negIf(kCordicLutQ13[2], yo >> 31);
+#pragma GCC unroll 10
+    for (int it = 3; it < 3 + kCordicIterations; ++it) {
+      const int sh = it - 3;
+      const int32_t so = yo >> 31;
+      const int32_t xn = xo + negIf(yo >> sh, so);
+      const int32_t yn = yo - negIf(xo >> sh, so);
+      z -= negIf(kCordicLutQ13[it], yn >> 31);
+      xo = xn;
+      yo = yn;
+    }
+    int32_t angle = -z;
+    angle = angle > kQ13Pi ? kQ13Pi : angle;
+    angle = angle < -kQ13Pi ? -kQ13Pi : angle;
+    const int32_t a = (xo >> 8) * kCordicGainQ17;
+    const int32_t b = (xo & 255) * kCordicGainQ17 + (1 << (kCordicGainFracBits - 1));
+    const int32_t mag_scaled = (a + (b >> 8)) >> (kCordicGainFracBits - 8);
+    const int32_t mag = (mag_scaled + ((1 << s) >> 1)) >> s;
+    const bool zero = (ix_q13[i] == 0) & (iy_q13[i] == 0);
+    magnitude_q13[i] = static_cast<int16_t>(zero ? 0 : mag);
+    theta_q13[i] = static_cast<int16_t>(zero ? 0 : angle);
+  }
+}
+
 CordicResult cordicAtan2Unnormalized(int32_t iy_q13, int32_t ix_q13) {
   if (ix_q13 == 0 && iy_q13 == 0) return {0, 0};
   int32_t x = 0, angle = 0;

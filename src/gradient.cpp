@@ -2,9 +2,13 @@
 // and the CORDIC per pixel (5.3.2).
 #include "ravven_tag/gradient.h"
 
+#include <algorithm>
+#include <cstdlib>
 #include <cstring>
+#include <vector>
 
 #include "ravven_tag/cordic.h"
+#include "ravven_tag/fixed_point.h"
 
 namespace ravven_tag {
 
@@ -31,6 +35,7 @@ Status computeGradient(ImageView<const int16_t> s, ImageView<int16_t> ix_q13, Im
       (!ix_q13.empty() && !sameSize(ix_q13, w, h)) || (!iy_q13.empty() && !sameSize(iy_q13, w, h))) {
     return Status::Error(StatusCode::kInvalidArgument, "computeGradient: output size mismatch");
   }
+  std::vector<int32_t> dx_row(static_cast<std::size_t>(w)), dy_row(static_cast<std::size_t>(w));
   for (int y = 0; y < h; ++y) {
     if (y == 0 || y == h - 1 || w < 3) {
       zeroRow(ix_q13, y);
@@ -49,20 +54,26 @@ Status computeGradient(ImageView<const int16_t> s, ImageView<int16_t> ix_q13, Im
     mag[0] = mag[w - 1] = th[0] = th[w - 1] = 0;
     if (gx) gx[0] = gx[w - 1] = 0;
     if (gy) gy[0] = gy[w - 1] = 0;
+    // Differences into 32-bit row buffers, then the CORDIC over the row in one vectorized call.
+    int32_t max_abs = 0;
     for (int x = 1; x < w - 1; ++x) {
       const int32_t dx = mid[x + 1] - mid[x - 1];
       const int32_t dy = dn[x] - up[x];
+      dx_row[x] = dx;
+      dy_row[x] = dy;
       if (gx) gx[x] = static_cast<int16_t>(dx);
       if (gy) gy[x] = static_cast<int16_t>(dy);
-      // Flat areas are most of a frame; the (0,0) special case costs nothing here.
-      if ((dx | dy) == 0) {
-        mag[x] = 0;
-        th[x] = 0;
-        continue;
+      max_abs = std::max(max_abs, std::max(std::abs(dx), std::abs(dy)));
+    }
+    if (max_abs <= kCordicRowMaxAbs) {
+      cordicRow(dx_row.data() + 1, dy_row.data() + 1, w - 2, mag + 1, th + 1);
+    } else {
+      // Only reachable with smoothed values outside [0, 1]: the scalar model handles any input.
+      for (int x = 1; x < w - 1; ++x) {
+        const CordicResult r = cordicAtan2(dy_row[x], dx_row[x]);
+        mag[x] = static_cast<int16_t>(std::min(r.magnitude_q13, 32767));
+        th[x] = static_cast<int16_t>(r.theta_q13);
       }
-      const CordicResult r = cordicAtan2(dy, dx);
-      mag[x] = static_cast<int16_t>(r.magnitude_q13);
-      th[x] = static_cast<int16_t>(r.theta_q13);
     }
   }
   return Status::Ok();

@@ -151,6 +151,36 @@ TEST(Cordic, ExhaustiveOverGradientDomain) {
   EXPECT_LE(s.max_mag, 32767);
 }
 
+// The vectorized row kernel used by the gradient stage equals the scalar model on every pair.
+TEST(Cordic, RowKernelBitIdenticalOverGradientDomain) {
+  std::vector<int32_t> ix(2 * kQ13One + 1), iy(ix.size());
+  std::vector<int16_t> mag(ix.size()), th(ix.size());
+  for (std::size_t i = 0; i < ix.size(); ++i) ix[i] = static_cast<int32_t>(i) - kQ13One;
+  long mismatches = 0;
+  for (int y = -kQ13One; y <= kQ13One; y += kStep) {
+    std::fill(iy.begin(), iy.end(), y);
+    cordicRow(ix.data(), iy.data(), static_cast<int>(ix.size()), mag.data(), th.data());
+    for (std::size_t i = 0; i < ix.size(); i += kStep) {
+      const CordicResult r = cordicAtan2(y, ix[i]);
+      if (r.magnitude_q13 != mag[i] || r.theta_q13 != th[i]) {
+        if (++mismatches < 5) ADD_FAILURE() << "(" << ix[i] << ", " << y << "): row " << mag[i] << "/" << th[i]
+                                            << " scalar " << r.magnitude_q13 << "/" << r.theta_q13;
+      }
+    }
+  }
+  EXPECT_EQ(mismatches, 0);
+  // Also the largest inputs of the documented domain.
+  const int32_t edge[] = {kCordicRowMaxAbs, -kCordicRowMaxAbs, 12345, -9000, 1, -1, 0};
+  for (int32_t a : edge)
+    for (int32_t b : edge) {
+      int16_t m = 0, t = 0;
+      cordicRow(&a, &b, 1, &m, &t);
+      const CordicResult r = cordicAtan2(b, a);
+      EXPECT_EQ(m, r.magnitude_q13) << a << "," << b;
+      EXPECT_EQ(t, r.theta_q13) << a << "," << b;
+    }
+}
+
 // Why the normalizing shift exists: the thesis datapath fed the Q13 gradient in directly.
 TEST(Cordic, ThesisDatapathFailsOnSmallGradients) {
   const CordicResult faithful = cordicAtan2Unnormalized(1, -2);

@@ -24,6 +24,12 @@ struct CordicResult {
 // Inputs are Q13 with |ix|, |iy| <= kCordicInputMaxAbs. Pure function, bit-exact model.
 CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13);
 
+// The same function over a row, bit-identical to cordicAtan2 for |ix|, |iy| <= kCordicRowMaxAbs
+// (so that the magnitude fits int16; test_cordic checks every pair of the gradient domain): branch-free, so the compiler
+// vectorizes it (SSE2, and AVX2 where the CPU has it). Undefined results outside that domain.
+void cordicRow(const int32_t* ix_q13, const int32_t* iy_q13, int n, int16_t* magnitude_q13,
+               int16_t* theta_q13);
+
 // The thesis's datapath without the normalizing shift (for the comparison in the tests and the
 // README only; not used by the pipeline).
 CordicResult cordicAtan2Unnormalized(int32_t iy_q13, int32_t ix_q13);

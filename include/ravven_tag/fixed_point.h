@@ -48,6 +48,7 @@ constexpr int kCordicIterations = 10;     // shift-add iterations after the setu
 constexpr int kCordicNormBits = 16;
 constexpr int kCordicRegisterBits = 19;
 constexpr int kCordicInputMaxAbs = 32767;  // |Ix|, |Iy| accepted (the pipeline produces <= 8192)
+constexpr int kCordicRowMaxAbs = 16384;    // domain of the int16-output row kernel
 // CORDIC gain of the 10 rotations performed, K(9) = prod 1/sqrt(1 + 2^-2i), i = 0..9 =
 // 0.6072533211 (the thesis quotes the limit 0.6072529350, 6e-7 lower), in Q17.
 constexpr int kCordicGainFracBits = 17;
