@@ -4,6 +4,7 @@
 // as thesis Tables 5.19-5.22: mean, min and p99 per stage over N frames. Used by
 // scripts/callgrind.sh for instruction counts (valgrind counts are repeatable, wall time is not).
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -30,8 +31,17 @@ int main(int argc, char** argv) {
     } else if (a == "--stats" && i + 1 < argc) {
       const std::string m = argv[++i];
       options.binarize.statistics_mode = m == "previous" ? StatisticsMode::kPreviousFrame : StatisticsMode::kCurrentFrame;
+    } else if ((a == "--t-mag" || a == "--k-lo" || a == "--k-hi") && i + 1 < argc) {
+      const double v = std::atof(argv[++i]);
+      if (!(v >= 0 && v < 200)) {
+        std::fprintf(stderr, "frontend_bench: %s out of range\n", a.c_str());
+        return 2;
+      }
+      if (a == "--t-mag") options.binarize.t_mag_q13 = static_cast<int16_t>(std::lround(v * 8192));
+      if (a == "--k-lo") options.binarize.k_lo_q8 = static_cast<uint16_t>(std::lround(v * 256));
+      if (a == "--k-hi") options.binarize.k_hi_q8 = static_cast<uint16_t>(std::lround(v * 256));
     } else if (a == "-h" || a == "--help") {
-      std::printf("usage: frontend_bench [--frames N] [--stats current|previous] [IMAGE]\n");
+      std::printf("usage: frontend_bench [--frames N] [--stats current|previous] [--t-mag F] [--k-lo F] [--k-hi F] [IMAGE]\n");
       return 0;
     } else if (!a.empty() && a[0] == '-') {
       std::fprintf(stderr, "frontend_bench: unknown option %s\n", a.c_str());
@@ -96,8 +106,19 @@ int main(int argc, char** argv) {
   std::printf("%-12s %9s %9s %9s\n", "stage", "mean ms", "min ms", "p99 ms");
   for (const auto& s : order) row(s.c_str(), per_stage[s]);
   const double mean_total = row("total", totals);
-  std::size_t segs = 0;
-  for (const auto& l : frame.segments) segs += l.segments.size();
-  std::printf("segments per frame: %zu; %.1f frames/s on one core\n", segs, 1000.0 / mean_total);
+  std::size_t segs = 0, tiny = 0, long_segs = 0, fg = 0;
+  for (const auto& l : frame.segments) {
+    segs += l.segments.size();
+    for (const auto& sg : l.segments) {
+      const int len = std::abs(sg.x1 - sg.x0) + std::abs(sg.y1 - sg.y0);
+      tiny += len < 4;
+      long_segs += len >= 8;
+    }
+  }
+  for (const auto& b : frame.binary)
+    for (int i = 0; i < b.width() * b.height(); ++i) fg += b.data()[i] != 0;
+  std::printf("segments per frame: %zu (%zu shorter than 4 px, %zu of 8 px or more); foreground %zu px in 4 planes\n",
+              segs, tiny, long_segs, fg);
+  std::printf("%.1f frames/s on one core\n", 1000.0 / mean_total);
   return 0;
 }
