@@ -21,7 +21,7 @@ if(RAVVEN_SANITIZE)
   add_compile_definitions(RAVVEN_SANITIZED=1)
 endif()
 
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
 find_package(apriltag REQUIRED)
 find_package(Eigen3 REQUIRED)
 
@@ -29,7 +29,7 @@ if(NOT RAVVEN_CORE_ONLY)
   find_package(catkin REQUIRED COMPONENTS roscpp)
   catkin_package(
     INCLUDE_DIRS include
-    LIBRARIES ravven_tag_core
+    LIBRARIES ravven_tag_core ravven_tag_backend
   )
   set(RAVVEN_BIN_DIR ${CATKIN_PACKAGE_BIN_DESTINATION})
 endif()
@@ -41,6 +41,16 @@ add_library(ravven_tag_core ${RAVVEN_CORE_SOURCES})
 target_include_directories(ravven_tag_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
 set_target_properties(ravven_tag_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_compile_options(ravven_tag_core PRIVATE -O3)
+
+# ---- back end (stages 6-8: quads, decode, pose): ROS-free; libapriltag for the code books,
+# OpenCV for PnP and undistortion, Eigen for the math ------------------------------------------
+file(GLOB RAVVEN_BACKEND_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/backend/*.cpp)
+add_library(ravven_tag_backend ${RAVVEN_BACKEND_SOURCES} ${PROJECT_SOURCE_DIR}/src/backend/backend_version.c)
+target_include_directories(ravven_tag_backend PUBLIC ${PROJECT_SOURCE_DIR}/include ${OpenCV_INCLUDE_DIRS}
+                           ${EIGEN3_INCLUDE_DIR})
+target_link_libraries(ravven_tag_backend PUBLIC ravven_tag_core ${OpenCV_LIBS} apriltag::apriltag)
+set_target_properties(ravven_tag_backend PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_compile_options(ravven_tag_backend PRIVATE -O3)
 
 # ---- sim: synthetic scenes from libapriltag code books (tests, demo, benchmarks) ---------------
 # (the .c files are one-line version symbols, so each library always has a source)
@@ -55,7 +65,7 @@ file(GLOB RAVVEN_TOOL_COMMON CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/tools/c
 add_library(ravven_tag_tools STATIC ${RAVVEN_TOOL_COMMON} ${PROJECT_SOURCE_DIR}/src/tools/common/tools_version.c)
 target_include_directories(ravven_tag_tools PUBLIC ${PROJECT_SOURCE_DIR}/include
                            ${PROJECT_SOURCE_DIR}/src/tools ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(ravven_tag_tools PUBLIC ravven_tag_core ravven_tag_sim ${OpenCV_LIBS})
+target_link_libraries(ravven_tag_tools PUBLIC ravven_tag_core ravven_tag_backend ravven_tag_sim ${OpenCV_LIBS})
 
 file(GLOB RAVVEN_TOOL_MAINS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/tools/*_main.cpp)
 foreach(main ${RAVVEN_TOOL_MAINS})
@@ -100,7 +110,7 @@ elseif(CATKIN_ENABLE_TESTING)
 endif()
 
 if(NOT RAVVEN_CORE_ONLY)
-  install(TARGETS ravven_tag_core ravven_tag_sim
+  install(TARGETS ravven_tag_core ravven_tag_backend ravven_tag_sim
           ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
           LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
   install(DIRECTORY include/ravven_tag/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
