@@ -62,8 +62,9 @@ FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kN
 }
 
 Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
-                ImageView<const int16_t> magnitude_q13, const FrameStatistics& stats,
-                const BinarizeOptions& options, const std::array<ImageView<uint8_t>, kNumDirections>& bw) {
+                ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
+                const FrameStatistics& stats, const BinarizeOptions& options,
+                const std::array<ImageView<uint8_t>, kNumDirections>& bw) {
   const int w = magnitude_q13.width;
   const int h = magnitude_q13.height;
   if (magnitude_q13.empty()) return Status::Error(StatusCode::kInvalidArgument, "binarize: empty magnitude");
@@ -72,6 +73,16 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
         bw[d].width != w || bw[d].height != h) {
       return Status::Error(StatusCode::kInvalidArgument, "binarize: plane size mismatch");
     }
+  }
+  const bool split = options.split_polarity;
+  const int32_t gate = options.orientation_gate_q13;
+  const bool use_theta = split || gate > 0;
+  if (use_theta && (theta_q13.empty() || theta_q13.width != w || theta_q13.height != h)) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "binarize: split_polarity / orientation gate need theta of the frame's size");
+  }
+  if (gate < 0 || gate > kQ13HalfPi) {
+    return Status::Error(StatusCode::kInvalidArgument, "binarize: orientation gate outside 0 .. pi/2");
   }
   if (options.k_hi_q8 < options.k_lo_q8) {
     return Status::Error(StatusCode::kInvalidArgument, "binarize: k_hi below k_lo");
@@ -83,6 +94,7 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
       t_lo = thresholdQ4(stats.direction[d], options.k_lo_q8);
       t_hi = thresholdQ4(stats.direction[d], options.k_hi_q8);
     }
+    const int32_t side = kKirschSideThetaQ13[d];
     for (int y = 0; y < h; ++y) {
       const uint16_t* k = kirsch[d].row(y);
       const int16_t* m = magnitude_q13.row(y);
@@ -92,6 +104,21 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
         const bool strong = kq4 > t_hi;
         const bool moderate = kq4 > t_lo && m[x] > t_mag;
         out[x] = static_cast<uint8_t>(strong | moderate);
+      }
+      if (!use_theta) continue;
+      const int16_t* th = theta_q13.row(y);
+      for (int x = 0; x < w; ++x) {
+        // Angle from the mask's 5-side, wrapped to [-pi, pi); polarity by its half plane, the
+        // orientation error folded to [0, pi/2].
+        int32_t diff = th[x] - side;
+        diff += diff < -kQ13Pi ? 2 * kQ13Pi : 0;
+        diff -= diff >= kQ13Pi ? 2 * kQ13Pi : 0;
+        const int32_t a = diff < 0 ? -diff : diff;
+        const bool towards = a <= kQ13HalfPi;
+        const int32_t error = towards ? a : kQ13Pi - a;
+        const bool keep = gate == 0 || error <= gate;
+        const uint8_t v = split ? static_cast<uint8_t>(towards ? 1 : 2) : 1;
+        out[x] = keep ? static_cast<uint8_t>(out[x] * v) : 0;
       }
     }
   }

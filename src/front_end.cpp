@@ -86,7 +86,8 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
   f->statistics = computeStatistics(kirsch);
   f->thresholds_from = options_.binarize.statistics_mode == StatisticsMode::kCurrentFrame ? f->statistics : previous_;
   previous_ = f->statistics;
-  st = binarize(kirsch, f->magnitude_q13.cview(), f->thresholds_from, options_.binarize, views(f->binary));
+  st = binarize(kirsch, f->magnitude_q13.cview(), f->theta_q13.cview(), f->thresholds_from, options_.binarize,
+                views(f->binary));
   if (!st.ok()) return st;
   clock.stamp(kStageBinarize);
 

@@ -223,12 +223,15 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
       // One foreground run. `left` is the (root) label of the pixel to the left, -1 at the start
       // of the run or after a dropped pixel. `last_up` is the last above label already merged
       // into `left`, so a run lying under one blob looks it up once.
+      // A run is a stretch of one nonzero value: pixels connect only when their values are equal
+      // (1 and 2 are the two polarities of an edge when binarize splits them).
       runs_.push_back(x);
       int32_t left = -1;
       int32_t last_up = -1;
-      for (; x < width && bw_row[x] != 0; ++x) {
+      const uint8_t value = bw_row[x];
+      for (; x < width && bw_row[x] == value; ++x) {
         int32_t label = left;
-        if (bw_above != nullptr && bw_above[x] != 0) {
+        if (bw_above != nullptr && bw_above[x] == value) {
           const int32_t up = above[x];
           if (up >= 0 && up != last_up) {
             last_up = up;

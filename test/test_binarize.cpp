@@ -72,8 +72,10 @@ TEST(Binarize, HysteresisRulePerPixel) {
   Planes p(97, 61);
   fillRandom(&p, &rng);
   BinarizeOptions o;
+  o.split_polarity = false;
+  o.orientation_gate_q13 = 0;
   const FrameStatistics s = computeStatistics(p.kv());
-  ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), s, o, p.bwv()).ok());
+  ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), {}, s, o, p.bwv()).ok());
   long strong_only = 0, gated = 0;
   for (int d = 0; d < kNumDirections; ++d) {
     const double mu = s.direction[d].mean_q4 / 16.0, sg = s.direction[d].sigma_q4 / 16.0;
@@ -98,11 +100,56 @@ TEST(Binarize, HysteresisRulePerPixel) {
   EXPECT_GT(gated, 0);  // the magnitude gate did reject moderate pixels
 }
 
+namespace {
+BinarizeOptions faithfulOptions() {
+  BinarizeOptions o;
+  o.split_polarity = false;
+  o.orientation_gate_q13 = 0;
+  return o;
+}
+const BinarizeOptions faithful = faithfulOptions();
+}  // namespace
+
+TEST(Binarize, PolaritySplitAndOrientationGate) {
+  std::mt19937 rng(11);
+  const int w = 41, h = 29;
+  Planes p(w, h);
+  fillRandom(&p, &rng);
+  Image<int16_t> th(w, h);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) th.at(x, y) = static_cast<int16_t>(static_cast<int>(rng() % 51473) - 25736);
+  const FrameStatistics s = computeStatistics(p.kv());
+  Planes q(w, h);
+  BinarizeOptions split;  // defaults: polarity split, 30 degree gate
+  ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), th.cview(), s, split, p.bwv()).ok());
+  ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), {}, s, faithful, q.bwv()).ok());
+  int ones = 0, twos = 0, gated = 0;
+  for (int d = 0; d < kNumDirections; ++d) {
+    const double side = kKirschSideThetaQ13[d] / 8192.0;
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const double t = th.at(x, y) / 8192.0;
+        const double c = std::cos(t - side);  // > 0: the gradient points to the 5-side
+        const double off = std::acos(std::min(1.0, std::fabs(c)));  // orientation error
+        if (std::fabs(off - M_PI / 6) < 1e-3 || std::fabs(c) < 1e-3) continue;  // at a boundary
+        int expect = q.bw[d].at(x, y) == 0 ? 0 : (c > 0 ? 1 : 2);
+        if (expect != 0 && off > M_PI / 6) expect = 0, ++gated;
+        ASSERT_EQ(p.bw[d].at(x, y), expect) << d << " " << x << "," << y << " theta " << t;
+        ones += expect == 1, twos += expect == 2;
+      }
+  }
+  EXPECT_GT(ones, 0);
+  EXPECT_GT(twos, 0);
+  EXPECT_GT(gated, 0);
+  // Without theta the split is refused, not guessed.
+  EXPECT_FALSE(binarize(p.kv(), p.mag.cview(), {}, s, split, p.bwv()).ok());
+}
+
 TEST(Binarize, InvalidStatisticsGiveEmptyPlanes) {
   std::mt19937 rng(9);
   Planes p(20, 20);
   fillRandom(&p, &rng);
-  ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), FrameStatistics(), BinarizeOptions(), p.bwv()).ok());
+  ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), {}, FrameStatistics(), faithful, p.bwv()).ok());
   for (int d = 0; d < kNumDirections; ++d)
     for (int y = 0; y < 20; ++y)
       for (int x = 0; x < 20; ++x) EXPECT_EQ(p.bw[d].at(x, y), 0);
@@ -113,7 +160,7 @@ TEST(Binarize, BadOptionsAndSizes) {
   BinarizeOptions o;
   o.k_lo_q8 = 2000;
   o.k_hi_q8 = 1000;
-  EXPECT_FALSE(binarize(p.kv(), p.mag.cview(), FrameStatistics(), o, p.bwv()).ok());
+  EXPECT_FALSE(binarize(p.kv(), p.mag.cview(), {}, FrameStatistics(), o, p.bwv()).ok());
   Planes q(21, 20);
-  EXPECT_FALSE(binarize(p.kv(), q.mag.cview(), FrameStatistics(), BinarizeOptions(), p.bwv()).ok());
+  EXPECT_FALSE(binarize(p.kv(), q.mag.cview(), {}, FrameStatistics(), faithful, p.bwv()).ok());
 }

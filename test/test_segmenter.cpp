@@ -229,7 +229,9 @@ TEST(Segmenter, RandomPlanesMatchOracle) {
     const int pad = i % 3 == 0 ? std::uniform_int_distribution<int>(1, 9)(rng) : 0;
     Planes p(w, h, pad);
     std::bernoulli_distribution on(density);
-    std::uniform_int_distribution<int> value(1, 255);
+    // Two of three planes binary (value 1); every third carries the two polarities 1 and 2,
+    // which connect only to their own value.
+    std::uniform_int_distribution<int> value(1, i % 3 == 1 ? 2 : 1);
     for (int y = 0; y < h; ++y) {
       for (int x = 0; x < w; ++x) {
         if (on(rng)) p.set(x, y, static_cast<uint8_t>(value(rng)));

@@ -37,7 +37,25 @@ struct BinarizeOptions {
   // that Olson's 0.004 lets sensor noise through and that 0.08 was far faster (5.5.3).
   int16_t t_mag_q13 = 655;
   StatisticsMode statistics_mode = StatisticsMode::kCurrentFrame;
+  // Write 1 or 2 instead of 1 for a set pixel, by the polarity of the edge: 1 where the gradient
+  // (theta) points to the mask's "5" side (that side is brighter), 2 where it points away. The
+  // segmenter connects equal values only, so the outer and the inner edge of a tag's black
+  // border, of opposite polarity, stay apart even when blur merges their bands. One sign bit per
+  // pixel in hardware. false = the thesis's 0/1 planes. Default true.
+  bool split_polarity = true;
+  // Keep a pixel in plane d only when its gradient direction (theta, either polarity) is within
+  // this angle of the mask's normal, Q13 radians; 0 = off (the thesis). Why: the Kirsch masks
+  // respond to edges far off their axis, so one plane holds two sides of a tag joined at a corner
+  // and the segmenter draws the hypotenuse (thesis 5.4.3.2, Figs. 5.46, 5.51); the thesis assumed
+  // the planes mutually exclusive (Fig. 4.14). Gating by theta makes them so, with overlap: at
+  // 30 degrees (4289) an edge near the middle of two planes' axes appears in both. Streaming:
+  // theta is computed for every pixel already. Default 4289 (measured: README "Binarize").
+  int16_t orientation_gate_q13 = 4289;
 };
+
+// Direction of the "5" side of each Kirsch mask (y down), Q13 radians: N up (-pi/2), NW up-left
+// (-3pi/4), W left (pi), SW down-left (3pi/4). A gradient pointing there gives a positive response.
+constexpr int32_t kKirschSideThetaQ13[kNumDirections] = {-12868, -19302, 25736, 19302};
 
 // Mean and standard deviation of one direction's Kirsch response over the frame's interior
 // (border pixels excluded), Q4.
@@ -59,11 +77,13 @@ inline uint32_t thresholdQ4(const DirectionStatistics& s, uint16_t k_q8) {
   return s.mean_q4 + ((static_cast<uint32_t>(k_q8) * s.sigma_q4 + 128u) >> 8);
 }
 
-// Writes 0/1 planes. `stats` are the statistics to threshold with (the caller picks previous or
-// current frame's per the mode, see FrontEnd). Invalid stats give all-zero planes.
+// Writes 0/1 planes (0/1/2 with split_polarity). theta_q13 (the gradient stage's angle) is needed
+// for split_polarity and the orientation gate; it may be an empty view when both are off. `stats`
+// are the statistics to threshold with (the caller picks the previous or the current frame's per
+// the mode, see FrontEnd). Invalid stats give all-zero planes.
 Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
-                ImageView<const int16_t> magnitude_q13, const FrameStatistics& stats,
-                const BinarizeOptions& options,
+                ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
+                const FrameStatistics& stats, const BinarizeOptions& options,
                 const std::array<ImageView<uint8_t>, kNumDirections>& bw);
 
 }  // namespace ravven_tag

@@ -1,6 +1,10 @@
 // Stage 5 `segmenter`: single-pass 4-connected connected-component analysis with a merger table
 // and per-blob extrema, one line segment per blob (thesis 2.4, 4.3.4.3, 5.4.3, Figs. 5.44, 7.2).
 //
+// Connectivity: 4-connected between pixels of the same nonzero value. With 0/1 planes this is the
+// thesis's segmenter; binarize may write 1 and 2 for the two polarities of an edge, which keeps the
+// outer and inner edge of a thin black border apart (see BinarizeOptions::split_polarity).
+//
 // One raster pass, one row of labels. Every blob keeps four feature registers: the points with
 // minimum x, maximum x, minimum y and maximum y, each with the theta there. Ties are broken by
 // raster order: the first pixel met in the scan wins (so min_x / max_x take the smallest y, and
@@ -92,7 +96,8 @@ struct SegmentList {
 // from frame to frame. Not thread-safe: use one Segmenter per thread. No global state.
 class Segmenter {
  public:
-  // bw: 0 = background, anything else = foreground. theta_q13: per-pixel angle, same size.
+  // bw: 0 = background, any other value = foreground, connected to 4-neighbours of the same
+  // value. theta_q13: per-pixel angle, same size.
   // `out` is cleared first.
   Status run(ImageView<const uint8_t> bw, ImageView<const int16_t> theta_q13, Direction direction,
              const SegmenterOptions& options, SegmentList* out);

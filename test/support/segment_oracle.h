@@ -72,9 +72,11 @@ inline std::vector<uint8_t> droppedPixels(ImageView<const uint8_t> bw, int label
   for (int y = 0; y < h; ++y) {
     int created = 0;
     for (int x = 0; x < w; ++x) {
-      if (bw.at(x, y) == 0) continue;
-      const int left = x > 0 ? label[y * w + x - 1] : -1;
-      const int up = y > 0 ? label[(y - 1) * w + x] : -1;
+      const uint8_t v = bw.at(x, y);
+      if (v == 0) continue;
+      // Neighbours connect only when they carry the same value.
+      const int left = x > 0 && bw.at(x - 1, y) == v ? label[y * w + x - 1] : -1;
+      const int up = y > 0 && bw.at(x, y - 1) == v ? label[(y - 1) * w + x] : -1;
       int l = -1;
       if (left < 0 && up < 0) {
         if (live_at_row_start + created >= label_capacity) {
@@ -104,7 +106,7 @@ inline std::vector<uint8_t> droppedPixels(ImageView<const uint8_t> bw, int label
   return dropped;
 }
 
-// Features of every 4-connected component of the foreground pixels (bw != 0 and not in `drop`,
+// Features of every 4-connected component (of equal nonzero values) of the foreground pixels (bw != 0 and not in `drop`,
 // which may be empty), sorted by (row of the max_y point, raster index of the first pixel).
 inline std::vector<BlobFeatures> components(ImageView<const uint8_t> bw,
                                             ImageView<const int16_t> theta,
@@ -131,6 +133,7 @@ inline std::vector<BlobFeatures> components(ImageView<const uint8_t> bw,
         for (int k = 0; k < 4; ++k) {
           if (nx[k] < 0 || ny[k] < 0 || nx[k] >= w || ny[k] >= h) continue;
           if (!fg(nx[k], ny[k]) || comp[ny[k] * w + nx[k]] >= 0) continue;
+          if (bw.at(nx[k], ny[k]) != bw.at(px, py)) continue;  // connect equal values only
           comp[ny[k] * w + nx[k]] = n;
           queue.push_back(ny[k] * w + nx[k]);
         }

@@ -1,0 +1,95 @@
+// Stage 6 `quads`: segment orientation (the thesis's winding rule), segment connection and loop
+// search (Olson 2011), corners from line intersections, then sub-pixel refinement of every edge
+// on the gray image (DESIGN.md "Back end").
+//
+// Input is what the front end (CPU model or FPGA) hands over: per Kirsch direction a list of
+// segments with the theta at the blob's max-x point, and the gray image. Steps:
+//  1. Filter: a segment must be long enough, and the gray image must show the same contrast
+//     across it at three points along it (a quarter, half and three quarters of the way).
+//     Why: a blob that joins edges across the tag interior (thesis Fig. 5.46) gives a long
+//     "segment" whose two sides are not consistently dark and bright; the check removes these.
+//  2. Orient: swap the endpoints so that, walking from start to end, the dark side is on the left.
+//     The outer edge of a tag's black border then runs counter-clockwise on the screen. Why the
+//     gray image and not theta (the thesis's rule, used when no gray image is given): theta is
+//     taken at the blob's max-x point, which for an edge of a tag is at a corner, where the
+//     gradient turns; measured on the built-in scene, theta disagrees with the edge's normal by
+//     more than 35 degrees for most segments.
+//  3. Merge collinear pieces: an edge split between two Kirsch directions or broken by noise
+//     becomes one segment when the pieces are nearly collinear, the same way round, and close.
+//  4. Connect: the end of each segment to the start of others nearby (a grid over start points,
+//     not all pairs) that turn left by 30..150 degrees; depth-4 search for closed loops.
+//  5. Corners: intersections of consecutive segment lines; reject non-convex, tiny or
+//     degenerate quads; duplicates (the same loop found from another start) are removed.
+//  6. Refine: for each edge, sample the gray image along the normal at points spread along the
+//     edge, locate the edge at the gradient peak (sub-pixel), fit a line through them (total least
+//     squares) and intersect neighbouring lines again.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "ravven_tag/detection.h"
+#include "ravven_tag/image.h"
+#include "ravven_tag/kirsch.h"
+#include "ravven_tag/segmenter.h"
+#include "ravven_tag/status.h"
+
+namespace ravven_tag {
+
+struct QuadOptions {
+  // Shortest segment used, in pixels (|dx| + |dy|). Default 6. Lower finds smaller tags and
+  // costs more time; tags smaller than ~4x this on a side are missed.
+  int min_segment_length = 6;
+  // Largest angle between a segment's normal and its theta, degrees, when orienting by theta
+  // (no gray image). Default 35.
+  double max_theta_misalignment_deg = 35.0;
+  // Smallest contrast across a segment, gray levels, when orienting on the gray image. Default 8.
+  double min_contrast = 8.0;
+  // Largest gap between the end of one segment and the start of the next, as a fraction of the
+  // shorter one's length, and at least min_gap_px. Defaults 0.5 and 4 px.
+  double max_gap_fraction = 0.5;
+  double min_gap_px = 4.0;
+  // Collinear merge: pieces within this angle (degrees) and gap (px) become one segment.
+  double merge_angle_deg = 12.0;
+  double merge_gap_px = 6.0;
+  // Smallest quad area accepted, pixels^2. Default 64 (an 8x8 tag).
+  double min_area_px2 = 64.0;
+  // Sub-pixel refinement of the edges on the gray image. Default on.
+  bool refine_edges = true;
+  // Half-width of the search across each edge during refinement, pixels. Default 3.
+  double refine_search_px = 3.0;
+  // Most quads returned per frame (the rest are counted as dropped). Default 1024.
+  int max_quads = 1024;
+};
+
+struct QuadCounters {
+  uint32_t segments_in = 0;
+  uint32_t segments_used = 0;   // after the length / theta filter
+  uint32_t segments_merged = 0; // after the collinear merge
+  uint32_t loops = 0;           // closed loops found
+  uint32_t quads = 0;           // accepted
+  uint32_t rejected = 0;        // non-convex, tiny, degenerate or duplicate
+  uint32_t dropped = 0;         // beyond max_quads
+};
+
+// Oriented segment (step 2), in double precision: the dark side is on the left of start -> end.
+struct OrientedSegment {
+  Point2d start, end;
+  double theta = 0;  // radians, dark -> bright
+};
+
+// Steps 1-3 alone (exposed for tests and the stage viewer). `gray` may be empty: then theta
+// orients.
+void orientSegments(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
+                    const QuadOptions& options, std::vector<OrientedSegment>* out, QuadCounters* counters);
+
+// Reentrant: all scratch memory is local or in `out`.
+Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
+                 const QuadOptions& options, std::vector<Quad>* out, QuadCounters* counters);
+
+// Step 6 alone: refines the four edges of `quad` on `gray`; returns false (quad unchanged) when
+// an edge cannot be found.
+bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad);
+
+}  // namespace ravven_tag

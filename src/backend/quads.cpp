@@ -1,0 +1,401 @@
+// Stage 6 `quads`: orientation (winding rule), collinear merge, connection through a grid,
+// depth-4 loop search, corners from line intersections, sub-pixel edge refinement on the gray
+// image (thesis 2.5, Table 2.3; Olson 2011; see quads.h for the steps and why).
+#include "ravven_tag/quads.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <vector>
+
+#include "ravven_tag/fixed_point.h"
+
+namespace ravven_tag {
+
+namespace {
+
+constexpr double kDegToRad = M_PI / 180.0;
+
+inline Point2d sub(const Point2d& a, const Point2d& b) { return {a.x - b.x, a.y - b.y}; }
+inline double dot(const Point2d& a, const Point2d& b) { return a.x * b.x + a.y * b.y; }
+inline double cross(const Point2d& a, const Point2d& b) { return a.x * b.y - a.y * b.x; }
+inline double norm(const Point2d& a) { return std::sqrt(dot(a, a)); }
+inline double dist(const Point2d& a, const Point2d& b) { return norm(sub(a, b)); }
+
+// A line as a point and a unit direction.
+struct Line {
+  Point2d p, u;
+};
+
+bool intersect(const Line& a, const Line& b, Point2d* out) {
+  const double den = cross(a.u, b.u);
+  if (std::fabs(den) < 1e-9) return false;
+  const double t = cross(sub(b.p, a.p), b.u) / den;
+  *out = {a.p.x + t * a.u.x, a.p.y + t * a.u.y};
+  return std::isfinite(out->x) && std::isfinite(out->y);
+}
+
+Line lineOf(const OrientedSegment& s) {
+  const Point2d d = sub(s.end, s.start);
+  const double n = norm(d);
+  return {s.start, {d.x / n, d.y / n}};
+}
+
+// Uniform grid over the image holding segment indices by a key point, for neighbour queries.
+class PointGrid {
+ public:
+  PointGrid(double cell, const std::vector<Point2d>& points) : cell_(cell) {
+    double max_x = 1, max_y = 1;
+    for (const auto& p : points) max_x = std::max(max_x, p.x), max_y = std::max(max_y, p.y);
+    cols_ = static_cast<int>(max_x / cell_) + 2;
+    rows_ = static_cast<int>(max_y / cell_) + 2;
+    start_.assign(static_cast<std::size_t>(cols_) * rows_ + 1, 0);
+    std::vector<int> cell_of(points.size());
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      cell_of[i] = cellIndex(points[i]);
+      ++start_[cell_of[i] + 1];
+    }
+    for (std::size_t c = 1; c < start_.size(); ++c) start_[c] += start_[c - 1];
+    items_.resize(points.size());
+    std::vector<int> fill(start_.begin(), start_.end() - 1);
+    for (std::size_t i = 0; i < points.size(); ++i) items_[fill[cell_of[i]]++] = static_cast<int>(i);
+  }
+
+  template <typename F>
+  void forNear(const Point2d& p, double radius, F f) const {
+    const int x0 = std::max(0, static_cast<int>((p.x - radius) / cell_));
+    const int x1 = std::min(cols_ - 1, static_cast<int>((p.x + radius) / cell_));
+    const int y0 = std::max(0, static_cast<int>((p.y - radius) / cell_));
+    const int y1 = std::min(rows_ - 1, static_cast<int>((p.y + radius) / cell_));
+    for (int y = y0; y <= y1; ++y)
+      for (int x = x0; x <= x1; ++x) {
+        const int c = y * cols_ + x;
+        for (int k = start_[c]; k < start_[c + 1]; ++k) f(items_[k]);
+      }
+  }
+
+ private:
+  int cellIndex(const Point2d& p) const {
+    const int cx = std::min(cols_ - 1, std::max(0, static_cast<int>(p.x / cell_)));
+    const int cy = std::min(rows_ - 1, std::max(0, static_cast<int>(p.y / cell_)));
+    return cy * cols_ + cx;
+  }
+  double cell_;
+  int cols_ = 0, rows_ = 0;
+  std::vector<int> start_, items_;
+};
+
+// Bilinear sample of the gray image; false outside.
+inline bool sampleGray(const ImageView<const uint8_t>& g, double x, double y, double* v) {
+  if (!(x >= 0 && y >= 0 && x <= g.width - 1.001 && y <= g.height - 1.001)) return false;
+  const int ix = static_cast<int>(x), iy = static_cast<int>(y);
+  const double fx = x - ix, fy = y - iy;
+  const uint8_t* r0 = g.row(iy) + ix;
+  const uint8_t* r1 = g.row(iy + 1) + ix;
+  *v = (1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) + fy * ((1 - fx) * r1[0] + fx * r1[1]);
+  return true;
+}
+
+// Locates one edge of the quad (from a to b, dark inside on the left) to sub-pixel precision.
+bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double search,
+                Line* out) {
+  const Point2d d = sub(b, a);
+  const double len = norm(d);
+  if (len < 4) return false;
+  const Point2d u{d.x / len, d.y / len};
+  const Point2d n_out{-u.y, u.x};  // from the dark inside to the bright outside
+  const int samples = std::clamp(static_cast<int>(len / 2), 6, 48);
+  constexpr double kStep = 0.5;
+  const int steps = static_cast<int>(search / kStep);
+  std::vector<double> profile(static_cast<std::size_t>(2 * steps + 3));
+  // Weighted total least squares over the edge points.
+  double sw = 0, sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+  int found = 0;
+  for (int k = 0; k < samples; ++k) {
+    // Skip the ends: near a corner the profile sees the other edge too.
+    const double t = 0.12 + 0.76 * (k + 0.5) / samples;
+    const Point2d p{a.x + t * d.x, a.y + t * d.y};
+    bool ok = true;
+    for (int i = 0; i < static_cast<int>(profile.size()) && ok; ++i) {
+      const double s = (i - steps - 1) * kStep;
+      ok = sampleGray(g, p.x + s * n_out.x, p.y + s * n_out.y, &profile[i]);
+    }
+    if (!ok) continue;
+    // The edge is at the strongest rise from dark to bright; parabola through the peak.
+    int best = -1;
+    double best_v = 0;
+    for (int i = 1; i + 1 < static_cast<int>(profile.size()); ++i) {
+      const double v = profile[i + 1] - profile[i - 1];
+      if (v > best_v) best_v = v, best = i;
+    }
+    if (best < 2 || best > static_cast<int>(profile.size()) - 3 || best_v < 4.0) continue;
+    const double vm = profile[best] - profile[best - 2];
+    const double vp = profile[best + 2] - profile[best];
+    const double den = vm - 2 * best_v + vp;
+    const double off = den < 0 ? 0.5 * (vm - vp) / den : 0.0;
+    const double s = (best - steps - 1 + std::clamp(off, -0.5, 0.5)) * kStep;
+    const double ex = p.x + s * n_out.x, ey = p.y + s * n_out.y;
+    const double w = best_v;
+    sw += w, sx += w * ex, sy += w * ey, sxx += w * ex * ex, syy += w * ey * ey, sxy += w * ex * ey;
+    ++found;
+  }
+  if (found < 3 || sw <= 0) return false;
+  const double mx = sx / sw, my = sy / sw;
+  const double cxx = sxx / sw - mx * mx, cyy = syy / sw - my * my, cxy = sxy / sw - mx * my;
+  // Principal direction of the scatter.
+  const double angle = 0.5 * std::atan2(2 * cxy, cxx - cyy);
+  Point2d dir{std::cos(angle), std::sin(angle)};
+  if (dot(dir, u) < 0) dir = {-dir.x, -dir.y};
+  if (dot(dir, u) < std::cos(20 * kDegToRad)) return false;  // the fit turned away: not this edge
+  *out = {{mx, my}, dir};
+  return true;
+}
+
+bool convexCcw(const Quad& q, double min_area) {
+  double area2 = 0;
+  for (int i = 0; i < 4; ++i) {
+    const Point2d& a = q.p[i];
+    const Point2d& b = q.p[(i + 1) % 4];
+    const Point2d& c = q.p[(i + 2) % 4];
+    // Counter-clockwise on the screen (y down) turns have a negative cross product.
+    if (cross(sub(b, a), sub(c, b)) >= 0) return false;
+    area2 += cross(a, b);
+  }
+  return -0.5 * area2 >= min_area;
+}
+
+bool sameQuad(const Quad& a, const Quad& b, double tol) {
+  for (int shift = 0; shift < 4; ++shift) {
+    bool all = true;
+    for (int i = 0; i < 4 && all; ++i) all = dist(a.p[i], b.p[(i + shift) % 4]) <= tol;
+    if (all) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+namespace {
+
+// Contrast across the segment (right side minus left side), at 1/4, 1/2, 3/4 of its length;
+// 0 when the three disagree in sign or are too weak.
+double sideContrast(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double min_contrast) {
+  const Point2d d = sub(b, a);
+  const double n = norm(d);
+  const Point2d left{d.y / n, -d.x / n};
+  constexpr double kOffset = 2.0;
+  double sum = 0;
+  int sign = 0;
+  for (double t : {0.25, 0.5, 0.75}) {
+    const Point2d p{a.x + t * d.x, a.y + t * d.y};
+    double l = 0, r = 0;
+    if (!sampleGray(g, p.x + kOffset * left.x, p.y + kOffset * left.y, &l) ||
+        !sampleGray(g, p.x - kOffset * left.x, p.y - kOffset * left.y, &r))
+      return 0;
+    const double c = r - l;
+    if (std::fabs(c) < min_contrast) return 0;
+    const int s = c > 0 ? 1 : -1;
+    if (sign != 0 && s != sign) return 0;
+    sign = s;
+    sum += c;
+  }
+  return sum;
+}
+
+}  // namespace
+
+void orientSegments(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
+                    const QuadOptions& o, std::vector<OrientedSegment>* out, QuadCounters* counters) {
+  out->clear();
+  const double min_align = std::cos(o.max_theta_misalignment_deg * kDegToRad);
+  std::vector<OrientedSegment> raw;
+  for (const auto& list : segments) {
+    if (counters) counters->segments_in += static_cast<uint32_t>(list.segments.size());
+    for (const Segment& s : list.segments) {
+      const int len = std::abs(s.x1 - s.x0) + std::abs(s.y1 - s.y0);
+      if (len < o.min_segment_length) continue;
+      OrientedSegment os;
+      os.start = {static_cast<double>(s.x0), static_cast<double>(s.y0)};
+      os.end = {static_cast<double>(s.x1), static_cast<double>(s.y1)};
+      os.theta = q13ToDouble(s.theta_q13);
+      const Point2d d = sub(os.end, os.start);
+      const double n = norm(d);
+      const Point2d left{d.y / n, -d.x / n};  // left of travel on the screen (y down)
+      if (!gray.empty()) {
+        const double contrast = sideContrast(gray, os.start, os.end, o.min_contrast);
+        if (contrast == 0) continue;
+        // Dark on the left: the right side must be the brighter one.
+        if (contrast < 0) std::swap(os.start, os.end);
+        os.theta = std::atan2(contrast > 0 ? -left.y : left.y, contrast > 0 ? -left.x : left.x);
+      } else {
+        const Point2d g{std::cos(os.theta), std::sin(os.theta)};
+        const double align = dot(g, left);
+        if (std::fabs(align) < min_align) continue;
+        // Dark on the left means the gradient (dark -> bright) points to the right.
+        if (align > 0) std::swap(os.start, os.end);
+      }
+      raw.push_back(os);
+    }
+  }
+  if (counters) counters->segments_used += static_cast<uint32_t>(raw.size());
+
+  // Collinear merge: link each segment's end to the nearest start of a nearly parallel,
+  // nearly collinear segment ahead of it; chains become one segment.
+  std::vector<Point2d> starts(raw.size());
+  for (std::size_t i = 0; i < raw.size(); ++i) starts[i] = raw[i].start;
+  const PointGrid grid(std::max(8.0, o.merge_gap_px), starts);
+  const double cos_merge = std::cos(o.merge_angle_deg * kDegToRad);
+  std::vector<int> next(raw.size(), -1), prev(raw.size(), -1);
+  for (std::size_t i = 0; i < raw.size(); ++i) {
+    const Line la = lineOf(raw[i]);
+    int best = -1;
+    double best_d = o.merge_gap_px;
+    grid.forNear(raw[i].end, o.merge_gap_px, [&](int j) {
+      if (j == static_cast<int>(i)) return;
+      const Line lb = lineOf(raw[j]);
+      if (dot(la.u, lb.u) < cos_merge) return;
+      const Point2d gap = sub(raw[j].start, raw[i].end);
+      const double along = dot(gap, la.u);
+      const double across = std::fabs(cross(la.u, gap));
+      if (along < -3.0 || across > 2.0) return;
+      const double dd = norm(gap);
+      if (dd <= best_d) best_d = dd, best = j;
+    });
+    if (best >= 0 && prev[best] < 0) {
+      next[i] = best;
+      prev[best] = static_cast<int>(i);
+    }
+  }
+  std::vector<uint8_t> done(raw.size(), 0);
+  for (std::size_t i = 0; i < raw.size(); ++i) {
+    if (done[i] || prev[i] >= 0) continue;  // chain heads only (cycles are handled below)
+    OrientedSegment m = raw[i];
+    double sc = std::cos(m.theta), ss = std::sin(m.theta);
+    done[i] = 1;
+    for (int j = next[i]; j >= 0 && !done[j]; j = next[j]) {
+      done[j] = 1;
+      m.end = raw[j].end;
+      sc += std::cos(raw[j].theta), ss += std::sin(raw[j].theta);
+    }
+    m.theta = std::atan2(ss, sc);
+    out->push_back(m);
+  }
+  for (std::size_t i = 0; i < raw.size(); ++i)
+    if (!done[i]) out->push_back(raw[i]);  // segments on a cycle of merges (degenerate), as they are
+  if (counters) counters->segments_merged += static_cast<uint32_t>(out->size());
+}
+
+bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad) {
+  Quad q = *quad;
+  // Two passes: the second starts from the first's corners with half the search range.
+  for (double search : {search_px, std::max(1.0, search_px / 2)}) {
+    std::array<Line, 4> lines;
+    for (int i = 0; i < 4; ++i) {
+      if (!refineEdge(gray, q.p[i], q.p[(i + 1) % 4], search, &lines[i])) return false;
+    }
+    Quad r;
+    for (int i = 0; i < 4; ++i) {
+      if (!intersect(lines[(i + 3) % 4], lines[i], &r.p[i])) return false;
+      if (dist(r.p[i], quad->p[i]) > 2 * search_px + 2) return false;  // walked away
+    }
+    q = r;
+  }
+  *quad = q;
+  return true;
+}
+
+Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
+                 const QuadOptions& o, std::vector<Quad>* out, QuadCounters* counters) {
+  if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "findQuads: null output");
+  out->clear();
+  QuadCounters local;
+  QuadCounters& c = counters ? *counters : local;
+  c = QuadCounters();
+  if (o.refine_edges && (gray.empty() || gray.stride < gray.width)) {
+    return Status::Error(StatusCode::kInvalidArgument, "findQuads: refinement needs the gray image");
+  }
+  std::vector<OrientedSegment> segs;
+  orientSegments(segments, gray, o, &segs, &c);
+  const std::size_t n = segs.size();
+  std::vector<double> len(n);
+  std::vector<Line> lines(n);
+  std::vector<Point2d> starts(n);
+  double max_len = 1;
+  for (std::size_t i = 0; i < n; ++i) {
+    len[i] = dist(segs[i].start, segs[i].end);
+    lines[i] = lineOf(segs[i]);
+    starts[i] = segs[i].start;
+    max_len = std::max(max_len, len[i]);
+  }
+  // Children: segments whose start is near this one's end, turning left by 30..150 degrees.
+  const double max_gap = std::max(o.min_gap_px, o.max_gap_fraction * max_len);
+  const PointGrid grid(std::max(8.0, std::min(max_gap, 32.0)), starts);
+  std::vector<std::vector<int>> children(n);
+  const double min_sin = std::sin(30 * kDegToRad);
+  for (std::size_t i = 0; i < n; ++i) {
+    const double radius = std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
+    grid.forNear(segs[i].end, radius, [&](int j) {
+      if (j == static_cast<int>(i)) return;
+      const double gap = dist(segs[i].end, segs[j].start);
+      if (gap > std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]))) return;
+      if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
+      children[i].push_back(j);
+    });
+  }
+  // Depth-4 loop search; the first segment has the smallest index, so each loop is found once.
+  std::vector<Quad> quads;
+  for (std::size_t a = 0; a < n; ++a) {
+    for (int b : children[a]) {
+      if (b <= static_cast<int>(a)) continue;
+      for (int cc : children[b]) {
+        if (cc <= static_cast<int>(a)) continue;
+        for (int d : children[cc]) {
+          if (d <= static_cast<int>(a) || d == b) continue;
+          const auto& kids = children[d];
+          if (std::find(kids.begin(), kids.end(), static_cast<int>(a)) == kids.end()) continue;
+          ++c.loops;
+          const int loop[4] = {static_cast<int>(a), b, cc, d};
+          Quad q;
+          bool ok = true;
+          for (int k = 0; k < 4 && ok; ++k) {
+            // Corner k sits between segment k-1 and segment k.
+            ok = intersect(lines[loop[(k + 3) % 4]], lines[loop[k]], &q.p[k]);
+            // It must lie near both segments' ends (not far out on an extension).
+            if (ok) {
+              const auto& s_prev = segs[loop[(k + 3) % 4]];
+              const auto& s_next = segs[loop[k]];
+              const double reach = std::max(o.min_gap_px * 2, 0.5 * std::min(len[loop[k]], len[loop[(k + 3) % 4]]));
+              ok = dist(q.p[k], s_prev.end) <= reach && dist(q.p[k], s_next.start) <= reach;
+            }
+          }
+          if (!ok || !convexCcw(q, o.min_area_px2)) {
+            ++c.rejected;
+            continue;
+          }
+          quads.push_back(q);
+        }
+      }
+    }
+  }
+  for (Quad& q : quads) {
+    if (o.refine_edges) {
+      Quad r = q;
+      if (refineQuad(gray, o.refine_search_px, &r) && convexCcw(r, o.min_area_px2)) q = r;
+    }
+    bool dup = false;
+    for (const Quad& e : *out) dup = dup || sameQuad(e, q, 2.0);
+    if (dup) {
+      ++c.rejected;
+      continue;
+    }
+    if (static_cast<int>(out->size()) >= o.max_quads) {
+      ++c.dropped;
+      continue;
+    }
+    out->push_back(q);
+  }
+  c.quads = static_cast<uint32_t>(out->size());
+  return Status::Ok();
+}
+
+}  // namespace ravven_tag
