@@ -180,15 +180,20 @@ TEST(Pose, NoiseFreeDistortedProjectionsGiveTheExactPose) { expectExactPoses(tru
 // ---- noise: covariance consistency ----------------------------------------------------------
 
 struct NeesStats {
-  double mean = 0;
+  double mean = 0;    // over the trials where the chosen branch is the right one
+  double median = 0;  // over all trials
   int trials = 0;
-  int flips = 0;  // the other IPPE branch won (rotation error > 20 degrees)
+  int flips = 0;        // the other IPPE branch is nearer the truth than the chosen one
+  double mean_sq_rot = 0;  // mean squared rotation error, rad^2 (right branch)
+  double us_per_call = 0;
 };
 
-// One random pose and one noise draw per trial. The linearised covariance only describes the
-// error while it is small against the tag, so poses whose smallest image edge is under
-// `min_edge_px` are drawn again (below ~30 px, 0.3 px of noise starts flipping the IPPE branch
-// and the error distribution grows tails no Gaussian covers).
+// One random pose and one noise draw per trial. The linearised covariance describes the error
+// of the branch it was computed for while that error is small against the tag, so poses whose
+// smallest image edge is under `min_edge_px` are drawn again, and the trials where noise made
+// the wrong IPPE branch fit better (2% at >= 30 px, 0.3 px noise; what the ambiguity is for) are
+// counted apart: their error is the distance between the branches, which no covariance of
+// either branch describes.
 NeesStats runNees(bool distorted, bool refine, double min_edge_px, int trials, uint64_t seed) {
   const CameraIntrinsics cam = testCamera(distorted);
   const double noise = 0.3;
@@ -198,37 +203,61 @@ NeesStats runNees(bool distorted, bool refine, double min_edge_px, int trials, u
   opt.corner_sigma_px = noise;
   opt.refine = refine;
   NeesStats s;
-  double sum = 0;
+  double sum = 0, sum_rot = 0, seconds = 0;
+  std::vector<double> all;
   while (s.trials < trials) {
     const TruePose truth = samplePose(rng, cam);
     auto c = projectTag(truth, cam);
     if (minEdgePx(c) < min_edge_px) continue;
     for (auto& p : c) p += cv::Point2d(noise * n01(rng), noise * n01(rng));
     TagPose pose;
-    if (!estimateTagPose(detectionFrom(c), cam, truth.size, opt, &pose).ok()) continue;
+    const int64_t t0 = cv::getTickCount();
+    const Status st = estimateTagPose(detectionFrom(c), cam, truth.size, opt, &pose);
+    seconds += static_cast<double>(cv::getTickCount() - t0) / cv::getTickFrequency();
+    if (!st.ok()) {
+      ADD_FAILURE() << st.toString();
+      break;
+    }
     ++s.trials;
-    if (rotationAngle(toEigen(pose.R), truth.R) > 20 * kDeg) ++s.flips;
-    double n1 = nees(pose, truth);
-    TagPose alt = pose; alt.R = pose.R_alt; alt.t = pose.t_alt;
-    double n2 = nees(alt, truth);
-    if (getenv("NEES_DIAG")) std::printf("DIAG %.1f %.4f %.3f %.3f %.3f\n", minEdgePx(c), pose.ambiguity, n1, n2, rotationAngle(truth.R, Mat3::Identity())/kDeg);
-    sum += n1;
+    const double n = nees(pose, truth);
+    all.push_back(n);
+    const double rot = rotationAngle(toEigen(pose.R), truth.R);
+    if (rotationAngle(toEigen(pose.R_alt), truth.R) < rot) {
+      ++s.flips;
+      continue;
+    }
+    sum += n;
+    sum_rot += rot * rot;
   }
-  s.mean = sum / s.trials;
+  const int right = s.trials - s.flips;
+  s.mean = sum / std::max(1, right);
+  s.mean_sq_rot = sum_rot / std::max(1, right);
+  s.us_per_call = 1e6 * seconds / std::max(1, s.trials);
+  if (!all.empty()) {
+    std::nth_element(all.begin(), all.begin() + all.size() / 2, all.end());
+    s.median = all[all.size() / 2];
+  }
   return s;
 }
 
 TEST(Pose, CovarianceIsConsistentWithTheErrors) {
-  // 2000 trials: the mean of chi-square(6) has a standard deviation of sqrt(12 / 2000) = 0.08;
-  // the tolerance (+-0.6) leaves room for the nonlinearity of a 30 px tag.
+  // 2000 trials: the mean of chi-square(6) has a standard deviation of sqrt(12 / 2000) = 0.08
+  // (median 5.35). Measured (seeds below): IPPE alone 6.4 (pinhole) / 6.7 (distorted), i.e. its
+  // error is ~3-5% above the least-squares optimum the covariance describes; with the LM
+  // refinement 6.1 / 6.0. Hence the wider band without refinement.
   for (bool distorted : {false, true}) {
-    for (bool refine : {false, true}) {
-      const NeesStats s = runNees(distorted, refine, 30.0, 2000, distorted ? 11 : 5);
-      std::printf("[ pose ] NEES, 0.3 px noise, %s, refine %s: mean %.3f over %d trials "
-                  "(%d branch flips)\n",
-                  distorted ? "distorted" : "pinhole", refine ? "on " : "off", s.mean, s.trials, s.flips);
-      EXPECT_NEAR(s.mean, 6.0, 0.6);
+    const NeesStats off = runNees(distorted, false, 30.0, 2000, distorted ? 11 : 5);
+    const NeesStats on = runNees(distorted, true, 30.0, 2000, distorted ? 11 : 5);  // same draws
+    for (const NeesStats* s : {&off, &on}) {
+      std::printf("[ pose ] NEES, 0.3 px noise, %s, refine %s: mean %.3f, median %.3f over %d trials "
+                  "(%d branch flips left out), rms rotation error %.4f deg, %.1f us per call\n",
+                  distorted ? "distorted" : "pinhole  ", s == &on ? "on " : "off", s->mean, s->median,
+                  s->trials, s->flips, std::sqrt(s->mean_sq_rot) / kDeg, s->us_per_call);
+      EXPECT_LT(s->flips, s->trials / 25);
     }
+    EXPECT_NEAR(off.mean, 6.0, 1.0);
+    EXPECT_NEAR(on.mean, 6.0, 0.5);
+    EXPECT_NEAR(off.median, 5.35, 1.0);
   }
 }
 

@@ -35,11 +35,11 @@ struct Result {
   size_t quads = 0;
 };
 
-Result runScene(const sim::SceneSpec& spec, bool verbose) {
+Result runScene(const sim::SceneSpec& spec, bool verbose, const FrontEndOptions& options = FrontEndOptions()) {
   sim::RenderedScene scene;
   Result r;
   if (!sim::renderScene(spec, &scene).ok()) return r;
-  FrontEnd fe;
+  FrontEnd fe(options);
   FrontEndFrame f;
   if (!fe.process(ImageView<const uint8_t>(scene.image.data, scene.image.cols, scene.image.rows, scene.image.step),
                   PixelFormat::kMono8, &f).ok())
@@ -115,22 +115,43 @@ TEST(Quads, DemoSceneTagsAllFound) {
   EXPECT_LT(std::sqrt(r.sum_sq / std::max(1, r.corners)), 0.5);
 }
 
+sim::SceneSpec sweepScene(int i) {
+  sim::SceneSpec spec;
+  spec.blur_sigma_px = 0.8;
+  spec.noise_sigma = 2.0;
+  spec.seed = 100 + i;
+  sim::TagPlacement t;
+  t.id = i;
+  t.size_m = 0.16;
+  const double dist = 0.5 + 0.1 * (i % 20);
+  const double yaw = ((i * 7) % 9 - 4) * 12.0 * M_PI / 180;
+  const double roll = (i * 23 % 360) * M_PI / 180;
+  t.rvec = sim::rvecFromRollPitchYaw(roll, 0.0, yaw);
+  t.tvec = {0.05 * ((i % 5) - 2), 0.04 * ((i % 3) - 1), dist};
+  spec.tags.push_back(t);
+  return spec;
+}
+
+// The thesis's planes (no polarity split, no orientation gate) against ours, same scenes.
+TEST(Quads, OrientationGateAndPolarityFindMoreTags) {
+  FrontEndOptions faithful;
+  faithful.binarize.split_polarity = false;
+  faithful.binarize.orientation_gate_q13 = 0;
+  Result ours, thesis;
+  for (int i = 0; i < 40; ++i) {
+    const Result a = runScene(sweepScene(i), false), b = runScene(sweepScene(i), false, faithful);
+    ours.tags += a.tags, ours.found += a.found, thesis.tags += b.tags, thesis.found += b.found;
+  }
+  const Result da = runScene(sim::defaultDemoScene(), false), db = runScene(sim::defaultDemoScene(), false, faithful);
+  std::printf("[quads] sweep: ours %d/%d, thesis planes %d/%d; demo scene: ours %d/%d, thesis planes %d/%d\n",
+              ours.found, ours.tags, thesis.found, thesis.tags, da.found, da.tags, db.found, db.tags);
+  EXPECT_GE(ours.found, thesis.found);
+}
+
 TEST(Quads, SweepOfPosesAndRotations) {
   Result all;
   for (int i = 0; i < 40; ++i) {
-    sim::SceneSpec spec;
-    spec.blur_sigma_px = 0.8;
-    spec.noise_sigma = 2.0;
-    spec.seed = 100 + i;
-    sim::TagPlacement t;
-    t.id = i;
-    t.size_m = 0.16;
-    const double dist = 0.5 + 0.1 * (i % 20);
-    const double yaw = ((i * 7) % 9 - 4) * 12.0 * M_PI / 180;
-    const double roll = (i * 23 % 360) * M_PI / 180;
-    t.rvec = sim::rvecFromRollPitchYaw(roll, 0.0, yaw);
-    t.tvec = {0.05 * ((i % 5) - 2), 0.04 * ((i % 3) - 1), dist};
-    spec.tags.push_back(t);
+    const sim::SceneSpec spec = sweepScene(i);
     const Result r = runScene(spec, true);
     all.tags += r.tags, all.found += r.found, all.sum_sq += r.sum_sq, all.corners += r.corners;
   }

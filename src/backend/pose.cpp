@@ -255,15 +255,14 @@ Status estimateTagPose(const TagDetection& det, const CameraIntrinsics& cam, dou
       // 8 residuals, 6 parameters: sum r^2 / 2 (rms^2 is sum / 4).
       sigma = std::max(opt.min_sigma_px, std::sqrt(sols[0].rms * sols[0].rms * 4.0 / 2.0));
     }
-    const Eigen::Matrix<double, 6, 6> jtj = J.transpose() * J;
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(jtj);
-    if (eig.info() != Eigen::Success) return invalid("estimateTagPose: Jacobian decomposition failed");
-    const Eigen::Matrix<double, 6, 1> ev = eig.eigenvalues();  // ascending
-    if (!(ev(0) > ev(5) * 1e-15) || !ev.allFinite()) {
-      return invalid("estimateTagPose: singular Jacobian");
-    }
+    // (J^T J)^-1 = V S^-2 V^T from the SVD of J itself: no squaring of its condition number
+    // (a small, far tag's J is badly conditioned).
+    const Eigen::JacobiSVD<Eigen::Matrix<double, 8, 6>> svd(J, Eigen::ComputeFullV);
+    const Eigen::Matrix<double, 6, 1> sv = svd.singularValues();  // descending
+    if (!sv.allFinite() || !(sv(5) > sv(0) * 1e-12)) return invalid("estimateTagPose: singular Jacobian");
+    const Eigen::Matrix<double, 6, 6> V = svd.matrixV();
     const Eigen::Matrix<double, 6, 6> cov =
-        sigma * sigma * eig.eigenvectors() * ev.cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
+        sigma * sigma * V * sv.cwiseAbs2().cwiseInverse().asDiagonal() * V.transpose();
     for (int r = 0; r < 6; ++r) {
       for (int c = 0; c < 6; ++c) covariance[static_cast<size_t>(6 * r + c)] = 0.5 * (cov(r, c) + cov(c, r));
     }

@@ -187,13 +187,14 @@ cv::Mat binaryPicture(const FrontEndFrame& f, int d) {
     cv::Vec3b* row = bgr.ptr<cv::Vec3b>(y);
     for (int x = 0; x < bw.width(); ++x) {
       if (bw.at(x, y)) {
-        row[x] = cv::Vec3b(0, 0, 255);
+        // Value 1 (or the thesis's 0/1 planes) red; value 2, the other edge polarity, orange.
+        row[x] = bw.at(x, y) == 2 ? cv::Vec3b(0, 160, 255) : cv::Vec3b(0, 0, 255);
         ++count;
       }
     }
   }
   std::vector<std::string> lines = {std::string("binary ") + kDirectionSuffix[d] +
-                                    format(" (red): %.0f px", count)};
+                                    format(" (red/orange: the two polarities): %.0f px", count)};
   if (f.thresholds_from.valid) {
     const DirectionStatistics& s = f.thresholds_from.direction[d];
     lines.push_back(format("mean %.1f sigma %.1f (Kirsch units)", s.mean_q4 / 16.0, s.sigma_q4 / 16.0));
