@@ -2,6 +2,8 @@
 // (thesis 4.3.4.2, 5.4.2, eq. 4.4 as intended; see binarize.h).
 #include "ravven_tag/binarize.h"
 
+#include <algorithm>
+
 #include "ravven_tag/fixed_point.h"
 
 namespace ravven_tag {
@@ -23,6 +25,60 @@ uint64_t isqrt64(uint64_t v) {
     bit >>= 2;
   }
   return res;
+}
+
+// The orientation gate and polarity of a pixel for all four planes depend on its theta only:
+// code(theta) holds 2 bits per direction d (bits 2d+1..2d): 0 = outside the gate, 1 = towards
+// the mask's 5-side, 2 = away from it (1 without the polarity split). One table lookup per pixel
+// then serves the four planes. The table is built per call from the integer rule, so it is the
+// rule, not an approximation of it.
+std::vector<uint8_t> orientationCodes(int32_t gate, bool split) {
+  std::vector<uint8_t> lut(2 * kQ13Pi + 1);
+  const int32_t gate_or_all = gate == 0 ? kQ13HalfPi : gate;
+  for (int32_t t = -kQ13Pi; t <= kQ13Pi; ++t) {
+    uint8_t code = 0;
+    for (int d = 0; d < kNumDirections; ++d) {
+      // Angle from the mask's 5-side wrapped to [-pi, pi); polarity by its half plane; the
+      // orientation error folded to [0, pi/2].
+      int32_t diff = t - kKirschSideThetaQ13[d];
+      if (diff < -kQ13Pi) diff += 2 * kQ13Pi;
+      if (diff >= kQ13Pi) diff -= 2 * kQ13Pi;
+      const int32_t a = diff < 0 ? -diff : diff;
+      const bool towards = a <= kQ13HalfPi;
+      const int32_t error = towards ? a : kQ13Pi - a;
+      const int value = error > gate_or_all ? 0 : (towards || !split ? 1 : 2);
+      code = static_cast<uint8_t>(code | (value << (2 * d)));
+    }
+    lut[static_cast<std::size_t>(t + kQ13Pi)] = code;
+  }
+  return lut;
+}
+
+// One row of one direction. Branch-free (bitwise instead of logical operators) so that the
+// compiler vectorizes it; SSE2 everywhere, AVX2 where the CPU has it. code == nullptr: the
+// thesis's 0/1 planes.
+__attribute__((target_clones("avx2", "default")))
+void binarizeRow(const uint16_t* __restrict k, const int16_t* __restrict m, const uint8_t* __restrict code, int n,
+                 uint32_t t_lo, uint32_t t_hi, int32_t t_mag, int shift, uint8_t* __restrict out) {
+  // 32-bit signed throughout (thresholds clamped; a Kirsch value << 4 is at most 61200).
+  const int32_t lo = static_cast<int32_t>(std::min<uint32_t>(t_lo, 0x7FFFFFFF));
+  const int32_t hi = static_cast<int32_t>(std::min<uint32_t>(t_hi, 0x7FFFFFFF));
+  if (code == nullptr) {
+    for (int x = 0; x < n; ++x) {
+      const int32_t kq4 = static_cast<int32_t>(k[x]) << kStatFracBits;
+      const int32_t strong = kq4 > hi;
+      const int32_t moderate = (kq4 > lo) & (static_cast<int32_t>(m[x]) > t_mag);
+      out[x] = static_cast<uint8_t>(strong | moderate);
+    }
+    return;
+  }
+  for (int x = 0; x < n; ++x) {
+    const int32_t kq4 = static_cast<int32_t>(k[x]) << kStatFracBits;
+    const int32_t strong = kq4 > hi;
+    const int32_t moderate = (kq4 > lo) & (static_cast<int32_t>(m[x]) > t_mag);
+    const int32_t value = (code[x] >> shift) & 3;
+    out[x] = static_cast<uint8_t>((strong | moderate) * value);
+  }
 }
 
 }  // namespace
@@ -88,38 +144,30 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
     return Status::Error(StatusCode::kInvalidArgument, "binarize: k_hi below k_lo");
   }
   const int32_t t_mag = options.t_mag_q13;
+  std::vector<uint8_t> lut, code_row;
+  if (use_theta) {
+    lut = orientationCodes(gate, split);
+    code_row.resize(static_cast<std::size_t>(w));
+  }
+  std::array<uint32_t, kNumDirections> t_lo, t_hi;
   for (int d = 0; d < kNumDirections; ++d) {
-    uint32_t t_lo = 0xFFFFFFFFu, t_hi = 0xFFFFFFFFu;  // invalid statistics: nothing passes
+    t_lo[d] = t_hi[d] = 0xFFFFFFFFu;  // invalid statistics: nothing passes
     if (stats.valid) {
-      t_lo = thresholdQ4(stats.direction[d], options.k_lo_q8);
-      t_hi = thresholdQ4(stats.direction[d], options.k_hi_q8);
+      t_lo[d] = thresholdQ4(stats.direction[d], options.k_lo_q8);
+      t_hi[d] = thresholdQ4(stats.direction[d], options.k_hi_q8);
     }
-    const int32_t side = kKirschSideThetaQ13[d];
-    for (int y = 0; y < h; ++y) {
-      const uint16_t* k = kirsch[d].row(y);
-      const int16_t* m = magnitude_q13.row(y);
-      uint8_t* out = bw[d].row(y);
-      for (int x = 0; x < w; ++x) {
-        const uint32_t kq4 = static_cast<uint32_t>(k[x]) << kStatFracBits;
-        const bool strong = kq4 > t_hi;
-        const bool moderate = kq4 > t_lo && m[x] > t_mag;
-        out[x] = static_cast<uint8_t>(strong | moderate);
-      }
-      if (!use_theta) continue;
+  }
+  for (int y = 0; y < h; ++y) {
+    if (use_theta) {
       const int16_t* th = theta_q13.row(y);
       for (int x = 0; x < w; ++x) {
-        // Angle from the mask's 5-side, wrapped to [-pi, pi); polarity by its half plane, the
-        // orientation error folded to [0, pi/2].
-        int32_t diff = th[x] - side;
-        diff += diff < -kQ13Pi ? 2 * kQ13Pi : 0;
-        diff -= diff >= kQ13Pi ? 2 * kQ13Pi : 0;
-        const int32_t a = diff < 0 ? -diff : diff;
-        const bool towards = a <= kQ13HalfPi;
-        const int32_t error = towards ? a : kQ13Pi - a;
-        const bool keep = gate == 0 || error <= gate;
-        const uint8_t v = split ? static_cast<uint8_t>(towards ? 1 : 2) : 1;
-        out[x] = keep ? static_cast<uint8_t>(out[x] * v) : 0;
+        const int32_t t = std::min<int32_t>(kQ13Pi, std::max<int32_t>(-kQ13Pi, th[x]));
+        code_row[x] = lut[static_cast<std::size_t>(t + kQ13Pi)];
       }
+    }
+    for (int d = 0; d < kNumDirections; ++d) {
+      binarizeRow(kirsch[d].row(y), magnitude_q13.row(y), use_theta ? code_row.data() : nullptr, w, t_lo[d],
+                  t_hi[d], t_mag, 2 * d, bw[d].row(y));
     }
   }
   return Status::Ok();
