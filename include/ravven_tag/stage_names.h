@@ -9,5 +9,9 @@ constexpr const char* kStageGradient = "gradient";
 constexpr const char* kStageKirsch = "kirsch";
 constexpr const char* kStageBinarize = "binarize";
 constexpr const char* kStageSegmenter = "segmenter";
+constexpr const char* kStageQuads = "quads";
+constexpr const char* kStageDecode = "decode";
+constexpr const char* kStagePose = "pose";
+constexpr const char* kStageLocalize = "localize";
 
 }  // namespace ravven_tag

@@ -1,0 +1,90 @@
+// The fused detector: stages 1-8 (`preprocess` .. `pose`) on one frame in one call, with
+// per-stage timing and counters (DESIGN.md; the thesis's pipeline with the back end in software).
+//
+// Reentrant: a Detector holds only its configuration, the decoder's immutable code-book tables
+// and per-instance scratch (the front end's previous-frame statistics and buffers). Use one
+// instance per thread or camera; nothing is shared between instances.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "ravven_tag/decode.h"
+#include "ravven_tag/detection.h"
+#include "ravven_tag/front_end.h"
+#include "ravven_tag/pose.h"
+#include "ravven_tag/quads.h"
+#include "ravven_tag/status.h"
+
+namespace ravven_tag {
+
+struct DetectorOptions {
+  FrontEndOptions front_end;   // stages 1-5
+  QuadOptions quads;           // stage 6
+  DecoderOptions decode;       // stage 7
+  PoseOptions pose;            // stage 8
+  // Tag families to decode (libapriltag names). Default tag36h11.
+  std::vector<std::string> families = {"tag36h11"};
+  // Tag edge length in metres (outer edge of the black border) for the pose: per id, else the
+  // default; <= 0 means "unknown size": no pose for that tag (reported in pose_status).
+  double default_tag_size_m = 0.0;
+  std::map<int, double> tag_sizes_m;
+};
+
+struct DetectorCounters {
+  std::array<uint32_t, kNumDirections> segments{};
+  std::array<uint32_t, kNumDirections> segment_overflow{};
+  std::array<uint32_t, kNumDirections> dropped_pixels{};
+  QuadCounters quads;
+  uint32_t decoded = 0;       // detections before de-duplication
+  uint32_t detections = 0;    // after
+};
+
+struct DetectionResult {
+  std::vector<TagDetection> detections;
+  // Parallel to detections when detect() was given a camera: the pose, and per detection its
+  // status (an unknown tag size or a failed solve is reported here, not as a frame error).
+  std::vector<TagPose> poses;
+  std::vector<Status> pose_status;
+  std::vector<StageTiming> timings;  // preprocess .. segmenter, quads, decode, pose
+  DetectorCounters counters;
+  double totalMs() const;
+};
+
+class Detector {
+ public:
+  // Checks the options and builds the code-book tables; `out` is replaced.
+  static Status create(const DetectorOptions& options, std::unique_ptr<Detector>* out);
+
+  const DetectorOptions& options() const { return options_; }
+  // Thresholds and the other options that may change in flight (not the families: create a new
+  // Detector for those). Invalid values are refused.
+  Status setFrontEndOptions(const FrontEndOptions& options);
+  Status setQuadOptions(const QuadOptions& options);
+
+  // `in` as for toGray(). `camera` may be null (no pose). The last front-end frame (every stage's
+  // plane, for pictures and debug topics) stays available through lastFrame().
+  Status detect(ImageView<const uint8_t> in, PixelFormat format, const CameraIntrinsics* camera,
+                DetectionResult* out);
+  const FrontEndFrame& lastFrame() const { return frame_; }
+
+  // Stages 6-8 alone, on segments and a gray image from elsewhere (the FPGA front end).
+  Status detectFromSegments(const std::array<SegmentList, kNumDirections>& segments,
+                            ImageView<const uint8_t> gray, const CameraIntrinsics* camera,
+                            DetectionResult* out);
+
+  double tagSize(int id) const;
+
+ private:
+  Detector(const DetectorOptions& options, Decoder decoder);
+
+  DetectorOptions options_;
+  Decoder decoder_;
+  FrontEnd front_end_;
+  FrontEndFrame frame_;
+  std::vector<Quad> quads_;
+};
+
+}  // namespace ravven_tag

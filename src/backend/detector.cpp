@@ -1,0 +1,149 @@
+// The fused detector, stages 1-8 on one frame, each stage followed by a timing stamp.
+#include "ravven_tag/detector.h"
+
+#include <chrono>
+#include <cmath>
+
+#include "ravven_tag/stage_names.h"
+
+namespace ravven_tag {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double msSince(Clock::time_point* last) {
+  const auto now = Clock::now();
+  const double ms = std::chrono::duration<double, std::milli>(now - *last).count();
+  *last = now;
+  return ms;
+}
+
+Status checkQuadOptions(const QuadOptions& q) {
+  if (q.min_segment_length < 1 || !(q.max_gap_fraction >= 0) || !(q.min_gap_px >= 0) ||
+      !(q.min_area_px2 >= 0) || !(q.refine_search_px > 0) || q.max_quads < 0 ||
+      !(q.merge_gap_px >= 0) || !(q.merge_angle_deg >= 0) || !(q.min_contrast >= 0)) {
+    return Status::Error(StatusCode::kInvalidArgument, "detector: a quads option is out of range");
+  }
+  return Status::Ok();
+}
+
+Status checkFrontEndOptions(const FrontEndOptions& f) {
+  const BinarizeOptions& b = f.binarize;
+  if (b.k_hi_q8 < b.k_lo_q8) return Status::Error(StatusCode::kInvalidArgument, "detector: k_hi below k_lo");
+  if (b.t_mag_q13 < 0) return Status::Error(StatusCode::kInvalidArgument, "detector: t_mag below 0");
+  if (b.orientation_gate_q13 < 0 || b.orientation_gate_q13 > kQ13HalfPi)
+    return Status::Error(StatusCode::kInvalidArgument, "detector: orientation gate outside 0 .. pi/2");
+  const SegmenterOptions& s = f.segmenter;
+  if (s.label_capacity < 1 || s.label_capacity > 65535 || s.segment_capacity < 0 || s.segment_capacity > 65535 ||
+      s.min_pixels < 0)
+    return Status::Error(StatusCode::kInvalidArgument, "detector: a segmenter capacity is out of range");
+  return Status::Ok();
+}
+
+}  // namespace
+
+double DetectionResult::totalMs() const {
+  double t = 0;
+  for (const auto& s : timings) t += s.ms;
+  return t;
+}
+
+Detector::Detector(const DetectorOptions& options, Decoder decoder)
+    : options_(options), decoder_(std::move(decoder)), front_end_(options.front_end) {}
+
+Status Detector::create(const DetectorOptions& options, std::unique_ptr<Detector>* out) {
+  if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "detector: null output");
+  Status st = checkFrontEndOptions(options.front_end);
+  if (st.ok()) st = checkQuadOptions(options.quads);
+  if (!st.ok()) return st;
+  if (options.families.empty()) return Status::Error(StatusCode::kInvalidArgument, "detector: no tag family");
+  std::vector<TagFamily> families;
+  for (const auto& name : options.families) {
+    TagFamily f;
+    st = TagFamily::create(name, &f);
+    if (!st.ok()) return st;
+    families.push_back(std::move(f));
+  }
+  Decoder decoder(std::move(families), options.decode);
+  if (!decoder.status().ok()) return decoder.status();
+  out->reset(new Detector(options, std::move(decoder)));
+  return Status::Ok();
+}
+
+Status Detector::setFrontEndOptions(const FrontEndOptions& options) {
+  const Status st = checkFrontEndOptions(options);
+  if (!st.ok()) return st;
+  options_.front_end = options;
+  front_end_.setOptions(options);
+  return Status::Ok();
+}
+
+Status Detector::setQuadOptions(const QuadOptions& options) {
+  const Status st = checkQuadOptions(options);
+  if (!st.ok()) return st;
+  options_.quads = options;
+  return Status::Ok();
+}
+
+double Detector::tagSize(int id) const {
+  const auto it = options_.tag_sizes_m.find(id);
+  return it != options_.tag_sizes_m.end() ? it->second : options_.default_tag_size_m;
+}
+
+Status Detector::detect(ImageView<const uint8_t> in, PixelFormat format, const CameraIntrinsics* camera,
+                        DetectionResult* out) {
+  if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "detector: null result");
+  Status st = front_end_.process(in, format, &frame_);
+  if (!st.ok()) return st;
+  return detectFromSegments(frame_.segments, frame_.gray.cview(), camera, out);
+}
+
+Status Detector::detectFromSegments(const std::array<SegmentList, kNumDirections>& segments,
+                                    ImageView<const uint8_t> gray, const CameraIntrinsics* camera,
+                                    DetectionResult* out) {
+  if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "detector: null result");
+  // The front end's timings when it ran in this call (detect()), none otherwise.
+  const bool from_frame = &segments == &frame_.segments;
+  out->timings = from_frame ? frame_.timings : std::vector<StageTiming>();
+  out->detections.clear();
+  out->poses.clear();
+  out->pose_status.clear();
+  out->counters = DetectorCounters();
+  for (int d = 0; d < kNumDirections; ++d) {
+    out->counters.segments[d] = static_cast<uint32_t>(segments[d].segments.size());
+    out->counters.segment_overflow[d] = segments[d].segment_overflow;
+    out->counters.dropped_pixels[d] = segments[d].dropped_pixels;
+  }
+  auto last = Clock::now();
+  Status st = findQuads(segments, gray, options_.quads, &quads_, &out->counters.quads);
+  if (!st.ok()) return st;
+  out->timings.push_back({kStageQuads, msSince(&last)});
+
+  for (const Quad& q : quads_) {
+    st = decoder_.decode(gray, q, &out->detections);
+    if (!st.ok()) return st;
+  }
+  out->counters.decoded = static_cast<uint32_t>(out->detections.size());
+  deduplicate(&out->detections);
+  out->counters.detections = static_cast<uint32_t>(out->detections.size());
+  out->timings.push_back({kStageDecode, msSince(&last)});
+
+  if (camera != nullptr) {
+    out->poses.resize(out->detections.size());
+    out->pose_status.resize(out->detections.size());
+    for (std::size_t i = 0; i < out->detections.size(); ++i) {
+      const double size = tagSize(out->detections[i].id);
+      if (!(size > 0)) {
+        out->pose_status[i] = Status::Error(StatusCode::kInvalidArgument,
+                                            "unknown size of tag " + std::to_string(out->detections[i].id));
+        continue;
+      }
+      out->pose_status[i] = estimateTagPose(out->detections[i], *camera, size, options_.pose, &out->poses[i]);
+    }
+  }
+  out->timings.push_back({kStagePose, msSince(&last)});
+  return Status::Ok();
+}
+
+}  // namespace ravven_tag

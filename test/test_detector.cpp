@@ -1,0 +1,94 @@
+// The fused detector (stages 1-8) end to end on rendered scenes, beside AprilTag 3 on the same
+// frames: ids, corners against the ground truth, pose.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "ravven_tag/apriltag3_reference.h"
+#include "ravven_tag/detector.h"
+#include "ravven_tag/sim/scene.h"
+
+using namespace ravven_tag;
+
+namespace {
+
+double cornerError(const TagDetection& d, const sim::TagGroundTruth& t) {
+  double worst = 0;
+  for (int i = 0; i < 4; ++i) worst = std::max(worst, std::hypot(d.p[i].x - t.corners[i].x, d.p[i].y - t.corners[i].y));
+  return worst;
+}
+
+}  // namespace
+
+TEST(Detector, DemoSceneAllTagsWithCorrectCornersAndPose) {
+  sim::SceneSpec spec = sim::defaultDemoScene();
+  sim::RenderedScene scene;
+  ASSERT_TRUE(sim::renderScene(spec, &scene).ok());
+  DetectorOptions o;
+  o.default_tag_size_m = spec.tags[0].size_m;
+  std::unique_ptr<Detector> det;
+  ASSERT_TRUE(Detector::create(o, &det).ok());
+  CameraIntrinsics cam;
+  cam.fx = spec.camera.fx, cam.fy = spec.camera.fy, cam.cx = spec.camera.cx, cam.cy = spec.camera.cy;
+  DetectionResult r;
+  ASSERT_TRUE(det->detect(ImageView<const uint8_t>(scene.image.data, scene.image.cols, scene.image.rows, scene.image.step),
+                          PixelFormat::kMono8, &cam, &r).ok());
+  std::unique_ptr<AprilTag3Detector> ref;
+  ASSERT_TRUE(AprilTag3Detector::create(AprilTag3Options(), &ref).ok());
+  std::vector<TagDetection> at3;
+  ASSERT_TRUE(ref->detect(ImageView<const uint8_t>(scene.image.data, scene.image.cols, scene.image.rows, scene.image.step), &at3).ok());
+  int found = 0, found_at3 = 0;
+  double sq = 0, sq_at3 = 0;
+  for (const auto& t : scene.truth) {
+    for (std::size_t i = 0; i < r.detections.size(); ++i) {
+      const auto& d = r.detections[i];
+      if (d.id != t.id) continue;
+      ++found;
+      const double e = cornerError(d, t);
+      EXPECT_LT(e, 1.0) << "tag " << t.id;
+      for (int k = 0; k < 4; ++k) sq += std::pow(d.p[k].x - t.corners[k].x, 2) + std::pow(d.p[k].y - t.corners[k].y, 2);
+      ASSERT_TRUE(r.pose_status[i].ok()) << r.pose_status[i].toString();
+      const auto& p = r.poses[i];
+      EXPECT_NEAR(p.t[0], t.tvec[0], 0.02 * t.tvec[2]);
+      EXPECT_NEAR(p.t[1], t.tvec[1], 0.02 * t.tvec[2]);
+      EXPECT_NEAR(p.t[2], t.tvec[2], 0.03 * t.tvec[2]);
+    }
+    for (const auto& d : at3) {
+      if (d.id != t.id) continue;
+      ++found_at3;
+      for (int k = 0; k < 4; ++k) sq_at3 += std::pow(d.p[k].x - t.corners[k].x, 2) + std::pow(d.p[k].y - t.corners[k].y, 2);
+    }
+  }
+  std::printf("[detector] demo scene: ravven %d/%zu tags (corner RMS %.3f px, %zu detections), AprilTag 3 %d (corner RMS %.3f px)\n",
+              found, scene.truth.size(), std::sqrt(sq / std::max(1, 4 * found)), r.detections.size(), found_at3,
+              std::sqrt(sq_at3 / std::max(1, 4 * found_at3)));
+  std::printf("[detector] stage ms:");
+  for (const auto& s : r.timings) std::printf(" %s %.2f", s.stage, s.ms);
+  std::printf("\n");
+  EXPECT_EQ(found, static_cast<int>(scene.truth.size()));
+  EXPECT_EQ(r.detections.size(), scene.truth.size());  // no false positives
+}
+
+TEST(Detector, BadOptionsAndInput) {
+  DetectorOptions o;
+  o.families = {"tag99h99"};
+  std::unique_ptr<Detector> det;
+  EXPECT_FALSE(Detector::create(o, &det).ok());
+  o = DetectorOptions();
+  o.front_end.binarize.k_lo_q8 = 2000, o.front_end.binarize.k_hi_q8 = 100;
+  EXPECT_FALSE(Detector::create(o, &det).ok());
+  ASSERT_TRUE(Detector::create(DetectorOptions(), &det).ok());
+  DetectionResult r;
+  uint8_t tiny[9] = {};
+  EXPECT_FALSE(det->detect(ImageView<const uint8_t>(tiny, 3, 3, 3), PixelFormat::kMono8, nullptr, &r).ok());
+  // Unknown tag size: the detection stands, its pose reports the error.
+  sim::RenderedScene scene;
+  ASSERT_TRUE(sim::renderScene(sim::defaultDemoScene(), &scene).ok());
+  CameraIntrinsics cam;
+  cam.fx = cam.fy = 600, cam.cx = 376, cam.cy = 240;
+  ASSERT_TRUE(det->detect(ImageView<const uint8_t>(scene.image.data, scene.image.cols, scene.image.rows, scene.image.step),
+                          PixelFormat::kMono8, &cam, &r).ok());
+  ASSERT_FALSE(r.detections.empty());
+  for (const auto& s : r.pose_status) EXPECT_FALSE(s.ok());
+}
