@@ -1,0 +1,160 @@
+// Image files for the tools (see image_io.h).
+#include "common/image_io.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace ravven_tag {
+namespace tools {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// Decoders (libpng, libjpeg) print their own complaints straight to file descriptor 2; the tool
+// promises exactly one line per bad file, so they are muted while a file is decoded.
+class ScopedStderrSilence {
+ public:
+  ScopedStderrSilence() {
+    std::fflush(stderr);
+    saved_ = ::dup(STDERR_FILENO);
+    const int null_fd = ::open("/dev/null", O_WRONLY);
+    if (saved_ >= 0 && null_fd >= 0) ::dup2(null_fd, STDERR_FILENO);
+    if (null_fd >= 0) ::close(null_fd);
+  }
+  ~ScopedStderrSilence() {
+    std::fflush(stderr);
+    if (saved_ >= 0) {
+      ::dup2(saved_, STDERR_FILENO);
+      ::close(saved_);
+    }
+  }
+  ScopedStderrSilence(const ScopedStderrSilence&) = delete;
+  ScopedStderrSilence& operator=(const ScopedStderrSilence&) = delete;
+
+ private:
+  int saved_ = -1;
+};
+
+bool readFileBytes(const std::string& path, std::vector<uchar>* bytes, std::string* reason) {
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) {
+    *reason = "is a directory, not an image";
+    return false;
+  }
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (f == nullptr) {
+    *reason = std::string("cannot open: ") + std::strerror(errno);
+    return false;
+  }
+  bytes->clear();
+  uchar buf[1 << 16];
+  size_t n = 0;
+  while ((n = std::fread(buf, 1, sizeof(buf), f)) > 0) bytes->insert(bytes->end(), buf, buf + n);
+  const bool failed = std::ferror(f) != 0;
+  std::fclose(f);
+  if (failed) {
+    *reason = "read error";
+    return false;
+  }
+  if (bytes->empty()) {
+    *reason = "empty file (0 bytes), not an image";
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+// Any decoded image -> 8-bit mono or BGR: 16-bit scaled by 1/257, signed types offset to the
+// middle, floats in [0, 1] scaled by 255 (others saturated), 32-bit integers min-max stretched;
+// alpha dropped; gray + alpha keeps the gray.
+bool toEightBit(const cv::Mat& in, InputImage* out, std::string* reason) {
+  cv::Mat m;
+  switch (in.depth()) {
+    case CV_8U:
+      m = in;
+      break;
+    case CV_16U:
+      in.convertTo(m, CV_8U, 1.0 / 257.0);
+      out->note = "16-bit scaled to 8-bit";
+      break;
+    case CV_8S:
+      in.convertTo(m, CV_8U, 1.0, 128.0);
+      out->note = "signed 8-bit offset by 128";
+      break;
+    case CV_16S:
+      in.convertTo(m, CV_8U, 1.0 / 257.0, 128.0);
+      out->note = "signed 16-bit scaled to 8-bit";
+      break;
+    case CV_32F:
+    case CV_64F: {
+      double lo = 0.0, hi = 0.0;
+      cv::minMaxLoc(in.reshape(1), &lo, &hi);
+      const bool unit = lo >= 0.0 && hi <= 1.0;
+      in.convertTo(m, CV_8U, unit ? 255.0 : 1.0);
+      out->note = unit ? "float [0, 1] scaled to 8-bit" : "float saturated to 8-bit";
+      break;
+    }
+    default: {
+      double lo = 0.0, hi = 0.0;
+      cv::minMaxLoc(in.reshape(1), &lo, &hi);
+      const double scale = hi > lo ? 255.0 / (hi - lo) : 1.0;
+      in.convertTo(m, CV_8U, scale, -lo * scale);
+      out->note = "32-bit stretched to 8-bit";
+      break;
+    }
+  }
+  switch (m.channels()) {
+    case 1:
+      out->pixels = m;
+      out->format = PixelFormat::kMono8;
+      break;
+    case 2:
+      cv::extractChannel(m, out->pixels, 0);
+      out->format = PixelFormat::kMono8;
+      out->note += std::string(out->note.empty() ? "" : ", ") + "alpha dropped";
+      break;
+    case 3:
+      out->pixels = m;
+      out->format = PixelFormat::kBgr8;
+      break;
+    case 4:
+      cv::cvtColor(m, out->pixels, cv::COLOR_BGRA2BGR);
+      out->format = PixelFormat::kBgr8;
+      out->note += std::string(out->note.empty() ? "" : ", ") + "alpha dropped";
+      break;
+    default:
+      *reason = "unsupported image with " + std::to_string(m.channels()) + " channels";
+      return false;
+  }
+  return true;
+}
+
+bool loadImage(const std::string& path, InputImage* img, std::string* reason) {
+  std::vector<uchar> bytes;
+  if (!readFileBytes(path, &bytes, reason)) return false;
+  cv::Mat decoded;
+  {
+    ScopedStderrSilence silence;
+    decoded = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
+  }
+  if (decoded.empty()) {
+    *reason = "cannot decode: not an image, or a truncated or corrupt file";
+    return false;
+  }
+  return toEightBit(decoded, img, reason);
+}
+
+
+}  // namespace tools
+}  // namespace ravven_tag
