@@ -7,9 +7,9 @@
 //     square-to-quad solution, double). Quads that are not finite, not strictly convex, or larger
 //     than 1e6 px are rejected. Either winding is accepted (a clockwise quad is mirrored back
 //     to counter-clockwise first); the output always follows detection.h.
-//  2. Black / white model fitted on the border (AprilTag 3's "graymodel"): the cells of the ring
-//     just inside the outer edge of the border and of the ring just outside it are sampled at their
-//     centres (bilinear, through H), and each ring gets its own least-squares plane
+//  2. Black / white model fitted on the border (AprilTag 3's "graymodel"): the cells of the
+//     ring just inside the outer edge of the border and of the ring just outside it are sampled
+//     at their centres (bilinear, through H), and each ring gets its own least-squares plane
 //     I = a*x + b*y + c over tag coordinates, so a lighting gradient across the tag is followed.
 //     Which ring is dark depends on the family (reversed_border). Outer-ring samples outside the
 //     image are skipped; every other sample must lie inside the image or the quad is dropped.
@@ -18,7 +18,10 @@
 //        (AprilTag 3's qtp.min_white_black_diff, default 5), so a uniform quad never decodes;
 //      - border consistency (an addition to AprilTag 3): at most max_border_error_fraction of
 //        the ring samples may fall on the wrong side of the threshold; on random texture about
-//        half of them do, so this removes almost every false quad before the code book is asked.
+//        half of them do, so this removes almost every false quad before the code book is asked
+//        (test_decode: 10000 random quads on smoothed noise gave 1 false tag36h11 without it, 0
+//        with it), while corners jittered by up to 2 px on the demo scene decode exactly as
+//        often with it as without.
 //  4. Each data bit is sampled (bilinear) at its cell centre, minus the threshold there (the
 //     midpoint of the two planes). The values sit on the total_width x total_width cell grid
 //     (border cells filled with their own samples), and are sharpened as AprilTag 3 does:
@@ -31,6 +34,9 @@
 //     the black bits), each mean with one extra count in its denominator (so an all-white code
 //     scores 0). It is the *averaged* variant, not the minimum over bits, so its numbers compare
 //     directly with apriltag_detection_t::decision_margin.
+// Differences from AprilTag 3, which explain margins within about +-12 % of libapriltag's on the
+// same quads (test_decode): border samples are bilinear (AprilTag 3 takes the nearest pixel), and
+// the border cells enter the sharpening with their own samples (AprilTag 3 uses 0 there).
 //
 // Output corners are the input corners, cyclically shifted so that p[0] is the upright tag's
 // (-1, +1) corner; H is rotated to match, c = H * (0, 0, 1).
@@ -47,10 +53,12 @@
 // bits; a code within max_hamming of the read word agrees with it on at least one whole chunk,
 // so each chunk value indexes (through a hash) the codes that contain it, and the few candidates
 // found are checked with a popcount. The answer is exact (the nearest code within max_hamming).
-// Memory is ncodes * (max_hamming + 1) * 4 bytes plus the bucket offsets: about 15 KB for
-// tag36h11 at max_hamming 2, about 1.6 MB for tagCircle49h12 (65535 codes) at max_hamming 3; no
-// neighbour table of ~ncodes * C(nbits, <=3) words (4.6 M entries for tag36h11 at 3, 80 M for
-// tagCircle49h12 at 2) is ever built, so max_hamming 3 costs no memory to speak of.
+// Memory (lookupBytes(), with the sampling layout) is about 4 * ncodes * (max_hamming + 1) bytes
+// for the entries plus up to twice that for the bucket offsets: 23 KB for tag36h11 at
+// max_hamming 2, 29 KB at 3; 2.1 MB for tagCircle49h12 (65535 codes) at 3; built in well under
+// 1 ms for tag36h11, under 20 ms for the big families. No neighbour table of ncodes * C(nbits, <=
+// max_hamming) words (391 k entries for tag36h11 at 2, 4.6 M at 3, 80 M for tagCircle49h12 at 2) is
+// ever built, so max_hamming 3 needs nothing lazy: it costs one more chunk per family.
 //
 // Threading: TagFamily and Decoder are movable, not copyable; Decoder::decode is const and
 // touches no shared mutable state, so one Decoder may decode from many threads at once.

@@ -16,8 +16,9 @@
 //     more than 35 degrees for most segments.
 //  3. Merge collinear pieces: an edge split between two Kirsch directions or broken by noise
 //     becomes one segment when the pieces are nearly collinear, the same way round, and close.
-//  4. Connect: the end of each segment to the start of others nearby (a grid over start points,
-//     not all pairs) that turn left by 30..150 degrees; depth-4 search for closed loops.
+//  4. Connect: each segment to the others that turn left by 30..150 degrees and whose lines meet
+//     near its end and near their start, either segment allowed to run on past the corner (a
+//     grid over segment bounding boxes, not all pairs); depth-4 search for closed loops.
 //  5. Corners: intersections of consecutive segment lines; reject non-convex, tiny or
 //     degenerate quads; duplicates (the same loop found from another start) are removed.
 //  6. Refine: for each edge, sample the gray image along the normal at points spread along the
@@ -38,18 +39,18 @@
 namespace ravven_tag {
 
 struct QuadOptions {
-  // Shortest segment used, in pixels (|dx| + |dy|). Default 6. Lower finds smaller tags and
+  // Shortest segment used, in pixels (|dx| + |dy|). Default 4. Lower finds smaller tags and
   // costs more time; tags smaller than ~4x this on a side are missed.
-  int min_segment_length = 6;
+  int min_segment_length = 4;
   // Largest angle between a segment's normal and its theta, degrees, when orienting by theta
   // (no gray image). Default 35.
   double max_theta_misalignment_deg = 35.0;
   // Smallest contrast across a segment, gray levels, when orienting on the gray image. Default 8.
   double min_contrast = 8.0;
   // Largest gap between the end of one segment and the start of the next, as a fraction of the
-  // shorter one's length, and at least min_gap_px. Defaults 0.5 and 4 px.
+  // shorter one's length, and at least min_gap_px. Defaults 0.5 and 6 px.
   double max_gap_fraction = 0.5;
-  double min_gap_px = 4.0;
+  double min_gap_px = 6.0;
   // Collinear merge: pieces within this angle (degrees) and gap (px) become one segment.
   double merge_angle_deg = 12.0;
   double merge_gap_px = 6.0;

@@ -3,13 +3,6 @@
 // AprilTag 3's decision margin; and the de-duplication of detections. See decode.h.
 #include "ravven_tag/decode.h"
 
-#include <algorithm>
-#include <array>
-#include <cmath>
-#include <limits>
-#include <numeric>
-#include <utility>
-
 #include <apriltag/apriltag.h>
 #include <apriltag/tag16h5.h>
 #include <apriltag/tag25h9.h>
@@ -20,6 +13,13 @@
 #include <apriltag/tagCustom48h12.h>
 #include <apriltag/tagStandard41h12.h>
 #include <apriltag/tagStandard52h13.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <utility>
 
 namespace ravven_tag {
 namespace {
@@ -134,8 +134,8 @@ struct Decoder::FamilyTable {
   // Sample points in tag coordinates: first the ring cells, then the data bits (bit order).
   int ring_count = 0;
   std::vector<double> sample_x, sample_y;
-  std::vector<int> sample_cell;      // grid cell of each sample
-  std::vector<uint8_t> ring_outer;   // per ring sample: 1 = ring just outside the border edge
+  std::vector<int> sample_cell;     // grid cell of each sample
+  std::vector<uint8_t> ring_outer;  // per ring sample: 1 = ring just outside the border edge
   // Per data bit: its 4-neighbour grid cells (-1 where off the grid), for the sharpening.
   std::vector<std::array<int, 4>> bit_neighbours;
   // rotated_cell[r][i]: the grid cell that holds bit i when the tag is turned by r quarter turns.
@@ -151,9 +151,12 @@ struct Decoder::FamilyTable {
   std::vector<uint32_t> entries;
 
   uint32_t bucketOf(int chunk, uint64_t word) const {
-    const uint64_t key = (word >> chunk_shift[chunk]) & ((uint64_t{1} << chunk_len[chunk]) - 1);
+    const int len = chunk_len[chunk];
+    const uint64_t key =
+        (word >> chunk_shift[chunk]) & (len >= 64 ? ~uint64_t{0} : (uint64_t{1} << len) - 1);
     // Mixing the chunk number in keeps equal values of different chunks apart.
-    const uint64_t h = (key + static_cast<uint64_t>(chunk) * 0x632BE59BD9B4E019ull) * kHashMultiplier;
+    const uint64_t h =
+        (key + static_cast<uint64_t>(chunk) * 0x632BE59BD9B4E019ull) * kHashMultiplier;
     return static_cast<uint32_t>(h >> (64 - bucket_log2));
   }
 
@@ -184,9 +187,8 @@ struct Decoder::FamilyTable {
 
   std::size_t bytes() const {
     return entries.size() * sizeof(uint32_t) + offsets.size() * sizeof(uint32_t) +
-           (sample_x.size() + sample_y.size()) * sizeof(double) +
-           sample_cell.size() * sizeof(int) + ring_outer.size() +
-           bit_neighbours.size() * sizeof(std::array<int, 4>) +
+           (sample_x.size() + sample_y.size()) * sizeof(double) + sample_cell.size() * sizeof(int) +
+           ring_outer.size() + bit_neighbours.size() * sizeof(std::array<int, 4>) +
            4 * rotated_cell[0].size() * sizeof(int);
   }
 };
@@ -324,7 +326,8 @@ Status buildTable(const TagFamily& family, int max_hamming, Decoder::FamilyTable
   std::vector<uint32_t> fill(t->offsets.begin(), t->offsets.end() - 1);
   for (int j = 0; j < t->chunks; ++j) {
     for (uint32_t c = 0; c < t->ncodes; ++c) {
-      t->entries[fill[static_cast<std::size_t>(j) * buckets + t->bucketOf(j, t->codes[c] & mask)]++] = c;
+      t->entries[fill[static_cast<std::size_t>(j) * buckets +
+                      t->bucketOf(j, t->codes[c] & mask)]++] = c;
     }
   }
   return Status::Ok();
@@ -424,8 +427,8 @@ bool quadHomography(const Quad& in, Quad* quad, std::array<double, 9>* H) {
   const double e = q3.y - q0.y + h * q3.y;
   const double f = q0.y;
   // Tag coordinates: u = (x + 1) / 2, v = (y + 1) / 2; then scale so that H[8] = 1.
-  double m[9] = {a / 2, b / 2, (a + b) / 2 + c, d / 2, e / 2, (d + e) / 2 + f,
-                 g / 2, h / 2, (g + h) / 2 + 1};
+  double m[9] = {a / 2,           b / 2, (a + b) / 2 + c, d / 2,          e / 2,
+                 (d + e) / 2 + f, g / 2, h / 2,           (g + h) / 2 + 1};
   // w at the tag centre is positive for a convex quad; anything else is numerical garbage.
   if (!(m[8] > 0.0) || !std::isfinite(m[8])) return false;
   for (int i = 0; i < 9; ++i) {
@@ -600,8 +603,8 @@ Decoder::Decoder(std::vector<TagFamily> families, DecoderOptions options)
   tables_.resize(families_.size());
   for (std::size_t i = 0; i < families_.size(); ++i) {
     if (!families_[i].valid()) {
-      status_ = Status::Error(StatusCode::kInvalidArgument,
-                              "family " + std::to_string(i) + " is empty");
+      status_ =
+          Status::Error(StatusCode::kInvalidArgument, "family " + std::to_string(i) + " is empty");
     } else {
       status_ = buildTable(families_[i], o.max_hamming, &tables_[i]);
     }

@@ -85,6 +85,54 @@ class PointGrid {
   std::vector<int> start_, items_;
 };
 
+// Uniform grid holding each segment in every cell its bounding box (grown by `margin`) covers:
+// a query at a point returns every segment passing within about `margin` of it, however long.
+class SegmentGrid {
+ public:
+  SegmentGrid(double cell, double margin, const std::vector<OrientedSegment>& segs) : cell_(cell) {
+    double max_x = 1, max_y = 1;
+    for (const auto& s : segs) {
+      max_x = std::max({max_x, s.start.x, s.end.x});
+      max_y = std::max({max_y, s.start.y, s.end.y});
+    }
+    cols_ = static_cast<int>((max_x + margin) / cell_) + 2;
+    rows_ = static_cast<int>((max_y + margin) / cell_) + 2;
+    cells_.assign(static_cast<std::size_t>(cols_) * rows_, {});
+    for (std::size_t i = 0; i < segs.size(); ++i) {
+      const auto& s = segs[i];
+      const int x0 = clampCol(std::min(s.start.x, s.end.x) - margin);
+      const int x1 = clampCol(std::max(s.start.x, s.end.x) + margin);
+      const int y0 = clampRow(std::min(s.start.y, s.end.y) - margin);
+      const int y1 = clampRow(std::max(s.start.y, s.end.y) + margin);
+      for (int y = y0; y <= y1; ++y)
+        for (int x = x0; x <= x1; ++x) cells_[static_cast<std::size_t>(y) * cols_ + x].push_back(static_cast<int>(i));
+    }
+  }
+  const std::vector<int>& at(const Point2d& p) const {
+    return cells_[static_cast<std::size_t>(clampRow(p.y)) * cols_ + clampCol(p.x)];
+  }
+
+ private:
+  int clampCol(double x) const { return std::min(cols_ - 1, std::max(0, static_cast<int>(x / cell_))); }
+  int clampRow(double y) const { return std::min(rows_ - 1, std::max(0, static_cast<int>(y / cell_))); }
+  double cell_;
+  int cols_ = 0, rows_ = 0;
+  std::vector<std::vector<int>> cells_;
+};
+
+// Where a corner between segment a (ending there) and b (starting there) may lie: on a's line
+// past a's middle and at most `gap` beyond its end; on b's line at most `gap` before b's start
+// and before b's middle. Either segment may overshoot the corner (an edge of the tag that runs on
+// along a neighbouring edge of the same orientation, e.g. the side of the box a tag is printed on).
+bool cornerFits(const Point2d& corner, const OrientedSegment& a, double len_a, const OrientedSegment& b,
+                double len_b, double gap) {
+  const Point2d ua{(a.end.x - a.start.x) / len_a, (a.end.y - a.start.y) / len_a};
+  const Point2d ub{(b.end.x - b.start.x) / len_b, (b.end.y - b.start.y) / len_b};
+  const double ta = (corner.x - a.start.x) * ua.x + (corner.y - a.start.y) * ua.y;
+  const double tb = (corner.x - b.start.x) * ub.x + (corner.y - b.start.y) * ub.y;
+  return ta >= 0.5 * len_a && ta <= len_a + gap && tb >= -gap && tb <= 0.5 * len_b;
+}
+
 // Bilinear sample of the gray image; false outside.
 inline bool sampleGray(const ImageView<const uint8_t>& g, double x, double y, double* v) {
   if (!(x >= 0 && y >= 0 && x <= g.width - 1.001 && y <= g.height - 1.001)) return false;
@@ -319,28 +367,24 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   const std::size_t n = segs.size();
   std::vector<double> len(n);
   std::vector<Line> lines(n);
-  std::vector<Point2d> starts(n);
-  double max_len = 1;
   for (std::size_t i = 0; i < n; ++i) {
     len[i] = dist(segs[i].start, segs[i].end);
     lines[i] = lineOf(segs[i]);
-    starts[i] = segs[i].start;
-    max_len = std::max(max_len, len[i]);
   }
-  // Children: segments whose start is near this one's end, turning left by 30..150 degrees.
-  const double max_gap = std::max(o.min_gap_px, o.max_gap_fraction * max_len);
-  const PointGrid grid(std::max(8.0, std::min(max_gap, 32.0)), starts);
+  // Children: segments turning left by 30..150 degrees whose line meets this one's near its end
+  // and near their own start (cornerFits), found through a grid of segment bounding boxes.
+  const SegmentGrid grid(16.0, o.min_gap_px, segs);
   std::vector<std::vector<int>> children(n);
   const double min_sin = std::sin(30 * kDegToRad);
   for (std::size_t i = 0; i < n; ++i) {
-    const double radius = std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
-    grid.forNear(segs[i].end, radius, [&](int j) {
-      if (j == static_cast<int>(i)) return;
-      const double gap = dist(segs[i].end, segs[j].start);
-      if (gap > std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]))) return;
-      if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
+    for (int j : grid.at(segs[i].end)) {
+      if (j == static_cast<int>(i)) continue;
+      if (cross(lines[i].u, lines[j].u) > -min_sin) continue;  // must turn left on the screen
+      const double gap = std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]));
+      Point2d corner;
+      if (!intersect(lines[i], lines[j], &corner) || !cornerFits(corner, segs[i], len[i], segs[j], len[j], gap)) continue;
       children[i].push_back(j);
-    });
+    }
   }
   // Depth-4 loop search; the first segment has the smallest index, so each loop is found once.
   std::vector<Quad> quads;
@@ -360,13 +404,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
           for (int k = 0; k < 4 && ok; ++k) {
             // Corner k sits between segment k-1 and segment k.
             ok = intersect(lines[loop[(k + 3) % 4]], lines[loop[k]], &q.p[k]);
-            // It must lie near both segments' ends (not far out on an extension).
-            if (ok) {
-              const auto& s_prev = segs[loop[(k + 3) % 4]];
-              const auto& s_next = segs[loop[k]];
-              const double reach = std::max(o.min_gap_px * 2, 0.5 * std::min(len[loop[k]], len[loop[(k + 3) % 4]]));
-              ok = dist(q.p[k], s_prev.end) <= reach && dist(q.p[k], s_next.start) <= reach;
-            }
+
           }
           if (!ok || !convexCcw(q, o.min_area_px2)) {
             ++c.rejected;
