@@ -16,7 +16,7 @@
 //     more than 35 degrees for most segments.
 //  3. Merge collinear pieces: an edge split between two Kirsch directions or broken by noise
 //     becomes one segment when the pieces are nearly collinear, the same way round, and close.
-//  4. Connect: each segment to the others that turn left by 30..150 degrees and whose lines meet
+//  4. Connect: each segment to the others that turn left by min_turn_deg..180-min_turn_deg and whose lines meet
 //     near its end and near their start, either segment allowed to run on past the corner (a
 //     grid over segment bounding boxes, not all pairs); depth-4 search for closed loops.
 //  5. Corners: intersections of consecutive segment lines; reject non-convex, tiny or
@@ -51,6 +51,10 @@ struct QuadOptions {
   // shorter one's length, and at least min_gap_px. Defaults 0.5 and 6 px.
   double max_gap_fraction = 0.5;
   double min_gap_px = 6.0;
+  // Smallest turn between consecutive sides, degrees (the largest interior angle is 180 minus
+  // this). Default 15: strongly foreshortened tags have interior angles near 160 degrees;
+  // AprilTag 3 allows 170.
+  double min_turn_deg = 15.0;
   // Collinear merge: pieces within this angle (degrees) and gap (px) become one segment.
   double merge_angle_deg = 12.0;
   double merge_gap_px = 6.0;

@@ -85,31 +85,41 @@ class PointGrid {
   std::vector<int> start_, items_;
 };
 
-// Uniform grid holding each segment in every cell its bounding box (grown by `margin`) covers:
-// a query at a point returns every segment passing within about `margin` of it, however long.
+// Uniform grid holding each segment in every cell its bounding box, grown by its own margin,
+// covers: a query around a point visits every segment that may pass within reach of it.
 class SegmentGrid {
  public:
-  SegmentGrid(double cell, double margin, const std::vector<OrientedSegment>& segs) : cell_(cell) {
+  SegmentGrid(double cell, const std::vector<OrientedSegment>& segs, const std::vector<double>& margin)
+      : cell_(cell), stamp_(segs.size(), 0) {
     double max_x = 1, max_y = 1;
-    for (const auto& s : segs) {
-      max_x = std::max({max_x, s.start.x, s.end.x});
-      max_y = std::max({max_y, s.start.y, s.end.y});
+    for (std::size_t i = 0; i < segs.size(); ++i) {
+      max_x = std::max({max_x, segs[i].start.x + margin[i], segs[i].end.x + margin[i]});
+      max_y = std::max({max_y, segs[i].start.y + margin[i], segs[i].end.y + margin[i]});
     }
-    cols_ = static_cast<int>((max_x + margin) / cell_) + 2;
-    rows_ = static_cast<int>((max_y + margin) / cell_) + 2;
+    cols_ = static_cast<int>(max_x / cell_) + 2;
+    rows_ = static_cast<int>(max_y / cell_) + 2;
     cells_.assign(static_cast<std::size_t>(cols_) * rows_, {});
     for (std::size_t i = 0; i < segs.size(); ++i) {
       const auto& s = segs[i];
-      const int x0 = clampCol(std::min(s.start.x, s.end.x) - margin);
-      const int x1 = clampCol(std::max(s.start.x, s.end.x) + margin);
-      const int y0 = clampRow(std::min(s.start.y, s.end.y) - margin);
-      const int y1 = clampRow(std::max(s.start.y, s.end.y) + margin);
+      const int x0 = clampCol(std::min(s.start.x, s.end.x) - margin[i]);
+      const int x1 = clampCol(std::max(s.start.x, s.end.x) + margin[i]);
+      const int y0 = clampRow(std::min(s.start.y, s.end.y) - margin[i]);
+      const int y1 = clampRow(std::max(s.start.y, s.end.y) + margin[i]);
       for (int y = y0; y <= y1; ++y)
         for (int x = x0; x <= x1; ++x) cells_[static_cast<std::size_t>(y) * cols_ + x].push_back(static_cast<int>(i));
     }
   }
-  const std::vector<int>& at(const Point2d& p) const {
-    return cells_[static_cast<std::size_t>(clampRow(p.y)) * cols_ + clampCol(p.x)];
+  // Calls f(j) once for each segment stored in the cells within `radius` of p.
+  template <typename F>
+  void forNear(const Point2d& p, double radius, F f) {
+    ++query_;
+    for (int y = clampRow(p.y - radius); y <= clampRow(p.y + radius); ++y)
+      for (int x = clampCol(p.x - radius); x <= clampCol(p.x + radius); ++x)
+        for (int j : cells_[static_cast<std::size_t>(y) * cols_ + x]) {
+          if (stamp_[j] == query_) continue;
+          stamp_[j] = query_;
+          f(j);
+        }
   }
 
  private:
@@ -118,6 +128,8 @@ class SegmentGrid {
   double cell_;
   int cols_ = 0, rows_ = 0;
   std::vector<std::vector<int>> cells_;
+  std::vector<uint32_t> stamp_;
+  uint32_t query_ = 0;
 };
 
 // Where a corner between segment a (ending there) and b (starting there) may lie: on a's line
@@ -225,8 +237,10 @@ bool sameQuad(const Quad& a, const Quad& b, double tol) {
 
 namespace {
 
-// Contrast across the segment (right side minus left side), at 1/4, 1/2, 3/4 of its length;
-// 0 when the three disagree in sign or are too weak.
+// Contrast across the segment (right side minus left side), at 1/4, 1/2 and 3/4 of its length;
+// 0 when the three disagree in sign or one is weaker than `min_contrast`. (Measured on the peer
+// photos: five samples with a 3-of-5 vote find fewer tags, 47 against 49 of 58, because more
+// stray segments then compete for the collinear merges.)
 double sideContrast(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double min_contrast) {
   const Point2d d = sub(b, a);
   const double n = norm(d);
@@ -371,20 +385,25 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     len[i] = dist(segs[i].start, segs[i].end);
     lines[i] = lineOf(segs[i]);
   }
-  // Children: segments turning left by 30..150 degrees whose line meets this one's near its end
+  // Children: segments turning left by min_turn_deg .. 180 - min_turn_deg degrees whose line meets this one's near its end
   // and near their own start (cornerFits), found through a grid of segment bounding boxes.
-  const SegmentGrid grid(16.0, o.min_gap_px, segs);
+  // The corner lies within gap <= max(min_gap, fraction * len_b) of b's span, and a's end lies
+  // within max(gap, len_a / 2) of the corner: b is stored with its own margin, a queries around
+  // its end with half its length.
+  std::vector<double> margin(n);
+  for (std::size_t i = 0; i < n; ++i) margin[i] = std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
+  SegmentGrid grid(16.0, segs, margin);
   std::vector<std::vector<int>> children(n);
-  const double min_sin = std::sin(30 * kDegToRad);
+  const double min_sin = std::sin(o.min_turn_deg * kDegToRad);
   for (std::size_t i = 0; i < n; ++i) {
-    for (int j : grid.at(segs[i].end)) {
-      if (j == static_cast<int>(i)) continue;
-      if (cross(lines[i].u, lines[j].u) > -min_sin) continue;  // must turn left on the screen
+    grid.forNear(segs[i].end, std::max(o.min_gap_px, 0.5 * len[i]), [&](int j) {
+      if (j == static_cast<int>(i)) return;
+      if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
       const double gap = std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]));
       Point2d corner;
-      if (!intersect(lines[i], lines[j], &corner) || !cornerFits(corner, segs[i], len[i], segs[j], len[j], gap)) continue;
+      if (!intersect(lines[i], lines[j], &corner) || !cornerFits(corner, segs[i], len[i], segs[j], len[j], gap)) return;
       children[i].push_back(j);
-    }
+    });
   }
   // Depth-4 loop search; the first segment has the smallest index, so each loop is found once.
   std::vector<Quad> quads;
