@@ -1,8 +1,16 @@
 // Tests of stage 8 `pose` (include/ravven_tag/pose.h, DESIGN.md "Pose"): exact poses from
 // noise-free projections (with and without strong distortion), covariance consistency (NEES)
-// under corner noise, rendered scenes, the ViSP photo's published poses (corner order, pixel
-// convention and tag frame of its files worked out here), the ambiguity, the helpers and bad
-// input.
+// under corner noise, rendered scenes, the ViSP photo's published poses, the ambiguity, the
+// helpers and bad input.
+//
+// ViSP files (../shared/peer-data/visp-apriltag), as worked out in VispPhotoGroundTruth:
+//  * ground_truth_detection.txt: per tag AprilTag 3's det->p[0..3] in its order (ours), each
+//    line `v u` = (y, x), pixel centres at +0.5 (AprilTag 3's convention; ours = file - 0.5).
+//  * ground_truth_pose.txt: `t theta_u` of the tag in the camera frame, computed from those
+//    corners unshifted with the given intrinsics, tag frame = ours turned 180 degrees about x
+//    (x right, y up, z out of the tag: R_file = R_ours * diag(1, -1, -1), t the same).
+//  * Our IPPE pose from the file's corners is within 0.28 mm and 0.16 degrees of every one of
+//    the 12 (0.27 mm, 0.06 degrees with the LM refinement).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -98,20 +106,24 @@ TagDetection detectionFrom(const std::array<cv::Point2d, 4>& c) {
 }
 
 // A random pose as the brief asks: distance 0.3 .. 5 m along a ray into the field of view, size
-// 0.05 .. 0.5 m, tilt 0 .. 70 degrees about a random axis in the tag plane, any roll; resampled
+// 0.05 .. 0.5 m, tilt 0 .. 70 degrees from facing the camera (tag normal against the line of
+// sight) about a random axis in the tag plane, any roll; resampled
 // until all four corners are in front of the camera and inside the image.
-TruePose samplePose(std::mt19937_64& rng, const CameraIntrinsics& cam) {
+TruePose samplePose(std::mt19937_64& rng, const CameraIntrinsics& cam, double min_tilt_deg = 0.0,
+                    double max_tilt_deg = 70.0) {
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   for (;;) {
     TruePose p;
     const double dist = 0.3 + 4.7 * u01(rng);
     p.size = 0.05 + 0.45 * u01(rng);
-    const double tilt = 70.0 * kDeg * u01(rng);
+    const double tilt = (min_tilt_deg + (max_tilt_deg - min_tilt_deg) * u01(rng)) * kDeg;
     const double phi = 2 * kPi * u01(rng);
     const double roll = 2 * kPi * u01(rng) - kPi;
-    p.R = Eigen::AngleAxisd(tilt, Vec3(std::cos(phi), std::sin(phi), 0)).toRotationMatrix() * rotZ(roll);
     const Vec3 ray((u01(rng) * kWidth - cam.cx) / cam.fx, (u01(rng) * kHeight - cam.cy) / cam.fy, 1.0);
     p.t = dist * ray.normalized();
+    // Tilt against the line of sight (the angle that matters), not against the optical axis.
+    const Mat3 face_ray = Eigen::Quaterniond::FromTwoVectors(Vec3::UnitZ(), ray).toRotationMatrix();
+    p.R = face_ray * Eigen::AngleAxisd(tilt, Vec3(std::cos(phi), std::sin(phi), 0)).toRotationMatrix() * rotZ(roll);
     const double h = 0.5 * p.size;
     bool ok = true;
     for (const Vec3& o : {Vec3(-h, h, 0), Vec3(h, h, 0), Vec3(h, -h, 0), Vec3(-h, -h, 0)}) {
@@ -164,7 +176,8 @@ void expectExactPoses(bool distorted) {
     worst_rot = std::max(worst_rot, rot);
     worst_trans = std::max(worst_trans, trans);
     worst_err = std::max(worst_err, pose.reprojection_error);
-    ASSERT_LT(rot, 1e-6) << "trial " << trial;
+    ASSERT_LT(rot, 1e-6) << "trial " << trial << ", truth rvec " << so3Log(truth.R).transpose()
+                         << ", t " << truth.t.transpose() << ", size " << truth.size;
     ASSERT_LT(trans, 1e-6) << "trial " << trial;
     ASSERT_LE(pose.reprojection_error, pose.reprojection_error_alt);
   }
@@ -177,6 +190,31 @@ TEST(Pose, NoiseFreeProjectionsGiveTheExactPose) { expectExactPoses(false); }
 
 TEST(Pose, NoiseFreeDistortedProjectionsGiveTheExactPose) { expectExactPoses(true); }
 
+// Regression: OpenCV's IPPE returns Rodrigues vectors that are ~1e-4 rad off near 180 degrees
+// (pose.cpp, quarterTurns); a tag seen upside down is exactly that case.
+TEST(Pose, UpsideDownTagsAreExactToo) {
+  for (bool distorted : {false, true}) {
+    const CameraIntrinsics cam = testCamera(distorted);
+    for (double roll : {kPi, kPi - 1e-3, -kPi + 1e-7, 0.5 * kPi, -0.5 * kPi, 0.25 * kPi, 0.75 * kPi}) {
+      for (double tilt : {0.0, 1e-3, 0.3}) {
+        TruePose p;
+        p.size = 0.2;
+        p.t = Vec3(0.05, -0.03, 1.0);
+        p.R = rotX(tilt) * rotZ(roll);
+        TagPose pose;
+        ASSERT_TRUE(estimateTagPose(detectionFrom(projectTag(p, cam)), cam, p.size, PoseOptions(), &pose).ok());
+        // Face-on within 1e-3 rad, the two branches are closer than that: either is exact.
+        const double err = std::min(rotationAngle(toEigen(pose.R), p.R), rotationAngle(toEigen(pose.R_alt), p.R));
+        EXPECT_LT(err, 1e-7) << "roll " << roll << " tilt " << tilt << " distorted " << distorted;
+        if (tilt >= 0.3) {
+          EXPECT_LT(rotationAngle(toEigen(pose.R), p.R), 1e-7);
+        }
+        EXPECT_LT((toEigen(pose.t) - p.t).norm(), 1e-9);
+      }
+    }
+  }
+}
+
 // ---- noise: covariance consistency ----------------------------------------------------------
 
 struct NeesStats {
@@ -188,13 +226,13 @@ struct NeesStats {
   double us_per_call = 0;
 };
 
-// One random pose and one noise draw per trial. The linearised covariance describes the error
-// of the branch it was computed for while that error is small against the tag, so poses whose
-// smallest image edge is under `min_edge_px` are drawn again, and the trials where noise made
-// the wrong IPPE branch fit better (2% at >= 30 px, 0.3 px noise; what the ambiguity is for) are
-// counted apart: their error is the distance between the branches, which no covariance of
-// either branch describes.
-NeesStats runNees(bool distorted, bool refine, double min_edge_px, int trials, uint64_t seed) {
+// One random pose and one noise draw per trial, tilts from min_tilt_deg to max_tilt_deg. The
+// linearised covariance describes the error of the branch it was computed for while that error is
+// small against the tag, so poses whose smallest image edge is under `min_edge_px` are drawn
+// again, and the trials where noise made the wrong IPPE branch fit better are counted apart:
+// their error is the distance between the branches, which no covariance of either describes.
+NeesStats runNees(bool distorted, bool refine, double min_tilt_deg, double max_tilt_deg,
+                  double min_edge_px, int trials, uint64_t seed) {
   const CameraIntrinsics cam = testCamera(distorted);
   const double noise = 0.3;
   std::mt19937_64 rng(seed);
@@ -206,7 +244,7 @@ NeesStats runNees(bool distorted, bool refine, double min_edge_px, int trials, u
   double sum = 0, sum_rot = 0, seconds = 0;
   std::vector<double> all;
   while (s.trials < trials) {
-    const TruePose truth = samplePose(rng, cam);
+    const TruePose truth = samplePose(rng, cam, min_tilt_deg, max_tilt_deg);
     auto c = projectTag(truth, cam);
     if (minEdgePx(c) < min_edge_px) continue;
     for (auto& p : c) p += cv::Point2d(noise * n01(rng), noise * n01(rng));
@@ -240,24 +278,69 @@ NeesStats runNees(bool distorted, bool refine, double min_edge_px, int trials, u
   return s;
 }
 
+void printNees(const char* what, bool distorted, bool refine, const NeesStats& s) {
+  std::printf("[ pose ] NEES %s, 0.3 px noise, %s, refine %s: mean %.3f, median %.3f over %d trials "
+              "(%d branch flips left out of the mean), rms rotation error %.3f deg, %.0f us per call\n",
+              what, distorted ? "distorted" : "pinhole  ", refine ? "on " : "off", s.mean, s.median,
+              s.trials, s.flips, std::sqrt(s.mean_sq_rot) / kDeg, s.us_per_call);
+}
+
 TEST(Pose, CovarianceIsConsistentWithTheErrors) {
-  // 2000 trials: the mean of chi-square(6) has a standard deviation of sqrt(12 / 2000) = 0.08
-  // (median 5.35). Measured (seeds below): IPPE alone 6.4 (pinhole) / 6.7 (distorted), i.e. its
-  // error is ~3-5% above the least-squares optimum the covariance describes; with the LM
-  // refinement 6.1 / 6.0. Hence the wider band without refinement.
+  // Tilts 20 .. 70 degrees (against the line of sight), tags >= 30 px: 2000 trials, so the mean
+  // of chi-square(6) has a standard deviation of sqrt(12 / 2000) = 0.08 (median 5.35).
+  // Refinement on and off see the same poses and noise.
   for (bool distorted : {false, true}) {
-    const NeesStats off = runNees(distorted, false, 30.0, 2000, distorted ? 11 : 5);
-    const NeesStats on = runNees(distorted, true, 30.0, 2000, distorted ? 11 : 5);  // same draws
-    for (const NeesStats* s : {&off, &on}) {
-      std::printf("[ pose ] NEES, 0.3 px noise, %s, refine %s: mean %.3f, median %.3f over %d trials "
-                  "(%d branch flips left out), rms rotation error %.4f deg, %.1f us per call\n",
-                  distorted ? "distorted" : "pinhole  ", s == &on ? "on " : "off", s->mean, s->median,
-                  s->trials, s->flips, std::sqrt(s->mean_sq_rot) / kDeg, s->us_per_call);
-      EXPECT_LT(s->flips, s->trials / 25);
-    }
-    EXPECT_NEAR(off.mean, 6.0, 1.0);
+    const NeesStats off = runNees(distorted, false, 20, 70, 30.0, 2000, distorted ? 11 : 5);
+    const NeesStats on = runNees(distorted, true, 20, 70, 30.0, 2000, distorted ? 11 : 5);
+    printNees("tilt 20-70 deg", distorted, false, off);
+    printNees("tilt 20-70 deg", distorted, true, on);
+    EXPECT_NEAR(off.mean, 6.0, 0.6);
     EXPECT_NEAR(on.mean, 6.0, 0.5);
-    EXPECT_NEAR(off.median, 5.35, 1.0);
+    EXPECT_NEAR(off.median, 5.35, 0.6);
+    EXPECT_LT(off.flips, off.trials / 100);
+  }
+}
+
+// Near face-on (tilt < 20 degrees) the two IPPE branches lie within a few sigma of each other:
+// the error is a folded, non-Gaussian distribution and the branch flips often, so the
+// covariance of the chosen branch is too small there. This is a known limit of any single
+// Gaussian for a planar target; the ambiguity (near 1 there) is the flag. Printed, and bounded
+// loosely so a regression would show.
+TEST(Pose, NearFaceOnTheCovarianceIsOptimistic) {
+  const NeesStats s = runNees(false, false, 0, 20, 30.0, 2000, 17);
+  printNees("tilt 0-20 deg ", false, false, s);
+  EXPECT_LT(s.flips, s.trials / 4);
+  EXPECT_LT(s.median, 12.0);
+}
+
+// sigma from the residual: sum(r^2) / 2 is an unbiased estimate of sigma^2 for the least-squares
+// fit (8 residuals, 6 parameters); IPPE's residual is a hair above the least-squares one.
+TEST(Pose, SigmaFromTheResidualIsUnbiased) {
+  const CameraIntrinsics cam = testCamera(true);
+  const double noise = 0.3;
+  std::mt19937_64 rng(23);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  for (bool refine : {false, true}) {
+    PoseOptions unit, from_residual;
+    unit.corner_sigma_px = 1.0;
+    unit.refine = from_residual.refine = refine;
+    from_residual.sigma_from_residual = true;
+    from_residual.min_sigma_px = 1e-6;
+    double sum = 0;
+    const int trials = 2000;
+    for (int i = 0; i < trials; ++i) {
+      const TruePose truth = samplePose(rng, cam, 20, 70);
+      auto c = projectTag(truth, cam);
+      for (auto& p : c) p += cv::Point2d(noise * n01(rng), noise * n01(rng));
+      TagPose a, b;
+      ASSERT_TRUE(estimateTagPose(detectionFrom(c), cam, truth.size, unit, &a).ok());
+      ASSERT_TRUE(estimateTagPose(detectionFrom(c), cam, truth.size, from_residual, &b).ok());
+      sum += b.covariance[0] / a.covariance[0];  // the estimated sigma^2
+    }
+    const double est = std::sqrt(sum / trials);
+    std::printf("[ pose ] sigma from the residual, refine %s: rms %.4f px for a true %.2f px\n",
+                refine ? "on " : "off", est, noise);
+    EXPECT_NEAR(est, noise, 0.1 * noise);
   }
 }
 
@@ -447,41 +530,53 @@ TEST(Pose, VispPhotoGroundTruth) {
   tag36h11_destroy(fam);
   ASSERT_EQ(at3.size(), 12u) << "libapriltag should find the 12 tags of the photo";
   int best_rot = -1, best_dir = 0;
-  double best_dist = std::numeric_limits<double>::infinity();
+  double best_dist = std::numeric_limits<double>::infinity(), best_shift = 0;
   for (int dirn : {1, -1}) {
     for (int rot = 0; rot < 4; ++rot) {
-      double worst = 0;
-      for (const auto& kv : tags) {
-        const auto p = permuted(kv.second.corners, rot, dirn, 0.0);
-        for (size_t k = 0; k < 4; ++k) worst = std::max(worst, cv::norm(p[k] - at3[kv.first][k]));
-      }
-      std::printf("[ pose ] ViSP detection file, order rot %d dir %+d vs libapriltag: worst %.3f px\n",
-                  rot, dirn, worst);
-      if (worst < best_dist) {
-        best_dist = worst;
-        best_rot = rot;
-        best_dir = dirn;
+      for (double shift : {-0.5, 0.0, 0.5}) {
+        double worst = 0;
+        for (const auto& kv : tags) {
+          const auto p = permuted(kv.second.corners, rot, dirn, shift);
+          for (size_t k = 0; k < 4; ++k) worst = std::max(worst, cv::norm(p[k] - at3[kv.first][k]));
+        }
+        if (shift == 0.0 || (rot == 0 && dirn == 1)) {
+          std::printf("[ pose ] ViSP detection file, order rot %d dir %+d shift %+.1f vs libapriltag: "
+                      "worst %.3f px\n", rot, dirn, shift, worst);
+        }
+        if (worst < best_dist) {
+          best_dist = worst;
+          best_rot = rot;
+          best_dir = dirn;
+          best_shift = shift;
+        }
       }
     }
   }
-  // Found: the file lists AprilTag 3's det->p in its order, each as (row, column) = (p.y, p.x),
-  // in AprilTag 3's pixel convention (the same numbers to ~1e-3 px, no 0.5 px offset).
+  // Found: the file lists AprilTag 3's det->p in its order (= TagDetection's), each as
+  // (row, column) = (p.y, p.x), in AprilTag 3's pixel convention (pixel centres at +0.5: ours is
+  // the file - 0.5): libapriltag gives the same corners to 0.044 px at worst (its version and
+  // settings differ a little from ViSP's copy), 0.74 px with either half-pixel shift, >= 85 px in
+  // any other order.
   EXPECT_EQ(best_rot, 0);
   EXPECT_EQ(best_dir, 1);
-  EXPECT_LT(best_dist, 0.05);
+  EXPECT_EQ(best_shift, 0.0);
+  EXPECT_LT(best_dist, 0.1);
 
-  // 2. Pose convention: our pose from the file's corners for each corner order, each 0 / +-0.5
-  //    shift and each frame change F (R_file = R_ours F), worst errors over the 12 tags.
+  // 2. Pose convention: our pose from the file's corners for each corner order, each shift
+  //    (ours = file + shift) and each frame change F (R_file = R_ours F), worst errors over the
+  //    12 tags. Every order fits equally well in its own frame (the printed table shows it), so
+  //    the order comes from step 1; the shift is settled by the translation.
   struct Fit {
     double trans = 0, rot = 0;
   };
-  auto fitOf = [&](int rot, int dirn, double shift, int frame, bool print_tags) {
+  auto fitOf = [&](int rot, int dirn, double shift, int frame, bool print_tags,
+                   const PoseOptions& opt = PoseOptions()) {
     Fit fit;
     for (const auto& kv : tags) {
       const VispTag& v = kv.second;
       TagPose pose;
       const Status st = estimateTagPose(detectionFrom(permuted(v.corners, rot, dirn, shift)), cam,
-                                        kVispTagSize, PoseOptions(), &pose);
+                                        kVispTagSize, opt, &pose);
       if (!st.ok()) return Fit{1e9, 1e9};
       const Mat3 R_file = toEigen(rodriguesToRotation({v.theta_u[0], v.theta_u[1], v.theta_u[2]}));
       const Vec3 t_file(v.t[0], v.t[1], v.t[2]);
@@ -531,8 +626,9 @@ TEST(Pose, VispPhotoGroundTruth) {
   std::printf("[ pose ] ViSP: best shift %+.1f px, frame R_file = R_ours * %s\n", chosen->shift,
               frameName(chosen->frame).c_str());
   // Found: the published poses were computed from the file's corners as they are with the given
-  // intrinsics (no shift), in our frame turned 180 degrees about x (ViSP's default tag frame:
-  // x right, y up, z out of the tag; as apriltag_ros).
+  // intrinsics (no shift: ViSP's principal point is in the same +0.5 convention as its corners,
+  // or it ignores the half pixel), in our frame turned 180 degrees about x: x right, y up, z out
+  // of the tag towards the camera, the same translation (apriltag_ros's frame; pose.h).
   EXPECT_EQ(chosen->shift, 0.0);
   EXPECT_EQ(chosen->frame, 4);
   const Fit f = fitOf(0, 1, 0.0, 4, true);
@@ -540,6 +636,20 @@ TEST(Pose, VispPhotoGroundTruth) {
               f.trans, f.rot);
   EXPECT_LT(f.trans, 0.01);
   EXPECT_LT(f.rot, 1.0);
+  // The same with the LM refinement (a least-squares fit, as ViSP's virtual visual servoing):
+  // the unshifted corners fit best in both translation and rotation, so the shift is settled.
+  PoseOptions refined;
+  refined.refine = true;
+  std::map<double, Fit> by_shift;
+  for (double shift : {-0.5, 0.0, 0.5}) {
+    by_shift[shift] = fitOf(0, 1, shift, 4, false, refined);
+    std::printf("[ pose ] ViSP, LM refinement on, shift %+.1f: max translation error %.2e m, max "
+                "rotation error %.3f deg\n", shift, by_shift[shift].trans, by_shift[shift].rot);
+  }
+  for (double shift : {-0.5, 0.5}) {
+    EXPECT_LT(by_shift[0.0].trans, by_shift[shift].trans);
+    EXPECT_LT(by_shift[0.0].rot, by_shift[shift].rot);
+  }
 }
 
 // ---- ambiguity ------------------------------------------------------------------------------
@@ -713,7 +823,7 @@ TEST(Pose, BadInputIsAnErrorNotACrash) {
   int ok = 0;
   for (int i = 0; i < 3000; ++i) {
     TagDetection d;
-    const double scale = (i % 10 == 0) ? 1e150 : 1.0;
+    const double scale = (i % 10 == 0) ? 1e150 : (i % 10 == 1) ? 1e300 : (i % 10 == 2) ? 1e-300 : 1.0;
     for (auto& p : d.p) p = {u(rng) * scale, u(rng) * scale};
     PoseOptions o;
     o.refine = (i % 3 == 0);

@@ -1,12 +1,21 @@
 // Stage 8 `pose`: the pose of one tag from its four corners (DESIGN.md "Pose").
 //
-// The corners are undistorted with the intrinsics (cv::undistortPoints, polished by Newton steps
-// so strong distortion is undone to ~1e-9 px), solved by IPPE-square
-// (cv::solvePnPGeneric, SOLVEPNP_IPPE_SQUARE), which gives the two poses a square's image admits;
-// both are scored by their RMS reprojection error on the original (distorted) image, the lower
-// one is the answer, the other is kept with the ratio of the errors as the ambiguity. The
-// covariance is the linearised one of a least-squares fit to the corners:
+// The corners are undistorted with the intrinsics (cv::undistortPoints to a tight tolerance,
+// polished by Newton steps on OpenCV's forward model, then back to pixels with P = K), solved by
+// IPPE-square (cv::solvePnPGeneric, SOLVEPNP_IPPE_SQUARE), which gives the two poses a square's
+// image admits; both are scored by their RMS reprojection error on the original (distorted)
+// image, the lower one is the answer, the other is kept, with the ratio of the errors as the
+// ambiguity. The covariance is the linearised one of a least-squares fit to the corners:
 // sigma^2 (J^T J)^-1, J the 8x6 Jacobian of the distorted reprojections.
+//
+// Accuracy (test/test_pose.cpp): noise-free corners give the pose to ~1e-8 rad / 1e-11
+// (relative), with or without strong distortion and at any roll (OpenCV's IPPE loses ~1e-4 rad
+// near 180 degrees through its Rodrigues output; pose.cpp solves in a frame turned by quarter
+// turns to stay clear of it). With 0.3 px corner noise and tilts of 20-70 degrees the NEES of
+// the covariance averages 6.1-6.2 (6 is exact). Near face-on (tilt < ~20 degrees) the two
+// branches lie within a few sigma of each other, the error is not Gaussian and the covariance is
+// optimistic (NEES ~8.5, and 15% of the time the wrong branch wins at 0.3 px): the ambiguity,
+// near 1 there, is the flag to look at.
 //
 // Tag frame (the same as AprilTag 3's estimate_tag_pose and sim/scene.h): origin at the tag
 // centre, x to the right and y down as the tag is read upright, z into the tag (away from the
@@ -35,9 +44,9 @@
 // perturbation on the camera side (R' = exp([dtheta]x) R), which a change of the tag frame
 // (a right multiplication) leaves alone.
 //
-// ViSP's vpDetectorAprilTag (the ../shared/peer-data/visp-apriltag ground truth, default
-// settings) reports the apriltag_ros frame too: its poses equal ours rotated 180 degrees about x
-// (found from the numbers in test/test_pose.cpp, ViSP test).
+// ViSP's vpDetectorAprilTag (the ../shared/peer-data/visp-apriltag ground truth) reports the
+// apriltag_ros frame too: its published poses equal ours turned 180 degrees about x, same
+// translation (worked out from the numbers in test/test_pose.cpp, VispPhotoGroundTruth).
 #pragma once
 
 #include <array>
@@ -55,13 +64,15 @@ struct PoseOptions {
   double corner_sigma_px = 0.5;
   // Estimate sigma from the residual instead: sigma^2 = sum(r^2) / (8 - 6). Two degrees of
   // freedom make this estimate very noisy (chi-square with 2 dof: it is below 0.1 sigma one time
-  // in 200), so it is floored at min_sigma_px.
+  // in 100), so it is floored at min_sigma_px.
   bool sigma_from_residual = false;
   double min_sigma_px = 0.05;
-  // Levenberg-Marquardt refinement of both IPPE solutions on the distorted corners
-  // (cv::solvePnPRefineLM). Off by default: IPPE is already within a small fraction of the
-  // noise of the least-squares optimum for four corners (test/test_pose.cpp, NEES test: the
-  // error statistics with and without it are the same), and it costs more than IPPE itself.
+  // Levenberg-Marquardt refinement (cv::solvePnPRefineLM) of the best IPPE solution on the
+  // original, distorted corners: the least-squares fit the covariance describes. Off by default:
+  // measured over 2000 noisy poses (test/test_pose.cpp) it lowers the RMS rotation error by ~1%
+  // (NEES 6.13 -> 6.03) for ~4x the time (17 -> 74 us a tag). The second solution is left as
+  // IPPE gave it (refined, it often slides into the first one's basin and would read as a
+  // perfect ambiguity).
   bool refine = false;
   int refine_max_iterations = 20;
 };

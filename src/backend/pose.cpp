@@ -121,11 +121,50 @@ bool undistortCorners(const std::vector<cv::Point2d>& px, const CameraIntrinsics
   return true;
 }
 
+// One IPPE solution in the turned tag frame of solveInTurnedFrame (rvec, tvec), with its RMS
+// reprojection error on the distorted image, pixels.
 struct Solution {
   cv::Vec3d rvec;
   cv::Vec3d tvec;
-  double rms = 0.0;  // on the distorted image, pixels
+  double rms = 0.0;
 };
+
+// Quarter turns of the tag frame about its z axis that bring the tag's image roll near 0.
+//
+// Why: OpenCV's IPPE hands its rotations out as Rodrigues vectors, and its matrix -> vector
+// conversion loses ~1e-4 rad near 180 degrees (measured: a tag facing the camera upside down
+// came back 1.35e-4 rad off from noise-free corners). Feeding the corners shifted by k
+// (corner i -> i + k) makes IPPE solve for the frame turned by -k * 90 degrees about z
+// (object point i + k = Rz(-90 deg)^k object point i), whose rotation, for any tag that shows
+// its printed face, stays well below 180 degrees; the exact turn is put back as a matrix.
+int quarterTurns(const std::vector<cv::Point2d>& und) {
+  // The tag's x axis in the image: from the middle of edge p0-p3 to the middle of p1-p2.
+  const double dx = und[1].x + und[2].x - und[0].x - und[3].x;
+  const double dy = und[1].y + und[2].y - und[0].y - und[3].y;
+  const long k = std::lround(std::atan2(dy, dx) / (0.5 * 3.14159265358979323846));
+  return static_cast<int>(((k % 4) + 4) % 4);
+}
+
+// R' Rz(k * 90 deg), exactly (the cosines and sines are 0 and +-1).
+std::array<double, 9> untwist(const std::array<double, 9>& Rp, int k) {
+  static const int kCos[4] = {1, 0, -1, 0};
+  static const int kSin[4] = {0, 1, 0, -1};
+  const double c = kCos[k], s = kSin[k];
+  std::array<double, 9> R{};
+  for (int r = 0; r < 3; ++r) {
+    const double a = Rp[static_cast<size_t>(3 * r)], b = Rp[static_cast<size_t>(3 * r + 1)];
+    R[static_cast<size_t>(3 * r)] = a * c + b * s;
+    R[static_cast<size_t>(3 * r + 1)] = -a * s + b * c;
+    R[static_cast<size_t>(3 * r + 2)] = Rp[static_cast<size_t>(3 * r + 2)];
+  }
+  return R;
+}
+
+std::vector<cv::Point2d> shifted(const std::vector<cv::Point2d>& p, int k) {
+  std::vector<cv::Point2d> out(4);
+  for (size_t i = 0; i < 4; ++i) out[i] = p[(i + static_cast<size_t>(k)) % 4];
+  return out;
+}
 
 double rmsError(const std::vector<cv::Point3d>& obj, const std::vector<cv::Point2d>& px,
                 const Solution& s, const cv::Matx33d& K, const cv::Mat& D) {
@@ -209,6 +248,7 @@ Status estimateTagPose(const TagDetection& det, const CameraIntrinsics& cam, dou
   const std::vector<cv::Point3d> obj = objectPoints(tag_size_m);
   std::vector<Solution> sols;
   std::array<double, 36> covariance{};
+  int turns = 0;
   try {
     std::vector<cv::Point2d> und;
     if (!undistortCorners(px, cam, &und)) return invalid("estimateTagPose: undistortion failed");
@@ -217,8 +257,13 @@ Status estimateTagPose(const TagDetection& det, const CameraIntrinsics& cam, dou
       return invalid("estimateTagPose: degenerate or non-convex corners");
     }
 
+    // Everything up to the covariance is solved in the tag frame turned by k quarter turns
+    // (see quarterTurns); px_k and und_k are the corners in the matching order.
+    turns = quarterTurns(und);
+    const std::vector<cv::Point2d> px_k = shifted(px, turns);
+    const std::vector<cv::Point2d> und_k = shifted(und, turns);
     std::vector<cv::Mat> rvecs, tvecs;
-    const int n = cv::solvePnPGeneric(obj, und, K, cv::noArray(), rvecs, tvecs, false,
+    const int n = cv::solvePnPGeneric(obj, und_k, K, cv::noArray(), rvecs, tvecs, false,
                                       cv::SOLVEPNP_IPPE_SQUARE);
     for (int i = 0; i < n && i < static_cast<int>(rvecs.size()) && i < static_cast<int>(tvecs.size()); ++i) {
       Solution s;
@@ -228,26 +273,34 @@ Status estimateTagPose(const TagDetection& det, const CameraIntrinsics& cam, dou
       if (r.total() != 3 || t.total() != 3) continue;
       s.rvec = cv::Vec3d(r.ptr<double>()[0], r.ptr<double>()[1], r.ptr<double>()[2]);
       s.tvec = cv::Vec3d(t.ptr<double>()[0], t.ptr<double>()[1], t.ptr<double>()[2]);
-      if (opt.refine) {
-        // On the original corners with the distortion: the least-squares fit in the image the
-        // corners were measured in (IPPE fitted the undistorted ones).
-        cv::solvePnPRefineLM(obj, px, K, D, s.rvec, s.tvec,
-                             cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS,
-                                              opt.refine_max_iterations, 1e-12));
-      }
       if (!allFinite(s.rvec.val, 3) || !allFinite(s.tvec.val, 3)) continue;
-      s.rms = rmsError(obj, px, s, K, D);
+      s.rms = rmsError(obj, px_k, s, K, D);
       if (!std::isfinite(s.rms)) continue;
       sols.push_back(s);
     }
     if (sols.empty()) return invalid("estimateTagPose: PnP solver found no solution");
     std::stable_sort(sols.begin(), sols.end(),
                      [](const Solution& a, const Solution& b) { return a.rms < b.rms; });
+    if (opt.refine) {
+      // The best branch only, on the original corners with the distortion: the least-squares
+      // fit in the image the corners were measured in (IPPE fitted the undistorted ones).
+      // Refining the other branch too would often pull it into the best one's basin, leaving two
+      // equal solutions that read as "fully ambiguous" when the opposite is true; IPPE's second
+      // solution is the honest competitor.
+      Solution r = sols[0];
+      cv::solvePnPRefineLM(obj, px_k, K, D, r.rvec, r.tvec,
+                           cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS,
+                                            opt.refine_max_iterations, 1e-12));
+      if (allFinite(r.rvec.val, 3) && allFinite(r.tvec.val, 3)) {
+        r.rms = rmsError(obj, px_k, r, K, D);
+        if (std::isfinite(r.rms) && r.rms <= sols[0].rms) sols[0] = r;
+      }
+    }
     if (!(sols[0].tvec[2] > 0)) return invalid("estimateTagPose: solution behind the camera");
 
     // Covariance of the best solution.
     Eigen::Matrix<double, 8, 6> J;
-    if (!reprojectionJacobian(obj, rotationArray(sols[0].rvec), sols[0].tvec, K, D, &J)) {
+    if (!reprojectionJacobian(obj, untwist(rotationArray(sols[0].rvec), turns), sols[0].tvec, K, D, &J)) {
       return invalid("estimateTagPose: Jacobian not finite");
     }
     double sigma = opt.corner_sigma_px;
@@ -275,10 +328,10 @@ Status estimateTagPose(const TagDetection& det, const CameraIntrinsics& cam, dou
   const Solution& best = sols[0];
   const Solution& alt = sols.size() > 1 ? sols[1] : sols[0];
   TagPose pose;
-  pose.R = rotationArray(best.rvec);
+  pose.R = untwist(rotationArray(best.rvec), turns);
   pose.t = {best.tvec[0], best.tvec[1], best.tvec[2]};
   pose.reprojection_error = best.rms;
-  pose.R_alt = rotationArray(alt.rvec);
+  pose.R_alt = untwist(rotationArray(alt.rvec), turns);
   pose.t_alt = {alt.tvec[0], alt.tvec[1], alt.tvec[2]};
   pose.reprojection_error_alt = alt.rms;
   // One solution only (never seen with IPPE): nothing tells it apart, report it as ambiguous.

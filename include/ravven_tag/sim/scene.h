@@ -9,7 +9,7 @@
 //
 // Conventions (the same for the input poses and the ground truth):
 //  * Camera frame: x right, y down, z forward (OpenCV).
-//  * Tag frame (as AprilTag 3 / apriltag_ros): origin at the tag centre, x right and y down as
+//  * Tag frame (as AprilTag 3; apriltag_ros turns it 180 degrees about x, see pose.h): origin at the tag centre, x right and y down as
 //    seen when the tag is read upright, z into the tag (away from its printed face). So the
 //    identity rotation is a tag facing the camera, upright.
 //  * Tag size: the edge of the square at the outer edge of the border (libapriltag's
