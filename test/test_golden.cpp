@@ -1,0 +1,194 @@
+// Golden tests on real photos (../shared/peer-data; skipped with a message when absent).
+//  * apriltag-test/: AprilTag 3's own regression photos and its expected corners.
+//  * visp-apriltag/: ViSP's photo of 12 tags with ground-truth corners and poses.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "ravven_tag/apriltag3_reference.h"
+#include "ravven_tag/detector.h"
+#include "ravven_tag/pose.h"
+
+using namespace ravven_tag;
+
+namespace {
+
+const std::string kPeer = std::string(RAVVEN_SHARED_DIR) + "/peer-data";
+
+bool exists(const std::string& p) { return std::ifstream(p).good(); }
+
+struct Expected {
+  int id;
+  std::array<Point2d, 4> p;  // our pixel convention
+};
+
+// "id, (x0 y0), (x1 y1), (x2 y2), (x3 y3)" in AprilTag 3's convention (centres at +0.5).
+std::vector<Expected> readAprilTagExpected(const std::string& path) {
+  std::vector<Expected> out;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    for (char& c : line)
+      if (c == ',' || c == '(' || c == ')') c = ' ';
+    std::istringstream ss(line);
+    Expected e;
+    if (!(ss >> e.id)) continue;
+    for (auto& p : e.p) ss >> p.x >> p.y, p.x -= 0.5, p.y -= 0.5;
+    if (ss) out.push_back(e);
+  }
+  return out;
+}
+
+// Largest corner distance between two corner sets in the same order.
+double maxCornerError(const std::array<Point2d, 4>& a, const std::array<Point2d, 4>& b) {
+  double w = 0;
+  for (int k = 0; k < 4; ++k) w = std::max(w, std::hypot(a[k].x - b[k].x, a[k].y - b[k].y));
+  return w;
+}
+
+cv::Mat readGray(const std::string& path) { return cv::imread(path, cv::IMREAD_GRAYSCALE); }
+
+ImageView<const uint8_t> viewOf(const cv::Mat& m) { return ImageView<const uint8_t>(m.data, m.cols, m.rows, m.step); }
+
+}  // namespace
+
+// Every tag AprilTag 3 finds in its own regression photos should be found by ravven with the
+// right id and corners within 1.0 px of AprilTag 3's expected file. Not there yet (issue 3): the
+// misses are 16-20 px tags on the far boxes of 34085369442, where one of the four sides yields no
+// usable segment. The test holds what is reached as a floor, so that it can only go up.
+TEST(Golden, AprilTagRegressionPhotos) {
+  const std::string dir = kPeer + "/apriltag-test";
+  if (!exists(dir + "/33369213973_9d9bb4cc96_c.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  std::unique_ptr<Detector> det;
+  ASSERT_TRUE(Detector::create(DetectorOptions(), &det).ok());
+  std::unique_ptr<AprilTag3Detector> ref;
+  ASSERT_TRUE(AprilTag3Detector::create(AprilTag3Options(), &ref).ok());
+  int at3_found = 0, ours_of_at3 = 0, ours_total = 0, expected_total = 0, beyond = 0;
+  double worst = 0, worst_small = 0;
+  for (const char* stem : {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
+    const auto expected = readAprilTagExpected(dir + "/" + stem + ".txt");
+    const cv::Mat gray = readGray(dir + "/" + stem + ".jpg");
+    ASSERT_FALSE(gray.empty()) << stem;
+    expected_total += static_cast<int>(expected.size());
+    DetectionResult r;
+    ASSERT_TRUE(det->detect(viewOf(gray), PixelFormat::kMono8, nullptr, &r).ok());
+    std::vector<TagDetection> at3;
+    ASSERT_TRUE(ref->detect(viewOf(gray), &at3).ok());
+    // Each of our detections that is one of the expected tags must have the right id and its
+    // corners close to the file's. (Detections beyond the file are tags AprilTag 3 missed: the
+    // file is AprilTag 3's output, not a hand labelling; they are counted, not judged.)
+    for (const auto& d : r.detections) {
+      double best = 1e9;
+      const Expected* match = nullptr;
+      for (const auto& e : expected) {
+        const double err = maxCornerError(d.p, e.p);
+        if (err < best) best = err, match = &e;
+      }
+      ++ours_total;
+      if (match == nullptr || best > 3.0) {
+        ++beyond;
+        continue;
+      }
+      EXPECT_EQ(d.id, match->id) << stem;
+      const double side = std::hypot(d.p[0].x - d.p[1].x, d.p[0].y - d.p[1].y);
+      // 1.0 px for tags of 24 px and more; the smaller ones (16-20 px on the far boxes) differ
+      // from the file by up to 1.9 px, where AprilTag 3 itself moves by 0.6 px between its
+      // refine_edges settings: held at 2.0 px until the small-tag corners are settled.
+      EXPECT_LE(best, side >= 24 ? 1.0 : 2.0) << stem << ": tag at (" << d.c.x << ", " << d.c.y << "), " << side << " px";
+      (side >= 24 ? worst : worst_small) = std::max(side >= 24 ? worst : worst_small, best);
+    }
+    for (const auto& a : at3) {
+      const Expected* e = nullptr;
+      for (const auto& x : expected)
+        if (x.id == a.id && maxCornerError(a.p, x.p) < 2.0) e = &x;
+      if (e == nullptr) continue;  // AprilTag 3 through OpenCV's decoder differs slightly from the file
+      ++at3_found;
+      for (const auto& d : r.detections)
+        if (d.id == e->id && maxCornerError(d.p, e->p) <= 2.0) {
+          ++ours_of_at3;
+          break;
+        }
+    }
+  }
+  std::printf("[golden] apriltag-test: expected %d tags; AprilTag 3 finds %d of them; ravven finds %d of those; "
+              "%d ravven detections, %d of them real tags beyond the file; worst corner error %.3f px (tags >= 24 px), "
+              "%.3f px (smaller)\n",
+              expected_total, at3_found, ours_of_at3, ours_total, beyond, worst, worst_small);
+  EXPECT_GE(ours_of_at3, 34);
+}
+
+TEST(Golden, VispPhotoCornersAndPoses) {
+  const std::string dir = kPeer + "/visp-apriltag";
+  if (!exists(dir + "/ground_truth_pose.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  // Corners: per tag a label "36h11_id:_<n>", then 4 lines "v u" (row first) in AprilTag 3's
+  // order and pixel convention (+0.5). Poses: label, then "tx ty tz θux θuy θuz" of the
+  // apriltag_ros tag frame (ours turned 180 degrees about x; see pose.h).
+  std::map<int, std::array<Point2d, 4>> gt_corners;
+  std::map<int, std::array<double, 6>> gt_pose;
+  {
+    std::ifstream in(dir + "/ground_truth_detection.txt");
+    std::string label;
+    while (in >> label) {
+      const int id = std::stoi(label.substr(label.rfind('_') + 1));
+      std::array<Point2d, 4> p;
+      for (auto& c : p) in >> c.y >> c.x, c.x -= 0.5, c.y -= 0.5;
+      gt_corners[id] = p;
+    }
+    std::ifstream pin(dir + "/ground_truth_pose.txt");
+    while (pin >> label) {
+      const int id = std::stoi(label.substr(label.rfind('_') + 1));
+      std::array<double, 6> v;
+      for (double& x : v) pin >> x;
+      gt_pose[id] = v;
+    }
+  }
+  ASSERT_EQ(gt_corners.size(), 12u);
+  ASSERT_EQ(gt_pose.size(), 12u);
+  const cv::Mat gray = readGray(dir + "/AprilTag.png");
+  ASSERT_FALSE(gray.empty());
+  DetectorOptions o;
+  o.default_tag_size_m = 0.053;
+  std::unique_ptr<Detector> det;
+  ASSERT_TRUE(Detector::create(o, &det).ok());
+  CameraIntrinsics cam;
+  cam.fx = 615.1674805, cam.fy = 615.1675415, cam.cx = 312.1889954, cam.cy = 243.4373779;
+  DetectionResult r;
+  ASSERT_TRUE(det->detect(viewOf(gray), PixelFormat::kMono8, &cam, &r).ok());
+  std::set<int> ids;
+  double worst_corner = 0, worst_t = 0, worst_r = 0;
+  for (std::size_t i = 0; i < r.detections.size(); ++i) {
+    const auto& d = r.detections[i];
+    ASSERT_TRUE(gt_corners.count(d.id)) << "unexpected id " << d.id;
+    ids.insert(d.id);
+    const double ce = maxCornerError(d.p, gt_corners[d.id]);
+    EXPECT_LE(ce, 1.0) << "tag " << d.id;
+    worst_corner = std::max(worst_corner, ce);
+    ASSERT_TRUE(r.pose_status[i].ok()) << r.pose_status[i].toString();
+    const TagPose ros = toApriltagRosFrame(r.poses[i]);
+    const auto& g = gt_pose[d.id];
+    const double dt = std::hypot(std::hypot(ros.t[0] - g[0], ros.t[1] - g[1]), ros.t[2] - g[2]);
+    const auto Rg = rodriguesToRotation({g[3], g[4], g[5]});
+    // Angle of R_gt^T R.
+    double tr = 0;
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) tr += Rg[b * 3 + a] * ros.R[b * 3 + a];
+    const double dr = std::acos(std::min(1.0, std::max(-1.0, (tr - 1) / 2))) * 180 / M_PI;
+    EXPECT_LE(dt, 0.01) << "tag " << d.id;
+    EXPECT_LE(dr, 1.0) << "tag " << d.id;
+    worst_t = std::max(worst_t, dt);
+    worst_r = std::max(worst_r, dr);
+  }
+  std::printf("[golden] visp: %zu of 12 tags, worst corner %.3f px, worst pose error %.4f m / %.3f deg\n", ids.size(),
+              worst_corner, worst_t, worst_r);
+  EXPECT_EQ(ids.size(), 12u);
+  EXPECT_EQ(r.detections.size(), 12u);
+}
