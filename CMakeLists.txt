@@ -40,7 +40,9 @@ file(GLOB RAVVEN_CORE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp
 add_library(ravven_tag_core ${RAVVEN_CORE_SOURCES})
 target_include_directories(ravven_tag_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
 set_target_properties(ravven_tag_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
-target_compile_options(ravven_tag_core PRIVATE -O3)
+if(NOT RAVVEN_SANITIZE)
+  target_compile_options(ravven_tag_core PRIVATE -O3)
+endif()
 
 # ---- back end (stages 6-8: quads, decode, pose): ROS-free; libapriltag for the code books,
 # OpenCV for PnP and undistortion, Eigen for the math ------------------------------------------
@@ -50,7 +52,9 @@ target_include_directories(ravven_tag_backend PUBLIC ${PROJECT_SOURCE_DIR}/inclu
                            ${EIGEN3_INCLUDE_DIR})
 target_link_libraries(ravven_tag_backend PUBLIC ravven_tag_core ${OpenCV_LIBS} apriltag::apriltag)
 set_target_properties(ravven_tag_backend PROPERTIES POSITION_INDEPENDENT_CODE ON)
-target_compile_options(ravven_tag_backend PRIVATE -O3)
+if(NOT RAVVEN_SANITIZE)
+  target_compile_options(ravven_tag_backend PRIVATE -O3)
+endif()
 
 # ---- sim: synthetic scenes from libapriltag code books (tests, demo, benchmarks) ---------------
 # (the .c files are one-line version symbols, so each library always has a source)

@@ -59,8 +59,8 @@ unit: build
 
 # The ROS-free core and its gtests under AddressSanitizer + UndefinedBehaviorSanitizer.
 sanitize: deps
-	@cmake -S $(ROOT) -B $(ASAN_DIR) -DRAVVEN_CORE_ONLY=ON -DRAVVEN_SANITIZE=ON \
-	  -DCMAKE_BUILD_TYPE=RelWithDebInfo > $(ASAN_DIR).configure.log 2>&1 \
+	@cmake -S $(ROOT) -B $(ASAN_DIR) -DRAVVEN_CORE_ONLY=ON -DRAVVEN_SANITIZE=ON -DCMAKE_CXX_FLAGS=-O1 \
+	  -DCMAKE_BUILD_TYPE=None > $(ASAN_DIR).configure.log 2>&1 \
 	  || { cat $(ASAN_DIR).configure.log; exit 1; }
 	@cmake --build $(ASAN_DIR) -j$(JOBS) > $(ASAN_DIR).build.log 2>&1 \
 	  || { tail -60 $(ASAN_DIR).build.log; echo "[sanitize] build FAILED"; exit 1; }

@@ -10,17 +10,21 @@ out=${1:?usage: scripts/demo.sh OUTDIR}
 root=$(cd "$(dirname "$0")/.." && pwd)
 peer=$(cd "$root/../shared/peer-data" 2>/dev/null && pwd) || peer=""
 
-# The tool: rosrun when ROS knows the package, else `stages` on PATH, else the catkin devel build.
-if command -v rosrun >/dev/null 2>&1 && rospack find ravven_tag >/dev/null 2>&1; then
-  stages=(rosrun ravven_tag stages)
-elif command -v stages >/dev/null 2>&1; then
-  stages=(stages)
-elif [ -x "$root/.ws/devel/lib/ravven_tag/stages" ]; then
-  stages=("$root/.ws/devel/lib/ravven_tag/stages")
-else
-  echo "demo.sh: the stages tool is not built (make build)" >&2
-  exit 1
-fi
+# A tool: rosrun when ROS knows the package, else on PATH, else the catkin devel build.
+tool() {
+  if command -v rosrun >/dev/null 2>&1 && rospack find ravven_tag >/dev/null 2>&1; then
+    echo "rosrun ravven_tag $1"
+  elif command -v "$1" >/dev/null 2>&1; then
+    echo "$1"
+  elif [ -x "$root/.ws/devel/lib/ravven_tag/$1" ]; then
+    echo "$root/.ws/devel/lib/ravven_tag/$1"
+  else
+    echo "demo.sh: the $1 tool is not built (make build)" >&2
+    return 1
+  fi
+}
+read -r -a stages <<< "$(tool stages)" || exit 1
+read -r -a detect <<< "$(tool detect)" || exit 1
 
 mkdir -p "$out" || exit 1
 status=0
@@ -42,6 +46,31 @@ if [ -n "$peer" ] && [ -d "$peer" ]; then
   done
 else
   echo "peer data not found, skipped"
+fi
+
+# Detection on the same frames, ravven (fused, stages 1-8) beside AprilTag 3, 20 runs each.
+echo
+echo "== detect: the built-in scene (fx=fy=600, cx=376, cy=240, tags 0.16 m), ravven then AprilTag 3"
+echo "   FILE ID HAMMING MARGIN x0 y0 x1 y1 x2 y2 x3 y3 tx ty tz qx qy qz qw (AprilTag 3 corner convention)"
+for backend in ravven apriltag3; do
+  echo "-- backend $backend"
+  "${detect[@]}" --backend "$backend" --camera 600,600,376,240 --tag-size 0.16 --repeat 20 \
+    "$out/demo_scene/input.png" || status=1
+done
+if [ -n "$peer" ] && [ -f "$peer/visp-apriltag/AprilTag.png" ]; then
+  echo "== detect: ViSP photo (12 tags of 0.053 m), ravven then AprilTag 3"
+  for backend in ravven apriltag3; do
+    echo "-- backend $backend"
+    "${detect[@]}" --backend "$backend" --camera 615.1675,615.1675,312.1890,243.4374 --tag-size 0.053 \
+      --repeat 20 "$peer/visp-apriltag/AprilTag.png" || status=1
+  done
+fi
+if [ -n "$peer" ] && [ -d "$peer/apriltag-test" ]; then
+  at=("$peer"/apriltag-test/*.jpg)
+  echo "== detect: AprilTag 3's regression photos (${#at[@]}), detections per backend"
+  for backend in ravven apriltag3; do
+    echo "-- backend $backend: $("${detect[@]}" --backend "$backend" --repeat 5 "${at[@]}" | tail -1)"
+  done
 fi
 
 echo
