@@ -86,8 +86,9 @@ endforeach()
 # ---- tests -------------------------------------------------------------------------------------
 # Every test/test_*.cpp is one gtest binary. They find the peer data through RAVVEN_SHARED_DIR
 # (../shared beside the repository) and skip with a message when it is absent.
-# (catkin sees the package through the link .ws/src/ravven_tag: resolve it to find ../shared)
-get_filename_component(RAVVEN_REAL_SOURCE_DIR ${PROJECT_SOURCE_DIR} REALPATH)
+# (catkin sees the package through links in .ws/src/ravven_tag: resolve one to find ../shared)
+get_filename_component(RAVVEN_REAL_CMAKELISTS ${PROJECT_SOURCE_DIR}/CMakeLists.txt REALPATH)
+get_filename_component(RAVVEN_REAL_SOURCE_DIR ${RAVVEN_REAL_CMAKELISTS} DIRECTORY)
 get_filename_component(RAVVEN_SHARED_DIR ${RAVVEN_REAL_SOURCE_DIR}/../shared ABSOLUTE)
 file(GLOB RAVVEN_TESTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/test_*.cpp)
 file(GLOB RAVVEN_TEST_SUPPORT CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/support/*.cpp)

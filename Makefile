@@ -32,11 +32,18 @@ deps:
 	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; \
 	else echo "[deps] all Debian packages present"; fi
 
-$(WS)/src/ravven_tag:
-	@mkdir -p $(WS)/src
-	@ln -sfn $(ROOT) $(WS)/src/ravven_tag
+# The package as catkin sees it: .ws/src/ravven_tag holds a link to every top-level entry of the
+# checkout but .ws itself. Why not one link to the checkout: rosrun searches the package
+# directory for executables (find -L), and through .ws it would find every tool twice and loop.
+.PHONY: link
+link:
+	@mkdir -p $(WS)/src/ravven_tag
+	@[ ! -L $(WS)/src/ravven_tag ] || { rm -f $(WS)/src/ravven_tag; mkdir -p $(WS)/src/ravven_tag; }
+	@find $(WS)/src/ravven_tag -maxdepth 1 -type l -delete
+	@for e in $(ROOT)/* $(ROOT)/.clang-format; do \
+	  n=$$(basename $$e); [ "$$n" = out ] || ln -sfn $$e $(WS)/src/ravven_tag/$$n; done
 
-build: deps $(WS)/src/ravven_tag
+build: deps link
 	@cd $(WS) && catkin_make -j$(JOBS) -DCMAKE_BUILD_TYPE=Release -DPYTHON_EXECUTABLE=/usr/bin/python3 \
 	  --cmake-args -DCATKIN_ENABLE_TESTING=ON > $(WS)/build.log 2>&1 \
 	  || { tail -60 $(WS)/build.log; echo "[build] FAILED (full log: $(WS)/build.log)"; exit 1; }
