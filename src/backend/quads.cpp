@@ -237,22 +237,22 @@ bool sameQuad(const Quad& a, const Quad& b, double tol) {
 
 namespace {
 
-// Contrast across the segment (right side minus left side), at 1/4, 1/2 and 3/4 of its length;
-// 0 when the three disagree in sign or one is weaker than `min_contrast`. (Measured on the peer
+// Contrast across the segment (right side minus left side) `offset` px to each side, at 1/4, 1/2
+// and 3/4 of its length; 0 when the three disagree in sign or one is weaker than `min_contrast`. (Measured on the peer
 // photos: five samples with a 3-of-5 vote find fewer tags, 47 against 49 of 58, because more
 // stray segments then compete for the collinear merges.)
-double sideContrast(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double min_contrast) {
+double sideContrastAt(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double min_contrast,
+                      double offset) {
   const Point2d d = sub(b, a);
   const double n = norm(d);
   const Point2d left{d.y / n, -d.x / n};
-  constexpr double kOffset = 2.0;
   double sum = 0;
   int sign = 0;
   for (double t : {0.25, 0.5, 0.75}) {
     const Point2d p{a.x + t * d.x, a.y + t * d.y};
     double l = 0, r = 0;
-    if (!sampleGray(g, p.x + kOffset * left.x, p.y + kOffset * left.y, &l) ||
-        !sampleGray(g, p.x - kOffset * left.x, p.y - kOffset * left.y, &r))
+    if (!sampleGray(g, p.x + offset * left.x, p.y + offset * left.y, &l) ||
+        !sampleGray(g, p.x - offset * left.x, p.y - offset * left.y, &r))
       return 0;
     const double c = r - l;
     if (std::fabs(c) < min_contrast) return 0;
@@ -262,6 +262,13 @@ double sideContrast(const ImageView<const uint8_t>& g, const Point2d& a, const P
     sum += c;
   }
   return sum;
+}
+
+// Sampled 2 px to each side, and where that fails 1.25 px: on a small tag the black border is
+// only about 2 px wide, and 2 px inside lands on a data cell.
+double sideContrast(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double min_contrast) {
+  const double c = sideContrastAt(g, a, b, min_contrast, 2.0);
+  return c != 0 ? c : sideContrastAt(g, a, b, min_contrast, 1.25);
 }
 
 }  // namespace
