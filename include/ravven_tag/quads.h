@@ -64,6 +64,9 @@ struct QuadOptions {
   bool refine_edges = true;
   // Half-width of the search across each edge during refinement, pixels. Default 3.
   double refine_search_px = 3.0;
+  // Close chains of three sides with a fourth through the open ends, kept only when refinement
+  // finds that edge on the gray image. Default on (small tags often give no segment on one side).
+  bool complete_three_sides = true;
   // Most quads returned per frame (the rest are counted as dropped). Default 1024.
   int max_quads = 1024;
 };
@@ -73,6 +76,7 @@ struct QuadCounters {
   uint32_t segments_used = 0;   // after the length / theta filter
   uint32_t segments_merged = 0; // after the collinear merge
   uint32_t loops = 0;           // closed loops found
+  uint32_t completed = 0;       // three-side chains closed (before refinement confirmed them)
   uint32_t quads = 0;           // accepted
   uint32_t rejected = 0;        // non-convex, tiny, degenerate or duplicate
   uint32_t dropped = 0;         // beyond max_quads

@@ -430,7 +430,6 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
           for (int k = 0; k < 4 && ok; ++k) {
             // Corner k sits between segment k-1 and segment k.
             ok = intersect(lines[loop[(k + 3) % 4]], lines[loop[k]], &q.p[k]);
-
           }
           if (!ok || !convexCcw(q, o.min_area_px2)) {
             ++c.rejected;
@@ -441,10 +440,38 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
       }
     }
   }
-  for (Quad& q : quads) {
+  // Three sides found, the fourth missing (on small tags one side often gives no usable
+  // segment: its band merges with a neighbouring edge): close a -> b -> c with the line from c's
+  // end to a's start, when the result looks like a quad (the closing side between half and twice
+  // the length of the side opposite it). Only kept if refinement then finds all four edges on the
+  // gray image, and the decoder still has to read a code in it.
+  const std::size_t complete_quads = quads.size();
+  if (o.complete_three_sides && o.refine_edges) {
+    for (std::size_t a = 0; a < n; ++a) {
+      for (int b : children[a]) {
+        for (int cc : children[b]) {
+          if (cc == static_cast<int>(a)) continue;
+          Point2d ab, bc;
+          if (!intersect(lines[a], lines[b], &ab) || !intersect(lines[b], lines[cc], &bc)) continue;
+          const Point2d cd = segs[cc].end, da = segs[a].start;
+          const double closing = dist(cd, da), opposite = dist(ab, bc);
+          if (!(closing > 0.5 * opposite && closing < 2.0 * opposite)) continue;
+          Quad q;
+          q.p = {da, ab, bc, cd};
+          if (!convexCcw(q, o.min_area_px2)) continue;
+          ++c.completed;
+          quads.push_back(q);
+        }
+      }
+    }
+  }
+  for (std::size_t qi = 0; qi < quads.size(); ++qi) {
+    Quad& q = quads[qi];
     if (o.refine_edges) {
       Quad r = q;
-      if (refineQuad(gray, o.refine_search_px, &r) && convexCcw(r, o.min_area_px2)) q = r;
+      const bool refined = refineQuad(gray, o.refine_search_px, &r) && convexCcw(r, o.min_area_px2);
+      if (refined) q = r;
+      if (!refined && qi >= complete_quads) continue;  // a completed quad must be confirmed
     }
     bool dup = false;
     for (const Quad& e : *out) dup = dup || sameQuad(e, q, 2.0);
