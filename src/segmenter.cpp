@@ -34,6 +34,20 @@ inline bool betterMaxY(int x, int y, const FeaturePoint& p) {
   return y > p.y || (y == p.y && x < p.x);
 }
 
+// Diagonals: key x + y or x - y, ties to the first pixel in raster order (smaller y).
+inline bool betterMinSum(int x, int y, const FeaturePoint& p) {
+  return x + y < p.x + p.y || (x + y == p.x + p.y && y < p.y);
+}
+inline bool betterMaxSum(int x, int y, const FeaturePoint& p) {
+  return x + y > p.x + p.y || (x + y == p.x + p.y && y < p.y);
+}
+inline bool betterMinDiff(int x, int y, const FeaturePoint& p) {
+  return x - y < p.x - p.y || (x - y == p.x - p.y && y < p.y);
+}
+inline bool betterMaxDiff(int x, int y, const FeaturePoint& p) {
+  return x - y > p.x - p.y || (x - y == p.x - p.y && y < p.y);
+}
+
 inline FeaturePoint makePoint(int x, int y, int16_t theta) {
   FeaturePoint p;
   p.x = static_cast<uint16_t>(x);
@@ -47,6 +61,10 @@ inline void addPixel(BlobFeatures* f, int x, int y, int16_t theta) {
   if (betterMaxX(x, y, f->max_x)) f->max_x = makePoint(x, y, theta);
   if (betterMinY(x, y, f->min_y)) f->min_y = makePoint(x, y, theta);
   if (betterMaxY(x, y, f->max_y)) f->max_y = makePoint(x, y, theta);
+  if (betterMinSum(x, y, f->min_sum)) f->min_sum = makePoint(x, y, theta);
+  if (betterMaxSum(x, y, f->max_sum)) f->max_sum = makePoint(x, y, theta);
+  if (betterMinDiff(x, y, f->min_diff)) f->min_diff = makePoint(x, y, theta);
+  if (betterMaxDiff(x, y, f->max_diff)) f->max_diff = makePoint(x, y, theta);
   ++f->pixel_count;
 }
 
@@ -55,6 +73,10 @@ inline void mergeFeatures(BlobFeatures* into, const BlobFeatures& from) {
   if (betterMaxX(from.max_x.x, from.max_x.y, into->max_x)) into->max_x = from.max_x;
   if (betterMinY(from.min_y.x, from.min_y.y, into->min_y)) into->min_y = from.min_y;
   if (betterMaxY(from.max_y.x, from.max_y.y, into->max_y)) into->max_y = from.max_y;
+  if (betterMinSum(from.min_sum.x, from.min_sum.y, into->min_sum)) into->min_sum = from.min_sum;
+  if (betterMaxSum(from.max_sum.x, from.max_sum.y, into->max_sum)) into->max_sum = from.max_sum;
+  if (betterMinDiff(from.min_diff.x, from.min_diff.y, into->min_diff)) into->min_diff = from.min_diff;
+  if (betterMaxDiff(from.max_diff.x, from.max_diff.y, into->max_diff)) into->max_diff = from.max_diff;
   into->pixel_count += from.pixel_count;
 }
 
@@ -257,6 +279,7 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
           LabelEntry& e = labels_[label];
           const FeaturePoint p = makePoint(x, y, theta_row[x]);
           e.features.min_x = e.features.max_x = e.features.min_y = e.features.max_y = p;
+          e.features.min_sum = e.features.max_sum = e.features.min_diff = e.features.max_diff = p;
           e.features.pixel_count = 1;
           e.parent = label;
           e.order = next_order++;

@@ -49,10 +49,16 @@ struct FeaturePoint {
 
 struct BlobFeatures {
   FeaturePoint min_x, max_x, min_y, max_y;
+  // Our addition: the extrema along the diagonals, min / max of x + y and of x - y (four more
+  // registers of adders and comparators, same tie-break). The segment still comes from the four
+  // thesis points; the back end uses these to split a blob that bends at a corner which no axis
+  // extremum reaches (quads.h).
+  FeaturePoint min_sum, max_sum, min_diff, max_diff;
   uint32_t pixel_count = 0;
   bool operator==(const BlobFeatures& o) const {
     return min_x == o.min_x && max_x == o.max_x && min_y == o.min_y && max_y == o.max_y &&
-           pixel_count == o.pixel_count;
+           min_sum == o.min_sum && max_sum == o.max_sum && min_diff == o.min_diff &&
+           max_diff == o.max_diff && pixel_count == o.pixel_count;
   }
 };
 

@@ -278,32 +278,56 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
   out->clear();
   const double min_align = std::cos(o.max_theta_misalignment_deg * kDegToRad);
   std::vector<OrientedSegment> raw;
+  // Orients the line a -> b (by the gray image, else by theta) and keeps it when it passes.
+  auto add = [&](const Point2d& a, const Point2d& b, double theta) {
+    if (std::abs(a.x - b.x) + std::abs(a.y - b.y) < o.min_segment_length) return false;
+    OrientedSegment os{a, b, theta};
+    const Point2d d = sub(os.end, os.start);
+    const double n = norm(d);
+    const Point2d left{d.y / n, -d.x / n};  // left of travel on the screen (y down)
+    if (!gray.empty()) {
+      const double contrast = sideContrast(gray, os.start, os.end, o.min_contrast);
+      if (contrast == 0) return false;
+      // Dark on the left: the right side must be the brighter one.
+      if (contrast < 0) std::swap(os.start, os.end);
+      os.theta = std::atan2(contrast > 0 ? -left.y : left.y, contrast > 0 ? -left.x : left.x);
+    } else {
+      const Point2d g{std::cos(os.theta), std::sin(os.theta)};
+      const double align = dot(g, left);
+      if (std::fabs(align) < min_align) return false;
+      // Dark on the left means the gradient (dark -> bright) points to the right.
+      if (align > 0) std::swap(os.start, os.end);
+    }
+    raw.push_back(os);
+    return true;
+  };
+  auto point = [](const FeaturePoint& p) { return Point2d{static_cast<double>(p.x), static_cast<double>(p.y)}; };
   for (const auto& list : segments) {
     if (counters) counters->segments_in += static_cast<uint32_t>(list.segments.size());
-    for (const Segment& s : list.segments) {
-      const int len = std::abs(s.x1 - s.x0) + std::abs(s.y1 - s.y0);
-      if (len < o.min_segment_length) continue;
-      OrientedSegment os;
-      os.start = {static_cast<double>(s.x0), static_cast<double>(s.y0)};
-      os.end = {static_cast<double>(s.x1), static_cast<double>(s.y1)};
-      os.theta = q13ToDouble(s.theta_q13);
-      const Point2d d = sub(os.end, os.start);
-      const double n = norm(d);
-      const Point2d left{d.y / n, -d.x / n};  // left of travel on the screen (y down)
-      if (!gray.empty()) {
-        const double contrast = sideContrast(gray, os.start, os.end, o.min_contrast);
-        if (contrast == 0) continue;
-        // Dark on the left: the right side must be the brighter one.
-        if (contrast < 0) std::swap(os.start, os.end);
-        os.theta = std::atan2(contrast > 0 ? -left.y : left.y, contrast > 0 ? -left.x : left.x);
-      } else {
-        const Point2d g{std::cos(os.theta), std::sin(os.theta)};
-        const double align = dot(g, left);
-        if (std::fabs(align) < min_align) continue;
-        // Dark on the left means the gradient (dark -> bright) points to the right.
-        if (align > 0) std::swap(os.start, os.end);
+    const bool have_features = list.features.size() == list.segments.size();
+    for (std::size_t i = 0; i < list.segments.size(); ++i) {
+      const Segment& s = list.segments[i];
+      const Point2d a{static_cast<double>(s.x0), static_cast<double>(s.y0)};
+      const Point2d b{static_cast<double>(s.x1), static_cast<double>(s.y1)};
+      if (add(a, b, q13ToDouble(s.theta_q13)) || !have_features || gray.empty()) continue;
+      // An L-shaped blob: two edges joined at a corner whose normals fall in one plane's window
+      // (an obtuse corner of a strongly foreshortened tag). Its longest line is the hypotenuse,
+      // which failed above; the corner is the extremum (of the eight) farthest from it: try both legs.
+      const BlobFeatures& f = list.features[i];
+      const Point2d ext[8] = {point(f.min_x),   point(f.max_x),   point(f.min_y),    point(f.max_y),
+                              point(f.min_sum), point(f.max_sum), point(f.min_diff), point(f.max_diff)};
+      const Point2d d = sub(b, a);
+      const double len = norm(d);
+      if (len < 2 * o.min_segment_length) continue;
+      int corner = -1;
+      double best = std::max(3.0, 0.15 * len);
+      for (const Point2d& q : ext) {
+        const double off = std::fabs(cross(d, sub(q, a))) / len;
+        if (off > best) best = off, corner = static_cast<int>(&q - ext);
       }
-      raw.push_back(os);
+      if (corner < 0) continue;
+      add(a, ext[corner], q13ToDouble(s.theta_q13));
+      add(ext[corner], b, q13ToDouble(s.theta_q13));
     }
   }
   if (counters) counters->segments_used += static_cast<uint32_t>(raw.size());

@@ -35,6 +35,14 @@ inline void PrintTo(const BlobFeatures& f, std::ostream* os) {
   PrintTo(f.min_y, os);
   *os << " maxY";
   PrintTo(f.max_y, os);
+  *os << " minS";
+  PrintTo(f.min_sum, os);
+  *os << " maxS";
+  PrintTo(f.max_sum, os);
+  *os << " minD";
+  PrintTo(f.min_diff, os);
+  *os << " maxD";
+  PrintTo(f.max_diff, os);
   *os << " n=" << f.pixel_count << "}";
 }
 inline void PrintTo(const Segment& s, std::ostream* os) {
@@ -156,10 +164,16 @@ inline std::vector<BlobFeatures> components(ImageView<const uint8_t> bw,
       BlobFeatures& b = f[c];
       if (b.pixel_count == 0) {
         b.min_x = b.max_x = b.min_y = b.max_y = p;
+        b.min_sum = b.max_sum = b.min_diff = b.max_diff = p;
       } else {
         if (x < b.min_x.x) b.min_x = p;
         if (x > b.max_x.x) b.max_x = p;
         if (y > b.max_y.y) b.max_y = p;
+        // Diagonals, also strict: the first pixel met on a tie.
+        if (x + y < b.min_sum.x + b.min_sum.y) b.min_sum = p;
+        if (x + y > b.max_sum.x + b.max_sum.y) b.max_sum = p;
+        if (x - y < b.min_diff.x - b.min_diff.y) b.min_diff = p;
+        if (x - y > b.max_diff.x - b.max_diff.y) b.max_diff = p;
       }
       ++b.pixel_count;
     }
