@@ -61,7 +61,7 @@ endif()
 file(GLOB RAVVEN_SIM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/sim/*.cpp)
 add_library(ravven_tag_sim STATIC ${RAVVEN_SIM_SOURCES} ${PROJECT_SOURCE_DIR}/src/sim/sim_version.c)
 target_include_directories(ravven_tag_sim PUBLIC ${PROJECT_SOURCE_DIR}/include ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(ravven_tag_sim PUBLIC ${OpenCV_LIBS} apriltag::apriltag)
+target_link_libraries(ravven_tag_sim PUBLIC ravven_tag_backend ${OpenCV_LIBS} apriltag::apriltag)
 set_target_properties(ravven_tag_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # ---- tools (ROS-free): `rosrun ravven_tag <tool>` ----------------------------------------------

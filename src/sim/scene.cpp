@@ -2,17 +2,14 @@
 // pinhole camera onto a supersampled canvas, then lighting, blur and noise (see sim/scene.h).
 #include "ravven_tag/sim/scene.h"
 
+#include "ravven_tag/decode.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
 
 #include <apriltag/apriltag.h>
-#include <apriltag/tag16h5.h>
-#include <apriltag/tag25h9.h>
-#include <apriltag/tag36h10.h>
-#include <apriltag/tag36h11.h>
-#include <apriltag/tagCircle21h7.h>
 #include <opencv2/imgproc.hpp>
 
 namespace ravven_tag {
@@ -25,41 +22,14 @@ constexpr int kMaxCanvasSide = 16384;  // supersampled canvas, float: at most 1 
 constexpr int kMaxPixelsPerCell = 64;
 constexpr double kMinDepthM = 1e-3;
 
-struct FamilyEntry {
-  const char* name;
-  apriltag_family_t* (*create)();
-  void (*destroy)(apriltag_family_t*);
-};
+// The families the renderer draws (layouts whose data bits lie inside the border), created
+// through decode.h's TagFamily, i.e. libapriltag's own constructors.
+const char* const kRenderableFamilies[] = {"tag16h5", "tag25h9", "tag36h10", "tag36h11", "tagCircle21h7"};
 
-const FamilyEntry kFamilies[] = {
-    {"tag16h5", tag16h5_create, tag16h5_destroy},
-    {"tag25h9", tag25h9_create, tag25h9_destroy},
-    {"tag36h10", tag36h10_create, tag36h10_destroy},
-    {"tag36h11", tag36h11_create, tag36h11_destroy},
-    {"tagCircle21h7", tagCircle21h7_create, tagCircle21h7_destroy},
-};
-
-// Owns one libapriltag family for the duration of a render.
-class FamilyHandle {
- public:
-  explicit FamilyHandle(const FamilyEntry& e) : entry_(e), family_(e.create()) {}
-  ~FamilyHandle() {
-    if (family_ != nullptr) entry_.destroy(family_);
-  }
-  FamilyHandle(const FamilyHandle&) = delete;
-  FamilyHandle& operator=(const FamilyHandle&) = delete;
-  const apriltag_family_t* get() const { return family_; }
-
- private:
-  FamilyEntry entry_;
-  apriltag_family_t* family_;
-};
-
-const FamilyEntry* findFamily(const std::string& name) {
-  for (const FamilyEntry& e : kFamilies) {
-    if (name == e.name) return &e;
-  }
-  return nullptr;
+bool renderable(const std::string& name) {
+  for (const char* f : kRenderableFamilies)
+    if (name == f) return true;
+  return false;
 }
 
 bool finite3(const cv::Vec3d& v) {
@@ -310,7 +280,7 @@ void applyLighting(const SceneSpec& spec, cv::Mat* image) {
 
 std::vector<std::string> knownFamilies() {
   std::vector<std::string> names;
-  for (const FamilyEntry& e : kFamilies) names.emplace_back(e.name);
+  for (const char* f : kRenderableFamilies) names.emplace_back(f);
   return names;
 }
 
@@ -335,8 +305,7 @@ Status renderScene(const SceneSpec& spec, RenderedScene* out) {
   for (size_t i = 0; i < spec.tags.size(); ++i) {
     const TagPlacement& tag = spec.tags[i];
     const std::string where = "tag " + std::to_string(i) + " (id " + std::to_string(tag.id) + "): ";
-    const FamilyEntry* entry = findFamily(tag.family);
-    if (entry == nullptr) {
+    if (!renderable(tag.family)) {
       return Status::Error(StatusCode::kInvalidArgument, where + "unknown family '" + tag.family + "'");
     }
     if (!(tag.size_m > 0.0) || !std::isfinite(tag.size_m)) {
@@ -345,8 +314,8 @@ Status renderScene(const SceneSpec& spec, RenderedScene* out) {
     if (!finite3(tag.rvec) || !finite3(tag.tvec)) {
       return Status::Error(StatusCode::kInvalidArgument, where + "pose must be finite");
     }
-    FamilyHandle fam(*entry);
-    if (fam.get() == nullptr) {
+    TagFamily fam;
+    if (!TagFamily::create(tag.family, &fam).ok()) {
       return Status::Error(StatusCode::kInvalidArgument, where + "cannot create family " + tag.family);
     }
     if (tag.id < 0 || static_cast<uint32_t>(tag.id) >= fam.get()->ncodes) {
