@@ -382,7 +382,10 @@ Status renderScene(const SceneSpec& spec, RenderedScene* out) {
                      [&](size_t a, size_t b) { return depth[a] > depth[b]; });
     for (size_t i : order) {
       const TagPlacement& tag = spec.tags[i];
-      FamilyHandle fam(*findFamily(tag.family));
+      TagFamily fam;
+      if (!TagFamily::create(tag.family, &fam).ok()) {
+        return Status::Error(StatusCode::kInvalidArgument, "cannot create family " + tag.family);
+      }
       paintTag(spec, *fam.get(), tag, canvas_k, &canvas);
     }
 
