@@ -123,7 +123,7 @@ TEST(Golden, AprilTagRegressionPhotos) {
               "%d ravven detections, %d of them real tags beyond the file; worst corner error %.3f px (tags >= 24 px), "
               "%.3f px (smaller)\n",
               expected_total, at3_found, ours_of_at3, ours_total, beyond, worst, worst_small);
-  EXPECT_GE(ours_of_at3, 41);
+  EXPECT_GE(ours_of_at3, 42);
 }
 
 TEST(Golden, VispPhotoCornersAndPoses) {

@@ -309,18 +309,20 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
       const Segment& s = list.segments[i];
       const Point2d a{static_cast<double>(s.x0), static_cast<double>(s.y0)};
       const Point2d b{static_cast<double>(s.x1), static_cast<double>(s.y1)};
-      if (add(a, b, q13ToDouble(s.theta_q13)) || !have_features || gray.empty()) continue;
+      const bool straight = add(a, b, q13ToDouble(s.theta_q13));
+      if (!have_features || gray.empty()) continue;
       // An L-shaped blob: two edges joined at a corner whose normals fall in one plane's window
-      // (an obtuse corner of a strongly foreshortened tag). Its longest line is the hypotenuse,
-      // which failed above; the corner is the extremum (of the eight) farthest from it: try both legs.
+      // (an obtuse corner of a strongly foreshortened tag). Its longest line is the hypotenuse; the corner is the extremum (of the eight) farthest from it: try both legs.
       const BlobFeatures& f = list.features[i];
       const Point2d ext[8] = {point(f.min_x),   point(f.max_x),   point(f.min_y),    point(f.max_y),
                               point(f.min_sum), point(f.max_sum), point(f.min_diff), point(f.max_diff)};
       const Point2d d = sub(b, a);
       const double len = norm(d);
       if (len < 2 * o.min_segment_length) continue;
+      // A bend of a few pixels on a long blob can still pass the contrast test as one line (a
+      // flat corner of a strongly tilted tag): then the legs are added beside it.
       int corner = -1;
-      double best = std::max(3.0, 0.15 * len);
+      double best = straight ? std::max(3.0, 0.06 * len) : std::max(3.0, 0.15 * len);
       for (const Point2d& q : ext) {
         const double off = std::fabs(cross(d, sub(q, a))) / len;
         if (off > best) best = off, corner = static_cast<int>(&q - ext);
