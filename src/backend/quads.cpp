@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <unordered_map>
 #include <vector>
 
 #include "ravven_tag/fixed_point.h"
@@ -439,7 +440,14 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     });
   }
   // Depth-4 loop search; the first segment has the smallest index, so each loop is found once.
+  // Every three consecutive sides of a loop are remembered with the loop's quad, so that the
+  // completion below does not refine the same quad again from each of its four three-side chains
+  // (it still tries a chain whose closing side differs from the loop's fourth side).
   std::vector<Quad> quads;
+  std::unordered_map<uint64_t, int> in_loop;
+  auto chainKey = [](int x, int y, int z) {
+    return (static_cast<uint64_t>(x) << 42) | (static_cast<uint64_t>(y) << 21) | static_cast<uint64_t>(z);
+  };
   for (std::size_t a = 0; a < n; ++a) {
     for (int b : children[a]) {
       if (b <= static_cast<int>(a)) continue;
@@ -461,6 +469,8 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
             ++c.rejected;
             continue;
           }
+          for (int k = 0; k < 4; ++k)
+            in_loop.emplace(chainKey(loop[k], loop[(k + 1) % 4], loop[(k + 2) % 4]), static_cast<int>(quads.size()));
           quads.push_back(q);
         }
       }
@@ -485,6 +495,8 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
           Quad q;
           q.p = {da, ab, bc, cd};
           if (!convexCcw(q, o.min_area_px2)) continue;
+          const auto loop = in_loop.find(chainKey(static_cast<int>(a), b, cc));
+          if (loop != in_loop.end() && sameQuad(quads[loop->second], q, 3.0)) continue;
           ++c.completed;
           quads.push_back(q);
         }
