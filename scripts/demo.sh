@@ -55,24 +55,28 @@ echo "   FILE ID HAMMING MARGIN x0 y0 x1 y1 x2 y2 x3 y3 tx ty tz qx qy qz qw (Ap
 for backend in ravven apriltag3; do
   echo "-- backend $backend"
   "${detect[@]}" --backend "$backend" --camera 600,600,376,240 --tag-size 0.16 --repeat 20 \
-    "$out/demo_scene/input.png" || status=1
+    --annotate "$out/detections/$backend" "$out/demo_scene/input.png" || status=1
 done
 if [ -n "$peer" ] && [ -f "$peer/visp-apriltag/AprilTag.png" ]; then
   echo "== detect: ViSP photo (12 tags of 0.053 m), ravven then AprilTag 3"
   for backend in ravven apriltag3; do
     echo "-- backend $backend"
     "${detect[@]}" --backend "$backend" --camera 615.1675,615.1675,312.1890,243.4374 --tag-size 0.053 \
-      --repeat 20 "$peer/visp-apriltag/AprilTag.png" || status=1
+      --repeat 20 --annotate "$out/detections/$backend" "$peer/visp-apriltag/AprilTag.png" || status=1
   done
 fi
 if [ -n "$peer" ] && [ -d "$peer/apriltag-test" ]; then
   at=("$peer"/apriltag-test/*.jpg)
   echo "== detect: AprilTag 3's regression photos (${#at[@]}), detections per backend"
   for backend in ravven apriltag3; do
-    echo "-- backend $backend: $("${detect[@]}" --backend "$backend" --repeat 5 "${at[@]}" | tail -1)"
+    echo "-- backend $backend: $("${detect[@]}" --backend "$backend" --repeat 5 --annotate "$out/detections/$backend" "${at[@]}" | tail -1)"
   done
 fi
 
+echo
+echo "Detections drawn (outline, corner 0 in red, family and id), one folder per backend:"
+for f in "$out"/detections/ravven/*_detections.png; do echo "  $f"; done
+echo "  (the same names under $out/detections/apriltag3/)"
 echo
 echo "Stage pictures (one folder per image, one PNG per stage output):"
 for f in input.png ground_truth.txt gray.png smoothed.png magnitude.png theta.png kirsch_N.png \

@@ -4,11 +4,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "common/image_io.h"
@@ -33,13 +35,15 @@ struct Args {
   int repeat = 1;
   bool json = false;
   bool help = false;
+  std::string annotate_dir;  // --annotate DIR: a picture of the detections per image
 };
 
 void printUsage(std::ostream& os) {
   os << "usage: detect [--family F]... [--backend ravven|apriltag3] [--camera fx,fy,cx,cy[,k1,k2,p1,p2,k3]]\n"
-        "              [--tag-size M] [--max-hamming N] [--repeat N] [--json] IMAGE...\n"
+        "              [--tag-size M] [--max-hamming N] [--repeat N] [--json] [--annotate DIR] IMAGE...\n"
         "  One line per detection: FILE ID HAMMING MARGIN x0 y0 x1 y1 x2 y2 x3 y3 [tx ty tz qx qy qz qw]\n"
         "  (corners as AprilTag 3's p[0..3]: pixel centres at +0.5; pose with --camera and --tag-size).\n"
+        "  --annotate DIR writes DIR/<image stem>_detections.png: outlines, ids, corner 0 marked.\n"
         "  Families: ";
   const auto names = TagFamily::knownNames();
   for (std::size_t i = 0; i < names.size(); ++i) os << (i ? ", " : "") << names[i];
@@ -75,6 +79,8 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* error) {
       a->help = true;
     } else if (opt == "--json") {
       a->json = true;
+    } else if (opt == "--annotate") {
+      if (!value(&a->annotate_dir)) return false;
     } else if (opt == "--family") {
       if (!value(&v)) return false;
       std::stringstream ss(v);
@@ -172,6 +178,39 @@ void printDetection(std::ostream& out, const Args& a, const std::string& file, c
   out << "\n";
 }
 
+// The image with each detection drawn: outline in green, corner 0 as a red dot (AprilTag 3's
+// p[0], the tag's bottom-left when upright), family and id at the centre.
+bool writeAnnotation(const std::string& dir, const std::string& file, const cv::Mat& px, PixelFormat format,
+                     const std::vector<TagDetection>& dets, std::string* reason) {
+  try {
+    std::error_code ec;
+    std::filesystem::create_directories(dir, ec);
+    cv::Mat vis;
+    if (format == PixelFormat::kMono8) cv::cvtColor(px, vis, cv::COLOR_GRAY2BGR);
+    else vis = px.clone();
+    const int thick = std::max(1, vis.cols / 600);
+    for (const auto& d : dets) {
+      std::vector<cv::Point> poly;
+      for (const auto& p : d.p) poly.emplace_back(static_cast<int>(std::lround(p.x)), static_cast<int>(std::lround(p.y)));
+      cv::polylines(vis, poly, true, cv::Scalar(0, 220, 0), thick, cv::LINE_AA);
+      cv::circle(vis, poly[0], 2 * thick + 1, cv::Scalar(0, 0, 255), cv::FILLED, cv::LINE_AA);
+      const std::string label = d.family + " " + std::to_string(d.id);
+      const cv::Point at(static_cast<int>(d.c.x) - 4 * static_cast<int>(label.size()), static_cast<int>(d.c.y) + 4);
+      cv::putText(vis, label, at, cv::FONT_HERSHEY_SIMPLEX, 0.35 * thick, cv::Scalar(0, 0, 0), 3 * thick, cv::LINE_AA);
+      cv::putText(vis, label, at, cv::FONT_HERSHEY_SIMPLEX, 0.35 * thick, cv::Scalar(0, 255, 255), thick, cv::LINE_AA);
+    }
+    const std::string path = (std::filesystem::path(dir) / (std::filesystem::path(file).stem().string() + "_detections.png")).string();
+    if (!cv::imwrite(path, vis)) {
+      *reason = "cannot write " + path;
+      return false;
+    }
+    return true;
+  } catch (const cv::Exception& e) {
+    *reason = std::string("cannot write the annotated picture: ") + e.what();
+    return false;
+  }
+}
+
 int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
   Args a;
   std::string error;
@@ -260,6 +299,10 @@ int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
     for (std::size_t i = 0; i < dets.size(); ++i) {
       const bool has_pose = want_pose && i < poses.size() && pose_status[i].ok();
       printDetection(out, a, file, dets[i], has_pose ? &poses[i] : nullptr);
+    }
+    if (!a.annotate_dir.empty() && !writeAnnotation(a.annotate_dir, file, px, img.format, dets, &reason)) {
+      err << kTool << ": " << file << ": " << reason << "\n";
+      ++failed;
     }
     detections += dets.size();
   }
