@@ -3,6 +3,8 @@
 // error line naming the file and a non-zero exit, never a crash.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
+
 #include <unistd.h>
 
 #include <filesystem>
@@ -235,6 +237,30 @@ TEST_F(StagesToolTest, UnwritableOutputFolder) {
   const std::string out = blocker + "/sub";
   const std::string img = writeScene("scene.png");
   expectOneLineError(runTool({img, "--out", out}), out, "cannot create");
+}
+
+// --faithful gives the thesis's planes: more segments than ours on the same image (the
+// hypotenuse blobs), and the options reach the front end.
+TEST_F(StagesToolTest, FaithfulPlanesAndGateOptions) {
+  const std::string img = writeScene("scene.png");
+  auto total = [](const std::string& out) {
+    const auto seg = out.find("segments ");
+    const auto at = seg == std::string::npos ? seg : out.find("total ", seg);
+    return at == std::string::npos ? -1 : std::atoi(out.c_str() + at + 6);
+  };
+  const ToolResult ours = runTool({img, "--out", out_});
+  const ToolResult faithful = runTool({img, "--out", out_, "--faithful"});
+  const ToolResult gate = runTool({img, "--out", out_, "--gate", "45", "--no-polarity"});
+  ASSERT_EQ(ours.rc, 0) << ours.err;
+  ASSERT_EQ(faithful.rc, 0) << faithful.err;
+  ASSERT_EQ(gate.rc, 0) << gate.err;
+  EXPECT_GT(total(ours.out), 0) << ours.out;
+  EXPECT_GT(total(faithful.out), total(ours.out)) << faithful.out;
+  for (const char* bad : {"-1", "91", "x"}) {
+    const ToolResult r = runTool({img, "--out", out_, "--gate", bad});
+    EXPECT_EQ(r.rc, 2) << bad;
+    EXPECT_EQ(lineCount(r.err), 1) << r.err;
+  }
 }
 
 TEST_F(StagesToolTest, UsageErrors) {

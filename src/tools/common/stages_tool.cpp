@@ -65,6 +65,10 @@ void printUsage(std::ostream& os) {
         "  --k-hi F                  high threshold, sigmas above the mean (default 7)\n"
         "  --t-mag F                 gradient magnitude gate of the low threshold, 0..1.414\n"
         "                            (default 0.08)\n"
+        "  --gate DEG                keep a pixel in a plane only within DEG of the plane's axis\n"
+        "                            (default 30; 0 = off)\n"
+        "  --no-polarity             0/1 planes instead of one value per edge polarity\n"
+        "  --faithful                the thesis's planes: --gate 0 --no-polarity\n"
         "  --repeat N                run each image N times, report mean and min (default 1)\n"
         "  --quiet                   print nothing but errors\n"
         "  -h, --help                this text\n"
@@ -188,6 +192,21 @@ bool parseArgs(int argc, char** argv, Args* args, std::string* error) {
         return false;
       }
       args->options.binarize.t_mag_q13 = static_cast<int16_t>(std::lround(d * kQ13One));
+    } else if (opt == "--gate") {
+      std::string v;
+      double d = 0.0;
+      if (!takeValue(&v)) return false;
+      if (!parseDouble(v, &d) || d < 0.0 || d > 90.0) {
+        *error = "--gate must be an angle in 0..90 degrees, not '" + v + "'";
+        return false;
+      }
+      args->options.binarize.orientation_gate_q13 = static_cast<int16_t>(std::lround(d * M_PI / 180.0 * kQ13One));
+    } else if (opt == "--no-polarity") {
+      args->options.binarize.split_polarity = false;
+    } else if (opt == "--faithful") {
+      // The thesis's planes: no orientation gate, no polarity split.
+      args->options.binarize.orientation_gate_q13 = 0;
+      args->options.binarize.split_polarity = false;
     } else if (opt == "--repeat") {
       std::string v;
       int n = 0;
