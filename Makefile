@@ -29,7 +29,7 @@ deps:
 	if [ -n "$$missing" ]; then \
 	  echo "[deps] installing:" $$missing; \
 	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
-	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
 	else echo "[deps] all Debian packages present"; fi
 
 # The package as catkin sees it: .ws/src/ravven_tag holds a link to every top-level entry of the
