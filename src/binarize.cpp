@@ -27,33 +27,6 @@ uint64_t isqrt64(uint64_t v) {
   return res;
 }
 
-// The orientation gate and polarity of a pixel for all four planes depend on its theta only:
-// code(theta) holds 2 bits per direction d (bits 2d+1..2d): 0 = outside the gate, 1 = towards
-// the mask's 5-side, 2 = away from it (1 without the polarity split). One table lookup per pixel
-// then serves the four planes. The table is built per call from the integer rule, so it is the
-// rule, not an approximation of it.
-std::vector<uint8_t> orientationCodes(int32_t gate, bool split) {
-  std::vector<uint8_t> lut(2 * kQ13Pi + 1);
-  const int32_t gate_or_all = gate == 0 ? kQ13HalfPi : gate;
-  for (int32_t t = -kQ13Pi; t <= kQ13Pi; ++t) {
-    uint8_t code = 0;
-    for (int d = 0; d < kNumDirections; ++d) {
-      // Angle from the mask's 5-side wrapped to [-pi, pi); polarity by its half plane; the
-      // orientation error folded to [0, pi/2].
-      int32_t diff = t - kKirschSideThetaQ13[d];
-      if (diff < -kQ13Pi) diff += 2 * kQ13Pi;
-      if (diff >= kQ13Pi) diff -= 2 * kQ13Pi;
-      const int32_t a = diff < 0 ? -diff : diff;
-      const bool towards = a <= kQ13HalfPi;
-      const int32_t error = towards ? a : kQ13Pi - a;
-      const int value = error > gate_or_all ? 0 : (towards || !split ? 1 : 2);
-      code = static_cast<uint8_t>(code | (value << (2 * d)));
-    }
-    lut[static_cast<std::size_t>(t + kQ13Pi)] = code;
-  }
-  return lut;
-}
-
 // One row of one direction. Branch-free (bitwise instead of logical operators) so that the
 // compiler vectorizes it; SSE2 everywhere, AVX2 where the CPU has it. code == nullptr: the
 // thesis's 0/1 planes.
@@ -82,6 +55,38 @@ void binarizeRow(const uint16_t* __restrict k, const int16_t* __restrict m, cons
 }
 
 }  // namespace
+
+OrientationCodes::OrientationCodes(int32_t gate_q13, bool split_polarity)
+    : lut_(2 * kQ13Pi + 1), gate_q13_(gate_q13), split_(split_polarity) {
+  const int32_t gate_or_all = gate_q13 == 0 ? kQ13HalfPi : gate_q13;
+  for (int32_t t = -kQ13Pi; t <= kQ13Pi; ++t) {
+    uint8_t code = 0;
+    for (int d = 0; d < kNumDirections; ++d) {
+      // Angle from the mask's 5-side wrapped to [-pi, pi); polarity by its half plane; the
+      // orientation error folded to [0, pi/2].
+      int32_t diff = t - kKirschSideThetaQ13[d];
+      if (diff < -kQ13Pi) diff += 2 * kQ13Pi;
+      if (diff >= kQ13Pi) diff -= 2 * kQ13Pi;
+      const int32_t a = diff < 0 ? -diff : diff;
+      const bool towards = a <= kQ13HalfPi;
+      const int32_t error = towards ? a : kQ13Pi - a;
+      const int value = error > gate_or_all ? 0 : (towards || !split_polarity ? 1 : 2);
+      code = static_cast<uint8_t>(code | (value << (2 * d)));
+    }
+    lut_[static_cast<std::size_t>(t + kQ13Pi)] = code;
+  }
+}
+
+Status checkBinarizeOptions(const BinarizeOptions& options) {
+  if (options.orientation_gate_q13 < 0 || options.orientation_gate_q13 > kQ13HalfPi) {
+    return Status::Error(StatusCode::kInvalidArgument, "binarize: orientation gate outside 0 .. pi/2");
+  }
+  if (options.k_hi_q8 < options.k_lo_q8) {
+    return Status::Error(StatusCode::kInvalidArgument, "binarize: k_hi below k_lo");
+  }
+  if (options.t_mag_q13 < 0) return Status::Error(StatusCode::kInvalidArgument, "binarize: t_mag below 0");
+  return Status::Ok();
+}
 
 FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch) {
   FrameStatistics stats;
@@ -120,7 +125,7 @@ FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kN
 Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
                 ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                 const FrameStatistics& stats, const BinarizeOptions& options,
-                const std::array<ImageView<uint8_t>, kNumDirections>& bw) {
+                const std::array<ImageView<uint8_t>, kNumDirections>& bw, OrientationCodes* codes) {
   const int w = magnitude_q13.width;
   const int h = magnitude_q13.height;
   if (magnitude_q13.empty()) return Status::Error(StatusCode::kInvalidArgument, "binarize: empty magnitude");
@@ -137,16 +142,14 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
     return Status::Error(StatusCode::kInvalidArgument,
                          "binarize: split_polarity / orientation gate need theta of the frame's size");
   }
-  if (gate < 0 || gate > kQ13HalfPi) {
-    return Status::Error(StatusCode::kInvalidArgument, "binarize: orientation gate outside 0 .. pi/2");
-  }
-  if (options.k_hi_q8 < options.k_lo_q8) {
-    return Status::Error(StatusCode::kInvalidArgument, "binarize: k_hi below k_lo");
-  }
+  const Status st = checkBinarizeOptions(options);
+  if (!st.ok()) return st;
   const int32_t t_mag = options.t_mag_q13;
-  std::vector<uint8_t> lut, code_row;
+  OrientationCodes local;
+  std::vector<uint8_t> code_row;
   if (use_theta) {
-    lut = orientationCodes(gate, split);
+    if (codes == nullptr) codes = &local;
+    if (!codes->builtFor(options)) *codes = OrientationCodes(gate, split);
     code_row.resize(static_cast<std::size_t>(w));
   }
   std::array<uint32_t, kNumDirections> t_lo, t_hi;
@@ -160,10 +163,7 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
   for (int y = 0; y < h; ++y) {
     if (use_theta) {
       const int16_t* th = theta_q13.row(y);
-      for (int x = 0; x < w; ++x) {
-        const int32_t t = std::min<int32_t>(kQ13Pi, std::max<int32_t>(-kQ13Pi, th[x]));
-        code_row[x] = lut[static_cast<std::size_t>(t + kQ13Pi)];
-      }
+      for (int x = 0; x < w; ++x) code_row[x] = codes->code(th[x]);
     }
     for (int d = 0; d < kNumDirections; ++d) {
       binarizeRow(kirsch[d].row(y), magnitude_q13.row(y), use_theta ? code_row.data() : nullptr, w, t_lo[d],

@@ -1,37 +1,13 @@
-// The front end, stages 1-5 on one frame, each followed by a timing stamp (as AprilTag's
-// timeprofile), so the per-stage table of thesis Tables 5.19-5.22 comes for free.
+// The front end, stages 1-5 on one frame, each followed by a timing stamp (stage_timing.h), so
+// the per-stage table of thesis Tables 5.19-5.22 comes for free.
 #include "ravven_tag/front_end.h"
-
-#include <chrono>
 
 #include "ravven_tag/gradient.h"
 #include "ravven_tag/stage_names.h"
 
 namespace ravven_tag {
 
-double FrontEndFrame::totalMs() const {
-  double t = 0;
-  for (const auto& s : timings) t += s.ms;
-  return t;
-}
-
 namespace {
-
-using Clock = std::chrono::steady_clock;
-
-class StageClock {
- public:
-  explicit StageClock(std::vector<StageTiming>* out) : out_(out), last_(Clock::now()) { out_->clear(); }
-  void stamp(const char* stage) {
-    const auto now = Clock::now();
-    out_->push_back({stage, std::chrono::duration<double, std::milli>(now - last_).count()});
-    last_ = now;
-  }
-
- private:
-  std::vector<StageTiming>* out_;
-  Clock::time_point last_;
-};
 
 template <typename T, std::size_t N>
 std::array<ImageView<const T>, N> constViews(std::array<Image<T>, N>& images) {
@@ -67,6 +43,7 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
     f->binary[d].resize(w, h);
   }
 
+  f->timings.clear();
   StageClock clock(&f->timings);
   st = toGray(in, format, options_.preprocess.gray_mode, f->gray.view());
   if (st.ok()) st = gaussianSmooth(f->gray.cview(), f->smoothed_q13.view());
@@ -87,7 +64,7 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
   f->thresholds_from = options_.binarize.statistics_mode == StatisticsMode::kCurrentFrame ? f->statistics : previous_;
   previous_ = f->statistics;
   st = binarize(kirsch, f->magnitude_q13.cview(), f->theta_q13.cview(), f->thresholds_from, options_.binarize,
-                views(f->binary));
+                views(f->binary), &orientation_codes_);
   if (!st.ok()) return st;
   clock.stamp(kStageBinarize);
 

@@ -117,6 +117,21 @@ Status checkView(const ImageView<T>& v, const char* name) {
 
 }  // namespace
 
+Status checkSegmenterOptions(const SegmenterOptions& options) {
+  if (options.label_capacity < 1 || options.label_capacity > 65535) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "segmenter: label_capacity must be in 1 .. 65535");
+  }
+  if (options.segment_capacity < 0 || options.segment_capacity > 65535) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "segmenter: segment_capacity must be in 0 .. 65535");
+  }
+  if (options.min_pixels < 0) {
+    return Status::Error(StatusCode::kInvalidArgument, "segmenter: min_pixels must be >= 0");
+  }
+  return Status::Ok();
+}
+
 Segment segmentFromFeatures(const BlobFeatures& f, Direction d) {
   const FeaturePoint* pairs[6][2] = {{&f.min_x, &f.max_x}, {&f.min_x, &f.min_y},
                                      {&f.min_x, &f.max_y}, {&f.max_x, &f.min_y},
@@ -187,17 +202,8 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
   if (static_cast<int>(direction) >= kNumDirections) {
     return Status::Error(StatusCode::kInvalidArgument, "segmenter: bad direction");
   }
-  if (options.label_capacity < 1 || options.label_capacity > 65535) {
-    return Status::Error(StatusCode::kInvalidArgument,
-                         "segmenter: label_capacity must be in 1 .. 65535");
-  }
-  if (options.segment_capacity < 0 || options.segment_capacity > 65535) {
-    return Status::Error(StatusCode::kInvalidArgument,
-                         "segmenter: segment_capacity must be in 0 .. 65535");
-  }
-  if (options.min_pixels < 0) {
-    return Status::Error(StatusCode::kInvalidArgument, "segmenter: min_pixels must be >= 0");
-  }
+  st = checkSegmenterOptions(options);
+  if (!st.ok()) return st;
 
   const int width = bw.width;
   const int height = bw.height;

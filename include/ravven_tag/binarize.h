@@ -10,7 +10,9 @@
 
 #include <array>
 #include <cstdint>
+#include <vector>
 
+#include "ravven_tag/fixed_point.h"
 #include "ravven_tag/image.h"
 #include "ravven_tag/kirsch.h"
 #include "ravven_tag/status.h"
@@ -57,6 +59,9 @@ struct BinarizeOptions {
 // (-3pi/4), W left (pi), SW down-left (3pi/4). A gradient pointing there gives a positive response.
 constexpr int32_t kKirschSideThetaQ13[kNumDirections] = {-12868, -19302, 25736, 19302};
 
+// Ok when every option is inside its documented range (binarize() checks it too).
+Status checkBinarizeOptions(const BinarizeOptions& options);
+
 // Mean and standard deviation of one direction's Kirsch response over the frame's interior
 // (border pixels excluded), Q4.
 struct DirectionStatistics {
@@ -77,13 +82,39 @@ inline uint32_t thresholdQ4(const DirectionStatistics& s, uint16_t k_q8) {
   return s.mean_q4 + ((static_cast<uint32_t>(k_q8) * s.sigma_q4 + 128u) >> 8);
 }
 
+// The orientation gate and polarity of a pixel for all four planes depend on its theta only: a
+// table over theta with 2 bits per direction d (bits 2d+1..2d): 0 = outside the gate, 1 = towards
+// the mask's 5-side, 2 = away from it (1 without the polarity split). Built from the integer rule,
+// so it is the rule, not an approximation of it; build it once per option set (FrontEnd keeps
+// one), not per frame.
+class OrientationCodes {
+ public:
+  OrientationCodes() = default;
+  OrientationCodes(int32_t gate_q13, bool split_polarity);
+  bool builtFor(const BinarizeOptions& o) const {
+    return !lut_.empty() && gate_q13_ == o.orientation_gate_q13 && split_ == o.split_polarity;
+  }
+  // theta outside [-pi, pi] is clamped.
+  uint8_t code(int32_t theta_q13) const {
+    const int32_t t = theta_q13 < -kQ13Pi ? -kQ13Pi : (theta_q13 > kQ13Pi ? kQ13Pi : theta_q13);
+    return lut_[static_cast<std::size_t>(t + kQ13Pi)];
+  }
+
+ private:
+  std::vector<uint8_t> lut_;
+  int32_t gate_q13_ = -1;
+  bool split_ = false;
+};
+
 // Writes 0/1 planes (0/1/2 with split_polarity). theta_q13 (the gradient stage's angle) is needed
 // for split_polarity and the orientation gate; it may be an empty view when both are off. `stats`
 // are the statistics to threshold with (the caller picks the previous or the current frame's per
-// the mode, see FrontEnd). Invalid stats give all-zero planes.
+// the mode, see FrontEnd). Invalid stats give all-zero planes. `codes`, when given, is the
+// caller's table, rebuilt here only when the options changed; else a table is built per call.
 Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
                 ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                 const FrameStatistics& stats, const BinarizeOptions& options,
-                const std::array<ImageView<uint8_t>, kNumDirections>& bw);
+                const std::array<ImageView<uint8_t>, kNumDirections>& bw,
+                OrientationCodes* codes = nullptr);
 
 }  // namespace ravven_tag

@@ -50,7 +50,7 @@ struct DetectionResult {
   std::vector<Status> pose_status;
   std::vector<StageTiming> timings;  // preprocess .. segmenter, quads, decode, pose
   DetectorCounters counters;
-  double totalMs() const;
+  double totalMs() const { return ravven_tag::totalMs(timings); }
 };
 
 class Detector {

@@ -12,6 +12,7 @@
 #include "ravven_tag/kirsch.h"
 #include "ravven_tag/preprocess.h"
 #include "ravven_tag/segmenter.h"
+#include "ravven_tag/stage_timing.h"
 #include "ravven_tag/status.h"
 
 namespace ravven_tag {
@@ -20,11 +21,6 @@ struct FrontEndOptions {
   PreprocessOptions preprocess;
   BinarizeOptions binarize;
   SegmenterOptions segmenter;
-};
-
-struct StageTiming {
-  const char* stage;  // one of the kStage* names
-  double ms;          // wall time of the stage on this frame
 };
 
 // Every intermediate plane of one frame, kept so that a viewer, a debug topic or the stream
@@ -41,7 +37,7 @@ struct FrontEndFrame {
   std::array<SegmentList, kNumDirections> segments;
   std::vector<StageTiming> timings;  // in pipeline order
 
-  double totalMs() const;
+  double totalMs() const { return ravven_tag::totalMs(timings); }
 };
 
 // Runs stages 1-5. Holds the one piece of state that crosses frames (the previous frame's
@@ -62,6 +58,7 @@ class FrontEnd {
  private:
   FrontEndOptions options_;
   FrameStatistics previous_;
+  OrientationCodes orientation_codes_;  // the binarize table for options_, built on first use
   Segmenter segmenter_;
 };
 

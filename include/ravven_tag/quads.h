@@ -82,6 +82,9 @@ struct QuadCounters {
   uint32_t dropped = 0;         // beyond max_quads
 };
 
+// Ok when every option is inside its range (lengths, gaps, areas >= 0, search > 0).
+Status checkQuadOptions(const QuadOptions& options);
+
 // Oriented segment (step 2), in double precision: the dark side is on the left of start -> end.
 struct OrientedSegment {
   Point2d start, end;

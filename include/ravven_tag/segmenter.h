@@ -85,6 +85,9 @@ struct SegmenterOptions {
   int min_pixels = 1;
 };
 
+// Ok when every option is inside its documented range (Segmenter::run checks it too).
+Status checkSegmenterOptions(const SegmenterOptions& options);
+
 struct SegmentList {
   std::vector<Segment> segments;
   std::vector<BlobFeatures> features;  // parallel to segments

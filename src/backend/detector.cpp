@@ -1,7 +1,6 @@
 // The fused detector, stages 1-8 on one frame, each stage followed by a timing stamp.
 #include "ravven_tag/detector.h"
 
-#include <chrono>
 #include <cmath>
 
 #include "ravven_tag/stage_names.h"
@@ -10,44 +9,12 @@ namespace ravven_tag {
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double msSince(Clock::time_point* last) {
-  const auto now = Clock::now();
-  const double ms = std::chrono::duration<double, std::milli>(now - *last).count();
-  *last = now;
-  return ms;
-}
-
-Status checkQuadOptions(const QuadOptions& q) {
-  if (q.min_segment_length < 1 || !(q.max_gap_fraction >= 0) || !(q.min_gap_px >= 0) ||
-      !(q.min_area_px2 >= 0) || !(q.refine_search_px > 0) || q.max_quads < 0 ||
-      !(q.merge_gap_px >= 0) || !(q.merge_angle_deg >= 0) || !(q.min_contrast >= 0)) {
-    return Status::Error(StatusCode::kInvalidArgument, "detector: a quads option is out of range");
-  }
-  return Status::Ok();
-}
-
 Status checkFrontEndOptions(const FrontEndOptions& f) {
-  const BinarizeOptions& b = f.binarize;
-  if (b.k_hi_q8 < b.k_lo_q8) return Status::Error(StatusCode::kInvalidArgument, "detector: k_hi below k_lo");
-  if (b.t_mag_q13 < 0) return Status::Error(StatusCode::kInvalidArgument, "detector: t_mag below 0");
-  if (b.orientation_gate_q13 < 0 || b.orientation_gate_q13 > kQ13HalfPi)
-    return Status::Error(StatusCode::kInvalidArgument, "detector: orientation gate outside 0 .. pi/2");
-  const SegmenterOptions& s = f.segmenter;
-  if (s.label_capacity < 1 || s.label_capacity > 65535 || s.segment_capacity < 0 || s.segment_capacity > 65535 ||
-      s.min_pixels < 0)
-    return Status::Error(StatusCode::kInvalidArgument, "detector: a segmenter capacity is out of range");
-  return Status::Ok();
+  const Status st = checkBinarizeOptions(f.binarize);
+  return st.ok() ? checkSegmenterOptions(f.segmenter) : st;
 }
 
 }  // namespace
-
-double DetectionResult::totalMs() const {
-  double t = 0;
-  for (const auto& s : timings) t += s.ms;
-  return t;
-}
 
 Detector::Detector(const DetectorOptions& options, Decoder decoder)
     : options_(options), decoder_(std::move(decoder)), front_end_(options.front_end) {}
@@ -115,10 +82,10 @@ Status Detector::detectFromSegments(const std::array<SegmentList, kNumDirections
     out->counters.segment_overflow[d] = segments[d].segment_overflow;
     out->counters.dropped_pixels[d] = segments[d].dropped_pixels;
   }
-  auto last = Clock::now();
+  StageClock clock(&out->timings);
   Status st = findQuads(segments, gray, options_.quads, &quads_, &out->counters.quads);
   if (!st.ok()) return st;
-  out->timings.push_back({kStageQuads, msSince(&last)});
+  clock.stamp(kStageQuads);
 
   for (const Quad& q : quads_) {
     st = decoder_.decode(gray, q, &out->detections);
@@ -127,7 +94,7 @@ Status Detector::detectFromSegments(const std::array<SegmentList, kNumDirections
   out->counters.decoded = static_cast<uint32_t>(out->detections.size());
   deduplicate(&out->detections);
   out->counters.detections = static_cast<uint32_t>(out->detections.size());
-  out->timings.push_back({kStageDecode, msSince(&last)});
+  clock.stamp(kStageDecode);
 
   if (camera != nullptr) {
     out->poses.resize(out->detections.size());
@@ -142,7 +109,7 @@ Status Detector::detectFromSegments(const std::array<SegmentList, kNumDirections
       out->pose_status[i] = estimateTagPose(out->detections[i], *camera, size, options_.pose, &out->poses[i]);
     }
   }
-  out->timings.push_back({kStagePose, msSince(&last)});
+  clock.stamp(kStagePose);
   return Status::Ok();
 }
 

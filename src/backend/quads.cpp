@@ -381,6 +381,15 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
   if (counters) counters->segments_merged += static_cast<uint32_t>(out->size());
 }
 
+Status checkQuadOptions(const QuadOptions& q) {
+  if (q.min_segment_length < 1 || !(q.max_gap_fraction >= 0) || !(q.min_gap_px >= 0) ||
+      !(q.min_area_px2 >= 0) || !(q.refine_search_px > 0) || q.max_quads < 0 ||
+      !(q.merge_gap_px >= 0) || !(q.merge_angle_deg >= 0) || !(q.min_contrast >= 0)) {
+    return Status::Error(StatusCode::kInvalidArgument, "quads: an option is out of range");
+  }
+  return Status::Ok();
+}
+
 bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad) {
   Quad q = *quad;
   // Two passes: the second starts from the first's corners with half the search range.
@@ -404,6 +413,8 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
                  const QuadOptions& o, std::vector<Quad>* out, QuadCounters* counters) {
   if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "findQuads: null output");
   out->clear();
+  const Status valid = checkQuadOptions(o);
+  if (!valid.ok()) return valid;
   QuadCounters local;
   QuadCounters& c = counters ? *counters : local;
   c = QuadCounters();
