@@ -25,11 +25,23 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
 find_package(apriltag REQUIRED)
 find_package(Eigen3 REQUIRED)
 
+set(RAVVEN_CATKIN_COMPONENTS roscpp nodelet pluginlib sensor_msgs geometry_msgs std_msgs
+    image_transport cv_bridge tf2 tf2_ros tf2_eigen tf2_geometry_msgs dynamic_reconfigure
+    diagnostic_updater message_filters image_geometry visualization_msgs nav_msgs rosbag)
 if(NOT RAVVEN_CORE_ONLY)
-  find_package(catkin REQUIRED COMPONENTS roscpp)
+  find_package(catkin REQUIRED COMPONENTS ${RAVVEN_CATKIN_COMPONENTS} message_generation)
+  # msg/*.msg and cfg/*.cfg are globbed: a new message or reconfigure file needs no edit here.
+  file(GLOB RAVVEN_MSGS RELATIVE ${PROJECT_SOURCE_DIR}/msg ${PROJECT_SOURCE_DIR}/msg/*.msg)
+  add_message_files(DIRECTORY msg FILES ${RAVVEN_MSGS})
+  generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+  file(GLOB RAVVEN_CFGS RELATIVE ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/cfg/*.cfg)
+  if(RAVVEN_CFGS)
+    generate_dynamic_reconfigure_options(${RAVVEN_CFGS})
+  endif()
   catkin_package(
     INCLUDE_DIRS include
-    LIBRARIES ravven_tag_core ravven_tag_backend
+    LIBRARIES ravven_tag_core ravven_tag_backend ravven_tag_nodelets
+    CATKIN_DEPENDS ${RAVVEN_CATKIN_COMPONENTS} message_runtime
   )
   set(RAVVEN_BIN_DIR ${CATKIN_PACKAGE_BIN_DESTINATION})
 endif()
@@ -70,6 +82,7 @@ add_library(ravven_tag_tools STATIC ${RAVVEN_TOOL_COMMON} ${PROJECT_SOURCE_DIR}/
 target_include_directories(ravven_tag_tools PUBLIC ${PROJECT_SOURCE_DIR}/include
                            ${PROJECT_SOURCE_DIR}/src/tools ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(ravven_tag_tools PUBLIC ravven_tag_core ravven_tag_backend ravven_tag_sim ${OpenCV_LIBS})
+set_target_properties(ravven_tag_tools PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 file(GLOB RAVVEN_TOOL_MAINS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/tools/*_main.cpp)
 foreach(main ${RAVVEN_TOOL_MAINS})
@@ -82,6 +95,39 @@ foreach(main ${RAVVEN_TOOL_MAINS})
     install(TARGETS ${tool} RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
   endif()
 endforeach()
+
+# ---- ROS layer: nodelets/ (the only C++ that includes ros/) -------------------------------------
+# nodelets/*.cpp and nodelets/common/*.cpp -> libravven_tag_nodelets (plugins in
+# nodelet_plugins.xml); nodelets/*_main.cpp -> programs that need ROS (bag_bench, ...).
+if(NOT RAVVEN_CORE_ONLY)
+  file(GLOB RAVVEN_NODELET_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/nodelets/*.cpp
+       ${PROJECT_SOURCE_DIR}/nodelets/common/*.cpp)
+  file(GLOB RAVVEN_ROS_MAINS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/nodelets/*_main.cpp)
+  if(RAVVEN_ROS_MAINS)
+    list(REMOVE_ITEM RAVVEN_NODELET_SOURCES ${RAVVEN_ROS_MAINS})
+  endif()
+  add_library(ravven_tag_nodelets ${RAVVEN_NODELET_SOURCES})
+  target_include_directories(ravven_tag_nodelets PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/nodelets
+                             ${catkin_INCLUDE_DIRS} ${OpenCV_INCLUDE_DIRS} ${EIGEN3_INCLUDE_DIR})
+  target_link_libraries(ravven_tag_nodelets PUBLIC ravven_tag_tools ravven_tag_backend ravven_tag_core
+                        ${catkin_LIBRARIES} ${OpenCV_LIBS})
+  add_dependencies(ravven_tag_nodelets ${PROJECT_NAME}_generate_messages_cpp ${catkin_EXPORTED_TARGETS})
+  if(RAVVEN_CFGS)
+    add_dependencies(ravven_tag_nodelets ${PROJECT_NAME}_gencfg)
+  endif()
+  target_compile_options(ravven_tag_nodelets PRIVATE -O2)
+  foreach(main ${RAVVEN_ROS_MAINS})
+    get_filename_component(tool ${main} NAME_WE)
+    string(REGEX REPLACE "_main$" "" tool ${tool})
+    add_executable(${tool} ${main})
+    target_link_libraries(${tool} ravven_tag_nodelets)
+    set_target_properties(${tool} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION})
+    install(TARGETS ${tool} RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+  endforeach()
+  install(TARGETS ravven_tag_nodelets LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
+  install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+  install(DIRECTORY launch cfg DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+endif()
 
 # ---- tests -------------------------------------------------------------------------------------
 # Every test/test_*.cpp is one gtest binary. They find the peer data through RAVVEN_SHARED_DIR
@@ -112,6 +158,24 @@ elseif(CATKIN_ENABLE_TESTING)
     target_compile_definitions(${name} PRIVATE RAVVEN_SHARED_DIR="${RAVVEN_SHARED_DIR}" RAVVEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
     target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/test)
   endforeach()
+  # rostests: test/ros/<name>.test; a test/ros/<name>.cpp beside it is its gtest node (linked
+  # with the nodelets library), otherwise the .test file names its own test nodes (hztest, ...).
+  find_package(rostest REQUIRED)
+  file(GLOB RAVVEN_ROSTESTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/ros/*.test)
+  foreach(t ${RAVVEN_ROSTESTS})
+    get_filename_component(name ${t} NAME_WE)
+    if(EXISTS ${PROJECT_SOURCE_DIR}/test/ros/${name}.cpp)
+      add_rostest_gtest(rostest_${name} test/ros/${name}.test test/ros/${name}.cpp)
+      target_link_libraries(rostest_${name} ravven_tag_nodelets ravven_tag_sim gtest pthread)
+      target_include_directories(rostest_${name} PRIVATE ${PROJECT_SOURCE_DIR}/test)
+      target_compile_definitions(rostest_${name} PRIVATE RAVVEN_SHARED_DIR="${RAVVEN_SHARED_DIR}" RAVVEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+      add_dependencies(rostest_${name} ${PROJECT_NAME}_generate_messages_cpp)
+    else()
+      add_rostest(test/ros/${name}.test)
+    endif()
+  endforeach()
+  find_package(roslaunch REQUIRED)
+  roslaunch_add_file_check(launch)
 endif()
 
 if(NOT RAVVEN_CORE_ONLY)

@@ -39,6 +39,11 @@
   <exec_depend>message_runtime</exec_depend>
 
   <test_depend>rostest</test_depend>
+  <test_depend>roslaunch</test_depend>
   <test_depend>rosunit</test_depend>
   <test_depend>gtest</test_depend>
+
+  <export>
+    <nodelet plugin="${prefix}/nodelet_plugins.xml"/>
+  </export>
 </package>

@@ -132,7 +132,7 @@ Status checkSegmenterOptions(const SegmenterOptions& options) {
   return Status::Ok();
 }
 
-Segment segmentFromFeatures(const BlobFeatures& f, Direction d) {
+LineSegment segmentFromFeatures(const BlobFeatures& f, Direction d) {
   const FeaturePoint* pairs[6][2] = {{&f.min_x, &f.max_x}, {&f.min_x, &f.min_y},
                                      {&f.min_x, &f.max_y}, {&f.max_x, &f.min_y},
                                      {&f.max_x, &f.max_y}, {&f.min_y, &f.max_y}};
@@ -145,7 +145,7 @@ Segment segmentFromFeatures(const BlobFeatures& f, Direction d) {
       best_len = len;
     }
   }
-  Segment s;
+  LineSegment s;
   s.x0 = pairs[best][0]->x;
   s.y0 = pairs[best][0]->y;
   s.x1 = pairs[best][1]->x;

@@ -212,7 +212,7 @@ TEST(Decode, BadOptionsAndArgumentsAreErrors) {
   Decoder d = makeDecoder({"tag36h11"}, opt);
   EXPECT_EQ(d.status().code, StatusCode::kInvalidArgument);
   cv::Mat img(64, 64, CV_8UC1, cv::Scalar(128));
-  std::vector<TagDetection> out;
+  std::vector<Detection> out;
   EXPECT_EQ(d.decode(viewOf(img), Quad(), &out).code, StatusCode::kInvalidArgument);
   opt = DecoderOptions();
   opt.decode_sharpening = std::nan("");
@@ -357,10 +357,10 @@ TEST(Decode, SingleTagsInEveryPoseDecodeWithCanonicalCorners) {
                                " pitch " + std::to_string(c.pitch) + " yaw " +
                                std::to_string(c.yaw) + (effects ? " +effects" : "");
       for (int shift = 0; shift < 4; ++shift) {
-        std::vector<TagDetection> out;
+        std::vector<Detection> out;
         ASSERT_TRUE(dec.decode(viewOf(scene.image), shifted(gt, shift), &out).ok());
         ASSERT_EQ(out.size(), 1u) << what << " shift " << shift;
-        const TagDetection& d = out[0];
+        const Detection& d = out[0];
         EXPECT_EQ(d.family, "tag36h11");
         EXPECT_EQ(d.id, id) << what;
         EXPECT_EQ(d.hamming, 0) << what;
@@ -390,7 +390,7 @@ TEST(Decode, ClockwiseQuadIsReorderedAndAMirroredTagIsNot) {
     const Quad gt = quadOf(scene.truth[0]);
     Quad cw;  // the same corners, clockwise
     for (int k = 0; k < 4; ++k) cw.p[k] = gt.p[(4 - k) % 4];
-    std::vector<TagDetection> out;
+    std::vector<Detection> out;
     ASSERT_TRUE(dec.decode(viewOf(scene.image), cw, &out).ok());
     ASSERT_EQ(out.size(), 1u);
     EXPECT_EQ(out[0].id, id);
@@ -413,7 +413,7 @@ TEST(Decode, MultiFamilyDecoderReportsOnlyTheRightFamily) {
   for (const std::string fam : {"tag36h11", "tag25h9", "tag16h5", "tagCircle21h7"}) {
     RenderedScene scene;
     ASSERT_TRUE(sim::renderScene(oneTag(fam, 3, 0.16, 0.8, 40, 10, 20), &scene).ok());
-    std::vector<TagDetection> out;
+    std::vector<Detection> out;
     ASSERT_TRUE(dec.decode(viewOf(scene.image), quadOf(scene.truth[0]), &out).ok());
     ASSERT_EQ(out.size(), 1u) << fam;
     EXPECT_EQ(out[0].family, fam);
@@ -440,7 +440,7 @@ void decodeAllIds(const std::string& family, int stride) {
     spec.seed = id + 1;
     RenderedScene scene;
     ASSERT_TRUE(sim::renderScene(spec, &scene).ok());
-    std::vector<TagDetection> out;
+    std::vector<Detection> out;
     ASSERT_TRUE(dec.decode(viewOf(scene.image), quadOf(scene.truth[0]), &out).ok());
     ++tried;
     if (out.size() == 1 && out[0].id == static_cast<int>(id) && out[0].hamming == 0) {
@@ -479,7 +479,7 @@ TEST(Decode, EveryFamilyThroughLibapriltagsOwnRendering) {
       const Quad q = randomQuad(&rng, 80, 80, side, 0.08);
       const cv::Mat img = renderFromLibapriltag(f, id, q, cv::Size(160, 160));
       for (int shift = 0; shift < 4; shift += 3) {
-        std::vector<TagDetection> out;
+        std::vector<Detection> out;
         ASSERT_TRUE(dec.decode(viewOf(img), shifted(q, shift), &out).ok());
         ++tried;
         if (out.size() == 1 && out[0].id == id && out[0].hamming == 0) {
@@ -513,7 +513,7 @@ TEST(Decode, ToleratesCornerErrors) {
           p.x += err * u(rng);
           p.y += err * u(rng);
         }
-        std::vector<TagDetection> out;
+        std::vector<Detection> out;
         ASSERT_TRUE(dec.decode(viewOf(scene.image), q, &out).ok());
         ++tried;
         if (out.size() == 1) {
@@ -585,7 +585,7 @@ TEST(Decode, BitErrorsAreCorrectedUpToMaxHamming) {
     for (int flips = 1; flips <= 3; ++flips) {
       cv::Mat img = scene.image.clone();
       flipCells(fam, gt, std::vector<int>(bits.begin(), bits.begin() + flips), &img);
-      std::vector<TagDetection> out2, out3, out0;
+      std::vector<Detection> out2, out3, out0;
       ASSERT_TRUE(dec2.decode(viewOf(img), gt, &out2).ok());
       ASSERT_TRUE(dec3.decode(viewOf(img), gt, &out3).ok());
       ASSERT_TRUE(dec0.decode(viewOf(img), gt, &out0).ok());
@@ -676,7 +676,7 @@ TEST(Decode, AgreesWithLibapriltagOnItsOwnQuads) {
     const std::vector<AprilDetection> ref = runLibapriltag(scene.image, "tag36h11");
     EXPECT_GE(ref.size(), specs[s].tags.size() - 2) << "scene " << s;
     for (const AprilDetection& a : ref) {
-      std::vector<TagDetection> out;
+      std::vector<Detection> out;
       ASSERT_TRUE(dec.decode(viewOf(scene.image), a.quad, &out).ok());
       ASSERT_EQ(out.size(), 1u) << "scene " << s << " id " << a.id;
       EXPECT_EQ(out[0].id, a.id);
@@ -728,7 +728,7 @@ TEST(Decode, PeerPhotosDecodeFromTheirPublishedCorners) {
         q.p[k].y -= 0.5;
       }
       ++total;
-      std::vector<TagDetection> out;
+      std::vector<Detection> out;
       ASSERT_TRUE(dec.decode(viewOf(img), q, &out).ok());
       if (out.size() == 1 && out[0].id == id) {
         ++decoded;
@@ -751,7 +751,7 @@ TEST(Decode, PeerPhotosDecodeFromTheirPublishedCorners) {
       Quad q;
       for (int k = 0; k < 4; ++k) gt >> q.p[k].y >> q.p[k].x;
       ++visp_total;
-      std::vector<TagDetection> out;
+      std::vector<Detection> out;
       ASSERT_TRUE(dec.decode(viewOf(visp), q, &out).ok());
       visp_decoded += out.size() == 1 && out[0].id == id;
     }
@@ -776,7 +776,7 @@ int countDetections(const Decoder& dec, const cv::Mat& img, int quads, uint64_t 
   for (int i = 0; i < quads; ++i) {
     Quad q = randomQuad(&rng, ux(rng), uy(rng), us(rng), uj(rng));
     if (rng() & 1) std::swap(q.p[1], q.p[3]);  // either winding
-    std::vector<TagDetection> out;
+    std::vector<Detection> out;
     EXPECT_TRUE(dec.decode(viewOf(img), q, &out).ok());
     found += static_cast<int>(out.size());
   }
@@ -821,7 +821,7 @@ TEST(Decode, NoFalsePositivesOnNoiseCheckerboardsOrBlankQuads) {
   Quad q;
   q.p = {Point2d{20, 80}, Point2d{80, 80}, Point2d{80, 20}, Point2d{20, 20}};
   for (const cv::Mat* m : {&white, &gray}) {
-    std::vector<TagDetection> out;
+    std::vector<Detection> out;
     ASSERT_TRUE(dec_nb.decode(viewOf(*m), q, &out).ok());
     EXPECT_TRUE(out.empty());
   }
@@ -870,7 +870,7 @@ TEST(Decode, HostileQuadsNeverCrashAndNeverDecode) {
       make({Point2d{100, 300}, Point2d{400, 300}, Point2d{250.2, 100}, Point2d{249.8, 100}}));
   for (size_t i = 0; i < bad.size(); ++i) {
     for (int shift = 0; shift < 4; ++shift) {
-      std::vector<TagDetection> out;
+      std::vector<Detection> out;
       const Status st = dec.decode(img, shifted(bad[i], shift), &out);
       EXPECT_TRUE(st.ok()) << i;
       EXPECT_TRUE(out.empty()) << "hostile quad " << i;
@@ -887,14 +887,14 @@ TEST(Decode, HostileQuadsNeverCrashAndNeverDecode) {
       p.x = r == 0 ? nan : r == 1 ? inf : r == 2 ? 1e300 : wide(rng);
       p.y = r == 3 ? -inf : r == 4 ? -1e300 : wide(rng);
     }
-    std::vector<TagDetection> out;
+    std::vector<Detection> out;
     ASSERT_TRUE(dec.decode(img, q, &out).ok());
     found += static_cast<int>(out.size());
   }
   EXPECT_EQ(found, 0);
   // Odd image strides and a 2x2 image.
   cv::Mat two(2, 2, CV_8UC1, cv::Scalar(100));
-  std::vector<TagDetection> out;
+  std::vector<Detection> out;
   EXPECT_TRUE(dec.decode(viewOf(two), gt, &out).ok());
   Quad inside = make({Point2d{0.2, 0.8}, Point2d{0.8, 0.8}, Point2d{0.8, 0.2}, Point2d{0.2, 0.2}});
   EXPECT_TRUE(dec.decode(viewOf(two), inside, &out).ok());
@@ -916,7 +916,7 @@ TEST(Decode, TagsCutByTheImageEdge) {
         scene.image(cv::Rect(left, 0, scene.image.cols - left, scene.image.rows)).clone();
     Quad q = quadOf(scene.truth[0]);
     for (Point2d& p : q.p) p.x -= left;
-    std::vector<TagDetection> out;
+    std::vector<Detection> out;
     ASSERT_TRUE(dec.decode(viewOf(crop), q, &out).ok());
     if (shift_px == 0.0) {
       ASSERT_EQ(out.size(), 1u);
@@ -929,9 +929,9 @@ TEST(Decode, TagsCutByTheImageEdge) {
 
 // ---- De-duplication ----------------------------------------------------------------------------
 
-TagDetection det(const std::string& fam, int id, int hamming, double margin, double x, double y,
+Detection det(const std::string& fam, int id, int hamming, double margin, double x, double y,
                  double side) {
-  TagDetection d;
+  Detection d;
   d.family = fam;
   d.id = id;
   d.hamming = hamming;
@@ -942,7 +942,7 @@ TagDetection det(const std::string& fam, int id, int hamming, double margin, dou
 }
 
 TEST(Decode, DeduplicateKeepsTheBest) {
-  std::vector<TagDetection> d = {
+  std::vector<Detection> d = {
       det("tag36h11", 5, 1, 80, 0, 0, 10),    // 0: overlaps 1 and 2, worse hamming than 2
       det("tag36h11", 5, 0, 30, 2, 2, 10),    // 1: overlaps 0 and 2, hamming 0, low margin
       det("tag36h11", 5, 0, 60, 4, 4, 10),    // 2: best of the cluster
@@ -968,7 +968,7 @@ TEST(Decode, DeduplicateKeepsTheBest) {
   EXPECT_EQ(d[5].decision_margin, 70);
 
   // Rotated squares that do not overlap although their bounding boxes do.
-  std::vector<TagDetection> r = {det("tag36h11", 1, 0, 10, 0, 0, 10),
+  std::vector<Detection> r = {det("tag36h11", 1, 0, 10, 0, 0, 10),
                                  det("tag36h11", 1, 0, 20, 0, 0, 10)};
   r[1].p = {Point2d{15, 13}, Point2d{21, 19}, Point2d{27, 13},
             Point2d{21, 7}};  // diamond right of it
@@ -976,13 +976,13 @@ TEST(Decode, DeduplicateKeepsTheBest) {
   deduplicate(&r);
   EXPECT_EQ(r.size(), 2u);
   // Non-finite corners never merge; null and tiny inputs are fine.
-  std::vector<TagDetection> n = {det("tag36h11", 1, 0, 10, 0, 0, 10),
+  std::vector<Detection> n = {det("tag36h11", 1, 0, 10, 0, 0, 10),
                                  det("tag36h11", 1, 0, 20, 0, 0, 10)};
   n[0].p[0].x = std::nan("");
   deduplicate(&n);
   EXPECT_EQ(n.size(), 2u);
   deduplicate(nullptr);
-  std::vector<TagDetection> none;
+  std::vector<Detection> none;
   deduplicate(&none);
   EXPECT_TRUE(none.empty());
 }
@@ -992,7 +992,7 @@ TEST(Decode, DeduplicateOnDecodedSceneQuads) {
   Decoder dec = makeDecoder({"tag36h11"});
   RenderedScene scene;
   ASSERT_TRUE(sim::renderScene(sim::defaultDemoScene(), &scene).ok());
-  std::vector<TagDetection> all;
+  std::vector<Detection> all;
   for (const TagGroundTruth& t : scene.truth) {
     Quad q = quadOf(t);
     ASSERT_TRUE(dec.decode(viewOf(scene.image), q, &all).ok());
@@ -1017,7 +1017,7 @@ TEST(Decode, OneDecoderManyThreads) {
     threads.emplace_back([&, k] {
       for (int rep = 0; rep < 200; ++rep) {
         for (size_t i = 0; i < scene.truth.size(); ++i) {
-          std::vector<TagDetection> out;
+          std::vector<Detection> out;
           const Status st =
               dec.decode(viewOf(scene.image), shifted(quadOf(scene.truth[i]), (rep + k) % 4), &out);
           if (!st.ok() || out.size() != 1 || out[0].id != scene.truth[i].id) ++wrong;
@@ -1040,7 +1040,7 @@ TEST(Decode, Timing) {
   for (int i = 0; i < 1000; ++i)
     random.push_back(
         randomQuad(&rng, 100 + (rng() % 550), 100 + (rng() % 280), 20 + (rng() % 80), 0.1));
-  std::vector<TagDetection> out;
+  std::vector<Detection> out;
   out.reserve(1 << 16);
 #ifdef RAVVEN_SANITIZED
   const int reps = 20;

@@ -13,7 +13,7 @@ using namespace ravven_tag;
 
 namespace {
 
-double cornerError(const TagDetection& d, const sim::TagGroundTruth& t) {
+double cornerError(const Detection& d, const sim::TagGroundTruth& t) {
   double worst = 0;
   for (int i = 0; i < 4; ++i) worst = std::max(worst, std::hypot(d.p[i].x - t.corners[i].x, d.p[i].y - t.corners[i].y));
   return worst;
@@ -36,7 +36,7 @@ TEST(Detector, DemoSceneAllTagsWithCorrectCornersAndPose) {
                           PixelFormat::kMono8, &cam, &r).ok());
   std::unique_ptr<AprilTag3Detector> ref;
   ASSERT_TRUE(AprilTag3Detector::create(AprilTag3Options(), &ref).ok());
-  std::vector<TagDetection> at3;
+  std::vector<Detection> at3;
   ASSERT_TRUE(ref->detect(ImageView<const uint8_t>(scene.image.data, scene.image.cols, scene.image.rows, scene.image.step), &at3).ok());
   int found = 0, found_at3 = 0;
   double sq = 0, sq_at3 = 0;

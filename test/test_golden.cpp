@@ -81,7 +81,7 @@ TEST(Golden, AprilTagRegressionPhotos) {
     expected_total += static_cast<int>(expected.size());
     DetectionResult r;
     ASSERT_TRUE(det->detect(viewOf(gray), PixelFormat::kMono8, nullptr, &r).ok());
-    std::vector<TagDetection> at3;
+    std::vector<Detection> at3;
     ASSERT_TRUE(ref->detect(viewOf(gray), &at3).ok());
     // Each of our detections that is one of the expected tags must have the right id and its
     // corners close to the file's. (Detections beyond the file are tags AprilTag 3 missed: the

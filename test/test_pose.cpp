@@ -82,7 +82,7 @@ CameraIntrinsics testCamera(bool distorted) {
 constexpr int kWidth = 640;
 constexpr int kHeight = 480;
 
-// Corners of the tag in TagDetection's order (pose.h's picture), projected with distortion.
+// Corners of the tag in Detection's order (pose.h's picture), projected with distortion.
 std::array<cv::Point2d, 4> projectTag(const TruePose& p, const CameraIntrinsics& cam) {
   const double h = 0.5 * p.size;
   const Vec3 obj[4] = {{-h, h, 0}, {h, h, 0}, {h, -h, 0}, {-h, -h, 0}};
@@ -97,8 +97,8 @@ std::array<cv::Point2d, 4> projectTag(const TruePose& p, const CameraIntrinsics&
   return {img[0], img[1], img[2], img[3]};
 }
 
-TagDetection detectionFrom(const std::array<cv::Point2d, 4>& c) {
-  TagDetection d;
+Detection detectionFrom(const std::array<cv::Point2d, 4>& c) {
+  Detection d;
   d.family = "tag36h11";
   d.id = 0;
   for (size_t i = 0; i < 4; ++i) d.p[i] = {c[i].x, c[i].y};
@@ -397,7 +397,7 @@ TEST(Pose, RenderedSingleTagsFromTheirGroundTruthCorners) {
       EXPECT_GT(scene.image.at<uint8_t>(outp), 150) << "corner " << k;
     }
 
-    TagDetection det;
+    Detection det;
     for (size_t k = 0; k < 4; ++k) det.p[k] = {gt.corners[k].x, gt.corners[k].y};
     TagPose pose;
     ASSERT_TRUE(estimateTagPose(det, cam, gt.size_m, PoseOptions(), &pose).ok());
@@ -552,7 +552,7 @@ TEST(Pose, VispPhotoGroundTruth) {
       }
     }
   }
-  // Found: the file lists AprilTag 3's det->p in its order (= TagDetection's), each as
+  // Found: the file lists AprilTag 3's det->p in its order (= Detection's), each as
   // (row, column) = (p.y, p.x), in AprilTag 3's pixel convention (pixel centres at +0.5: ours is
   // the file - 0.5): libapriltag gives the same corners to 0.044 px at worst (its version and
   // settings differ a little from ViSP's copy), 0.74 px with either half-pixel shift, >= 85 px in
@@ -754,7 +754,7 @@ TEST(Pose, RodriguesAndQuaternionHelpers) {
 TEST(Pose, BadInputIsAnErrorNotACrash) {
   const CameraIntrinsics cam = testCamera(true);
   TruePose truth;
-  const TagDetection good = detectionFrom(projectTag(truth, cam));
+  const Detection good = detectionFrom(projectTag(truth, cam));
   const PoseOptions opt;
   TagPose pose;
   ASSERT_TRUE(estimateTagPose(good, cam, 0.16, opt, &pose).ok());
@@ -787,14 +787,14 @@ TEST(Pose, BadInputIsAnErrorNotACrash) {
     EXPECT_FALSE(estimateTagPose(good, cam, 0.16, o, &pose).ok());
   }
   // Non-finite, repeated, collinear, bow-tie, tiny, huge.
-  std::vector<TagDetection> bad;
+  std::vector<Detection> bad;
   for (double v : {nan, inf, -inf}) {
-    TagDetection d = good;
+    Detection d = good;
     d.p[2].y = v;
     bad.push_back(d);
   }
   {
-    TagDetection d = good;
+    Detection d = good;
     for (auto& p : d.p) p = {100, 100};
     bad.push_back(d);
     d = good;
@@ -810,7 +810,7 @@ TEST(Pose, BadInputIsAnErrorNotACrash) {
     for (size_t k = 0; k < 4; ++k) d.p[k] = {300 + 0.1 * (k == 1 || k == 2), 200 + 0.1 * (k < 2)};
     bad.push_back(d);
   }
-  for (const TagDetection& d : bad) {
+  for (const Detection& d : bad) {
     const TagPose before = pose;
     const Status st = estimateTagPose(d, cam, 0.16, opt, &pose);
     EXPECT_EQ(st.code, StatusCode::kInvalidArgument) << st.message;
@@ -822,7 +822,7 @@ TEST(Pose, BadInputIsAnErrorNotACrash) {
   std::uniform_real_distribution<double> u(-2000.0, 3000.0);
   int ok = 0;
   for (int i = 0; i < 3000; ++i) {
-    TagDetection d;
+    Detection d;
     const double scale = (i % 10 == 0) ? 1e150 : (i % 10 == 1) ? 1e300 : (i % 10 == 2) ? 1e-300 : 1.0;
     for (auto& p : d.p) p = {u(rng) * scale, u(rng) * scale};
     PoseOptions o;

@@ -164,7 +164,7 @@ TEST(Quads, OrientationPutsDarkOnTheLeft) {
   // One horizontal segment with bright below (theta = +pi/2): dark above = left when walking
   // towards -x on the screen... so the oriented segment must run right to left.
   std::array<SegmentList, kNumDirections> lists;
-  Segment s;
+  LineSegment s;
   s.x0 = 10, s.y0 = 20, s.x1 = 40, s.y1 = 20;
   s.theta_q13 = static_cast<int16_t>(std::lround(M_PI / 2 * 8192));
   lists[0].segments.push_back(s);

@@ -160,7 +160,7 @@ TEST(SegmentFromFeatures, SinglePixelUsesFirstPair) {
   BlobFeatures f;
   f.min_x = f.max_x = f.min_y = f.max_y = pt(5, 7, 123);
   f.pixel_count = 1;
-  const Segment s = segmentFromFeatures(f, Direction::kW);
+  const LineSegment s = segmentFromFeatures(f, Direction::kW);
   EXPECT_EQ(s.x0, 5);
   EXPECT_EQ(s.y0, 7);
   EXPECT_EQ(s.x1, 5);
@@ -176,9 +176,9 @@ TEST(SegmentFromFeatures, LongestPairAndTies) {
   f.max_x = pt(9, 3, 2);
   f.min_y = pt(0, 3, 3);
   f.max_y = pt(0, 3, 4);
-  Segment s = segmentFromFeatures(f, Direction::kN);
+  LineSegment s = segmentFromFeatures(f, Direction::kN);
   // (minX,maxX) = 9, (maxX,minY) = 9, (maxX,maxY) = 9: the first wins.
-  EXPECT_EQ(s, (Segment{0, 3, 9, 3, 2, Direction::kN}));
+  EXPECT_EQ(s, (LineSegment{0, 3, 9, 3, 2, Direction::kN}));
 
   // Vertical: (minY,maxY) longest, last in the order.
   f.min_x = pt(4, 2, 10);
@@ -187,7 +187,7 @@ TEST(SegmentFromFeatures, LongestPairAndTies) {
   f.max_y = pt(4, 20, 13);
   s = segmentFromFeatures(f, Direction::kSW);
   // (minX,maxY) = 18, (maxX,maxY) = 19, (minY,maxY) = 20.
-  EXPECT_EQ(s, (Segment{4, 0, 4, 20, 11, Direction::kSW}));
+  EXPECT_EQ(s, (LineSegment{4, 0, 4, 20, 11, Direction::kSW}));
 
   // (minX,minY) strictly longest.
   f.min_x = pt(0, 10);
@@ -503,7 +503,7 @@ TEST(Segmenter, StructuredShapesKnownAnswers) {
   EXPECT_EQ(out.features[0].min_y, pt(0, 0));
   EXPECT_EQ(out.features[0].max_y, pt(0, 8));
   EXPECT_EQ(out.features[0].pixel_count, 153u);
-  EXPECT_EQ(out.segments[0], (Segment{16, 0, 0, 8, 0, Direction::kNW}));
+  EXPECT_EQ(out.segments[0], (LineSegment{16, 0, 0, 8, 0, Direction::kNW}));
 }
 
 // ---- capacities ---------------------------------------------------------------------------------
@@ -634,7 +634,7 @@ TEST(Segmenter, MinPixelsDropsSmallBlobsWithoutOverflow) {
   for (std::size_t i = 0; i < out.features.size(); ++i) {
     EXPECT_EQ(out.features[i].pixel_count, 5u + i);
     EXPECT_EQ(out.segments[i],
-              (Segment{3, static_cast<uint16_t>(2 * (4 + i)), static_cast<uint16_t>(3 + 4 + i),
+              (LineSegment{3, static_cast<uint16_t>(2 * (4 + i)), static_cast<uint16_t>(3 + 4 + i),
                        static_cast<uint16_t>(2 * (4 + i)), out.features[i].max_x.theta_q13,
                        Direction::kN}));
   }
@@ -696,7 +696,7 @@ TEST(Segmenter, BadInputReturnsError) {
   Segmenter seg;
   SegmentList out;
   auto fill = [&out]() {
-    out.segments.assign(3, Segment{});
+    out.segments.assign(3, LineSegment{});
     out.features.assign(3, BlobFeatures{});
     out.dropped_pixels = 5;
     out.segment_overflow = 6;

@@ -16,7 +16,7 @@
 
 namespace ravven_tag {
 // Readable failures for vectors of segments.
-void PrintTo(const Segment& s, std::ostream* os) {
+void PrintTo(const LineSegment& s, std::ostream* os) {
   *os << "{(" << s.x0 << "," << s.y0 << ")-(" << s.x1 << "," << s.y1 << ") th=" << s.theta_q13
       << " d=" << static_cast<int>(s.direction) << "}";
 }
@@ -34,10 +34,10 @@ constexpr int kScale = 1;  // sanitizer builds run ~10x slower: fewer random sam
 constexpr int kScale = 4;
 #endif
 
-Segment randomSegment(std::mt19937_64& rng, int width, int height, int d) {
+LineSegment randomSegment(std::mt19937_64& rng, int width, int height, int d) {
   std::uniform_int_distribution<int> ux(0, width - 1), uy(0, height - 1);
   std::uniform_int_distribution<int> ut(-kQ13Pi, kQ13Pi);
-  Segment s;
+  LineSegment s;
   s.x0 = static_cast<uint16_t>(ux(rng));
   s.y0 = static_cast<uint16_t>(uy(rng));
   s.x1 = static_cast<uint16_t>(ux(rng));
@@ -68,7 +68,7 @@ Lists expectedDecode(const Lists& in, const EncodeReport& rep) {
   Lists out;
   for (int d = 0; d < kNumDirections; ++d) {
     for (uint32_t j = 0; j < rep.segments_written[d]; ++j) {
-      Segment s = in[d].segments[j];
+      LineSegment s = in[d].segments[j];
       s.theta_q13 = static_cast<int16_t>(quantizedTheta(s.theta_q13));
       out[d].segments.push_back(s);
     }
@@ -282,7 +282,7 @@ TEST(SegmentStream, EmptyList) {
 
 TEST(SegmentStream, OneSegmentExactWords) {
   Lists in;
-  Segment s;
+  LineSegment s;
   s.x0 = 1;
   s.y0 = 2;
   s.x1 = 2047;
@@ -366,7 +366,7 @@ TEST(SegmentStream, ThetaFullRangeAtElevenBits) {
   // Every theta code boundary region: sweep the Q13 range in one list.
   Lists in;
   for (int32_t t = -kQ13Pi; t <= kQ13Pi; t += 7) {
-    Segment s;
+    LineSegment s;
     s.theta_q13 = static_cast<int16_t>(t);
     s.direction = static_cast<Direction>((t + kQ13Pi) * 4 / (2 * kQ13Pi + 1));
     in[static_cast<int>(s.direction)].segments.push_back(s);
@@ -423,7 +423,7 @@ TEST(SegmentStream, TooSmallCapacityAndInvalidSegments) {
   EXPECT_EQ(encodeSegmentStream(in, 4, &w).code, StatusCode::kCapacityExceeded);
   EXPECT_EQ(encodeSegmentStream(in, 0, &w).code, StatusCode::kCapacityExceeded);
   EXPECT_EQ(encodeSegmentStream(in, 100, nullptr).code, StatusCode::kInvalidArgument);
-  Segment s;
+  LineSegment s;
   s.direction = Direction::kNW;
   s.x1 = 2048;
   in[1].segments.push_back(s);
@@ -625,7 +625,7 @@ TEST(SegmentStreamErrors, PreciseMessages) {
     smallStream(&in);
     int max_x = 0, max_y = 0;
     for (const SegmentList& l : in) {
-      for (const Segment& s : l.segments) {
+      for (const LineSegment& s : l.segments) {
         max_x = std::max({max_x, static_cast<int>(s.x0), static_cast<int>(s.x1)});
         max_y = std::max({max_y, static_cast<int>(s.y0), static_cast<int>(s.y1)});
       }
@@ -692,7 +692,7 @@ TEST(SegmentStreamErrors, RandomGarbageBuffersNeverCrash) {
     if (st.ok()) {
       for (const SegmentList& l : lists) {
         ASSERT_LE(l.segments.size(), 2048u);
-        for (const Segment& s : l.segments) {
+        for (const LineSegment& s : l.segments) {
           ASSERT_LT(s.x0, width);
           ASSERT_LT(s.x1, width);
           ASSERT_LT(s.y0, height);

@@ -49,7 +49,7 @@ const DetectorRun& runNamed(const BenchResult& r, const std::string& name) {
 }
 
 // Writes frame `index` and an annotated copy to kFailureDir; returns the annotated path.
-std::string saveFrame(const BenchResult& r, int index, const std::vector<TagDetection>& dets) {
+std::string saveFrame(const BenchResult& r, int index, const std::vector<Detection>& dets) {
   std::filesystem::create_directories(kFailureDir);
   sim::RenderedScene scene;
   if (!sim::renderFrame(r.frames[index], &scene).ok()) return "(render failed)";
@@ -64,7 +64,7 @@ std::string saveFrame(const BenchResult& r, int index, const std::vector<TagDete
     cv::putText(colour, std::to_string(t.id), t.centre, cv::FONT_HERSHEY_PLAIN, 0.9,
                 cv::Scalar(0, 200, 0));
   }
-  for (const TagDetection& d : dets) {
+  for (const Detection& d : dets) {
     for (int k = 0; k < 4; ++k) {
       cv::line(colour, cv::Point2d(d.p[k].x, d.p[k].y),
                cv::Point2d(d.p[(k + 1) % 4].x, d.p[(k + 1) % 4].y), cv::Scalar(0, 0, 255), 1,

@@ -35,7 +35,7 @@ class AprilTag3Detector {
 
   const AprilTag3Options& options() const { return options_; }
   // gray: 8-bit image (any stride). Replaces *out.
-  Status detect(ImageView<const uint8_t> gray, std::vector<TagDetection>* out);
+  Status detect(ImageView<const uint8_t> gray, std::vector<Detection>* out);
 
  private:
   AprilTag3Detector() = default;

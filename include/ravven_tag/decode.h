@@ -149,7 +149,7 @@ class Decoder {
   // appended and Ok is returned. Errors: null `out`, empty or too small (< 2x2) image, or a
   // Decoder whose status() is an error.
   Status decode(ImageView<const uint8_t> gray, const Quad& quad,
-                std::vector<TagDetection>* out) const;
+                std::vector<Detection>* out) const;
 
   // The Hamming lookup alone (no rotation): the code of families()[family_index] nearest to
   // `word` (its low nbits bits, MSB = bit 0 of libapriltag's bit_x / bit_y order) if it lies
@@ -170,6 +170,6 @@ class Decoder {
 // then the earlier one in the vector. Survivors keep their relative order. Deterministic:
 // candidates are taken best first, and one is kept when it overlaps no kept detection of its
 // family and id. Detections with non-finite corners never overlap anything.
-void deduplicate(std::vector<TagDetection>* detections);
+void deduplicate(std::vector<Detection>* detections);
 
 }  // namespace ravven_tag

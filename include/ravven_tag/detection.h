@@ -26,7 +26,7 @@ struct Quad {
   std::array<Point2d, 4> p;
 };
 
-struct TagDetection {
+struct Detection {
   std::string family;            // e.g. "tag36h11"
   int id = -1;
   int hamming = 0;               // bits corrected

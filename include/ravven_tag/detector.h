@@ -43,7 +43,7 @@ struct DetectorCounters {
 };
 
 struct DetectionResult {
-  std::vector<TagDetection> detections;
+  std::vector<Detection> detections;
   // Parallel to detections when detect() was given a camera: the pose, and per detection its
   // status (an unknown tag size or a failed solve is reported here, not as a frame error).
   std::vector<TagPose> poses;

@@ -32,7 +32,7 @@
 //                         |        v y      |            axes as the camera when facing it)
 //        p[0] (-s/2,+s/2) +-----------------+ p[1] (+s/2,+s/2)
 //
-// p[i] are TagDetection's corners (detection.h): tag coordinates (-1,+1), (+1,+1), (+1,-1),
+// p[i] are Detection's corners (detection.h): tag coordinates (-1,+1), (+1,+1), (+1,-1),
 // (-1,-1) times s/2, which is also the object point order cv::SOLVEPNP_IPPE_SQUARE requires.
 //
 // apriltag_ros's tag frame is this one turned 180 degrees about x: x right, y UP, z OUT of the
@@ -88,7 +88,7 @@ struct PoseOptions {
 // (err + eps) / (err_alt + eps), eps = 1e-6 px (so two perfect fits of a face-on tag read 1);
 // covariance 6x6 row-major of (rx, ry, rz, tx, ty, tz): R' = exp([r]x) R (radians, camera
 // axes), t' = t + dt (metres). Note ROS's PoseWithCovariance orders (x, y, z, rx, ry, rz).
-Status estimateTagPose(const TagDetection& det, const CameraIntrinsics& cam, double tag_size_m,
+Status estimateTagPose(const Detection& det, const CameraIntrinsics& cam, double tag_size_m,
                        const PoseOptions& opt, TagPose* out);
 
 // Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix (row-major). A matrix that is not

@@ -62,18 +62,18 @@ struct BlobFeatures {
   }
 };
 
-struct Segment {
+struct LineSegment {
   uint16_t x0 = 0, y0 = 0, x1 = 0, y1 = 0;  // endpoints (pixel coordinates)
   int16_t theta_q13 = 0;                    // theta at the blob's max_x point
   Direction direction = Direction::kN;      // Kirsch direction of the binary plane
-  bool operator==(const Segment& o) const {
+  bool operator==(const LineSegment& o) const {
     return x0 == o.x0 && y0 == o.y0 && x1 == o.x1 && y1 == o.y1 && theta_q13 == o.theta_q13 &&
            direction == o.direction;
   }
 };
 
 // Longest of the six lines between the four extrema (see above).
-Segment segmentFromFeatures(const BlobFeatures& f, Direction d);
+LineSegment segmentFromFeatures(const BlobFeatures& f, Direction d);
 
 struct SegmenterOptions {
   // Open labels at once, 1 .. 65535. Default 2048 (the thesis's 11-bit BRAM addresses).
@@ -89,7 +89,7 @@ struct SegmenterOptions {
 Status checkSegmenterOptions(const SegmenterOptions& options);
 
 struct SegmentList {
-  std::vector<Segment> segments;
+  std::vector<LineSegment> segments;
   std::vector<BlobFeatures> features;  // parallel to segments
   uint32_t dropped_pixels = 0;         // pixels refused for lack of a free label
   uint32_t segment_overflow = 0;       // finished blobs past segment_capacity

@@ -39,7 +39,7 @@ AprilTag3Detector::~AprilTag3Detector() {
   if (td_ != nullptr) apriltag_detector_destroy(td_);  // before the families it points to
 }
 
-Status AprilTag3Detector::detect(ImageView<const uint8_t> gray, std::vector<TagDetection>* out) {
+Status AprilTag3Detector::detect(ImageView<const uint8_t> gray, std::vector<Detection>* out) {
   if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "apriltag3: null output");
   out->clear();
   if (gray.empty() || gray.stride < gray.width) return Status::Error(StatusCode::kInvalidArgument, "apriltag3: empty image");
@@ -49,7 +49,7 @@ Status AprilTag3Detector::detect(ImageView<const uint8_t> gray, std::vector<TagD
   for (int i = 0; i < zarray_size(dets); ++i) {
     apriltag_detection_t* det = nullptr;
     zarray_get(dets, i, &det);
-    TagDetection t;
+    Detection t;
     t.family = det->family->name;
     t.id = det->id;
     t.hamming = det->hamming;

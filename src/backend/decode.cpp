@@ -469,7 +469,7 @@ std::array<double, 9> mul3(const std::array<double, 9>& a, const std::array<doub
 // Decodes one family; true and *det filled when the quad holds one of its tags.
 bool decodeFamily(const Decoder::FamilyTable& t, const DecoderOptions& opt,
                   const ImageView<const uint8_t>& img, const Quad& quad,
-                  const std::array<double, 9>& H, TagDetection* det) {
+                  const std::array<double, 9>& H, Detection* det) {
   const int n = static_cast<int>(t.sample_x.size());
   double values[kMaxSamples];
   bool inside[kMaxSamples];
@@ -640,7 +640,7 @@ bool Decoder::matchCode(std::size_t family_index, uint64_t word, int* id, int* h
 }
 
 Status Decoder::decode(ImageView<const uint8_t> gray, const Quad& quad,
-                       std::vector<TagDetection>* out) const {
+                       std::vector<Detection>* out) const {
   if (!status_.ok()) return status_;
   if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "null output");
   if (gray.data == nullptr || gray.width < 2 || gray.height < 2 || gray.stride < gray.width) {
@@ -650,7 +650,7 @@ Status Decoder::decode(ImageView<const uint8_t> gray, const Quad& quad,
   std::array<double, 9> H{};
   if (!quadHomography(quad, &q, &H)) return Status::Ok();
   for (const FamilyTable& t : tables_) {
-    TagDetection det;
+    Detection det;
     if (decodeFamily(t, options_, gray, q, H, &det)) out->push_back(std::move(det));
   }
   return Status::Ok();
@@ -660,7 +660,7 @@ Status Decoder::decode(ImageView<const uint8_t> gray, const Quad& quad,
 
 namespace {
 
-bool finiteCorners(const TagDetection& d) {
+bool finiteCorners(const Detection& d) {
   for (const Point2d& p : d.p) {
     if (!finitePoint(p)) return false;
   }
@@ -697,9 +697,9 @@ bool polygonsOverlap(const std::array<Point2d, 4>& a, const std::array<Point2d, 
 
 }  // namespace
 
-void deduplicate(std::vector<TagDetection>* detections) {
+void deduplicate(std::vector<Detection>* detections) {
   if (detections == nullptr || detections->size() < 2) return;
-  std::vector<TagDetection>& d = *detections;
+  std::vector<Detection>& d = *detections;
   std::vector<std::size_t> order(d.size());
   std::iota(order.begin(), order.end(), 0);
   // Best first: lower hamming, then higher margin; stable, so ties keep the vector's order.

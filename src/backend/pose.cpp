@@ -48,7 +48,7 @@ cv::Mat distCoeffs(const CameraIntrinsics& cam) {
   return d;
 }
 
-// Object points in the order of TagDetection::p and of SOLVEPNP_IPPE_SQUARE (pose.h).
+// Object points in the order of Detection::p and of SOLVEPNP_IPPE_SQUARE (pose.h).
 std::vector<cv::Point3d> objectPoints(double s) {
   const double h = 0.5 * s;
   return {{-h, h, 0.0}, {h, h, 0.0}, {h, -h, 0.0}, {-h, -h, 0.0}};
@@ -220,7 +220,7 @@ Status invalid(const char* msg) { return Status::Error(StatusCode::kInvalidArgum
 
 }  // namespace
 
-Status estimateTagPose(const TagDetection& det, const CameraIntrinsics& cam, double tag_size_m,
+Status estimateTagPose(const Detection& det, const CameraIntrinsics& cam, double tag_size_m,
                        const PoseOptions& opt, TagPose* out) {
   if (out == nullptr) return invalid("estimateTagPose: null output");
   if (!std::isfinite(tag_size_m) || !(tag_size_m > 0)) {

@@ -307,7 +307,7 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
     if (counters) counters->segments_in += static_cast<uint32_t>(list.segments.size());
     const bool have_features = list.features.size() == list.segments.size();
     for (std::size_t i = 0; i < list.segments.size(); ++i) {
-      const Segment& s = list.segments[i];
+      const LineSegment& s = list.segments[i];
       const Point2d a{static_cast<double>(s.x0), static_cast<double>(s.y0)};
       const Point2d b{static_cast<double>(s.x1), static_cast<double>(s.y1)};
       const bool straight = add(a, b, q13ToDouble(s.theta_q13));

@@ -146,7 +146,7 @@ Status parseStream(const WordAt& word_at, std::size_t n, int width, int height,
         }
       }
     }
-    Segment s;
+    LineSegment s;
     s.x0 = payload[0];
     s.y0 = payload[1];
     s.x1 = payload[2];
@@ -270,9 +270,9 @@ Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
                              " words is below the 26 words of an empty list (end record + check)");
   }
   for (int d = 0; d < kNumDirections; ++d) {
-    const std::vector<Segment>& segs = lists[d].segments;
+    const std::vector<LineSegment>& segs = lists[d].segments;
     for (std::size_t j = 0; j < segs.size(); ++j) {
-      const Segment& s = segs[j];
+      const LineSegment& s = segs[j];
       if (static_cast<int>(s.direction) != d) {
         return Status::Error(StatusCode::kInvalidArgument,
                              std::string("encodeSegmentStream: segment ") + std::to_string(j) +
@@ -310,7 +310,7 @@ Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
   out->reserve(total * kSegmentRecordWords + kListOverheadWords);
   for (int d = 0; d < kNumDirections; ++d) {
     for (uint32_t j = 0; j < written[d]; ++j) {
-      const Segment& s = lists[d].segments[j];
+      const LineSegment& s = lists[d].segments[j];
       out->push_back(makeStreamWord(StreamField::kX0, d, s.x0));
       out->push_back(makeStreamWord(StreamField::kY0, d, s.y0));
       out->push_back(makeStreamWord(StreamField::kX1, d, s.x1));
@@ -367,7 +367,7 @@ Status encodeFrame(const FrontEndFrame& frame_n,
     }
     // The list must decode against this frame's size (the camera does not change size between
     // two frames), so reject here what decodeFrame would call corrupt.
-    for (const Segment& s : segments_of_previous_frame[d].segments) {
+    for (const LineSegment& s : segments_of_previous_frame[d].segments) {
       if (s.x0 >= width || s.x1 >= width || s.y0 >= height || s.y1 >= height) {
         return Status::Error(StatusCode::kInvalidArgument,
                              std::string("encodeFrame: a segment of direction ") + dirName(d) +

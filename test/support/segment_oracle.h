@@ -45,7 +45,7 @@ inline void PrintTo(const BlobFeatures& f, std::ostream* os) {
   PrintTo(f.max_diff, os);
   *os << " n=" << f.pixel_count << "}";
 }
-inline void PrintTo(const Segment& s, std::ostream* os) {
+inline void PrintTo(const LineSegment& s, std::ostream* os) {
   *os << "{(" << s.x0 << "," << s.y0 << ")-(" << s.x1 << "," << s.y1 << ") th=" << s.theta_q13
       << " dir=" << static_cast<int>(s.direction) << "}";
 }

@@ -74,7 +74,7 @@ std::string displayName(const std::string& run) {
 
 // Worst corner distance with the detection's corners shifted by `shift` (det.p[(k + shift) % 4]
 // against truth k).
-double maxCornerError(const TagDetection& d, const sim::TagGroundTruth& t, int shift,
+double maxCornerError(const Detection& d, const sim::TagGroundTruth& t, int shift,
                       double* sq_sum) {
   double worst = 0, sq = 0;
   for (int k = 0; k < 4; ++k) {
@@ -88,7 +88,7 @@ double maxCornerError(const TagDetection& d, const sim::TagGroundTruth& t, int s
 }
 
 // The detection's centre near the tag: inside its corner box grown by a quarter of its size.
-bool isNear(const TagDetection& d, const sim::TagGroundTruth& t) {
+bool isNear(const Detection& d, const sim::TagGroundTruth& t) {
   double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
   for (const cv::Point2d& c : t.corners) {
     x0 = std::min(x0, c.x), y0 = std::min(y0, c.y);
@@ -112,7 +112,7 @@ double rotationErrorDeg(const std::array<double, 9>& r_est, const cv::Vec3d& rve
 
 // Scores one detector's detections on one frame. `poses` / `pose_ok` parallel to `dets`.
 void scoreFrame(int frame_index, const sim::DatasetFrame& f, const sim::RenderedScene& scene,
-                const std::vector<TagDetection>& dets, const std::vector<TagPose>& poses,
+                const std::vector<Detection>& dets, const std::vector<TagPose>& poses,
                 const std::vector<bool>& pose_ok, DetectorRun* run) {
   std::vector<int> outcome_of(scene.truth.size(), -1);
   for (std::size_t k = 0; k < scene.truth.size(); ++k) {
@@ -132,7 +132,7 @@ void scoreFrame(int frame_index, const sim::DatasetFrame& f, const sim::Rendered
     run->tags.push_back(o);
   }
   for (std::size_t i = 0; i < dets.size(); ++i) {
-    const TagDetection& d = dets[i];
+    const Detection& d = dets[i];
     FalsePositive fp;
     fp.frame = frame_index;
     fp.id = d.id;
@@ -290,7 +290,7 @@ Status runSyntheticBench(const BenchConfig& config, BenchResult* result) {
       scoreFrame(i, f, scene, res.detections, res.poses, ok, &run);
     }
     for (auto& d : at3) {
-      std::vector<TagDetection> dets;
+      std::vector<Detection> dets;
       t0 = Clock::now();
       st = d->detect(view, &dets);
       const double ms = msSince(t0);
@@ -595,7 +595,7 @@ bool readExpected(const std::string& path, std::vector<sim::TagGroundTruth>* out
   return true;
 }
 
-void compareExpected(const std::vector<TagDetection>& dets,
+void compareExpected(const std::vector<Detection>& dets,
                      const std::vector<sim::TagGroundTruth>& expected, PeerDetector* p) {
   p->has_expected = true;
   p->expected = static_cast<int>(expected.size());
@@ -679,7 +679,7 @@ bool runPeer(const std::string& dir, std::vector<PeerImage>* images, std::ostrea
         fs::path(path).parent_path().filename() == "apriltag-test" && readExpected(txt, &expected);
     for (int k = 0; k < 3; ++k) {
       PeerDetector p;
-      std::vector<TagDetection> dets;
+      std::vector<Detection> dets;
       const auto t0 = Clock::now();
       if (k == 0) {
         p.name = "ravven";
@@ -696,7 +696,7 @@ bool runPeer(const std::string& dir, std::vector<PeerImage>* images, std::ostrea
         continue;
       }
       p.detections = static_cast<int>(dets.size());
-      for (const TagDetection& d : dets) ++p.ids[d.id];
+      for (const Detection& d : dets) ++p.ids[d.id];
       if (has_expected) compareExpected(dets, expected, &p);
       img.detectors.push_back(p);
     }
@@ -881,7 +881,7 @@ int callgrindChild(const std::string& run, const std::string& dir, std::ostream&
       if (!ravven->detect(viewOf(gray), PixelFormat::kMono8, nullptr, &res).ok()) return 1;
       detections += static_cast<int>(res.detections.size());
     } else {
-      std::vector<TagDetection> dets;
+      std::vector<Detection> dets;
       if (!at3->detect(viewOf(gray), &dets).ok()) return 1;
       detections += static_cast<int>(dets.size());
     }

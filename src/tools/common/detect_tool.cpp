@@ -145,7 +145,7 @@ std::string jsonString(const std::string& s) {
   return o + "\"";
 }
 
-void printDetection(std::ostream& out, const Args& a, const std::string& file, const TagDetection& d,
+void printDetection(std::ostream& out, const Args& a, const std::string& file, const Detection& d,
                     const TagPose* pose) {
   char buf[512];
   // AprilTag 3's pixel convention: centres at +0.5.
@@ -181,7 +181,7 @@ void printDetection(std::ostream& out, const Args& a, const std::string& file, c
 // The image with each detection drawn: outline in green, corner 0 as a red dot (AprilTag 3's
 // p[0], the tag's bottom-left when upright), family and id at the centre.
 bool writeAnnotation(const std::string& dir, const std::string& file, const cv::Mat& px, PixelFormat format,
-                     const std::vector<TagDetection>& dets, std::string* reason) {
+                     const std::vector<Detection>& dets, std::string* reason) {
   try {
     std::error_code ec;
     std::filesystem::create_directories(dir, ec);
@@ -265,7 +265,7 @@ int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
       if (img.format == PixelFormat::kMono8) gray = px;
       else cv::cvtColor(px, gray, cv::COLOR_BGR2GRAY);
     }
-    std::vector<TagDetection> dets;
+    std::vector<Detection> dets;
     std::vector<TagPose> poses;
     std::vector<Status> pose_status;
     bool ok = true;

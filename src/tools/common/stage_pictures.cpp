@@ -210,11 +210,11 @@ cv::Point endpoint(uint16_t x, uint16_t y) { return cv::Point(x, y); }
 cv::Mat segmentsPicture(const FrontEndFrame& f, int d, double dim) {
   cv::Mat bgr = grayBgr(f, dim);
   const SegmentList& list = f.segments[d];
-  for (const Segment& s : list.segments) {
+  for (const LineSegment& s : list.segments) {
     cv::line(bgr, endpoint(s.x0, s.y0), endpoint(s.x1, s.y1), bgrOfHue(hueOfTheta(s.theta_q13)),
              1, cv::LINE_AA);
   }
-  for (const Segment& s : list.segments) {
+  for (const LineSegment& s : list.segments) {
     for (const cv::Point& p : {endpoint(s.x0, s.y0), endpoint(s.x1, s.y1)}) {
       if (p.x < bgr.cols && p.y < bgr.rows) bgr.at<cv::Vec3b>(p) = cv::Vec3b(255, 255, 255);
     }
@@ -234,7 +234,7 @@ cv::Mat segmentsAllPicture(const FrontEndFrame& f, double dim) {
   std::vector<std::string> lines(1);
   std::vector<cv::Scalar> colours = {cv::Scalar(255, 255, 255)};
   for (int d = 0; d < kNumDirections; ++d) {
-    for (const Segment& s : f.segments[d].segments) {
+    for (const LineSegment& s : f.segments[d].segments) {
       cv::line(bgr, endpoint(s.x0, s.y0), endpoint(s.x1, s.y1), kDirectionColour[d], 1,
                cv::LINE_AA);
     }
