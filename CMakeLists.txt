@@ -24,6 +24,7 @@ endif()
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
 find_package(apriltag REQUIRED)
 find_package(Eigen3 REQUIRED)
+find_package(yaml-cpp REQUIRED)
 
 set(RAVVEN_CATKIN_COMPONENTS roscpp nodelet pluginlib sensor_msgs geometry_msgs std_msgs
     image_transport cv_bridge tf2 tf2_ros tf2_eigen tf2_geometry_msgs dynamic_reconfigure
@@ -62,7 +63,7 @@ file(GLOB RAVVEN_BACKEND_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/bac
 add_library(ravven_tag_backend ${RAVVEN_BACKEND_SOURCES} ${PROJECT_SOURCE_DIR}/src/backend/backend_version.c)
 target_include_directories(ravven_tag_backend PUBLIC ${PROJECT_SOURCE_DIR}/include ${OpenCV_INCLUDE_DIRS}
                            ${EIGEN3_INCLUDE_DIR})
-target_link_libraries(ravven_tag_backend PUBLIC ravven_tag_core ${OpenCV_LIBS} apriltag::apriltag)
+target_link_libraries(ravven_tag_backend PUBLIC ravven_tag_core ${OpenCV_LIBS} apriltag::apriltag yaml-cpp)
 set_target_properties(ravven_tag_backend PROPERTIES POSITION_INDEPENDENT_CODE ON)
 if(NOT RAVVEN_SANITIZE)
   target_compile_options(ravven_tag_backend PRIVATE -O3)

@@ -34,6 +34,7 @@
   <depend>eigen</depend>
   <depend>libopencv-dev</depend>
   <depend>apriltag</depend>
+  <depend>yaml-cpp</depend>
 
   <build_depend>message_generation</build_depend>
   <exec_depend>message_runtime</exec_depend>
