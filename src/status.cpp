@@ -12,6 +12,9 @@ const char* statusCodeName(StatusCode code) {
     case StatusCode::kImageTooLarge: return "image too large";
     case StatusCode::kCapacityExceeded: return "capacity exceeded";
     case StatusCode::kCorruptStream: return "corrupt stream";
+    case StatusCode::kTimeout: return "timeout";
+    case StatusCode::kIoError: return "i/o error";
+    case StatusCode::kOutOfRange: return "out of range";
   }
   return "unknown";
 }

@@ -14,6 +14,9 @@ enum class StatusCode {
   kImageTooLarge,        // above kMaxImageWidth / kMaxImageHeight
   kCapacityExceeded,     // an output buffer (e.g. the segment field of a frame) is too small
   kCorruptStream,        // a stream failed its structure or check word
+  kTimeout,              // nothing arrived before a deadline (e.g. a stalled frame stream)
+  kIoError,              // an operating-system call failed (open, mmap, read, poll)
+  kOutOfRange,           // an access outside a configured window (register page, /dev/mem range)
 };
 
 const char* statusCodeName(StatusCode code);
