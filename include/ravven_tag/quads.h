@@ -22,8 +22,13 @@
 //  5. Corners: intersections of consecutive segment lines; reject non-convex, tiny or
 //     degenerate quads; duplicates (the same loop found from another start) are removed.
 //  6. Refine: for each edge, sample the gray image along the normal at points spread along the
-//     edge, locate the edge at the gradient peak (sub-pixel), fit a line through them (total least
-//     squares) and intersect neighbouring lines again.
+//     edge (no farther across than a sixth of the neighbouring sides, so a small tag's data cells
+//     stay out of reach), locate the edge at the gradient peak (sub-pixel), fit a line through
+//     them (total least squares, once more without the points far off the first fit) and
+//     intersect neighbouring lines again.
+//  Step 1 also splits a long segment that fails the contrast test into the stretches along which
+//  the contrast holds (a tag edge that the blob continues past), and step 4 lets a segment run on
+//  past a corner by up to max_overshoot_fraction of its length.
 #pragma once
 
 #include <array>
@@ -51,6 +56,11 @@ struct QuadOptions {
   // shorter one's length, and at least min_gap_px. Defaults 0.5 and 6 px.
   double max_gap_fraction = 0.5;
   double min_gap_px = 6.0;
+  // How far a segment may run on past a corner of the quad, as a fraction of its length (the
+  // quad's side keeps the rest). Default 0.75: the top edges of a row of tags printed on one
+  // baseline, or a tag's edge and the box edge it is printed against, come as one segment, and
+  // the tag's own side is then only a part of it. 0.5 finds fewer tags on the peer photos.
+  double max_overshoot_fraction = 0.75;
   // Smallest turn between consecutive sides, degrees (the largest interior angle is 180 minus
   // this). Default 15: strongly foreshortened tags have interior angles near 160 degrees;
   // AprilTag 3 allows 170.
@@ -82,7 +92,8 @@ struct QuadCounters {
   uint32_t dropped = 0;         // beyond max_quads
 };
 
-// Ok when every option is inside its range (lengths, gaps, areas >= 0, search > 0).
+// Ok when every option is inside its range (lengths, gaps, areas >= 0, search > 0, overshoot in
+// [0.5, 1)).
 Status checkQuadOptions(const QuadOptions& options);
 
 // Oriented segment (step 2), in double precision: the dark side is on the left of start -> end.

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <cstdlib>
 #include <unordered_map>
 #include <vector>
@@ -138,12 +139,12 @@ class SegmentGrid {
 // and before b's middle. Either segment may overshoot the corner (an edge of the tag that runs on
 // along a neighbouring edge of the same orientation, e.g. the side of the box a tag is printed on).
 bool cornerFits(const Point2d& corner, const OrientedSegment& a, double len_a, const OrientedSegment& b,
-                double len_b, double gap) {
+                double len_b, double gap, double overshoot) {
   const Point2d ua{(a.end.x - a.start.x) / len_a, (a.end.y - a.start.y) / len_a};
   const Point2d ub{(b.end.x - b.start.x) / len_b, (b.end.y - b.start.y) / len_b};
   const double ta = (corner.x - a.start.x) * ua.x + (corner.y - a.start.y) * ua.y;
   const double tb = (corner.x - b.start.x) * ub.x + (corner.y - b.start.y) * ub.y;
-  return ta >= 0.5 * len_a && ta <= len_a + gap && tb >= -gap && tb <= 0.5 * len_b;
+  return ta >= (1 - overshoot) * len_a && ta <= len_a + gap && tb >= -gap && tb <= overshoot * len_b;
 }
 
 // Bilinear sample of the gray image; false outside.
@@ -169,9 +170,11 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
   constexpr double kStep = 0.5;
   const int steps = static_cast<int>(search / kStep);
   std::vector<double> profile(static_cast<std::size_t>(2 * steps + 3));
-  // Weighted total least squares over the edge points.
-  double sw = 0, sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
-  int found = 0;
+  struct EdgePoint {
+    double x, y, w;
+  };
+  std::vector<EdgePoint> pts;
+  pts.reserve(static_cast<std::size_t>(samples));
   for (int k = 0; k < samples; ++k) {
     // Skip the ends: near a corner the profile sees the other edge too.
     const double t = 0.12 + 0.76 * (k + 0.5) / samples;
@@ -193,22 +196,42 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
     const double vm = profile[best] - profile[best - 2];
     const double vp = profile[best + 2] - profile[best];
     const double den = vm - 2 * best_v + vp;
-    const double off = den < 0 ? 0.5 * (vm - vp) / den : 0.0;
-    const double s = (best - steps - 1 + std::clamp(off, -0.5, 0.5)) * kStep;
+    const double off = den < 0 ? std::clamp(0.5 * (vm - vp) / den, -0.5, 0.5) : 0.0;
+    const double s = (best - steps - 1 + off) * kStep;
     const double ex = p.x + s * n_out.x, ey = p.y + s * n_out.y;
-    const double w = best_v;
-    sw += w, sx += w * ex, sy += w * ey, sxx += w * ex * ex, syy += w * ey * ey, sxy += w * ex * ey;
-    ++found;
+    pts.push_back({ex, ey, best_v});
   }
-  if (found < 3 || sw <= 0) return false;
-  const double mx = sx / sw, my = sy / sw;
-  const double cxx = sxx / sw - mx * mx, cyy = syy / sw - my * my, cxy = sxy / sw - mx * my;
-  // Principal direction of the scatter.
-  const double angle = 0.5 * std::atan2(2 * cxy, cxx - cyy);
-  Point2d dir{std::cos(angle), std::sin(angle)};
-  if (dot(dir, u) < 0) dir = {-dir.x, -dir.y};
-  if (dot(dir, u) < std::cos(20 * kDegToRad)) return false;  // the fit turned away: not this edge
-  *out = {{mx, my}, dir};
+  // Weighted total least squares over the edge points: the principal direction of the scatter.
+  auto fit = [&](Line* line) {
+    double sw = 0, sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+    for (const EdgePoint& e : pts)
+      sw += e.w, sx += e.w * e.x, sy += e.w * e.y, sxx += e.w * e.x * e.x, syy += e.w * e.y * e.y,
+          sxy += e.w * e.x * e.y;
+    if (pts.size() < 3 || sw <= 0) return false;
+    const double mx = sx / sw, my = sy / sw;
+    const double cxx = sxx / sw - mx * mx, cyy = syy / sw - my * my, cxy = sxy / sw - mx * my;
+    const double angle = 0.5 * std::atan2(2 * cxy, cxx - cyy);
+    Point2d dir{std::cos(angle), std::sin(angle)};
+    if (dot(dir, u) < 0) dir = {-dir.x, -dir.y};
+    *line = {{mx, my}, dir};
+    return true;
+  };
+  Line line;
+  if (!fit(&line)) return false;
+  // Once more without the points far off the first line: on a small tag a sample near a data
+  // cell can lock onto that cell's edge, which has the same polarity, and tilt the whole line.
+  double ss = 0;
+  for (const EdgePoint& e : pts) ss += std::pow(cross(line.u, Point2d{e.x - line.p.x, e.y - line.p.y}), 2);
+  const double keep = std::max(0.75, 2.5 * std::sqrt(ss / static_cast<double>(pts.size())));
+  const std::size_t before = pts.size();
+  pts.erase(std::remove_if(pts.begin(), pts.end(),
+                           [&](const EdgePoint& e) {
+                             return std::fabs(cross(line.u, Point2d{e.x - line.p.x, e.y - line.p.y})) > keep;
+                           }),
+            pts.end());
+  if (pts.size() != before && !fit(&line)) return false;
+  if (dot(line.u, u) < std::cos(20 * kDegToRad)) return false;  // the fit turned away: not this edge
+  *out = line;
   return true;
 }
 
@@ -272,6 +295,51 @@ double sideContrast(const ImageView<const uint8_t>& g, const Point2d& a, const P
   return c != 0 ? c : sideContrastAt(g, a, b, min_contrast, 1.25);
 }
 
+// The stretches of the line a -> b along which the contrast across it keeps one sign and at
+// least `min_contrast` (sampled every pixel, 2 px to each side, else 1.25 px; one weak sample
+// is bridged), at least `min_len` long and shorter than the whole line.
+std::vector<std::pair<Point2d, Point2d>> contrastRuns(const ImageView<const uint8_t>& g, const Point2d& a,
+                                                      const Point2d& b, double min_contrast, double min_len) {
+  std::vector<std::pair<Point2d, Point2d>> runs;
+  const Point2d d = sub(b, a);
+  const double n = norm(d);
+  const Point2d u{d.x / n, d.y / n};
+  const Point2d left{u.y, -u.x};
+  const int steps = static_cast<int>(n);
+  auto signAt = [&](double t) {
+    const Point2d p{a.x + t * u.x, a.y + t * u.y};
+    for (double off : {2.0, 1.25}) {
+      double l = 0, r = 0;
+      if (!sampleGray(g, p.x + off * left.x, p.y + off * left.y, &l) ||
+          !sampleGray(g, p.x - off * left.x, p.y - off * left.y, &r))
+        return 0;
+      if (std::fabs(r - l) >= min_contrast) return r > l ? 1 : -1;
+    }
+    return 0;
+  };
+  int run_sign = 0, run_begin = 0, run_end = 0, weak = 0;
+  auto close = [&]() {
+    if (run_sign != 0 && run_end - run_begin >= min_len && run_end - run_begin < steps - 1)
+      runs.push_back({{a.x + run_begin * u.x, a.y + run_begin * u.y}, {a.x + run_end * u.x, a.y + run_end * u.y}});
+    run_sign = 0;
+    weak = 0;
+  };
+  for (int i = 0; i <= steps; ++i) {
+    const int s = signAt(i);
+    if (s != 0 && s == run_sign) {
+      run_end = i;
+      weak = 0;
+    } else if (s == 0 && run_sign != 0 && weak == 0) {
+      weak = 1;
+    } else {
+      close();
+      if (s != 0) run_sign = s, run_begin = run_end = i;
+    }
+  }
+  close();
+  return runs;
+}
+
 }  // namespace
 
 void orientSegments(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
@@ -280,7 +348,8 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
   const double min_align = std::cos(o.max_theta_misalignment_deg * kDegToRad);
   std::vector<OrientedSegment> raw;
   // Orients the line a -> b (by the gray image, else by theta) and keeps it when it passes.
-  auto add = [&](const Point2d& a, const Point2d& b, double theta) {
+  std::function<bool(const Point2d&, const Point2d&, double, bool)> add;
+  add = [&](const Point2d& a, const Point2d& b, double theta, bool split_runs) {
     if (std::abs(a.x - b.x) + std::abs(a.y - b.y) < o.min_segment_length) return false;
     OrientedSegment os{a, b, theta};
     const Point2d d = sub(os.end, os.start);
@@ -288,7 +357,15 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
     const Point2d left{d.y / n, -d.x / n};  // left of travel on the screen (y down)
     if (!gray.empty()) {
       const double contrast = sideContrast(gray, os.start, os.end, o.min_contrast);
-      if (contrast == 0) return false;
+      if (contrast == 0) {
+        // A long blob that follows a tag's edge and then runs on along something else (a row
+        // of tags on one baseline, the edge of the box a tag is printed on) fails the test as a
+        // whole; the stretches of it with one steady contrast are candidate edges of their own.
+        if (split_runs && n >= 3.0 * o.min_segment_length)
+          for (const auto& run : contrastRuns(gray, a, b, o.min_contrast, o.min_segment_length))
+            add(run.first, run.second, theta, false);
+        return false;
+      }
       // Dark on the left: the right side must be the brighter one.
       if (contrast < 0) std::swap(os.start, os.end);
       os.theta = std::atan2(contrast > 0 ? -left.y : left.y, contrast > 0 ? -left.x : left.x);
@@ -310,7 +387,7 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
       const LineSegment& s = list.segments[i];
       const Point2d a{static_cast<double>(s.x0), static_cast<double>(s.y0)};
       const Point2d b{static_cast<double>(s.x1), static_cast<double>(s.y1)};
-      const bool straight = add(a, b, q13ToDouble(s.theta_q13));
+      const bool straight = add(a, b, q13ToDouble(s.theta_q13), true);
       if (!have_features || gray.empty()) continue;
       // An L-shaped blob: two edges joined at a corner whose normals fall in one plane's window
       // (an obtuse corner of a strongly foreshortened tag). Its longest line is the hypotenuse; the corner is the extremum (of the eight) farthest from it: try both legs.
@@ -329,8 +406,8 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
         if (off > best) best = off, corner = static_cast<int>(&q - ext);
       }
       if (corner < 0) continue;
-      add(a, ext[corner], q13ToDouble(s.theta_q13));
-      add(ext[corner], b, q13ToDouble(s.theta_q13));
+      add(a, ext[corner], q13ToDouble(s.theta_q13), true);
+      add(ext[corner], b, q13ToDouble(s.theta_q13), true);
     }
   }
   if (counters) counters->segments_used += static_cast<uint32_t>(raw.size());
@@ -384,7 +461,8 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
 Status checkQuadOptions(const QuadOptions& q) {
   if (q.min_segment_length < 1 || !(q.max_gap_fraction >= 0) || !(q.min_gap_px >= 0) ||
       !(q.min_area_px2 >= 0) || !(q.refine_search_px > 0) || q.max_quads < 0 ||
-      !(q.merge_gap_px >= 0) || !(q.merge_angle_deg >= 0) || !(q.min_contrast >= 0)) {
+      !(q.merge_gap_px >= 0) || !(q.merge_angle_deg >= 0) || !(q.min_contrast >= 0) ||
+      !(q.max_overshoot_fraction >= 0.5 && q.max_overshoot_fraction < 1)) {
     return Status::Error(StatusCode::kInvalidArgument, "quads: an option is out of range");
   }
   return Status::Ok();
@@ -392,16 +470,30 @@ Status checkQuadOptions(const QuadOptions& q) {
 
 bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad) {
   Quad q = *quad;
+  // Across edge i the search stays within a sixth of the two sides next to it: the black border
+  // is an eighth of the tag wide (tag36h11 and the other standard families) and the next edge
+  // of the same polarity, a data cell's, lies a quarter inside. A wider search on a small or
+  // foreshortened tag can lock onto that cell.
+  std::array<double, 4> cap;
+  for (int i = 0; i < 4; ++i)
+    cap[i] = std::max(1.0, std::min(dist(q.p[(i + 3) % 4], q.p[i]), dist(q.p[(i + 1) % 4], q.p[(i + 2) % 4])) / 6);
+  // How far a corner may move: a few search widths, or a tenth of its longer side. A corner
+  // from an open end (three-side completion, a segment that stops short of the corner) can be
+  // well off on a large tag while each edge line is found within the search range.
+  std::array<double, 4> walk;
+  for (int i = 0; i < 4; ++i)
+    walk[i] = std::max(2 * search_px + 2,
+                       0.1 * std::max(dist(q.p[(i + 3) % 4], q.p[i]), dist(q.p[i], q.p[(i + 1) % 4])));
   // Two passes: the second starts from the first's corners with half the search range.
   for (double search : {search_px, std::max(1.0, search_px / 2)}) {
     std::array<Line, 4> lines;
     for (int i = 0; i < 4; ++i) {
-      if (!refineEdge(gray, q.p[i], q.p[(i + 1) % 4], search, &lines[i])) return false;
+      if (!refineEdge(gray, q.p[i], q.p[(i + 1) % 4], std::min(search, cap[i]), &lines[i])) return false;
     }
     Quad r;
     for (int i = 0; i < 4; ++i) {
       if (!intersect(lines[(i + 3) % 4], lines[i], &r.p[i])) return false;
-      if (dist(r.p[i], quad->p[i]) > 2 * search_px + 2) return false;  // walked away
+      if (dist(r.p[i], quad->p[i]) > walk[i]) return false;  // walked away
     }
     q = r;
   }
@@ -441,12 +533,12 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   std::vector<std::vector<int>> children(n);
   const double min_sin = std::sin(o.min_turn_deg * kDegToRad);
   for (std::size_t i = 0; i < n; ++i) {
-    grid.forNear(segs[i].end, std::max(o.min_gap_px, 0.5 * len[i]), [&](int j) {
+    grid.forNear(segs[i].end, std::max(o.min_gap_px, o.max_overshoot_fraction * len[i]), [&](int j) {
       if (j == static_cast<int>(i)) return;
       if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
       const double gap = std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]));
       Point2d corner;
-      if (!intersect(lines[i], lines[j], &corner) || !cornerFits(corner, segs[i], len[i], segs[j], len[j], gap)) return;
+      if (!intersect(lines[i], lines[j], &corner) || !cornerFits(corner, segs[i], len[i], segs[j], len[j], gap, o.max_overshoot_fraction)) return;
       children[i].push_back(j);
     });
   }

@@ -543,6 +543,25 @@ void printSynthetic(const BenchConfig& cfg, const BenchResult& r, double wall_s,
       out << " ... (" << run.false_positives.size() - shown << " more)";
     out << "\n";
   }
+  // The tags the reference finds and ravven does not, nearest first: where to look next.
+  if (rv != nullptr && r.runs.size() > 1 && r.runs[1].tags.size() == rv->tags.size()) {
+    std::vector<std::size_t> missed;
+    for (std::size_t k = 0; k < rv->tags.size(); ++k)
+      if (!rv->tags[k].found && r.runs[1].tags[k].found) missed.push_back(k);
+    std::sort(missed.begin(), missed.end(),
+              [&](std::size_t a, std::size_t b) { return rv->tags[a].distance_m < rv->tags[b].distance_m; });
+    if (!missed.empty()) {
+      out << "  found by " << displayName(r.runs[1].name) << " only (" << missed.size() << "):";
+      const std::size_t shown = std::min<std::size_t>(missed.size(), 12);
+      for (std::size_t i = 0; i < shown; ++i) {
+        const TagOutcome& t = rv->tags[missed[i]];
+        out << " " << r.frames[t.frame].name << ":id" << t.id << "(" << fmt("%.2f", t.distance_m) << " m, "
+            << fmt("%.0f", t.tilt_deg) << " deg)";
+      }
+      if (shown < missed.size()) out << " ... (" << missed.size() - shown << " more)";
+      out << "\n";
+    }
+  }
 
   if (rv != nullptr) {
     for (const DetectorRun& run : r.runs) {
