@@ -1,5 +1,6 @@
 // Stage 4 `binarize`: frame statistics of the Kirsch responses and the hysteresis threshold
 // (thesis 4.3.4.2, 5.4.2, eq. 4.4 as intended; see binarize.h).
+#include "ravven_tag/parallel.h"
 #include "ravven_tag/binarize.h"
 
 #include <algorithm>
@@ -88,15 +89,19 @@ Status checkBinarizeOptions(const BinarizeOptions& options) {
   return Status::Ok();
 }
 
-FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch) {
+FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
+                                  int threads) {
   FrameStatistics stats;
   const int w = kirsch[0].width;
   const int h = kirsch[0].height;
   if (kirsch[0].empty() || w < 3 || h < 3) return stats;
-  const uint64_t n = static_cast<uint64_t>(w - 2) * static_cast<uint64_t>(h - 2);
-  for (int d = 0; d < kNumDirections; ++d) {
-    const auto& k = kirsch[d];
+  for (const auto& k : kirsch)
     if (k.empty() || k.width != w || k.height != h) return FrameStatistics();
+  const uint64_t n = static_cast<uint64_t>(w - 2) * static_cast<uint64_t>(h - 2);
+  // One direction per band (the sums are exact integers, so the split changes nothing).
+  forBands(kNumDirections, threads, [&](int d_begin, int d_end) {
+  for (int d = d_begin; d < d_end; ++d) {
+    const auto& k = kirsch[d];
     uint64_t sum = 0, sumsq = 0;
     for (int y = 1; y < h - 1; ++y) {
       const uint16_t* r = k.row(y);
@@ -118,6 +123,7 @@ FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kN
     const unsigned __int128 var_q8 = (num * 256) / (static_cast<unsigned __int128>(n) * n);
     s.sigma_q4 = static_cast<uint32_t>(isqrt64(static_cast<uint64_t>(var_q8)));
   }
+  });
   stats.valid = true;
   return stats;
 }
@@ -125,7 +131,8 @@ FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kN
 Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
                 ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                 const FrameStatistics& stats, const BinarizeOptions& options,
-                const std::array<ImageView<uint8_t>, kNumDirections>& bw, OrientationCodes* codes) {
+                const std::array<ImageView<uint8_t>, kNumDirections>& bw, OrientationCodes* codes,
+                int threads) {
   const int w = magnitude_q13.width;
   const int h = magnitude_q13.height;
   if (magnitude_q13.empty()) return Status::Error(StatusCode::kInvalidArgument, "binarize: empty magnitude");
@@ -146,11 +153,9 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
   if (!st.ok()) return st;
   const int32_t t_mag = options.t_mag_q13;
   OrientationCodes local;
-  std::vector<uint8_t> code_row;
   if (use_theta) {
     if (codes == nullptr) codes = &local;
     if (!codes->builtFor(options)) *codes = OrientationCodes(gate, split);
-    code_row.resize(static_cast<std::size_t>(w));
   }
   std::array<uint32_t, kNumDirections> t_lo, t_hi;
   for (int d = 0; d < kNumDirections; ++d) {
@@ -160,7 +165,9 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
       t_hi[d] = thresholdQ4(stats.direction[d], options.k_hi_q8);
     }
   }
-  for (int y = 0; y < h; ++y) {
+  forBands(h, threads, [&](int y_begin, int y_end) {
+  std::vector<uint8_t> code_row(use_theta ? static_cast<std::size_t>(w) : 0);
+  for (int y = y_begin; y < y_end; ++y) {
     if (use_theta) {
       const int16_t* th = theta_q13.row(y);
       for (int x = 0; x < w; ++x) code_row[x] = codes->code(th[x]);
@@ -170,6 +177,7 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
                   t_hi[d], t_mag, 2 * d, bw[d].row(y));
     }
   }
+  });
   return Status::Ok();
 }
 

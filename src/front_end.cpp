@@ -1,6 +1,7 @@
 // The front end, stages 1-5 on one frame, each followed by a timing stamp (stage_timing.h), so
 // the per-stage table of thesis Tables 5.19-5.22 comes for free.
 #include "ravven_tag/front_end.h"
+#include "ravven_tag/parallel.h"
 
 #include "ravven_tag/gradient.h"
 #include "ravven_tag/stage_names.h"
@@ -25,6 +26,15 @@ std::array<ImageView<T>, N> views(std::array<Image<T>, N>& images) {
 
 }  // namespace
 
+Status checkFrontEndOptions(const FrontEndOptions& options) {
+  if (options.threads < 1 || options.threads > kMaxThreads)
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "front end: threads must be 1.." + std::to_string(kMaxThreads));
+  Status st = checkBinarizeOptions(options.binarize);
+  if (!st.ok()) return st;
+  return checkSegmenterOptions(options.segmenter);
+}
+
 Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontEndFrame* f) {
   if (f == nullptr) return Status::Error(StatusCode::kInvalidArgument, "FrontEnd::process: null frame");
   if (in.data == nullptr) return Status::Error(StatusCode::kInvalidArgument, "empty image (no data)");
@@ -43,36 +53,42 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
     f->binary[d].resize(w, h);
   }
 
+  st = checkFrontEndOptions(options_);
+  if (!st.ok()) return st;
+  const int threads = options_.threads;
   f->timings.clear();
   StageClock clock(&f->timings);
   st = toGray(in, format, options_.preprocess.gray_mode, f->gray.view());
-  if (st.ok()) st = gaussianSmooth(f->gray.cview(), f->smoothed_q13.view());
+  if (st.ok()) st = gaussianSmooth(f->gray.cview(), f->smoothed_q13.view(), threads);
   if (!st.ok()) return st;
   clock.stamp(kStagePreprocess);
 
   st = computeGradient(f->smoothed_q13.cview(), f->ix_q13.view(), f->iy_q13.view(),
-                       f->magnitude_q13.view(), f->theta_q13.view());
+                       f->magnitude_q13.view(), f->theta_q13.view(), threads);
   if (!st.ok()) return st;
   clock.stamp(kStageGradient);
 
-  st = computeKirsch(f->gray.cview(), views(f->kirsch));
+  st = computeKirsch(f->gray.cview(), views(f->kirsch), threads);
   if (!st.ok()) return st;
   clock.stamp(kStageKirsch);
 
   const auto kirsch = constViews(f->kirsch);
-  f->statistics = computeStatistics(kirsch);
+  f->statistics = computeStatistics(kirsch, threads);
   f->thresholds_from = options_.binarize.statistics_mode == StatisticsMode::kCurrentFrame ? f->statistics : previous_;
   previous_ = f->statistics;
   st = binarize(kirsch, f->magnitude_q13.cview(), f->theta_q13.cview(), f->thresholds_from, options_.binarize,
-                views(f->binary), &orientation_codes_);
+                views(f->binary), &orientation_codes_, threads);
   if (!st.ok()) return st;
   clock.stamp(kStageBinarize);
 
-  for (int d = 0; d < kNumDirections; ++d) {
-    st = segmenter_.run(f->binary[d].cview(), f->theta_q13.cview(), static_cast<Direction>(d),
-                        options_.segmenter, &f->segments[d]);
-    if (!st.ok()) return st;
-  }
+  std::array<Status, kNumDirections> seg_status;
+  forBands(kNumDirections, threads, [&](int d_begin, int d_end) {
+    for (int d = d_begin; d < d_end; ++d)
+      seg_status[d] = segmenters_[d].run(f->binary[d].cview(), f->theta_q13.cview(), static_cast<Direction>(d),
+                                         options_.segmenter, &f->segments[d]);
+  });
+  for (const Status& s : seg_status)
+    if (!s.ok()) return s;
   clock.stamp(kStageSegmenter);
   return Status::Ok();
 }

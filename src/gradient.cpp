@@ -1,5 +1,6 @@
 // Stage 2 `gradient`: central differences on the smoothed image (thesis 4.3.3, Fig. 4.10, 5.3.1)
 // and the CORDIC per pixel (5.3.2).
+#include "ravven_tag/parallel.h"
 #include "ravven_tag/gradient.h"
 
 #include <algorithm>
@@ -27,7 +28,7 @@ void zeroRow(const ImageView<T>& v, int y) {
 }  // namespace
 
 Status computeGradient(ImageView<const int16_t> s, ImageView<int16_t> ix_q13, ImageView<int16_t> iy_q13,
-                       ImageView<int16_t> magnitude_q13, ImageView<int16_t> theta_q13) {
+                       ImageView<int16_t> magnitude_q13, ImageView<int16_t> theta_q13, int threads) {
   if (s.empty() || s.stride < s.width) return Status::Error(StatusCode::kInvalidArgument, "computeGradient: empty input");
   const int w = s.width;
   const int h = s.height;
@@ -35,8 +36,9 @@ Status computeGradient(ImageView<const int16_t> s, ImageView<int16_t> ix_q13, Im
       (!ix_q13.empty() && !sameSize(ix_q13, w, h)) || (!iy_q13.empty() && !sameSize(iy_q13, w, h))) {
     return Status::Error(StatusCode::kInvalidArgument, "computeGradient: output size mismatch");
   }
+  forBands(h, threads, [&](int y_begin, int y_end) {
   std::vector<int32_t> dx_row(static_cast<std::size_t>(w)), dy_row(static_cast<std::size_t>(w));
-  for (int y = 0; y < h; ++y) {
+  for (int y = y_begin; y < y_end; ++y) {
     if (y == 0 || y == h - 1 || w < 3) {
       zeroRow(ix_q13, y);
       zeroRow(iy_q13, y);
@@ -76,6 +78,7 @@ Status computeGradient(ImageView<const int16_t> s, ImageView<int16_t> ix_q13, Im
       }
     }
   }
+  });
   return Status::Ok();
 }
 

@@ -1,4 +1,5 @@
 // Stage 3 `kirsch`: |N|, |NW|, |W|, |SW| compass responses (thesis 4.3.4.1, Fig. 4.12, 5.4.1).
+#include "ravven_tag/parallel.h"
 #include "ravven_tag/kirsch.h"
 
 #include <cstdlib>
@@ -23,7 +24,8 @@ const std::array<std::array<int, 9>, kNumDirections> kKirschMasks = {{
     {{-3, -3, -3, 5, 0, -3, 5, 5, -3}},   // SW
 }};
 
-Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint16_t>, kNumDirections>& out) {
+Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint16_t>, kNumDirections>& out,
+                     int threads) {
   if (g.empty() || g.stride < g.width) return Status::Error(StatusCode::kInvalidArgument, "computeKirsch: empty input");
   const int w = g.width;
   const int h = g.height;
@@ -32,7 +34,8 @@ Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint
       return Status::Error(StatusCode::kInvalidArgument, "computeKirsch: output size mismatch");
     }
   }
-  for (int y = 0; y < h; ++y) {
+  forBands(h, threads, [&](int y_begin, int y_end) {
+  for (int y = y_begin; y < y_end; ++y) {
     if (y == 0 || y == h - 1 || w < 3) {
       for (const auto& o : out) std::memset(o.row(y), 0, sizeof(uint16_t) * static_cast<std::size_t>(w));
       continue;
@@ -62,6 +65,7 @@ Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint
       osw[x] = static_cast<uint16_t>(std::abs(8 * asw - t3));
     }
   }
+  });
   return Status::Ok();
 }
 

@@ -1,5 +1,6 @@
 // Stage 1 `preprocess`: grayscale (thesis 4.3.1, eq. 4.2, 5.1) and normalize + separable Gaussian
 // (thesis 4.3.2, Fig. 4.8, 5.2). Integer only; formats in fixed_point.h.
+#include "ravven_tag/parallel.h"
 #include "ravven_tag/preprocess.h"
 
 #include <cstring>
@@ -89,13 +90,14 @@ Status toGray(ImageView<const uint8_t> in, PixelFormat format, GrayMode mode, Im
   return Status::Ok();
 }
 
-Status gaussianSmooth(ImageView<const uint8_t> gray, ImageView<int16_t> smoothed_q13) {
+Status gaussianSmooth(ImageView<const uint8_t> gray, ImageView<int16_t> smoothed_q13, int threads) {
   Status st = checkSameSize(gray, smoothed_q13, "gaussianSmooth");
   if (!st.ok()) return st;
   const int w = gray.width;
   const int h = gray.height;
   // Why a ring of three horizontally filtered rows: the hardware keeps two line buffers; here
   // the same structure keeps the working set in L1 and lets the vertical pass run on whole rows.
+  forBands(h, threads, [&](int y_begin, int y_end) {
   std::vector<uint32_t> ring(static_cast<std::size_t>(3) * w);
   auto hpass = [&](int y, uint32_t* dst) {
     const uint8_t* g = gray.row(y);
@@ -110,8 +112,10 @@ Status gaussianSmooth(ImageView<const uint8_t> gray, ImageView<int16_t> smoothed
     dst[w - 1] = kGaussTapOuterQ12 * g[w - 2] + kGaussTapCenterQ12 * g[w - 1] + kGaussTapOuterQ12 * g[w - 1];
   };
   auto rowOf = [&](int y) { return ring.data() + static_cast<std::size_t>(y % 3) * w; };
-  hpass(0, rowOf(0));
-  for (int y = 0; y < h; ++y) {
+  // The band's first row needs the (horizontally filtered) row above it too.
+  if (y_begin > 0) hpass(y_begin - 1, rowOf(y_begin - 1));
+  hpass(y_begin, rowOf(y_begin));
+  for (int y = y_begin; y < y_end; ++y) {
     if (y + 1 < h) hpass(y + 1, rowOf(y + 1));
     const uint32_t* up = rowOf(y > 0 ? y - 1 : 0);
     const uint32_t* mid = rowOf(y);
@@ -125,6 +129,7 @@ Status gaussianSmooth(ImageView<const uint8_t> gray, ImageView<int16_t> smoothed
       out[x] = static_cast<int16_t>((static_cast<int64_t>(sum) * kGaussNormMul + kRound) >> kGaussNormShift);
     }
   }
+  });
   return Status::Ok();
 }
 

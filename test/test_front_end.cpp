@@ -92,6 +92,46 @@ TEST(FrontEnd, BitExactAndDeterministic) {
   EXPECT_STREQ(fa.timings[4].stage, kStageSegmenter);
 }
 
+// Row bands on several threads (FrontEndOptions::threads) give the same planes, statistics and
+// segments as one thread, on sizes that do not divide evenly, down to the smallest frame.
+TEST(FrontEnd, ThreadsGiveTheSameOutput) {
+  for (const auto& size : std::vector<std::pair<int, int>>{{752, 480}, {333, 97}, {8, 8}, {9, 13}}) {
+    auto img = syntheticFrame(size.first, size.second, 1, 5);
+    const ImageView<const uint8_t> view(img.data(), size.first, size.second, size.first);
+    FrontEnd one;
+    FrontEndFrame f1;
+    ASSERT_TRUE(one.process(view, PixelFormat::kMono8, &f1).ok());
+    for (int threads : {2, 3, 8}) {
+      FrontEndOptions o;
+      o.threads = threads;
+      FrontEnd many(o);
+      FrontEndFrame fn;
+      ASSERT_TRUE(many.process(view, PixelFormat::kMono8, &fn).ok());
+      auto same = [](const auto& x, const auto& y) {
+        return std::equal(x.data(), x.data() + x.width() * x.height(), y.data());
+      };
+      const std::string at = std::to_string(size.first) + "x" + std::to_string(size.second) + ", " +
+                             std::to_string(threads) + " threads";
+      EXPECT_TRUE(same(f1.smoothed_q13, fn.smoothed_q13)) << at;
+      EXPECT_TRUE(same(f1.magnitude_q13, fn.magnitude_q13)) << at;
+      EXPECT_TRUE(same(f1.theta_q13, fn.theta_q13)) << at;
+      for (int d = 0; d < kNumDirections; ++d) {
+        EXPECT_TRUE(same(f1.kirsch[d], fn.kirsch[d])) << at;
+        EXPECT_TRUE(same(f1.binary[d], fn.binary[d])) << at;
+        EXPECT_EQ(f1.segments[d].segments, fn.segments[d].segments) << at;
+        EXPECT_EQ(f1.statistics.direction[d].mean_q4, fn.statistics.direction[d].mean_q4) << at;
+        EXPECT_EQ(f1.statistics.direction[d].sigma_q4, fn.statistics.direction[d].sigma_q4) << at;
+      }
+    }
+  }
+  FrontEndOptions bad;
+  bad.threads = 0;
+  FrontEnd none(bad);
+  FrontEndFrame f;
+  auto img = syntheticFrame(64, 64, 1, 1);
+  EXPECT_FALSE(none.process(ImageView<const uint8_t>(img.data(), 64, 64, 64), PixelFormat::kMono8, &f).ok());
+}
+
 TEST(FrontEnd, PreviousFrameStatisticsLagOneFrame) {
   FrontEndOptions o;
   o.binarize.statistics_mode = StatisticsMode::kPreviousFrame;

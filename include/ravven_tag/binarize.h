@@ -75,7 +75,9 @@ struct FrameStatistics {
 
 // Integer statistics: mean_q4 = round(16 sum / n), sigma_q4 = floor(sqrt(256 var)), var exact
 // from 64-bit sums.
-FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch);
+// `threads` > 1: one direction per band (parallel.h), same result.
+FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
+                                  int threads = 1);
 
 // Threshold in Q4 for a multiplier in Q8.
 inline uint32_t thresholdQ4(const DirectionStatistics& s, uint16_t k_q8) {
@@ -111,10 +113,11 @@ class OrientationCodes {
 // are the statistics to threshold with (the caller picks the previous or the current frame's per
 // the mode, see FrontEnd). Invalid stats give all-zero planes. `codes`, when given, is the
 // caller's table, rebuilt here only when the options changed; else a table is built per call.
+// `threads` > 1: row bands (parallel.h), same output.
 Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
                 ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                 const FrameStatistics& stats, const BinarizeOptions& options,
                 const std::array<ImageView<uint8_t>, kNumDirections>& bw,
-                OrientationCodes* codes = nullptr);
+                OrientationCodes* codes = nullptr, int threads = 1);
 
 }  // namespace ravven_tag

@@ -21,7 +21,14 @@ struct FrontEndOptions {
   PreprocessOptions preprocess;
   BinarizeOptions binarize;
   SegmenterOptions segmenter;
+  // Threads per stage, 1 .. kMaxThreads (parallel.h): rows in bands for stages 1-4, two
+  // directions per thread for the segmenter. The output does not depend on it (tested). Default 1;
+  // 2 on a dual-core target halves the latency of a frame when nothing else needs the cores.
+  int threads = 1;
 };
+
+// Ok when every option is inside its documented range.
+Status checkFrontEndOptions(const FrontEndOptions& options);
 
 // Every intermediate plane of one frame, kept so that a viewer, a debug topic or the stream
 // encoder can use it. Buffers are reused when the same object is passed again.
@@ -59,7 +66,8 @@ class FrontEnd {
   FrontEndOptions options_;
   FrameStatistics previous_;
   OrientationCodes orientation_codes_;  // the binarize table for options_, built on first use
-  Segmenter segmenter_;
+  // One per direction, so that directions can be segmented on different threads.
+  std::array<Segmenter, kNumDirections> segmenters_;
 };
 
 }  // namespace ravven_tag

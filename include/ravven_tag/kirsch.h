@@ -19,7 +19,8 @@ extern const std::array<std::array<int, 9>, kNumDirections> kKirschMasks;
 
 // out[d](x,y) = |mask_d (*) gray| in 0 .. kKirschMax, on the 8-bit gray image (before
 // normalization, as the thesis). Border pixels are 0.
+// `threads` > 1: row bands (parallel.h), same output.
 Status computeKirsch(ImageView<const uint8_t> gray,
-                     const std::array<ImageView<uint16_t>, kNumDirections>& out);
+                     const std::array<ImageView<uint16_t>, kNumDirections>& out, int threads = 1);
 
 }  // namespace ravven_tag

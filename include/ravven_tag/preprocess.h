@@ -33,6 +33,7 @@ Status toGray(ImageView<const uint8_t> in, PixelFormat format, GrayMode mode,
 
 // smoothed_q13 = Gaussian(gray) / 255 in Q13 ([0, 8192]). Border: the edge row/column is
 // replicated (clamped coordinates), so every output pixel is defined.
-Status gaussianSmooth(ImageView<const uint8_t> gray, ImageView<int16_t> smoothed_q13);
+// `threads` > 1: row bands (parallel.h), same output.
+Status gaussianSmooth(ImageView<const uint8_t> gray, ImageView<int16_t> smoothed_q13, int threads = 1);
 
 }  // namespace ravven_tag

@@ -7,15 +7,6 @@
 
 namespace ravven_tag {
 
-namespace {
-
-Status checkFrontEndOptions(const FrontEndOptions& f) {
-  const Status st = checkBinarizeOptions(f.binarize);
-  return st.ok() ? checkSegmenterOptions(f.segmenter) : st;
-}
-
-}  // namespace
-
 Detector::Detector(const DetectorOptions& options, Decoder decoder)
     : options_(options), decoder_(std::move(decoder)), front_end_(options.front_end) {}
 

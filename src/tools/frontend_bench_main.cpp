@@ -28,6 +28,8 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--frames" && i + 1 < argc) {
       frames = std::atoi(argv[++i]);
+    } else if (a == "--threads" && i + 1 < argc) {
+      options.threads = std::atoi(argv[++i]);
     } else if (a == "--stats" && i + 1 < argc) {
       const std::string m = argv[++i];
       options.binarize.statistics_mode = m == "previous" ? StatisticsMode::kPreviousFrame : StatisticsMode::kCurrentFrame;
@@ -41,7 +43,7 @@ int main(int argc, char** argv) {
       if (a == "--k-lo") options.binarize.k_lo_q8 = static_cast<uint16_t>(std::lround(v * 256));
       if (a == "--k-hi") options.binarize.k_hi_q8 = static_cast<uint16_t>(std::lround(v * 256));
     } else if (a == "-h" || a == "--help") {
-      std::printf("usage: frontend_bench [--frames N] [--stats current|previous] [--t-mag F] [--k-lo F] [--k-hi F] [IMAGE]\n");
+      std::printf("usage: frontend_bench [--frames N] [--threads N] [--stats current|previous] [--t-mag F] [--k-lo F] [--k-hi F] [IMAGE]\n");
       return 0;
     } else if (!a.empty() && a[0] == '-') {
       std::fprintf(stderr, "frontend_bench: unknown option %s\n", a.c_str());
