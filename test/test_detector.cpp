@@ -7,6 +7,7 @@
 
 #include "ravven_tag/apriltag3_reference.h"
 #include "ravven_tag/detector.h"
+#include "ravven_tag/sim/dataset.h"
 #include "ravven_tag/sim/scene.h"
 
 using namespace ravven_tag;
@@ -91,4 +92,37 @@ TEST(Detector, BadOptionsAndInput) {
                           PixelFormat::kMono8, &cam, &r).ok());
   ASSERT_FALSE(r.detections.empty());
   for (const auto& s : r.pose_status) EXPECT_FALSE(s.ok());
+}
+
+// Several threads (front end and quad refinement) give exactly the single-thread detections.
+TEST(Detector, ThreadsGiveTheSameDetections) {
+  sim::DatasetSpec spec;
+  spec.frames_per_bin = 1;
+  spec.distractors_per_kind = 1;
+  const auto frames = sim::makeSyntheticSet(spec);
+  DetectorOptions one_o, two_o;
+  two_o.front_end.threads = 2;
+  two_o.quads.threads = 2;
+  std::unique_ptr<Detector> one, two;
+  ASSERT_TRUE(Detector::create(one_o, &one).ok());
+  ASSERT_TRUE(Detector::create(two_o, &two).ok());
+  int total = 0;
+  for (std::size_t i = 0; i < frames.size(); i += 3) {
+    sim::RenderedScene scene;
+    ASSERT_TRUE(sim::renderFrame(frames[i], &scene).ok());
+    const ImageView<const uint8_t> v(scene.image.data, scene.image.cols, scene.image.rows, scene.image.step);
+    DetectionResult a, b;
+    ASSERT_TRUE(one->detect(v, PixelFormat::kMono8, nullptr, &a).ok());
+    ASSERT_TRUE(two->detect(v, PixelFormat::kMono8, nullptr, &b).ok());
+    ASSERT_EQ(a.detections.size(), b.detections.size()) << frames[i].name;
+    for (std::size_t k = 0; k < a.detections.size(); ++k) {
+      EXPECT_EQ(a.detections[k].id, b.detections[k].id);
+      for (int c = 0; c < 4; ++c) {
+        EXPECT_EQ(a.detections[k].p[c].x, b.detections[k].p[c].x);
+        EXPECT_EQ(a.detections[k].p[c].y, b.detections[k].p[c].y);
+      }
+    }
+    total += static_cast<int>(a.detections.size());
+  }
+  EXPECT_GT(total, 10);
 }

@@ -79,6 +79,9 @@ struct QuadOptions {
   bool complete_three_sides = true;
   // Most quads returned per frame (the rest are counted as dropped). Default 1024.
   int max_quads = 1024;
+  // Threads for the refinement, 1 .. kMaxThreads (parallel.h); the result does not depend on it.
+  // Default 1.
+  int threads = 1;
 };
 
 struct QuadCounters {

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "ravven_tag/fixed_point.h"
+#include "ravven_tag/parallel.h"
 
 namespace ravven_tag {
 
@@ -462,7 +463,8 @@ Status checkQuadOptions(const QuadOptions& q) {
   if (q.min_segment_length < 1 || !(q.max_gap_fraction >= 0) || !(q.min_gap_px >= 0) ||
       !(q.min_area_px2 >= 0) || !(q.refine_search_px > 0) || q.max_quads < 0 ||
       !(q.merge_gap_px >= 0) || !(q.merge_angle_deg >= 0) || !(q.min_contrast >= 0) ||
-      !(q.max_overshoot_fraction >= 0.5 && q.max_overshoot_fraction < 1)) {
+      !(q.max_overshoot_fraction >= 0.5 && q.max_overshoot_fraction < 1) || q.threads < 1 ||
+      q.threads > kMaxThreads) {
     return Status::Error(StatusCode::kInvalidArgument, "quads: an option is out of range");
   }
   return Status::Ok();
@@ -606,14 +608,22 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
       }
     }
   }
+  // Refinement is most of this stage's time and each quad's is independent: bands of quads on
+  // o.threads threads; the de-duplication after it stays in order.
+  std::vector<uint8_t> keep(quads.size(), 1);
+  if (o.refine_edges) {
+    forBands(static_cast<int>(quads.size()), o.threads, [&](int begin, int end) {
+      for (int qi = begin; qi < end; ++qi) {
+        Quad r = quads[qi];
+        const bool refined = refineQuad(gray, o.refine_search_px, &r) && convexCcw(r, o.min_area_px2);
+        if (refined) quads[qi] = r;
+        if (!refined && static_cast<std::size_t>(qi) >= complete_quads) keep[qi] = 0;  // must be confirmed
+      }
+    });
+  }
   for (std::size_t qi = 0; qi < quads.size(); ++qi) {
-    Quad& q = quads[qi];
-    if (o.refine_edges) {
-      Quad r = q;
-      const bool refined = refineQuad(gray, o.refine_search_px, &r) && convexCcw(r, o.min_area_px2);
-      if (refined) q = r;
-      if (!refined && qi >= complete_quads) continue;  // a completed quad must be confirmed
-    }
+    if (!keep[qi]) continue;
+    const Quad& q = quads[qi];
     bool dup = false;
     for (const Quad& e : *out) dup = dup || sameQuad(e, q, 2.0);
     if (dup) {

@@ -16,6 +16,7 @@
 #include "common/image_io.h"
 #include "ravven_tag/apriltag3_reference.h"
 #include "ravven_tag/detector.h"
+#include "ravven_tag/parallel.h"
 #include "ravven_tag/pose.h"
 
 namespace ravven_tag {
@@ -33,6 +34,7 @@ struct Args {
   double tag_size = 0;
   int max_hamming = 2;
   int repeat = 1;
+  int threads = 1;
   bool json = false;
   bool help = false;
   std::string annotate_dir;  // --annotate DIR: a picture of the detections per image
@@ -40,10 +42,13 @@ struct Args {
 
 void printUsage(std::ostream& os) {
   os << "usage: detect [--family F]... [--backend ravven|apriltag3] [--camera fx,fy,cx,cy[,k1,k2,p1,p2,k3]]\n"
-        "              [--tag-size M] [--max-hamming N] [--repeat N] [--json] [--annotate DIR] IMAGE...\n"
+        "              [--tag-size M] [--max-hamming N] [--repeat N] [--threads N] [--json] [--annotate DIR]\n"
+        "              IMAGE...\n"
         "  One line per detection: FILE ID HAMMING MARGIN x0 y0 x1 y1 x2 y2 x3 y3 [tx ty tz qx qy qz qw]\n"
         "  (corners as AprilTag 3's p[0..3]: pixel centres at +0.5; pose with --camera and --tag-size).\n"
         "  --annotate DIR writes DIR/<image stem>_detections.png: outlines, ids, corner 0 marked.\n"
+        "  --threads N: threads per frame (1..8, default 1; ravven: front end and quad refinement;\n"
+        "  apriltag3: its nthreads).\n"
         "  Families: ";
   const auto names = TagFamily::knownNames();
   for (std::size_t i = 0; i < names.size(); ++i) os << (i ? ", " : "") << names[i];
@@ -110,6 +115,15 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* error) {
         return false;
       }
       a->tag_size = n[0];
+    } else if (opt == "--threads") {
+      if (!value(&v)) return false;
+      char* end = nullptr;
+      const long n = std::strtol(v.c_str(), &end, 10);
+      if (v.empty() || *end != '\0' || n < 1 || n > kMaxThreads) {
+        *error = "--threads takes 1.." + std::to_string(kMaxThreads) + ", got '" + v + "'";
+        return false;
+      }
+      a->threads = static_cast<int>(n);
     } else if (opt == "--max-hamming" || opt == "--repeat") {
       if (!value(&v)) return false;
       char* end = nullptr;
@@ -234,11 +248,13 @@ int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
     o.families = a.families;
     o.decode.max_hamming = a.max_hamming;
     o.default_tag_size_m = a.tag_size;
+    o.front_end.threads = o.quads.threads = a.threads;
     st = Detector::create(o, &ravven);
   } else {
     AprilTag3Options o;
     o.families = a.families;
     o.max_hamming = a.max_hamming;
+    o.nthreads = a.threads;
     st = AprilTag3Detector::create(o, &at3);
   }
   if (!st.ok()) {
