@@ -90,6 +90,12 @@ Lists expectedFromStream(const Lists& lists) {
       s.theta_q13 = static_cast<int16_t>(theta11ToThetaQ13(thetaQ13ToTheta11(s.theta_q13)));
       out[d].segments.push_back(s);
     }
+    // The device sends the extended records: the features come back without their theta.
+    for (BlobFeatures f : lists[d].features) {
+      for (const auto member : kFeaturePointOrder) (f.*member).theta_q13 = 0;
+      f.pixel_count = std::min(f.pixel_count, kStreamCounterMax);
+      out[d].features.push_back(f);
+    }
     out[d].segment_overflow = lists[d].segment_overflow;
     out[d].dropped_pixels = lists[d].dropped_pixels;
   }
@@ -102,7 +108,10 @@ void expectSameLists(const Lists& expected, const Lists& got, const std::string&
     for (std::size_t j = 0; j < expected[d].segments.size(); ++j) {
       ASSERT_TRUE(expected[d].segments[j] == got[d].segments[j]) << what << " d " << d << " #" << j;
     }
-    EXPECT_TRUE(got[d].features.empty());
+    ASSERT_EQ(expected[d].features.size(), got[d].features.size()) << what << " direction " << d;
+    for (std::size_t j = 0; j < expected[d].features.size(); ++j) {
+      ASSERT_TRUE(expected[d].features[j] == got[d].features[j]) << what << " d " << d << " #" << j;
+    }
     EXPECT_EQ(expected[d].segment_overflow, got[d].segment_overflow) << what;
     EXPECT_EQ(expected[d].dropped_pixels, got[d].dropped_pixels) << what;
   }
@@ -179,6 +188,62 @@ TEST_F(EmulatedDeviceTest, RoundTripEqualsTheCpuFrontEndOfThePreviousFrame) {
   EXPECT_GT(segments_seen, 20u);
   EXPECT_EQ(decoder_->counters().frames_decoded, frames_.size());
   EXPECT_EQ(decoder_->counters().corrupt_frames, 0u);
+}
+
+TEST_F(EmulatedDeviceTest, EachBufferCarriesItsCaptureStamp) {
+  // Stamps of frames 0..4 in the ring of 3: each buffer's pair names its own frame, also for a
+  // buffer read after the device moved on.
+  const uint64_t base = 1700000000ull * 1000000000ull + 123;
+  for (int i = 0; i < static_cast<int>(frames_.size()); ++i) {
+    EmulatedFrameReport rep;
+    const uint64_t stamp = base + static_cast<uint64_t>(i) * 33333333ull + (static_cast<uint64_t>(i) << 33);
+    ASSERT_TRUE(dev_->writeFrame(frames_[i].cview(), PixelFormat::kMono8, &rep, stamp).ok());
+    uint32_t lo = 0, hi = 0;
+    ASSERT_TRUE(source_->readRegister(regBufferStampLo(rep.index), &lo).ok());
+    ASSERT_TRUE(source_->readRegister(regBufferStampHi(rep.index), &hi).ok());
+    EXPECT_EQ((static_cast<uint64_t>(hi) << 32) | lo, stamp) << "frame " << i;
+    if (i >= 1) {
+      const int older = (rep.index + 2) % 3;  // the buffer of frame i - 1
+      ASSERT_TRUE(source_->readRegister(regBufferStampLo(older), &lo).ok());
+      ASSERT_TRUE(source_->readRegister(regBufferStampHi(older), &hi).ok());
+      EXPECT_EQ((static_cast<uint64_t>(hi) << 32) | lo,
+                base + static_cast<uint64_t>(i - 1) * 33333333ull + (static_cast<uint64_t>(i - 1) << 33));
+    }
+  }
+  uint32_t version = 0;
+  ASSERT_TRUE(source_->readRegister(kRegVersion, &version).ok());
+  EXPECT_EQ(version & 0xFFFFu, kVersionMinor);
+  EXPECT_GE(kVersionMinor, 1u);  // the stamp table is a version 1.1 addition
+}
+
+TEST(EmulatedDevice, BasicRecordFormatCarriesNoFeatures) {
+  TempDir tmp;
+  ASSERT_FALSE(tmp.path().empty());
+  EmulatedDeviceOptions o;
+  o.record_format = SegmentRecordFormat::kBasic;
+  std::unique_ptr<EmulatedDevice> dev;
+  ASSERT_TRUE(EmulatedDevice::create(tmp.path() + "/fpga", kWidth, kHeight, 2, &dev, o).ok());
+  FrameSourceConfig cfg;
+  cfg.kind = FrameSourceKind::kFile;
+  cfg.path = dev->path();
+  std::unique_ptr<FrameSource> source;
+  ASSERT_TRUE(openFrameSource(cfg, &source).ok());
+  FpgaFrameDecoder decoder(source.get());
+  std::size_t seen = 0;
+  for (int i = 0; i < 4; ++i) {
+    ASSERT_TRUE(dev->writeFrame(sceneFrame(i).cview()).ok());
+    FpgaFrame got;
+    ASSERT_TRUE(decoder.nextFrame(&got).ok());
+    EXPECT_EQ(got.decoded.stream.format, SegmentRecordFormat::kBasic);
+    for (const SegmentList& l : got.decoded.segments) {
+      EXPECT_TRUE(l.features.empty());
+      seen += l.segments.size();
+    }
+  }
+  EXPECT_GT(seen, 0u);
+  o.record_format = static_cast<SegmentRecordFormat>(9);
+  EXPECT_EQ(EmulatedDevice::create(tmp.path() + "/bad", kWidth, kHeight, 2, &dev, o).code,
+            StatusCode::kInvalidArgument);
 }
 
 TEST_F(EmulatedDeviceTest, EveryBitFlipFaultFailsTheCheckWord) {

@@ -853,6 +853,265 @@ TEST(Frame, CapacityAndInvalidInput) {
             StatusCode::kInvalidArgument);
 }
 
+// ---- Extended records: the eight feature points and pixel_count ------------------------------
+
+BlobFeatures randomFeatures(std::mt19937_64& rng, int width, int height) {
+  std::uniform_int_distribution<int> ux(0, width - 1), uy(0, height - 1);
+  BlobFeatures f;
+  for (const auto member : kFeaturePointOrder) {
+    (f.*member).x = static_cast<uint16_t>(ux(rng));
+    (f.*member).y = static_cast<uint16_t>(uy(rng));
+    (f.*member).theta_q13 = static_cast<int16_t>(rng() % 1000);  // not carried
+  }
+  // Mostly small blobs, sometimes beyond the 22-bit field (saturates).
+  f.pixel_count = rng() % 8 == 0 ? static_cast<uint32_t>(rng()) : static_cast<uint32_t>(rng() % 5000);
+  return f;
+}
+
+Lists randomExtendedLists(std::mt19937_64& rng, int width, int height,
+                          const std::array<int, kNumDirections>& counts) {
+  Lists lists = randomLists(rng, width, height, counts);
+  for (SegmentList& l : lists) {
+    for (BlobFeatures& f : l.features) f = randomFeatures(rng, width, height);
+  }
+  return lists;
+}
+
+// What an extended list must decode to: expectedDecode plus the features (theta 0, pixel_count
+// saturated).
+Lists expectedExtendedDecode(const Lists& in, const EncodeReport& rep) {
+  Lists out = expectedDecode(in, rep);
+  for (int d = 0; d < kNumDirections; ++d) {
+    for (uint32_t j = 0; j < rep.segments_written[d]; ++j) {
+      BlobFeatures f = in[d].features[j];
+      for (const auto member : kFeaturePointOrder) (f.*member).theta_q13 = 0;
+      f.pixel_count = std::min(f.pixel_count, kStreamCounterMax);
+      out[d].features.push_back(f);
+    }
+  }
+  return out;
+}
+
+void expectExtendedListsEqual(const Lists& expected, const Lists& got) {
+  for (int d = 0; d < kNumDirections; ++d) {
+    SCOPED_TRACE("direction " + std::to_string(d));
+    EXPECT_EQ(expected[d].segments, got[d].segments);
+    ASSERT_EQ(expected[d].features.size(), got[d].features.size());
+    for (std::size_t j = 0; j < expected[d].features.size(); ++j) {
+      ASSERT_TRUE(expected[d].features[j] == got[d].features[j]) << "features #" << j;
+    }
+    EXPECT_EQ(expected[d].segment_overflow, got[d].segment_overflow);
+    EXPECT_EQ(expected[d].dropped_pixels, got[d].dropped_pixels);
+  }
+}
+
+std::vector<uint16_t> encodeExtended(const Lists& in, std::size_t capacity,
+                                     EncodeReport* rep = nullptr) {
+  std::vector<uint16_t> w;
+  const Status st =
+      encodeSegmentStream(in, capacity, &w, rep, SegmentRecordFormat::kWithFeatures);
+  EXPECT_TRUE(st.ok()) << st.toString();
+  return w;
+}
+
+std::vector<uint16_t> smallExtendedStream() {
+  std::mt19937_64 rng(31);
+  return encodeExtended(randomExtendedLists(rng, 752, 480, {2, 1, 0, 3}), 1 << 20);
+}
+
+static_assert(kExtendedRecordWords == 23 && listOverheadWords(SegmentRecordFormat::kWithFeatures) == 27,
+              "extended sizes");
+static_assert(frameRecordCapacity(752, 480, SegmentRecordFormat::kBasic) == 72186, "VGA basic");
+static_assert(frameRecordCapacity(752, 480, SegmentRecordFormat::kWithFeatures) == 15692,
+              "VGA extended");
+static_assert(kMaxExtendedListWords == 188443 && kMaxExtendedListWords <= 752u * 480u,
+              "the largest extended list fits a 752x480 frame");
+
+TEST(ExtendedStream, EmptyListIsFormatWordEndAndCheck) {
+  Lists in;
+  const std::vector<uint16_t> w = encodeExtended(in, 1000);
+  ASSERT_EQ(w.size(), 27u);
+  EXPECT_EQ(w[0], 0xF001);  // f = 7, s = 2, payload 1
+  EXPECT_EQ(w[0], makeStreamWord(StreamField::kControl, kFormatSub, kFormatWithFeatures));
+  Lists got;
+  DecodeReport rep;
+  ASSERT_TRUE(decodeSegmentStream(w.data(), w.size(), 8, 8, &got, &rep).ok());
+  EXPECT_EQ(rep.format, SegmentRecordFormat::kWithFeatures);
+  for (const SegmentList& l : got) EXPECT_TRUE(l.segments.empty() && l.features.empty());
+  std::vector<uint16_t> out;
+  EXPECT_EQ(encodeSegmentStream(in, 26, &out, nullptr, SegmentRecordFormat::kWithFeatures).code,
+            StatusCode::kCapacityExceeded);
+}
+
+TEST(ExtendedStream, OneRecordWordLayout) {
+  Lists in;
+  LineSegment s;
+  s.x0 = 3, s.y0 = 4, s.x1 = 30, s.y1 = 40, s.theta_q13 = 0, s.direction = Direction::kNW;
+  BlobFeatures f;
+  for (int p = 0; p < kNumFeaturePoints; ++p) {
+    (f.*kFeaturePointOrder[p]).x = static_cast<uint16_t>(100 + p);
+    (f.*kFeaturePointOrder[p]).y = static_cast<uint16_t>(200 + p);
+  }
+  f.pixel_count = 5000;  // 5000 = 904 + (2 << 11)
+  in[1].segments.push_back(s);
+  in[1].features.push_back(f);
+  const std::vector<uint16_t> w = encodeExtended(in, 100);
+  ASSERT_EQ(w.size(), 1u + 23 + 26);
+  const int d = 1;
+  EXPECT_EQ(w[1], (0 << 13) | (d << 11) | 3);
+  EXPECT_EQ(w[5], (4 << 13) | (d << 11) | 0);
+  for (int p = 0; p < kNumFeaturePoints; ++p) {
+    EXPECT_EQ(w[6 + 2 * p], (0 << 13) | (d << 11) | (100 + p)) << p;
+    EXPECT_EQ(w[7 + 2 * p], (1 << 13) | (d << 11) | (200 + p)) << p;
+  }
+  EXPECT_EQ(w[22], (6 << 13) | (d << 11) | (5000 & 0x7FF));
+  EXPECT_EQ(w[23], (6 << 13) | (d << 11) | (5000 >> 11));
+  EXPECT_EQ(w[24], 0xA000);  // the end record of N starts
+  const uint16_t crc = crc16CcittFalse(w.data(), w.size() - 2);  // format word included
+  EXPECT_EQ(w[w.size() - 2], makeStreamWord(StreamField::kControl, kCheckSubLo, crc));
+}
+
+TEST(ExtendedStream, RandomRoundTripsWithCountersAndSaturation) {
+  std::mt19937_64 rng(32);
+  for (int t = 0; t < 10 * kScale; ++t) {
+    const int width = 1 + static_cast<int>(rng() % 2048), height = 1 + static_cast<int>(rng() % 2048);
+    std::array<int, kNumDirections> counts;
+    for (int& c : counts) c = static_cast<int>(rng() % 60);
+    Lists in = randomExtendedLists(rng, width, height, counts);
+    for (SegmentList& l : in) {
+      l.segment_overflow = static_cast<uint32_t>(rng() % 3 == 0 ? rng() : rng() % 10);
+      l.dropped_pixels = static_cast<uint32_t>(rng() % 3 == 0 ? rng() : rng() % 10);
+    }
+    EncodeReport rep;
+    std::vector<uint16_t> w = encodeExtended(in, 1 << 20, &rep);
+    ASSERT_EQ(w.size(), rep.list_words);
+    w.resize(w.size() + 11, kIdleWord);
+    Lists got;
+    DecodeReport drep;
+    const Status st = decodeSegmentStream(w.data(), w.size(), width, height, &got, &drep);
+    ASSERT_TRUE(st.ok()) << st.toString();
+    EXPECT_EQ(drep.format, SegmentRecordFormat::kWithFeatures);
+    EXPECT_EQ(drep.idle_words, 11u);
+    expectExtendedListsEqual(expectedExtendedDecode(in, rep), got);
+  }
+}
+
+TEST(ExtendedStream, FullListsFitAVgaFrame) {
+  std::mt19937_64 rng(33);
+  const Lists in = randomExtendedLists(rng, 752, 480, {2048, 2048, 2048, 2048});
+  EncodeReport rep;
+  const std::vector<uint16_t> w = encodeExtended(in, 752 * 480, &rep);
+  EXPECT_EQ(w.size(), kMaxExtendedListWords);
+  for (int d = 0; d < kNumDirections; ++d) EXPECT_EQ(rep.segments_dropped[d], 0u);
+  Lists got;
+  ASSERT_TRUE(decodeSegmentStream(w.data(), w.size(), 752, 480, &got).ok());
+  expectExtendedListsEqual(expectedExtendedDecode(in, rep), got);
+}
+
+TEST(ExtendedStream, CapacityDropsWholeRecordsFromTheEnd) {
+  std::mt19937_64 rng(34);
+  const Lists in = randomExtendedLists(rng, 64, 48, {10, 10, 10, 10});
+  // Room for 25 records and 22 spare words.
+  const std::size_t capacity = 27 + 25 * 23 + 22;
+  EncodeReport rep;
+  const std::vector<uint16_t> w = encodeExtended(in, capacity, &rep);
+  EXPECT_EQ(w.size(), 27u + 25 * 23);
+  EXPECT_EQ(rep.segments_written[2], 5u);
+  EXPECT_EQ(rep.segments_dropped[3], 10u);
+  Lists got;
+  ASSERT_TRUE(decodeSegmentStream(w.data(), w.size(), 64, 48, &got).ok());
+  expectExtendedListsEqual(expectedExtendedDecode(in, rep), got);
+  EXPECT_EQ(frameRecordCapacity(64, 48, SegmentRecordFormat::kWithFeatures), (64u * 48 - 27) / 23);
+}
+
+TEST(ExtendedStream, EncoderRefusesMissingOrOutOfRangeFeatures) {
+  std::mt19937_64 rng(35);
+  Lists in = randomExtendedLists(rng, 752, 480, {3, 3, 3, 3});
+  std::vector<uint16_t> w;
+  in[2].features.pop_back();
+  EXPECT_EQ(encodeSegmentStream(in, 1 << 20, &w, nullptr, SegmentRecordFormat::kWithFeatures).code,
+            StatusCode::kInvalidArgument);
+  // The basic form ignores features, present or not.
+  EXPECT_TRUE(encodeSegmentStream(in, 1 << 20, &w, nullptr, SegmentRecordFormat::kBasic).ok());
+  in[2].features.push_back(BlobFeatures());
+  in[0].features[1].max_diff.y = 2048;
+  EXPECT_EQ(encodeSegmentStream(in, 1 << 20, &w, nullptr, SegmentRecordFormat::kWithFeatures).code,
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(encodeSegmentStream(in, 1 << 20, &w, nullptr, static_cast<SegmentRecordFormat>(7)).code,
+            StatusCode::kInvalidArgument);
+}
+
+TEST(ExtendedStreamErrors, EverySingleBitFlipAndEveryTruncation) {
+  std::vector<uint16_t> w = smallExtendedStream();
+  ASSERT_EQ(w.size(), 1u + 6 * 23 + 26);
+  Lists lists;
+  ASSERT_TRUE(decodeWords(w, 752, 480, &lists).ok());
+  const std::size_t list_words = w.size();
+  w.resize(list_words + 8, kIdleWord);
+  for (std::size_t i = 0; i < w.size(); ++i) {
+    for (int b = 0; b < 16; ++b) {
+      std::vector<uint16_t> bad = w;
+      bad[i] ^= static_cast<uint16_t>(1u << b);
+      expectCorrupt(bad, 752, 480, "flip word " + std::to_string(i) + " bit " + std::to_string(b));
+    }
+  }
+  for (std::size_t cut = 0; cut < list_words; ++cut) {
+    std::vector<uint16_t> padded(w.begin(), w.begin() + static_cast<long>(cut));
+    padded.resize(list_words + 8, kIdleWord);
+    expectCorrupt(padded, 752, 480, "cut and padded at " + std::to_string(cut));
+  }
+}
+
+TEST(ExtendedStreamErrors, PreciseMessages) {
+  const std::vector<uint16_t> w = smallExtendedStream();
+  // An unknown format.
+  std::vector<uint16_t> bad = w;
+  bad[0] = makeStreamWord(StreamField::kControl, kFormatSub, 2);
+  recomputeCrc(&bad);
+  expectCorruptWith(bad, 752, 480, "unknown record format");
+  // The format word dropped: the features read as a basic list out of order.
+  bad.assign(w.begin() + 1, w.end());
+  recomputeCrc(&bad);
+  expectCorruptWith(bad, 752, 480, "wrong field order");
+  // A feature y word with an x header.
+  bad = w;
+  bad[1 + 5 + 1] = makeStreamWord(StreamField::kX0, 0, 7);
+  recomputeCrc(&bad);
+  expectCorruptWith(bad, 752, 480, "feature word 1");
+  // A feature point outside the frame, with a good CRC.
+  bad = w;
+  bad[1 + 5 + 2 * 3] = makeStreamWord(StreamField::kX0, 0, 752);
+  recomputeCrc(&bad);
+  expectCorruptWith(bad, 752, 480, "outside the frame");
+  // A format word in the middle of the records.
+  bad = w;
+  bad[1 + 23] = makeStreamWord(StreamField::kControl, kFormatSub, kFormatWithFeatures);
+  recomputeCrc(&bad);
+  expectCorruptWith(bad, 752, 480, "missing end record");
+}
+
+TEST(ExtendedFrame, RoundTripVgaAndDecodeFrame) {
+  std::mt19937_64 rng(36);
+  const FrontEndFrame frame = randomFrame(rng, 752, 480);
+  Lists prev = randomExtendedLists(rng, 752, 480, {300, 40, 2048, 17});
+  std::vector<uint64_t> words;
+  EncodeReport rep;
+  ASSERT_TRUE(encodeFrame(frame, prev, &words, &rep, SegmentRecordFormat::kWithFeatures).ok());
+  DecodedFrame out;
+  ASSERT_TRUE(decodeFrame(words.data(), 752, 480, &out).ok());
+  EXPECT_EQ(out.stream.format, SegmentRecordFormat::kWithFeatures);
+  expectExtendedListsEqual(expectedExtendedDecode(prev, rep), out.segments);
+  // The basic form of the same frame still decodes, without features.
+  ASSERT_TRUE(encodeFrame(frame, prev, &words, &rep).ok());
+  ASSERT_TRUE(decodeFrame(words.data(), 752, 480, &out).ok());
+  EXPECT_EQ(out.stream.format, SegmentRecordFormat::kBasic);
+  expectListsEqual(expectedDecode(prev, rep), out.segments);
+  // A feature point outside the frame is refused by the frame encoder.
+  prev[1].features[0].min_sum.x = 752;
+  EXPECT_EQ(encodeFrame(frame, prev, &words, &rep, SegmentRecordFormat::kWithFeatures).code,
+            StatusCode::kInvalidArgument);
+}
+
 }  // namespace
 }  // namespace fpga
 }  // namespace ravven_tag

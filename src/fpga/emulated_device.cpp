@@ -46,6 +46,10 @@ Status EmulatedDevice::create(const std::string& path, int width, int height, in
   if (stride < width || stride > 4 * kMaxImageWidth) {
     return Status::Error(StatusCode::kInvalidArgument, "EmulatedDevice: stride below width or too large");
   }
+  if (options.record_format != SegmentRecordFormat::kBasic &&
+      options.record_format != SegmentRecordFormat::kWithFeatures) {
+    return Status::Error(StatusCode::kInvalidArgument, "EmulatedDevice: unknown record format");
+  }
   FrontEndRegisters initial_regs;
   st = frontEndRegistersFromOptions(options.initial, &initial_regs);
   if (!st.ok()) return st;
@@ -61,6 +65,7 @@ Status EmulatedDevice::create(const std::string& path, int width, int height, in
   dev->stride_words_ = stride;
   dev->buffers_ = buffers;
   dev->capabilities_ = options.capabilities;
+  dev->record_format_ = options.record_format;
   const std::size_t page = static_cast<std::size_t>(sysconf(_SC_PAGESIZE) > 0 ? sysconf(_SC_PAGESIZE) : 4096);
   dev->buffer_bytes_ = roundUp(static_cast<std::size_t>(stride) * height * sizeof(uint64_t), page);
   const std::size_t ring_offset = emulatedRingOffset();
@@ -186,7 +191,7 @@ void EmulatedDevice::applyFaults(std::size_t list_words, EmulatedFrameReport* re
 }
 
 Status EmulatedDevice::writeFrame(ImageView<const uint8_t> in, PixelFormat format,
-                                  EmulatedFrameReport* report) {
+                                  EmulatedFrameReport* report, uint64_t capture_stamp_ns) {
   EmulatedFrameReport local;
   EmulatedFrameReport& rep = report != nullptr ? *report : local;
   rep = EmulatedFrameReport();
@@ -215,7 +220,7 @@ Status EmulatedDevice::writeFrame(ImageView<const uint8_t> in, PixelFormat forma
 
   Status st = front_end_.process(in, format, &frame_);
   if (!st.ok()) return st;
-  st = encodeFrame(frame_, pending_, &words_, &rep.encode);
+  st = encodeFrame(frame_, pending_, &words_, &rep.encode, record_format_);
   if (!st.ok()) return st;
   applyFaults(rep.encode.list_words, &rep);
 
@@ -231,6 +236,8 @@ Status EmulatedDevice::writeFrame(ImageView<const uint8_t> in, PixelFormat forma
     std::memcpy(row, words_.data() + static_cast<std::size_t>(y) * width_, sizeof(uint64_t) * width_);
     std::fill(row + width_, row + stride_words_, 0ull);
   }
+  writeRegister(regBufferStampLo(index), static_cast<uint32_t>(capture_stamp_ns));
+  writeRegister(regBufferStampHi(index), static_cast<uint32_t>(capture_stamp_ns >> 32));
 
   // Status of the carried list, then publication (register_map.h order).
   uint32_t errors = readRegister(kRegErrorFlags);

@@ -41,7 +41,12 @@ std::string describeWord(uint16_t w) {
       std::snprintf(buf, sizeof(buf), "0x%04X (f=%d %s, s=%d %s, payload %u)", w, f, fieldName(f),
                     s, dirName(s), streamWordPayload(w));
     } else {
-      std::snprintf(buf, sizeof(buf), "0x%04X (f=7, s=%d, payload %u)", w, s, streamWordPayload(w));
+      std::snprintf(buf, sizeof(buf), "0x%04X (f=7, s=%d%s, payload %u)", w, s,
+                    s == kCheckSubLo   ? " check 0"
+                    : s == kCheckSubHi ? " check 1"
+                    : s == kFormatSub  ? " format"
+                                       : "",
+                    streamWordPayload(w));
     }
   }
   return buf;
@@ -76,6 +81,18 @@ Status parseStream(const WordAt& word_at, std::size_t n, int width, int height,
   uint16_t crc = kCrcInit;
   std::size_t i = 0;
   int current_dir = 0;
+  // ---- Format word: present only in the extended form, and then first.
+  SegmentRecordFormat format = SegmentRecordFormat::kBasic;
+  if (n > 0 && streamWordField(word_at(0)) == StreamField::kControl &&
+      streamWordSub(word_at(0)) == kFormatSub) {
+    const uint16_t w = word_at(0);
+    if (streamWordPayload(w) != kFormatWithFeatures) {
+      return corrupt(0, "unknown record format " + describeWord(w));
+    }
+    format = SegmentRecordFormat::kWithFeatures;
+    crc = crc16CcittFalseUpdate(crc, w);
+    i = 1;
+  }
   std::array<uint32_t, kNumDirections> records{};
   // The first semantic error (coordinate outside the frame), reported only once structure and CRC
   // are known good: with a bad CRC the coordinate is just a symptom of the corruption.
@@ -146,6 +163,47 @@ Status parseStream(const WordAt& word_at, std::size_t n, int width, int height,
         }
       }
     }
+    i += kSegmentRecordWords;
+    BlobFeatures features;
+    if (format == SegmentRecordFormat::kWithFeatures) {
+      // Eight (x, y) pairs, f = 0 / 1 as x0 / y0, then pixel_count lo, hi with f = 6.
+      uint16_t fp[kFeatureWords];
+      for (int k = 0; k < kFeatureWords; ++k) {
+        const std::size_t at = i + static_cast<std::size_t>(k);
+        const int expected_f = k < 2 * kNumFeaturePoints ? k % 2
+                                                         : static_cast<int>(StreamField::kOverflow);
+        if (at >= n) {
+          return corrupt(at, "stream ended inside the features of a segment record (missing end "
+                             "record)");
+        }
+        const uint16_t w = word_at(at);
+        if (static_cast<int>(streamWordField(w)) != expected_f || streamWordSub(w) != d) {
+          return corrupt(at, "feature word " + std::to_string(k) + " of a segment record: "
+                             "expected f=" + std::to_string(expected_f) + ", s=" +
+                                 std::to_string(d) + " (" + dirName(d) + "), got " +
+                                 describeWord(w) + " (wrong field order)");
+        }
+        fp[k] = streamWordPayload(w);
+        crc = crc16CcittFalseUpdate(crc, w);
+      }
+      for (int p = 0; p < kNumFeaturePoints; ++p) {
+        FeaturePoint& q = features.*kFeaturePointOrder[p];
+        q.x = fp[2 * p];
+        q.y = fp[2 * p + 1];
+        if (!have_coord_error && (q.x >= width || q.y >= height)) {
+          have_coord_error = true;
+          coord_error = "segment record at word " + std::to_string(i - kSegmentRecordWords) +
+                        " (direction " + dirName(d) + "): feature point " + std::to_string(p) +
+                        " (" + std::to_string(q.x) + ", " + std::to_string(q.y) +
+                        ") outside the frame " + std::to_string(width) + "x" +
+                        std::to_string(height);
+        }
+      }
+      features.pixel_count =
+          fp[2 * kNumFeaturePoints] |
+          (static_cast<uint32_t>(fp[2 * kNumFeaturePoints + 1]) << kStreamPayloadBits);
+      i += kFeatureWords;
+    }
     LineSegment s;
     s.x0 = payload[0];
     s.y0 = payload[1];
@@ -154,8 +212,8 @@ Status parseStream(const WordAt& word_at, std::size_t n, int width, int height,
     s.theta_q13 = static_cast<int16_t>(theta11ToThetaQ13(signExtend11(payload[4])));
     s.direction = static_cast<Direction>(d);
     (*lists)[d].segments.push_back(s);
+    if (format == SegmentRecordFormat::kWithFeatures) (*lists)[d].features.push_back(features);
     ++records[d];
-    i += kSegmentRecordWords;
   }
 
   // ---- End record: per direction two count words (f=5) and four overflow words (f=6).
@@ -234,6 +292,7 @@ Status parseStream(const WordAt& word_at, std::size_t n, int width, int height,
   if (report != nullptr) {
     report->list_words = list_words;
     report->idle_words = n - list_words;
+    report->format = format;
   }
   return Status::Ok();
 }
@@ -259,15 +318,21 @@ uint16_t crc16CcittFalse(const uint16_t* words, std::size_t n) {
 
 Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
                            std::size_t capacity_words, std::vector<uint16_t>* out,
-                           EncodeReport* report) {
+                           EncodeReport* report, SegmentRecordFormat format) {
   if (out == nullptr) {
     return Status::Error(StatusCode::kInvalidArgument, "encodeSegmentStream: null output");
   }
   out->clear();
-  if (capacity_words < static_cast<std::size_t>(kListOverheadWords)) {
+  const bool with_features = format == SegmentRecordFormat::kWithFeatures;
+  if (format != SegmentRecordFormat::kBasic && !with_features) {
+    return Status::Error(StatusCode::kInvalidArgument, "encodeSegmentStream: unknown format");
+  }
+  const std::size_t overhead = static_cast<std::size_t>(listOverheadWords(format));
+  if (capacity_words < overhead) {
     return Status::Error(StatusCode::kCapacityExceeded,
                          "encodeSegmentStream: capacity of " + std::to_string(capacity_words) +
-                             " words is below the 26 words of an empty list (end record + check)");
+                             " words is below the " + std::to_string(overhead) +
+                             " words of an empty list (end record + check)");
   }
   for (int d = 0; d < kNumDirections; ++d) {
     const std::vector<LineSegment>& segs = lists[d].segments;
@@ -287,11 +352,32 @@ Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
                                  " has a coordinate >= 2048 (11-bit stream)");
       }
     }
+    if (with_features) {
+      if (lists[d].features.size() != segs.size()) {
+        return Status::Error(StatusCode::kInvalidArgument,
+                             std::string("encodeSegmentStream: the ") + dirName(d) + " list has " +
+                                 std::to_string(lists[d].features.size()) + " features for " +
+                                 std::to_string(segs.size()) +
+                                 " segments (the extended form needs one per segment)");
+      }
+      for (std::size_t j = 0; j < segs.size(); ++j) {
+        for (const auto member : kFeaturePointOrder) {
+          const FeaturePoint& q = lists[d].features[j].*member;
+          if (q.x >= (1u << kCoordBits) || q.y >= (1u << kCoordBits)) {
+            return Status::Error(StatusCode::kInvalidArgument,
+                                 std::string("encodeSegmentStream: features of segment ") +
+                                     std::to_string(j) + " of direction " + dirName(d) +
+                                     " have a coordinate >= 2048 (11-bit stream)");
+          }
+        }
+      }
+    }
   }
 
   // Records kept, in stream order: the first `budget` of the (capped) lists. Dropping from the end
   // is what a BRAM reader does when it stops early, and keeps the earlier directions whole.
-  std::size_t budget = (capacity_words - kListOverheadWords) / kSegmentRecordWords;
+  const std::size_t record_words = static_cast<std::size_t>(recordWords(format));
+  std::size_t budget = (capacity_words - overhead) / record_words;
   std::array<uint32_t, kNumDirections> written{};
   std::array<uint32_t, kNumDirections> dropped{};
   std::size_t total = 0;
@@ -307,7 +393,10 @@ Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
     total += kept;
   }
 
-  out->reserve(total * kSegmentRecordWords + kListOverheadWords);
+  out->reserve(total * record_words + overhead);
+  if (with_features) {
+    out->push_back(makeStreamWord(StreamField::kControl, kFormatSub, kFormatWithFeatures));
+  }
   for (int d = 0; d < kNumDirections; ++d) {
     for (uint32_t j = 0; j < written[d]; ++j) {
       const LineSegment& s = lists[d].segments[j];
@@ -318,6 +407,15 @@ Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
       // Two's complement in 11 bits: masking the int keeps the low bits (makeStreamWord masks).
       out->push_back(makeStreamWord(StreamField::kTheta, d,
                                     static_cast<uint32_t>(thetaQ13ToTheta11(s.theta_q13))));
+      if (!with_features) continue;
+      const BlobFeatures& f = lists[d].features[j];
+      for (const auto member : kFeaturePointOrder) {
+        out->push_back(makeStreamWord(StreamField::kX0, d, (f.*member).x));
+        out->push_back(makeStreamWord(StreamField::kY0, d, (f.*member).y));
+      }
+      const uint32_t pixels = std::min(f.pixel_count, kStreamCounterMax);
+      out->push_back(makeStreamWord(StreamField::kOverflow, d, pixels));
+      out->push_back(makeStreamWord(StreamField::kOverflow, d, pixels >> kStreamPayloadBits));
     }
   }
   for (int d = 0; d < kNumDirections; ++d) {
@@ -343,7 +441,8 @@ Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
 
 Status encodeFrame(const FrontEndFrame& frame_n,
                    const std::array<SegmentList, kNumDirections>& segments_of_previous_frame,
-                   std::vector<uint64_t>* words, EncodeReport* report) {
+                   std::vector<uint64_t>* words, EncodeReport* report,
+                   SegmentRecordFormat format) {
   if (words == nullptr) {
     return Status::Error(StatusCode::kInvalidArgument, "encodeFrame: null output");
   }
@@ -375,10 +474,21 @@ Status encodeFrame(const FrontEndFrame& frame_n,
                                  std::to_string(height) + " frame");
       }
     }
+    if (format != SegmentRecordFormat::kWithFeatures) continue;
+    for (const BlobFeatures& f : segments_of_previous_frame[d].features) {
+      for (const auto member : kFeaturePointOrder) {
+        if ((f.*member).x >= width || (f.*member).y >= height) {
+          return Status::Error(StatusCode::kInvalidArgument,
+                               std::string("encodeFrame: a feature point of direction ") +
+                                   dirName(d) + " lies outside the " + std::to_string(width) +
+                                   "x" + std::to_string(height) + " frame");
+        }
+      }
+    }
   }
   const std::size_t n = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
   std::vector<uint16_t> stream;
-  Status st = encodeSegmentStream(segments_of_previous_frame, n, &stream, report);
+  Status st = encodeSegmentStream(segments_of_previous_frame, n, &stream, report, format);
   if (!st.ok()) return st;
 
   words->resize(n);

@@ -43,6 +43,9 @@ struct EmulatedDeviceOptions {
   bool enabled = true;
   // The configuration in the control registers after create(), already latched.
   FrontEndOptions initial = deviceResetOptions();
+  // Segment records with the blob features (stream_format.h extended form), so that the back end
+  // on decoded lists gives the CPU chain's detections; kBasic emulates a thesis-only bitstream.
+  SegmentRecordFormat record_format = SegmentRecordFormat::kWithFeatures;
 };
 
 // Where the bits of a bit-flip fault go.
@@ -79,9 +82,10 @@ class EmulatedDevice {
   // One frame through the device: latch a committed configuration, run the front end on `in`
   // (width x height as created; formats as toGray()), encode with the previous frame's list, write
   // the next ring buffer, publish. Stalled or disabled: Ok, nothing written (report->written).
-  // An input of the wrong size is kInvalidArgument and changes nothing.
+  // An input of the wrong size is kInvalidArgument and changes nothing. `capture_stamp_ns` goes
+  // into the buffer's BUFFER_STAMP registers (register_map.h; the camera's stamp, 0 = unknown).
   Status writeFrame(ImageView<const uint8_t> in, PixelFormat format = PixelFormat::kMono8,
-                    EmulatedFrameReport* report = nullptr);
+                    EmulatedFrameReport* report = nullptr, uint64_t capture_stamp_ns = 0);
 
   // The device's own view of its registers (any offset of the page; outside it reads 0 and
   // writes are ignored). The CPU side uses a FrameSource instead.
@@ -127,6 +131,7 @@ class EmulatedDevice {
   int buffers_ = 0;
   std::size_t buffer_bytes_ = 0;
   uint32_t capabilities_ = 0;
+  SegmentRecordFormat record_format_ = SegmentRecordFormat::kWithFeatures;
 
   FrontEnd front_end_;
   FrontEndFrame frame_;

@@ -8,11 +8,13 @@
 //   0x000 .. 0x07F  status, read-only (written by the device)
 //   0x080 .. 0x0FF  control, read/write (written by the CPU; the device latches them, see below)
 //   0x100 .. 0x13F  buffer table, read-only: frame counter of the frame in ring buffer i
+//   0x140 .. 0x1BF  stamp table, read-only (version 1.1): capture stamp of the frame in buffer i
 // Offsets not listed read as 0 and ignore writes.
 //
 // Publication protocol (how the CPU finds a complete frame without tearing):
-//   device, per frame:  BUFFER_FRAME[i] = 0  ->  write buffer i (VDMA)  ->  status counters  ->
-//                       BUFFER_FRAME[i] = n  ->  LAST_INDEX = i  ->  FRAME_COUNTER = n  (-> irq)
+//   device, per frame:  BUFFER_FRAME[i] = 0  ->  write buffer i (VDMA), BUFFER_STAMP[i]  ->
+//                       status counters  ->  BUFFER_FRAME[i] = n  ->  LAST_INDEX = i  ->
+//                       FRAME_COUNTER = n  (-> irq)
 //   each store ordered after the previous one (release); n = 1, 2, ... skipping 0 on wrap-around.
 //   CPU: FRAME_COUNTER (acquire), LAST_INDEX, FRAME_COUNTER again (retry when it moved), then the
 //   buffer; after using the buffer, BUFFER_FRAME[i] == n proves the device did not overwrite it
@@ -40,7 +42,7 @@ constexpr std::size_t kRegisterPageBytes = 4096;
 // ---- Identification ----------------------------------------------------------------------------
 constexpr uint32_t kDeviceId = 0x52565447;  // "RVTG"
 constexpr uint32_t kVersionMajor = 1;       // incompatible layout changes
-constexpr uint32_t kVersionMinor = 0;       // compatible additions
+constexpr uint32_t kVersionMinor = 1;       // compatible additions (1: the stamp table)
 constexpr uint32_t kVersionWord = (kVersionMajor << 16) | kVersionMinor;
 constexpr uint32_t versionMajor(uint32_t version_word) { return version_word >> 16; }
 
@@ -93,6 +95,19 @@ constexpr uint32_t kRegBufferFrameBase = 0x100;
 constexpr uint32_t regBufferFrame(int index) { return kRegBufferFrameBase + 4u * index; }
 
 constexpr uint32_t kNoBuffer = 0xFFFFFFFFu;  // LAST_INDEX before the first frame
+
+// ---- Stamp table (read-only, version 1.1) --------------------------------------------------------
+// BUFFER_STAMP[i]: when the frame in buffer i was captured, ns, as a 64-bit value in two registers
+// (lo at 0x140 + 8 i, hi at 0x144 + 8 i), written with the buffer, before BUFFER_FRAME[i] (so a
+// reader that checks BUFFER_FRAME[i] after reading it knows the pair belongs to that frame). The
+// emulator writes the camera image's header stamp (ROS time since the epoch); a bitstream writes
+// the time its camera interface saw the frame start, in a clock the host can relate to its own.
+// 0 = unknown: the host stamps the frame when it sees it. A version 1.0 device reads 0 here
+// (unlisted offsets read as 0), so the addition is compatible.
+constexpr uint32_t kRegBufferStampBase = 0x140;
+constexpr uint32_t regBufferStampLo(int index) { return kRegBufferStampBase + 8u * index; }
+constexpr uint32_t regBufferStampHi(int index) { return kRegBufferStampBase + 8u * index + 4u; }
+constexpr uint32_t kStampTableEnd = kRegBufferStampBase + 8u * kMaxBuffers;  // 0x1C0
 
 // ---- Bits --------------------------------------------------------------------------------------
 constexpr uint32_t kControlEnable = 1u << 0;     // 0: the device writes no frames

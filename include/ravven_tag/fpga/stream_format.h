@@ -29,45 +29,67 @@
 //   7  0        crc bits 10..0                check word 0
 //   7  1        crc bits 15..11 in bits 4..0, check word 1 (bits 10..5 must be 0)
 //               bits 10..5 = 0
+//   7  2        record format (1)             format word: the records carry features
 //   7  3        0x7FF                         idle word 0xFFFF (everything after the list)
-//   7  2, and 7 3 with any other payload      never valid
+//   7  2 with a payload other than 1, and 7 3 with any other payload: never valid
 //   d: 0 N, 1 NW, 2 W, 3 SW (Direction).
 //
 // Grammar (a word out of place is a kCorruptStream error; there is no resynchronization):
-//   stream   := record* end check idle*
+//   stream   := basic | extended
+//   basic    := record* end check idle*
+//   extended := format xrecord* end check idle*
 //   record   := (0,d) (1,d) (2,d) (3,d) (4,d)        d never decreases from record to record;
 //                                                    at most 2048 records per direction
+//   format   := (7,2) payload 1                      1 word, 0xF001
+//   xrecord  := record features                      23 words
+//   features := for p = min_x, max_x, min_y, max_y, min_sum, max_sum, min_diff, max_diff:
+//                 (0,d) p.x  (1,d) p.y                                       16 words
+//               (6,d) pixel_count bits 10..0, (6,d) bits 21..11              2 words
 //   end      := for d = 0,1,2,3: (5,d) (5,d) (6,d) (6,d) (6,d) (6,d)        24 words
 //   check    := (7,0) (7,1)                                                   2 words
 //   idle     := 0xFFFF
-// The parse is unambiguous: a record starts with f = 0, the end record with f = 5, and neither can
-// start with f = 7; the check words (s = 0, 1) differ from an idle word (s = 3) in the sub-field,
-// and check word 1 is at least 7 bit flips away from 0xFFFF (its six reserved zero bits).
-// An empty list is still 26 words (end + check): the hardware sends one on the first frame after a
-// reset; an all-idle segment field is a corrupt stream ("missing end record").
+// The parse is unambiguous: the first word says which form follows (a format word, or f = 0 / 5
+// for a basic list); the form fixes the length of every record, whose words must have the field
+// codes of their position (a feature x word reuses f = 0, a y word f = 1: they are coordinates
+// checked like x0 / y0); after a record only f = 0 (the next record) or f = 5 (the end record)
+// may follow, and neither can start with f = 7; the check words (s = 0, 1) differ from an idle
+// word (s = 3) and from the format word (s = 2) in the sub-field, and check word 1 is at least 7
+// bit flips away from 0xFFFF (its six reserved zero bits).
+// An empty list is still 26 words (end + check; 27 in the extended form): the hardware sends one
+// on the first frame after a reset; an all-idle segment field is a corrupt stream ("missing end
+// record").
+//
+// Why features: the back end (quads.cpp) splits an L-shaped blob at the one of its eight extrema
+// (BlobFeatures) farthest from its line, so a list without them gives other quads on a few blobs
+// than the CPU chain. It uses the points' coordinates only, never their theta, so the extended
+// record carries the coordinates and pixel_count; decoded feature points have theta_q13 = 0.
 //
 // Numbers of the end record: each is a 22-bit unsigned value sent as two 11-bit words, low word
 // first (one serializer for all of them). count is the number of records of direction d, 0 ..
 // 2048 (2048 needs the 12th bit, hence two words). segment_overflow and dropped_pixels are the
 // SegmentList counters, saturated at kStreamCounterMax (2^22 - 1; a 2048x2048 frame has 2^22
 // pixels), segment_overflow also counting the segments that the encoder itself dropped.
+// pixel_count of an extended record is sent the same way, saturated the same way.
 //
 // Check: CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor) over every
-// word from the first record word to the last end-record word, each word fed high byte first
-// (i.e. its 16 bits MSB first). Check value: "123456789" -> 0x29B1.
+// word from the first word (the format word, or the first record word) to the last end-record
+// word, each word fed high byte first (i.e. its 16 bits MSB first). Check value: "123456789" ->
+// 0x29B1.
 //
 // Capacity: a frame has width * height segment fields. When the list does not fit, the encoder
 // keeps the records in stream order and drops from the end (the last direction's last segments
-// first, then the direction before it, ...), so that the 26 words of end + check always fit; each
-// dropped segment is added to its direction's segment_overflow. A frame with fewer than 26 pixels
-// cannot carry any list (kCapacityExceeded). A direction with more than 2048 segments (a segmenter
-// configured above the 11-bit results BRAM) keeps its first 2048, the rest go to segment_overflow.
+// first, then the direction before it, ...), so that the 26 (27) words of end + check always fit;
+// each dropped segment is added to its direction's segment_overflow. A frame with fewer than 26
+// (27) pixels cannot carry any list (kCapacityExceeded). A direction with more than 2048 segments
+// (a segmenter configured above the 11-bit results BRAM) keeps its first 2048, the rest go to
+// segment_overflow. A 752x480 frame carries 72186 basic or 15692 extended records: the largest
+// list the results BRAM can hold (4 x 2048) fits either way (188443 extended words).
 //
 // What round-trips: x0, y0, x1, y1, direction, the counters (saturated as above), the order of the
-// segments. theta at 11-bit resolution: decode(encode(s)).theta_q13 ==
+// segments; in the extended form also the eight feature points' x, y and pixel_count (saturated).
+// theta at 11-bit resolution: decode(encode(s)).theta_q13 ==
 // theta11ToThetaQ13(thetaQ13ToTheta11(s.theta_q13)), within half a code (pi/2048) plus half a Q13
-// LSB of the original (+pi wraps to -pi). BlobFeatures are not carried: decoded lists have empty
-// `features`.
+// LSB of the original (+pi wraps to -pi). A basic list decodes with empty `features`.
 #pragma once
 
 #include <array>
@@ -172,6 +194,7 @@ static_assert(kStreamPayloadBits == kCoordBits && kStreamPayloadBits == kTheta11
 constexpr uint16_t kIdleWord = 0xFFFF;
 constexpr int kCheckSubLo = 0;
 constexpr int kCheckSubHi = 1;
+constexpr int kFormatSub = 2;
 constexpr int kIdleSub = 3;
 constexpr uint16_t kCheckHiPayloadMask = 0x1F;  // crc bits 15..11; payload bits 10..5 are 0
 
@@ -186,6 +209,40 @@ constexpr std::size_t kMaxListWords =
     static_cast<std::size_t>(kNumDirections) * kMaxStreamSegmentsPerDirection *
         kSegmentRecordWords +
     kListOverheadWords;  // 40986
+
+// ---- Record formats ------------------------------------------------------------------------------
+enum class SegmentRecordFormat : uint8_t {
+  kBasic = 0,         // endpoints + theta (the thesis's five words)
+  kWithFeatures = 1,  // + the eight BlobFeatures points (x, y) and pixel_count; format word first
+};
+constexpr int kNumFeaturePoints = 8;
+constexpr int kFeatureWords = 2 * kNumFeaturePoints + 2;                      // 18
+constexpr int kExtendedRecordWords = kSegmentRecordWords + kFeatureWords;     // 23
+constexpr uint16_t kFormatWithFeatures = 1;  // payload of the format word
+constexpr std::size_t kMaxExtendedListWords =
+    static_cast<std::size_t>(kNumDirections) * kMaxStreamSegmentsPerDirection *
+        kExtendedRecordWords +
+    kListOverheadWords + 1;  // 188443
+
+constexpr int recordWords(SegmentRecordFormat f) {
+  return f == SegmentRecordFormat::kWithFeatures ? kExtendedRecordWords : kSegmentRecordWords;
+}
+// End + check, plus the format word of the extended form.
+constexpr int listOverheadWords(SegmentRecordFormat f) {
+  return f == SegmentRecordFormat::kWithFeatures ? kListOverheadWords + 1 : kListOverheadWords;
+}
+// Records of one format that a frame of width x height can carry at most.
+constexpr std::size_t frameRecordCapacity(int width, int height, SegmentRecordFormat f) {
+  const std::size_t n = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
+  const std::size_t overhead = static_cast<std::size_t>(listOverheadWords(f));
+  return n < overhead ? 0 : (n - overhead) / static_cast<std::size_t>(recordWords(f));
+}
+
+// The eight points of a BlobFeatures in stream order: f.*kFeaturePointOrder[p].
+constexpr FeaturePoint BlobFeatures::*kFeaturePointOrder[kNumFeaturePoints] = {
+    &BlobFeatures::min_x,   &BlobFeatures::max_x,   &BlobFeatures::min_y,
+    &BlobFeatures::max_y,   &BlobFeatures::min_sum, &BlobFeatures::max_sum,
+    &BlobFeatures::min_diff, &BlobFeatures::max_diff};
 
 constexpr uint16_t makeStreamWord(StreamField f, int sub, uint32_t payload) {
   return static_cast<uint16_t>((static_cast<uint32_t>(f) << kStreamFieldShift) |
@@ -223,11 +280,13 @@ struct EncodeReport {
 
 // Encodes lists[d] (d = Direction) into at most `capacity_words` words, written to *out (replaced;
 // no idle padding). Every segment of lists[d] must have direction d and coordinates < 2048
-// (kInvalidArgument otherwise); theta_q13 may be any value (it is reduced to 11 bits).
-// capacity_words < kListOverheadWords: kCapacityExceeded. `report` may be null.
+// (kInvalidArgument otherwise); theta_q13 may be any value (it is reduced to 11 bits). With
+// kWithFeatures every list must have one BlobFeatures per segment, coordinates < 2048.
+// capacity_words < listOverheadWords(format): kCapacityExceeded. `report` may be null.
 Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
                            std::size_t capacity_words, std::vector<uint16_t>* out,
-                           EncodeReport* report = nullptr);
+                           EncodeReport* report = nullptr,
+                           SegmentRecordFormat format = SegmentRecordFormat::kBasic);
 
 // Builds the width * height pixel words of frame N: gray and Kirsch bytes of frame_n (gray and the
 // four kirsch planes, which must have one size, 1 .. 2048 per side), the segment fields carrying
@@ -235,17 +294,20 @@ Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
 // *words is resized to width * height (raster order, dense).
 Status encodeFrame(const FrontEndFrame& frame_n,
                    const std::array<SegmentList, kNumDirections>& segments_of_previous_frame,
-                   std::vector<uint64_t>* words, EncodeReport* report = nullptr);
+                   std::vector<uint64_t>* words, EncodeReport* report = nullptr,
+                   SegmentRecordFormat format = SegmentRecordFormat::kBasic);
 
 // ---- Decoder -----------------------------------------------------------------------------------
 struct DecodeReport {
   std::size_t list_words = 0;  // from the first word to check word 1
   std::size_t idle_words = 0;  // idle words after the list
+  SegmentRecordFormat format = SegmentRecordFormat::kBasic;  // as the stream said
 };
 
 // Parses n sub-stream words (the list and, optionally, the idle words after it; every word after
-// the check words must be idle). width, height (1 .. 2048) bound the coordinates. On success
-// *lists holds the segments (features empty) and counters; on error *lists is cleared and the
+// the check words must be idle). width, height (1 .. 2048) bound the coordinates. Either form is
+// accepted (the stream says which). On success *lists holds the segments, their features (an
+// extended list; point theta 0) or none (a basic list) and the counters; on error *lists is cleared and the
 // status is kCorruptStream with the word index and what was wrong. The order of the checks is:
 // structure (headers, lengths), CRC, counts, coordinates, trailing idle words, so that a transport
 // error reads as a CRC mismatch and a count or coordinate error with a good CRC points at the
