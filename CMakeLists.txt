@@ -32,10 +32,10 @@ set(RAVVEN_CATKIN_COMPONENTS roscpp nodelet pluginlib sensor_msgs geometry_msgs 
 if(NOT RAVVEN_CORE_ONLY)
   find_package(catkin REQUIRED COMPONENTS ${RAVVEN_CATKIN_COMPONENTS} message_generation)
   # msg/*.msg and cfg/*.cfg are globbed: a new message or reconfigure file needs no edit here.
-  file(GLOB RAVVEN_MSGS RELATIVE ${PROJECT_SOURCE_DIR}/msg ${PROJECT_SOURCE_DIR}/msg/*.msg)
+  file(GLOB RAVVEN_MSGS CONFIGURE_DEPENDS RELATIVE ${PROJECT_SOURCE_DIR}/msg ${PROJECT_SOURCE_DIR}/msg/*.msg)
   add_message_files(DIRECTORY msg FILES ${RAVVEN_MSGS})
   generate_messages(DEPENDENCIES std_msgs geometry_msgs)
-  file(GLOB RAVVEN_CFGS RELATIVE ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/cfg/*.cfg)
+  file(GLOB RAVVEN_CFGS CONFIGURE_DEPENDS RELATIVE ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/cfg/*.cfg)
   if(RAVVEN_CFGS)
     generate_dynamic_reconfigure_options(${RAVVEN_CFGS})
   endif()

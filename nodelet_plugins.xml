@@ -19,6 +19,9 @@
   <class name="ravven_tag/Detector" type="ravven_tag::DetectorNodelet" base_class_type="nodelet::Nodelet">
     <description>Stages 1-8 fused in one callback (tag_detections, tf).</description>
   </class>
+  <class name="ravven_tag/FpgaFrontend" type="ravven_tag::FpgaFrontendNodelet" base_class_type="nodelet::Nodelet">
+    <description>Stages 1-5 on the FPGA: decodes the device's frames (UIO, /dev/mem or the emulator's file) into preprocess/gray + segmenter/segments, with stall detection and CPU failover.</description>
+  </class>
   <class name="ravven_tag/AprilTag3Detector" type="ravven_tag::AprilTag3DetectorNodelet" base_class_type="nodelet::Nodelet">
     <description>The reference: libapriltag's AprilTag 3 detector with the same outputs.</description>
   </class>

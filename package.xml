@@ -39,7 +39,7 @@
   <build_depend>message_generation</build_depend>
   <exec_depend>message_runtime</exec_depend>
 
-  <test_depend>rostest</test_depend>
+  <exec_depend>rostest</exec_depend>
   <test_depend>roslaunch</test_depend>
   <test_depend>rosunit</test_depend>
   <test_depend>gtest</test_depend>

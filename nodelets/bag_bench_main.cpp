@@ -1,0 +1,717 @@
+// bag_bench: plays a flight bag through the REAL nodelets (DESIGN.md "Measuring": rosbags through
+// the real chain; thesis 5.5, Tables 5.19-5.22 for the per-stage table) and reports, per backend:
+// end-to-end latency image stamp -> tag_detections and -> tf, frames dropped, CPU use, the
+// per-stage times, the highest playback rate with < 5% of frames dropped, detections, and the
+// pose error against the bag's ground truth; ratios against AprilTag 3 in the same run.
+//
+// One process: a nodelet::Loader loads each backend's nodelets as pipeline.launch does (same
+// nodelet names, parameters and relative topics, in the namespace /bag_bench/<backend>), and
+// this program publishes the bag's frames into it restamped with ros::Time::now(), so messages
+// travel as shared pointers exactly as inside a nodelet manager.
+//
+// --monitor NS instead attaches to a pipeline started elsewhere (pipeline.launch fed by
+// `rosbag play`, as demo_flight.sh does): it publishes nothing, prints each frame's detections
+// and the camera track they imply, and measures latency from the image's arrival here.
+#include <sys/resource.h>
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <nodelet/loader.h>
+#include <ros/ros.h>
+
+#include "common/flight_bag.h"
+#include "common/flight_bench.h"
+#include "common/flight_plot.h"
+
+using namespace ravven_tag;
+using namespace ravven_tag::flight;
+
+namespace {
+
+constexpr double kMaxDropFraction = 0.05;  // the "sustained rate" criterion
+constexpr double kMaxRateFactor = 64.0;    // the search stops doubling here
+constexpr int kBisections = 4;
+constexpr double kNearM = 3.0;             // pose error statistics over tags nearer than this
+
+struct Options {
+  std::string bag, out = "bag_bench_out", monitor_ns;
+  std::vector<std::string> backends = {"chain", "fused", "apriltag3"};
+  double rate = 1.0;
+  int frames = 0;            // 0 = all
+  int search_frames = 240;
+  int search_start = 180;    // frame the search passes start at (3 s in: past the first hover)
+  bool search = true;
+  int threads = 4;
+  int queue_size = 5;
+  double tag_size = 0.16;
+  std::string families = "tag36h11";
+  std::string camera_frame = "camera";
+};
+
+struct NodeletSpec {
+  const char* name;
+  const char* type;
+};
+
+// The nodelets of each backend, named as in pipeline.launch; the last one detects.
+std::vector<NodeletSpec> nodeletsOf(const std::string& backend) {
+  if (backend == "chain") {
+    return {{"preprocess", "ravven_tag/Preprocess"},
+            {"gradient", "ravven_tag/Gradient"},
+            {"kirsch_binarize", "ravven_tag/KirschBinarize"},
+            {"segmenter", "ravven_tag/Segmenter"},
+            {"quad_decode_pose", "ravven_tag/QuadDecodePose"}};
+  }
+  if (backend == "fused") return {{"detector", "ravven_tag/Detector"}};
+  if (backend == "apriltag3") return {{"apriltag3_detector", "ravven_tag/AprilTag3Detector"}};
+  return {};
+}
+
+struct PassResult {
+  double rate_x = 0.0;
+  int published = 0, detected = 0, dropped = 0, detections = 0, frames_with_tags = 0;
+  std::vector<double> det_latency_ms, tf_latency_ms;
+  double cpu_s = 0.0, wall_s = 0.0;
+  std::map<std::string, std::vector<double>> stage_ms;
+  std::vector<FrameOutput> outputs;
+  double dropFraction() const { return published > 0 ? static_cast<double>(dropped) / published : 1.0; }
+};
+
+struct PoseStats {
+  std::vector<double> pos_cm, rot_deg;          // tags nearer than kNearM
+  std::vector<double> pos_cm_all;               // every tag
+  std::vector<double> tf_pos_cm, tf_rot_deg;    // the published tf (nearer than kNearM)
+};
+
+struct BackendResult {
+  std::string backend;
+  bool ok = false;
+  std::string error;
+  PassResult main;
+  double max_rate_x = 0.0;
+  bool max_rate_capped = false;
+  PoseStats pose;
+};
+
+double cpuSeconds(int who) {
+  rusage ru{};
+  getrusage(who, &ru);
+  return ru.ru_utime.tv_sec + ru.ru_stime.tv_sec + 1e-6 * (ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+}
+
+void summarize(const std::vector<FrameOutput>& outputs, PassResult* r) {
+  r->outputs = outputs;
+  for (const FrameOutput& o : outputs) {
+    if (!o.published) continue;
+    ++r->published;
+    if (!o.detected) {
+      ++r->dropped;
+      continue;
+    }
+    ++r->detected;
+    r->det_latency_ms.push_back(1e3 * o.detection_latency_s);
+    const int n = o.detections ? static_cast<int>(o.detections->detections.size()) : 0;
+    r->detections += n;
+    if (n > 0) ++r->frames_with_tags;
+    if (o.tf_seen) r->tf_latency_ms.push_back(1e3 * o.tf_latency_s);
+  }
+}
+
+// Publishes frames [first, first + count) at rate_x times the bag's rate (lockstep: each frame
+// only after the previous one's detections arrived), then waits for the stragglers.
+PassResult runPass(const FlightBag& bag, FramePublisher* pub, OutputMonitor* mon, int first, int count,
+                   double rate_x, bool lockstep) {
+  PassResult r;
+  r.rate_x = rate_x;
+  mon->reset(static_cast<int>(bag.images.size()));
+  const double period = 1.0 / (bag.rate_hz * rate_x);
+  const double cpu0 = cpuSeconds(RUSAGE_SELF), pub_cpu0 = cpuSeconds(RUSAGE_THREAD);
+  const ros::WallTime start = ros::WallTime::now();
+  for (int k = 0; k < count && ros::ok(); ++k) {
+    const int f = first + k;
+    if (!lockstep) {
+      const ros::WallTime due = start + ros::WallDuration(k * period);
+      const ros::WallDuration wait = due - ros::WallTime::now();
+      if (wait > ros::WallDuration(0)) wait.sleep();
+    }
+    const ros::Time stamp = ros::Time::now();
+    mon->expect(f, stamp);
+    pub->publish(bag, f, stamp);
+    if (lockstep) mon->waitFor(f, 2.0);
+  }
+  mon->drain(1.0, 10.0);
+  const ros::WallTime end = std::max(mon->lastArrival(), start);
+  // The publishing thread's own CPU (copying frames out of the bag) is not the pipeline's.
+  r.cpu_s = (cpuSeconds(RUSAGE_SELF) - cpu0) - (cpuSeconds(RUSAGE_THREAD) - pub_cpu0);
+  r.wall_s = std::max(1e-6, (end - start).toSec());
+  r.stage_ms = mon->stageMs();
+  summarize(mon->outputs(), &r);
+  return r;
+}
+
+void poseStats(const FlightBag& bag, const PassResult& r, PoseStats* s) {
+  for (size_t f = 0; f < r.outputs.size(); ++f) {
+    const FrameOutput& o = r.outputs[f];
+    if (!o.detected || !o.detections) continue;
+    for (const TagDetection& d : o.detections->detections) {
+      PoseError e;
+      if (!poseError(bag, static_cast<int>(f), d, &e)) continue;
+      s->pos_cm_all.push_back(100.0 * e.position_m);
+      if (e.distance_m < kNearM) {
+        s->pos_cm.push_back(100.0 * e.position_m);
+        s->rot_deg.push_back(e.rotation_deg);
+      }
+    }
+    for (const auto& kv : o.tf_camera_from_tag) {
+      PoseError e;
+      if (poseError(bag, static_cast<int>(f), kv.first, kv.second, &e) && e.distance_m < kNearM) {
+        s->tf_pos_cm.push_back(100.0 * e.position_m);
+        s->tf_rot_deg.push_back(e.rotation_deg);
+      }
+    }
+  }
+}
+
+bool waitForConnections(FramePublisher* pub, OutputMonitor* mon, double timeout_s) {
+  const ros::WallTime start = ros::WallTime::now();
+  while (ros::ok() && (ros::WallTime::now() - start).toSec() < timeout_s) {
+    if (pub->imageSubscribers() > 0 && mon->detectionPublishers() > 0) return true;
+    ros::WallDuration(0.05).sleep();
+  }
+  return false;
+}
+
+BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Loader* loader,
+                           const std::string& backend) {
+  BackendResult res;
+  res.backend = backend;
+  const std::string ns = "/bag_bench/" + backend;
+  const std::vector<NodeletSpec> nodelets = nodeletsOf(backend);
+  ros::NodeHandle nh;
+  // Parameters as pipeline.launch + tags_flight.yaml set them.
+  const std::string det = ns + "/" + nodelets.back().name;
+  nh.setParam(det + "/families", opt.families);
+  nh.setParam(det + "/tag_size", opt.tag_size);
+  nh.setParam(det + "/publish_tf", true);
+  nh.setParam(det + "/tag_frame_prefix", std::string("tag_"));
+  for (const NodeletSpec& n : nodelets) nh.setParam(ns + "/" + n.name + "/queue_size", opt.queue_size);
+
+  const int frames = static_cast<int>(bag.images.size());
+  FramePublisher pub(nh, ns + "/image", ns + "/camera_info");
+  OutputMonitor mon(nh, ns, opt.camera_frame, "tag_", frames);
+  std::vector<std::string> loaded;
+  for (const NodeletSpec& n : nodelets) {
+    const std::string name = ns + "/" + n.name;
+    if (!loader->load(name, n.type, nodelet::M_string(), nodelet::V_string())) {
+      res.error = "cannot load " + std::string(n.type) + " (is the package built and sourced?)";
+      for (const std::string& l : loaded) loader->unload(l);
+      return res;
+    }
+    loaded.push_back(name);
+  }
+  if (!waitForConnections(&pub, &mon, 10.0)) {
+    res.error = "the nodelets did not connect within 10 s";
+    for (const std::string& l : loaded) loader->unload(l);
+    return res;
+  }
+  // Warm-up (first-frame allocations, connection set-up of the chain's inner topics).
+  runPass(bag, &pub, &mon, 0, std::min(frames, 10), 1.0, true);
+
+  const int count = opt.frames > 0 ? std::min(opt.frames, frames) : frames;
+  std::fprintf(stderr, "[bag_bench] %s: %d frames at %.2gx (%.0f Hz)\n", backend.c_str(), count,
+               opt.rate, bag.rate_hz * opt.rate);
+  res.main = runPass(bag, &pub, &mon, 0, count, opt.rate, false);
+  poseStats(bag, res.main, &res.pose);
+
+  if (opt.search) {
+    const int first = std::min(opt.search_start, std::max(0, frames - opt.search_frames));
+    const int n = std::min(opt.search_frames, frames - first);
+    auto passes = [&](double x) {
+      const PassResult p = runPass(bag, &pub, &mon, first, n, x, false);
+      std::fprintf(stderr, "[bag_bench] %s: %6.2fx (%6.0f Hz): %3d/%d dropped (%.1f%%)\n", backend.c_str(), x,
+                   x * bag.rate_hz, p.dropped, p.published, 100.0 * p.dropFraction());
+      return p.dropFraction() < kMaxDropFraction;
+    };
+    double lo = 0.0, hi = 0.0;
+    // Doubling from 1x (or halving when 1x already drops), then bisection.
+    if (passes(1.0)) {
+      lo = 1.0;
+      for (double x = 2.0; x <= kMaxRateFactor; x *= 2.0) {
+        if (!passes(x)) {
+          hi = x;
+          break;
+        }
+        lo = x;
+      }
+      if (hi == 0.0) res.max_rate_capped = true;
+    } else {
+      hi = 1.0;
+      for (double x = 0.5; x >= 1.0 / 16; x /= 2.0) {
+        if (passes(x)) {
+          lo = x;
+          break;
+        }
+        hi = x;
+      }
+    }
+    if (lo > 0.0 && hi > 0.0) {
+      for (int i = 0; i < kBisections; ++i) {
+        const double mid = 0.5 * (lo + hi);
+        if (passes(mid)) {
+          lo = mid;
+        } else {
+          hi = mid;
+        }
+      }
+    }
+    res.max_rate_x = lo;
+  }
+  for (const std::string& l : loaded) loader->unload(l);
+  res.ok = true;
+  return res;
+}
+
+// ---- report ---------------------------------------------------------------------------------
+
+std::string jsonList(const std::vector<double>& v) {
+  std::string s = "[";
+  char b[32];
+  for (size_t i = 0; i < v.size(); ++i) {
+    std::snprintf(b, sizeof(b), "%s%.4g", i ? ", " : "", v[i]);
+    s += b;
+  }
+  return s + "]";
+}
+
+const BackendResult* find(const std::vector<BackendResult>& rs, const std::string& name) {
+  for (const BackendResult& r : rs) {
+    if (r.backend == name && r.ok) return &r;
+  }
+  return nullptr;
+}
+
+void printReport(const Options& opt, const FlightBag& bag, const std::vector<BackendResult>& rs) {
+  std::printf("\nbag_bench: %s, %zu frames at %.0f Hz, playback %.2gx; latency = image stamp -> arrival\n",
+              opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate);
+  std::printf("%-10s %7s %7s %6s %9s %9s %9s %9s %9s %7s %11s %8s %8s %8s\n", "backend", "frames", "dropped",
+              "dets", "det_mean", "det_p99", "tf_mean", "tf_p99", "cpu_ms/f", "%core", "max_rate", "pos_cm",
+              "pos_p95", "rot_deg");
+  for (const BackendResult& r : rs) {
+    if (!r.ok) {
+      std::printf("%-10s failed: %s\n", r.backend.c_str(), r.error.c_str());
+      continue;
+    }
+    const PassResult& m = r.main;
+    char rate[32];
+    if (opt.search) {
+      std::snprintf(rate, sizeof(rate), "%s%.2fx", r.max_rate_capped ? ">=" : "", r.max_rate_x);
+    } else {
+      std::snprintf(rate, sizeof(rate), "-");
+    }
+    std::printf("%-10s %7d %7d %6d %7.2fms %7.2fms %7.2fms %7.2fms %9.2f %6.0f%% %11s %8.2f %8.2f %8.2f\n",
+                r.backend.c_str(), m.published, m.dropped, m.detections, mean(m.det_latency_ms),
+                percentile(m.det_latency_ms, 99), mean(m.tf_latency_ms), percentile(m.tf_latency_ms, 99),
+                1e3 * m.cpu_s / std::max(1, m.published), 100.0 * m.cpu_s / m.wall_s, rate,
+                mean(r.pose.pos_cm), percentile(r.pose.pos_cm, 95), mean(r.pose.rot_deg));
+  }
+  std::printf("(max_rate: playback factor x %.0f Hz with < %.0f%% dropped; pos/rot: tag-relative pose error "
+              "of tags nearer than %.0f m)\n", bag.rate_hz, 100 * kMaxDropFraction, kNearM);
+
+  if (const BackendResult* ref = find(rs, "apriltag3")) {
+    std::printf("\nratios against apriltag3 (same run): <1 is less CPU / latency, >1 is a higher rate\n");
+    std::printf("%-10s %10s %12s %10s %10s %10s\n", "backend", "cpu/frame", "det_latency", "max_rate", "detections",
+                "pos_err");
+    for (const BackendResult& r : rs) {
+      if (!r.ok) continue;
+      auto ratio = [](double a, double b) { return b > 0 ? a / b : 0.0; };
+      std::printf("%-10s %10.2f %12.2f %10.2f %10.2f %10.2f\n", r.backend.c_str(),
+                  ratio(r.main.cpu_s / std::max(1, r.main.published), ref->main.cpu_s / std::max(1, ref->main.published)),
+                  ratio(mean(r.main.det_latency_ms), mean(ref->main.det_latency_ms)),
+                  ratio(r.max_rate_x, ref->max_rate_x),
+                  ratio(r.main.detections, ref->main.detections), ratio(mean(r.pose.pos_cm), mean(ref->pose.pos_cm)));
+    }
+  }
+
+  std::set<std::string> stages;
+  for (const BackendResult& r : rs) {
+    for (const auto& kv : r.main.stage_ms) stages.insert(kv.first);
+  }
+  if (!stages.empty()) {
+    const char* order[] = {"preprocess", "gradient", "kirsch", "binarize", "segmenter", "quads", "decode", "pose"};
+    std::vector<std::string> ordered;
+    for (const char* s : order) {
+      if (stages.count(s)) ordered.push_back(s);
+    }
+    for (const std::string& s : stages) {
+      if (std::find(ordered.begin(), ordered.end(), s) == ordered.end()) ordered.push_back(s);
+    }
+    std::printf("\nper-stage time, ms per frame, mean / p99 (stage_timings)\n%-14s", "stage");
+    for (const BackendResult& r : rs) std::printf(" %19s", r.backend.c_str());
+    std::printf("\n");
+    for (const std::string& s : ordered) {
+      std::printf("%-14s", s.c_str());
+      for (const BackendResult& r : rs) {
+        auto it = r.main.stage_ms.find(s);
+        if (it == r.main.stage_ms.end()) {
+          std::printf(" %19s", "-");
+        } else {
+          std::printf(" %9.3f / %7.3f", mean(it->second), percentile(it->second, 99));
+        }
+      }
+      std::printf("\n");
+    }
+  }
+  std::fflush(stdout);
+}
+
+bool makeDirs(const std::string& dir) {
+  std::string path;
+  for (size_t i = 0; i <= dir.size(); ++i) {
+    if (i == dir.size() || dir[i] == '/') {
+      if (!path.empty() && mkdir(path.c_str(), 0755) != 0 && errno != EEXIST) return false;
+    }
+    if (i < dir.size()) path += dir[i];
+  }
+  return true;
+}
+
+bool writeJson(const Options& opt, const FlightBag& bag, const std::vector<BackendResult>& rs,
+               const std::string& path) {
+  FILE* f = std::fopen(path.c_str(), "w");
+  if (!f) return false;
+  std::fprintf(f, "{\n  \"bag\": \"%s\",\n  \"frames\": %zu,\n  \"bag_rate_hz\": %.3f,\n  \"rate\": %.4g,\n",
+               opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate);
+  std::fprintf(f, "  \"max_drop_fraction\": %.3f,\n  \"near_m\": %.2f,\n  \"backends\": {", kMaxDropFraction, kNearM);
+  bool first = true;
+  for (const BackendResult& r : rs) {
+    std::fprintf(f, "%s\n    \"%s\": {", first ? "" : ",", r.backend.c_str());
+    first = false;
+    if (!r.ok) {
+      std::fprintf(f, "\"ok\": false, \"error\": \"%s\"}", r.error.c_str());
+      continue;
+    }
+    const PassResult& m = r.main;
+    std::fprintf(f,
+                 "\"ok\": true, \"published\": %d, \"dropped\": %d, \"detections\": %d, \"frames_with_tags\": %d,\n"
+                 "      \"detection_latency_ms\": {\"mean\": %.4f, \"p50\": %.4f, \"p99\": %.4f},\n"
+                 "      \"tf_latency_ms\": {\"mean\": %.4f, \"p50\": %.4f, \"p99\": %.4f},\n"
+                 "      \"cpu_s\": %.4f, \"wall_s\": %.4f, \"cpu_ms_per_frame\": %.4f, \"core_percent\": %.2f,\n"
+                 "      \"max_rate_x\": %.4f, \"max_rate_hz\": %.2f, \"max_rate_capped\": %s,\n"
+                 "      \"position_error_cm\": {\"mean\": %.4f, \"p50\": %.4f, \"p95\": %.4f, \"n\": %zu, \"all_mean\": %.4f},\n"
+                 "      \"rotation_error_deg\": {\"mean\": %.4f, \"p50\": %.4f, \"p95\": %.4f},\n"
+                 "      \"tf_position_error_cm\": {\"mean\": %.4f, \"p95\": %.4f, \"n\": %zu},\n"
+                 "      \"stage_ms\": {",
+                 m.published, m.dropped, m.detections, m.frames_with_tags, mean(m.det_latency_ms),
+                 percentile(m.det_latency_ms, 50), percentile(m.det_latency_ms, 99), mean(m.tf_latency_ms),
+                 percentile(m.tf_latency_ms, 50), percentile(m.tf_latency_ms, 99), m.cpu_s, m.wall_s,
+                 1e3 * m.cpu_s / std::max(1, m.published), 100.0 * m.cpu_s / m.wall_s, r.max_rate_x,
+                 r.max_rate_x * bag.rate_hz, r.max_rate_capped ? "true" : "false", mean(r.pose.pos_cm),
+                 percentile(r.pose.pos_cm, 50), percentile(r.pose.pos_cm, 95), r.pose.pos_cm.size(),
+                 mean(r.pose.pos_cm_all), mean(r.pose.rot_deg), percentile(r.pose.rot_deg, 50),
+                 percentile(r.pose.rot_deg, 95), mean(r.pose.tf_pos_cm), percentile(r.pose.tf_pos_cm, 95),
+                 r.pose.tf_pos_cm.size());
+    bool fs = true;
+    for (const auto& kv : m.stage_ms) {
+      std::fprintf(f, "%s\"%s\": {\"mean\": %.4f, \"p99\": %.4f}", fs ? "" : ", ", kv.first.c_str(),
+                   mean(kv.second), percentile(kv.second, 99));
+      fs = false;
+    }
+    std::fprintf(f, "},\n      \"detection_latency_ms_all\": %s}", jsonList(m.det_latency_ms).c_str());
+  }
+  std::fprintf(f, "\n  }\n}\n");
+  return std::fclose(f) == 0;
+}
+
+// Estimated vs true camera position (each detection's tag-relative pose composed with the tag's
+// place on the floor) and the tag-relative position error, over time.
+Status writeTrackPlot(const FlightBag& bag, const std::vector<BackendResult>& rs, const std::string& path) {
+  std::vector<PlotPanel> panels(4);
+  const char* axes[3] = {"x", "y", "z"};
+  for (int a = 0; a < 3; ++a) panels[a].title = std::string("camera ") + axes[a] + " in map (m)";
+  panels[3].title = "tag-relative position error (cm, clipped at 20)";
+  const double t0 = bag.stamps_s.empty() ? 0.0 : bag.stamps_s.front();
+  for (int a = 0; a < 3; ++a) {
+    PlotSeries truth{"truth", cv::Scalar(0, 0, 0), true, {}, {}};
+    for (size_t f = 0; f < bag.stamps_s.size(); ++f) {
+      if (!bag.has_truth[f]) continue;
+      truth.t.push_back(bag.stamps_s[f] - t0);
+      truth.v.push_back(bag.map_from_camera[f].translation()[a]);
+    }
+    panels[a].series.push_back(truth);
+  }
+  for (const BackendResult& r : rs) {
+    if (!r.ok) continue;
+    std::vector<PlotSeries> est(4, PlotSeries{r.backend, backendColor(r.backend), false, {}, {}});
+    for (size_t f = 0; f < r.main.outputs.size() && f < bag.stamps_s.size(); ++f) {
+      const FrameOutput& o = r.main.outputs[f];
+      if (!o.detected || !o.detections) continue;
+      for (const TagDetection& d : o.detections->detections) {
+        if (!d.pose_valid || d.id.size() != 1) continue;
+        Eigen::Vector3d p;
+        if (!cameraPositionFromTag(bag, d.id[0], detectionPose(d), &p)) continue;
+        for (int a = 0; a < 3; ++a) {
+          est[a].t.push_back(bag.stamps_s[f] - t0);
+          est[a].v.push_back(p[a]);
+        }
+        PoseError e;
+        if (poseError(bag, static_cast<int>(f), d, &e)) {
+          est[3].t.push_back(bag.stamps_s[f] - t0);
+          est[3].v.push_back(std::min(20.0, 100.0 * e.position_m));
+        }
+      }
+    }
+    for (int a = 0; a < 4; ++a) panels[a].series.push_back(est[a]);
+  }
+  return writePlot(path, "ravven_tag flight: estimated vs true camera position", panels);
+}
+
+void writeOutputs(const Options& opt, const FlightBag& bag, const std::vector<BackendResult>& rs) {
+  if (!makeDirs(opt.out)) {
+    std::fprintf(stderr, "[bag_bench] cannot create %s: %s\n", opt.out.c_str(), std::strerror(errno));
+    return;
+  }
+  const std::string json = opt.out + "/bag_bench.json", png = opt.out + "/flight_track.png";
+  if (!writeJson(opt, bag, rs, json)) std::fprintf(stderr, "[bag_bench] cannot write %s\n", json.c_str());
+  const Status st = writeTrackPlot(bag, rs, png);
+  if (!st.ok()) std::fprintf(stderr, "[bag_bench] %s\n", st.toString().c_str());
+  std::printf("\nwrote %s and %s\n", json.c_str(), png.c_str());
+}
+
+// ---- monitor mode ---------------------------------------------------------------------------
+
+int runMonitor(const Options& opt, const FlightBag& bag) {
+  ros::NodeHandle nh;
+  const int frames = static_cast<int>(bag.stamps_s.size());
+  OutputMonitor mon(nh, opt.monitor_ns, opt.camera_frame, "tag_", frames);
+  std::unordered_map<uint64_t, int> frame_of;
+  for (int f = 0; f < frames; ++f) frame_of[bag.stamps[f].toNSec()] = f;
+  std::mutex mutex;
+  int first_seen = -1, images_seen = 0;
+  ros::WallTime first_arrival, last_image = ros::WallTime::now();
+  const std::string ns = opt.monitor_ns.empty() || opt.monitor_ns.back() == '/' ? opt.monitor_ns : opt.monitor_ns + "/";
+  // The image's arrival here stands in for its publication (rosbag play keeps the bag's stamps).
+  ros::Subscriber image_sub = nh.subscribe<sensor_msgs::Image>(
+      bag.image_topic, 20, [&](const sensor_msgs::ImageConstPtr& img) {
+        auto it = frame_of.find(img->header.stamp.toNSec());
+        if (it == frame_of.end()) return;
+        mon.expect(it->second, img->header.stamp, ros::Time::now());
+        std::lock_guard<std::mutex> lock(mutex);
+        if (first_seen < 0) first_seen = it->second, first_arrival = ros::WallTime::now();
+        ++images_seen;
+        last_image = ros::WallTime::now();
+      });
+  std::fprintf(stderr, "[bag_bench] monitoring %stag_detections (bag %s, %d frames); stops 3 s after the last image (60 s without any)\n",
+               ns.c_str(), opt.bag.c_str(), frames);
+  int printed = 0;
+  std::vector<FrameOutput> outs;
+  while (ros::ok()) {
+    ros::WallDuration(0.1).sleep();
+    outs = mon.outputs();
+    // One line per frame as it arrives (every 6th frame: 10 lines a second at 60 Hz).
+    for (; printed < frames; ++printed) {
+      const FrameOutput& o = outs[printed];
+      if (!o.published) {
+        bool later = false;
+        for (int k = printed + 1; k < frames && !later; ++k) later = outs[k].detected;
+        if (!later) break;
+        continue;
+      }
+      if (!o.detected) {
+        bool later = false;
+        for (int k = printed + 1; k < frames && !later; ++k) later = outs[k].detected;
+        if (!later) break;
+        continue;
+      }
+      if (printed % 6 != 0 || !o.detections) continue;
+      std::string ids;
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      int n = 0;
+      for (const TagDetection& d : o.detections->detections) {
+        if (d.id.empty()) continue;
+        ids += (ids.empty() ? "" : ",") + std::to_string(d.id[0]);
+        Eigen::Vector3d p;
+        if (d.pose_valid && cameraPositionFromTag(bag, d.id[0], detectionPose(d), &p)) sum += p, ++n;
+      }
+      const Eigen::Vector3d truth = bag.has_truth[printed] ? Eigen::Vector3d(bag.map_from_camera[printed].translation())
+                                                           : Eigen::Vector3d::Zero();
+      if (n > 0) {
+        const Eigen::Vector3d est = sum / n;
+        std::printf("t=%6.2f s  %2zu tags [%s]  camera (%6.3f %6.3f %5.3f) m  truth (%6.3f %6.3f %5.3f)  "
+                    "err %5.1f cm  latency %5.1f ms\n",
+                    bag.stamps_s[printed] - bag.stamps_s[0], o.detections->detections.size(), ids.c_str(),
+                    est.x(), est.y(), est.z(), truth.x(), truth.y(), truth.z(), 100.0 * (est - truth).norm(),
+                    1e3 * o.detection_latency_s);
+      } else {
+        std::printf("t=%6.2f s  %2zu tags [%s]  latency %5.1f ms\n", bag.stamps_s[printed] - bag.stamps_s[0],
+                    o.detections->detections.size(), ids.c_str(), 1e3 * o.detection_latency_s);
+      }
+      std::fflush(stdout);
+    }
+    std::lock_guard<std::mutex> lock(mutex);
+    if (images_seen > 0 && (ros::WallTime::now() - last_image).toSec() > 3.0) break;
+    if (images_seen == 0 && (ros::WallTime::now() - last_image).toSec() > 60.0) {
+      std::fprintf(stderr, "[bag_bench] no image on %s within 60 s\n", bag.image_topic.c_str());
+      break;
+    }
+  }
+  mon.drain(0.5, 2.0);
+  BackendResult r;
+  r.backend = opt.monitor_ns.empty() ? "pipeline" : opt.monitor_ns;
+  r.ok = true;
+  summarize(mon.outputs(), &r.main);
+  r.main.stage_ms = mon.stageMs();
+  r.main.wall_s = std::max(1e-6, (mon.lastArrival() - first_arrival).toSec());
+  poseStats(bag, r.main, &r.pose);
+  std::printf("\n%s: %d images, %d with detections back (%d dropped), %d detections, achieved %.1f Hz\n"
+              "latency image arrival -> tag_detections: mean %.2f ms, p99 %.2f ms; -> tf: mean %.2f ms, p99 %.2f ms\n"
+              "tag-relative position error (tags < %.0f m): mean %.2f cm, p95 %.2f cm; rotation mean %.2f deg\n",
+              r.backend.c_str(), r.main.published, r.main.detected, r.main.dropped, r.main.detections,
+              r.main.detected / r.main.wall_s, mean(r.main.det_latency_ms), percentile(r.main.det_latency_ms, 99),
+              mean(r.main.tf_latency_ms), percentile(r.main.tf_latency_ms, 99), kNearM, mean(r.pose.pos_cm),
+              percentile(r.pose.pos_cm, 95), mean(r.pose.rot_deg));
+  // The detection latency here is from arrival, not from the stamp.
+  Options o = opt;
+  o.rate = 1.0;
+  writeOutputs(o, bag, {r});
+  return r.main.published > 0 ? 0 : 1;
+}
+
+void usage(FILE* f) {
+  std::fprintf(f,
+               "usage: rosrun ravven_tag bag_bench BAG [--backend chain|fused|apriltag3|all] [--rate R]\n"
+               "                                   [--out DIR] [--frames N] [--search-frames N] [--no-search]\n"
+               "                                   [--threads N] [--queue-size N] [--tag-size M] [--families F]\n"
+               "       rosrun ravven_tag bag_bench BAG --monitor NS [--out DIR]\n"
+               "Needs a running ROS master (roscore); run it with rosrun.\n"
+               "Plays BAG (e.g. from make_flight_bag) through the real nodelets of each backend (all three by\n"
+               "default, one after the other, loaded in this process as pipeline.launch loads them) at R times\n"
+               "the bag's rate (default 1), restamped with the current time, and reports: latency image stamp ->\n"
+               "tag_detections and -> tf (mean, p99), frames dropped, CPU (ms per frame, %% of one core, this\n"
+               "program's publishing excluded), per-stage times, the highest rate with < 5%% dropped (doubling from\n"
+               "1x, then bisection, over --search-frames frames), detections, and the tag-relative pose error\n"
+               "against the bag's ground truth tf. Ratios against apriltag3. Writes DIR/bag_bench.json and\n"
+               "DIR/flight_track.png (default DIR: bag_bench_out).\n"
+               "--monitor NS: load nothing, publish nothing; watch the bag's image topic and NS/tag_detections of a\n"
+               "pipeline fed by `rosbag play BAG` (demo.launch), print the detections and the camera track, then the\n"
+               "same summary, JSON and plot (latency from the image's arrival here).\n");
+}
+
+bool number(const char* s, double* v) {
+  char* end = nullptr;
+  *v = std::strtod(s, &end);
+  return *s != '\0' && *end == '\0' && std::isfinite(*v);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  ros::init(argc, argv, "bag_bench", ros::init_options::NoSigintHandler);
+  Options opt;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&](double lo, double hi, double* v) {
+      if (i + 1 >= argc || !number(argv[i + 1], v) || *v < lo || *v > hi) {
+        std::fprintf(stderr, "bag_bench: %s needs a number in [%g, %g]\n", a.c_str(), lo, hi);
+        std::exit(2);
+      }
+      ++i;
+    };
+    auto text = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "bag_bench: %s needs a value\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    double v = 0.0;
+    if (a == "-h" || a == "--help") {
+      usage(stdout);
+      return 0;
+    } else if (a == "--backend") {
+      const std::string b = text();
+      if (b == "all") {
+        opt.backends = {"chain", "fused", "apriltag3"};
+      } else if (!nodeletsOf(b).empty()) {
+        opt.backends = {b};
+      } else {
+        std::fprintf(stderr, "bag_bench: unknown backend '%s' (chain, fused, apriltag3, all)\n", b.c_str());
+        return 2;
+      }
+    } else if (a == "--rate") {
+      value(1e-3, 1e3, &opt.rate);
+    } else if (a == "--out") {
+      opt.out = text();
+    } else if (a == "--monitor") {
+      opt.monitor_ns = text();
+    } else if (a == "--frames") {
+      value(1, 1e7, &v), opt.frames = static_cast<int>(v);
+    } else if (a == "--search-frames") {
+      value(10, 1e7, &v), opt.search_frames = static_cast<int>(v);
+    } else if (a == "--no-search") {
+      opt.search = false;
+    } else if (a == "--threads") {
+      value(1, 64, &v), opt.threads = static_cast<int>(v);
+    } else if (a == "--queue-size") {
+      value(1, 1000, &v), opt.queue_size = static_cast<int>(v);
+    } else if (a == "--tag-size") {
+      value(1e-3, 100, &opt.tag_size);
+    } else if (a == "--families") {
+      opt.families = text();
+    } else if (!a.empty() && a[0] == '-') {
+      std::fprintf(stderr, "bag_bench: unknown option %s\n", a.c_str());
+      usage(stderr);
+      return 2;
+    } else if (opt.bag.empty()) {
+      opt.bag = a;
+    } else {
+      std::fprintf(stderr, "bag_bench: one bag only\n");
+      return 2;
+    }
+  }
+  if (opt.bag.empty()) {
+    usage(stderr);
+    return 2;
+  }
+  if (!ros::master::check()) {
+    std::fprintf(stderr, "bag_bench: no ROS master at %s (start roscore first)\n", ros::master::getURI().c_str());
+    return 1;
+  }
+  FlightBag bag;
+  std::fprintf(stderr, "[bag_bench] reading %s\n", opt.bag.c_str());
+  Status st = readFlightBag(opt.bag, "", opt.monitor_ns.empty(), &bag);
+  if (!st.ok()) {
+    std::fprintf(stderr, "bag_bench: %s\n", st.toString().c_str());
+    return 1;
+  }
+  if (!(bag.rate_hz > 0.0)) bag.rate_hz = 60.0;
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  if (!opt.monitor_ns.empty()) return runMonitor(opt, bag);
+
+  ros::NodeHandle("~").setParam("num_worker_threads", opt.threads);
+  std::vector<BackendResult> results;
+  {
+    nodelet::Loader loader(false);
+    for (const std::string& b : opt.backends) {
+      if (!ros::ok()) break;
+      results.push_back(benchBackend(opt, bag, &loader, b));
+      if (!results.back().ok) std::fprintf(stderr, "[bag_bench] %s: %s\n", b.c_str(), results.back().error.c_str());
+    }
+  }
+  printReport(opt, bag, results);
+  writeOutputs(opt, bag, results);
+  spinner.stop();
+  for (const BackendResult& r : results) {
+    if (!r.ok) return 1;
+  }
+  return 0;
+}

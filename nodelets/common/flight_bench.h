@@ -1,0 +1,101 @@
+// Playing a flight bag (flight_bag.h) through running detector nodelets and collecting what comes
+// out: the pieces of bag_bench, demo_flight.sh's monitor and the flight rostests (DESIGN.md
+// "Measuring": end-to-end latency image stamp -> tag_detections and -> tf, frames dropped,
+// per-stage timings, pose error against the ground truth).
+//
+// FramePublisher publishes frame i of a bag, restamped with the current time (so the latency
+// is the stamp's age when an output arrives). OutputMonitor listens to one pipeline's
+// tag_detections and stage_timings, and to /tf for the transforms camera -> <prefix><id> it
+// publishes, and matches each to the frame by stamp. Both are thread-safe; callbacks run on the
+// global callback queue (spin it: ros::AsyncSpinner).
+#pragma once
+
+#include <condition_variable>
+#include <map>
+#include <mutex>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Geometry>
+#include <ros/ros.h>
+#include <tf2_msgs/TFMessage.h>
+
+#include "common/flight_bag.h"
+#include "ravven_tag/StageTimings.h"
+#include "ravven_tag/TagDetectionArray.h"
+
+namespace ravven_tag {
+namespace flight {
+
+class FramePublisher {
+ public:
+  // Advertises image_topic and info_topic (names resolved against `nh`).
+  FramePublisher(ros::NodeHandle nh, const std::string& image_topic, const std::string& info_topic);
+  // Publishes camera_info then the image of `frame`, both stamped `stamp`. False when the bag has
+  // no image loaded for it.
+  bool publish(const FlightBag& bag, int frame, const ros::Time& stamp);
+  // Subscribers of the image topic (a pipeline that has not subscribed yet would miss frames).
+  uint32_t imageSubscribers() const { return image_pub_.getNumSubscribers(); }
+
+ private:
+  ros::Publisher image_pub_, info_pub_;
+};
+
+struct FrameOutput {
+  bool published = false;
+  ros::Time stamp;                      // as published
+  ros::Time sent;                       // what latencies count from
+  bool detected = false;                // a tag_detections message arrived for it
+  double detection_latency_s = 0.0;     // arrival - stamp
+  TagDetectionArray::ConstPtr detections;
+  bool tf_seen = false;                 // a tf message for it arrived (only if it had tags)
+  double tf_latency_s = 0.0;
+  std::map<int, Eigen::Isometry3d, std::less<int>,
+           Eigen::aligned_allocator<std::pair<const int, Eigen::Isometry3d>>> tf_camera_from_tag;
+};
+
+class OutputMonitor {
+ public:
+  // ns: the pipeline's namespace (tag_detections and stage_timings under it); camera_frame: the
+  // parent frame of the tags' tf; tag_prefix: their frame prefix (tag_ -> tag_<id>).
+  OutputMonitor(ros::NodeHandle nh, const std::string& ns, const std::string& camera_frame,
+                const std::string& tag_prefix, int frames);
+  // Starts a new pass: forgets outputs and stage timings.
+  void reset(int frames);
+  // Registers frame `frame` as published with `stamp` (call before publishing it). Latencies
+  // count from `sent` (default: the stamp itself, for frames restamped as they are published).
+  void expect(int frame, const ros::Time& stamp, const ros::Time& sent = ros::Time());
+  // Waits until tag_detections for `frame` arrived; false on timeout.
+  bool waitFor(int frame, double timeout_s);
+  // Waits until every expected frame has arrived or nothing arrived for quiet_s.
+  void drain(double quiet_s, double max_s);
+  // Copies of the results so far.
+  std::vector<FrameOutput> outputs() const;
+  std::map<std::string, std::vector<double>> stageMs() const;
+  ros::WallTime lastArrival() const;
+  uint32_t detectionPublishers() const { return detections_sub_.getNumPublishers(); }
+
+ private:
+  void detectionsCb(const TagDetectionArray::ConstPtr& msg);
+  void timingsCb(const StageTimings::ConstPtr& msg);
+  void tfCb(const tf2_msgs::TFMessage::ConstPtr& msg);
+  int frameOf(const ros::Time& stamp) const;  // -1 if unknown; mutex held
+
+  std::string camera_frame_, tag_prefix_;
+  ros::Subscriber detections_sub_, timings_sub_, tf_sub_;
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  std::vector<FrameOutput> outputs_;
+  std::unordered_map<uint64_t, int> frame_of_stamp_;
+  std::map<std::string, std::vector<double>> stage_ms_;
+  int expected_ = 0, arrived_ = 0;
+  ros::WallTime last_arrival_;
+};
+
+// Percentile (0..100) of `v` by nearest rank; 0 for an empty vector.
+double percentile(std::vector<double> v, double p);
+double mean(const std::vector<double>& v);
+
+}  // namespace flight
+}  // namespace ravven_tag
