@@ -9,11 +9,20 @@
 // this program publishes the bag's frames into it restamped with ros::Time::now(), so messages
 // travel as shared pointers exactly as inside a nodelet manager.
 //
+// The fpga backend (issue 5): FpgaFrontend + QuadDecodePose as launch/include/fpga_backend.launch
+// loads them, reading an emulated device file that this program writes with the bit-exact model
+// (fpga::EmulatedDevice, as fpga_emulator does) in place of publishing the image. On the Zynq that
+// model's work is the FPGA's, so it runs on the publishing thread, whose CPU is excluded from the
+// pipeline's and reported on its own ("device ms/f"); the pipeline's CPU is then what the ARM
+// would spend: reading + decoding the buffers (FpgaFrontend's device thread) and the back end.
+// The list of frame N rides in frame N+1, so its detections come one frame period later.
+//
 // --monitor NS instead attaches to a pipeline started elsewhere (pipeline.launch fed by
 // `rosbag play`, as demo_flight.sh does): it publishes nothing, prints each frame's detections
 // and the camera track they imply, and measures latency from the image's arrival here.
 #include <sys/resource.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -31,6 +40,8 @@
 #include "common/flight_bag.h"
 #include "common/flight_bench.h"
 #include "common/flight_plot.h"
+#include "common/ros_conversions.h"
+#include "ravven_tag/fpga/emulated_device.h"
 
 using namespace ravven_tag;
 using namespace ravven_tag::flight;
@@ -41,16 +52,18 @@ constexpr double kMaxDropFraction = 0.05;  // the "sustained rate" criterion
 constexpr double kMaxRateFactor = 64.0;    // the search stops doubling here
 constexpr int kBisections = 4;
 constexpr double kNearM = 3.0;             // pose error statistics over tags nearer than this
+constexpr int kFpgaBuffers = 4;            // the emulated device's ring (fpga_emulator's default)
 
 struct Options {
   std::string bag, out = "bag_bench_out", monitor_ns;
-  std::vector<std::string> backends = {"chain", "fused", "apriltag3"};
+  std::vector<std::string> backends = {"chain", "fused", "apriltag3", "fpga"};
   double rate = 1.0;
   int frames = 0;            // 0 = all
   int search_frames = 240;
   int search_start = 180;    // frame the search passes start at (3 s in: past the first hover)
   bool search = true;
-  int threads = 4;
+  int workers = 4;            // the manager's callback threads (pipeline.launch num_worker_threads)
+  int threads = 1;            // ~threads of every ravven nodelet (pipeline.launch threads)
   int queue_size = 5;
   double tag_size = 0.16;
   std::string families = "tag36h11";
@@ -73,6 +86,9 @@ std::vector<NodeletSpec> nodeletsOf(const std::string& backend) {
   }
   if (backend == "fused") return {{"detector", "ravven_tag/Detector"}};
   if (backend == "apriltag3") return {{"apriltag3_detector", "ravven_tag/AprilTag3Detector"}};
+  if (backend == "fpga") {
+    return {{"fpga_frontend", "ravven_tag/FpgaFrontend"}, {"quad_decode_pose", "ravven_tag/QuadDecodePose"}};
+  }
   return {};
 }
 
@@ -81,6 +97,7 @@ struct PassResult {
   int published = 0, detected = 0, dropped = 0, detections = 0, frames_with_tags = 0;
   std::vector<double> det_latency_ms, tf_latency_ms;
   double cpu_s = 0.0, wall_s = 0.0;
+  double device_cpu_s = 0.0;  // fpga: the emulated device's model (excluded from cpu_s)
   std::map<std::string, std::vector<double>> stage_ms;
   std::vector<FrameOutput> outputs;
   double dropFraction() const { return published > 0 ? static_cast<double>(dropped) / published : 1.0; }
@@ -126,9 +143,36 @@ void summarize(const std::vector<FrameOutput>& outputs, PassResult* r) {
   }
 }
 
+// What feeds a backend: the image topic, or (fpga) the emulated device written with the model.
+struct Feed {
+  FramePublisher* pub = nullptr;
+  fpga::EmulatedDevice* device = nullptr;  // fpga: frames go here; only camera_info is published
+  // Frames by which the detections lag the input (fpga: 1, the list rides in the next frame).
+  int lag() const { return device ? 1 : 0; }
+  // Feeds frame f stamped `stamp`; adds the device model's CPU time (this thread) to *device_cpu_s.
+  void feed(const FlightBag& bag, int f, const ros::Time& stamp, double* device_cpu_s) {
+    if (!device) {
+      pub->publish(bag, f, stamp);
+      return;
+    }
+    pub->publishInfo(bag, f, stamp);
+    if (f < 0 || f >= static_cast<int>(bag.images.size()) || !bag.images[f]) return;
+    PixelFormat format;
+    ImageView<const uint8_t> in;
+    if (!imageView(*bag.images[f], &format, &in).ok()) return;
+    const double c0 = cpuSeconds(RUSAGE_THREAD);
+    fpga::EmulatedFrameReport rep;
+    const Status st = device->writeFrame(in, format, &rep, stamp.toNSec());
+    *device_cpu_s += cpuSeconds(RUSAGE_THREAD) - c0;
+    if (!st.ok()) std::fprintf(stderr, "[bag_bench] emulated device: %s\n", st.message.c_str());
+  }
+};
+
 // Publishes frames [first, first + count) at rate_x times the bag's rate (lockstep: each frame
-// only after the previous one's detections arrived), then waits for the stragglers.
-PassResult runPass(const FlightBag& bag, FramePublisher* pub, OutputMonitor* mon, int first, int count,
+// only after the previous one's detections arrived), then waits for the stragglers. With a lag
+// (fpga), lockstep waits for the frame `lag` before, and `lag` more frames (the last one again,
+// with stamps nobody expects) carry the last lists out.
+PassResult runPass(const FlightBag& bag, Feed* feed, OutputMonitor* mon, int first, int count,
                    double rate_x, bool lockstep) {
   PassResult r;
   r.rate_x = rate_x;
@@ -145,8 +189,16 @@ PassResult runPass(const FlightBag& bag, FramePublisher* pub, OutputMonitor* mon
     }
     const ros::Time stamp = ros::Time::now();
     mon->expect(f, stamp);
-    pub->publish(bag, f, stamp);
-    if (lockstep) mon->waitFor(f, 2.0);
+    feed->feed(bag, f, stamp, &r.device_cpu_s);
+    if (lockstep && k >= feed->lag()) mon->waitFor(f - feed->lag(), 2.0);
+  }
+  for (int k = 0; k < feed->lag() && count > 0 && ros::ok(); ++k) {
+    if (!lockstep) {
+      const ros::WallTime due = start + ros::WallDuration((count + k) * period);
+      const ros::WallDuration wait = due - ros::WallTime::now();
+      if (wait > ros::WallDuration(0)) wait.sleep();
+    }
+    feed->feed(bag, first + count - 1, ros::Time::now(), &r.device_cpu_s);
   }
   mon->drain(1.0, 10.0);
   const ros::WallTime end = std::max(mon->lastArrival(), start);
@@ -181,10 +233,10 @@ void poseStats(const FlightBag& bag, const PassResult& r, PoseStats* s) {
   }
 }
 
-bool waitForConnections(FramePublisher* pub, OutputMonitor* mon, double timeout_s) {
+bool waitForConnections(const Feed& feed, OutputMonitor* mon, double timeout_s) {
   const ros::WallTime start = ros::WallTime::now();
   while (ros::ok() && (ros::WallTime::now() - start).toSec() < timeout_s) {
-    if (pub->imageSubscribers() > 0 && mon->detectionPublishers() > 0) return true;
+    if ((feed.device || feed.pub->imageSubscribers() > 0) && mon->detectionPublishers() > 0) return true;
     ros::WallDuration(0.05).sleep();
   }
   return false;
@@ -203,11 +255,47 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
   nh.setParam(det + "/tag_size", opt.tag_size);
   nh.setParam(det + "/publish_tf", true);
   nh.setParam(det + "/tag_frame_prefix", std::string("tag_"));
-  for (const NodeletSpec& n : nodelets) nh.setParam(ns + "/" + n.name + "/queue_size", opt.queue_size);
+  for (const NodeletSpec& n : nodelets) {
+    nh.setParam(ns + "/" + n.name + "/queue_size", opt.queue_size);
+    nh.setParam(ns + "/" + n.name + "/threads", opt.threads);
+  }
+  if (backend == "apriltag3") nh.setParam(det + "/nthreads", opt.threads);
 
   const int frames = static_cast<int>(bag.images.size());
   FramePublisher pub(nh, ns + "/image", ns + "/camera_info");
   OutputMonitor mon(nh, ns, opt.camera_frame, "tag_", frames);
+  Feed feed;
+  feed.pub = &pub;
+  std::unique_ptr<fpga::EmulatedDevice> device;
+  std::string device_path;
+  if (backend == "fpga") {
+    // The device file exists before FpgaFrontend opens it; frames are the bag's size.
+    ImageView<const uint8_t> first_view;
+    PixelFormat format;
+    for (const auto& img : bag.images) {
+      if (img && imageView(*img, &format, &first_view).ok()) break;
+    }
+    device_path = "/tmp/bag_bench_fpga_" + std::to_string(::getpid());
+    const Status st = fpga::EmulatedDevice::create(device_path, first_view.width, first_view.height,
+                                                   kFpgaBuffers, &device);
+    if (!st.ok()) {
+      res.error = "emulated device: " + st.message;
+      return res;
+    }
+    feed.device = device.get();
+    const std::string fe = ns + "/" + nodelets.front().name;
+    nh.setParam(fe + "/source", std::string("file"));
+    nh.setParam(fe + "/device", device_path);
+    nh.setParam(fe + "/frame_id", opt.camera_frame);
+    // The gaps between passes (drain, search) are not stalls of a streaming camera.
+    nh.setParam(fe + "/stall_timeout", 30.0);
+  }
+  struct RemoveFile {
+    std::string path;
+    ~RemoveFile() {
+      if (!path.empty()) std::remove(path.c_str());
+    }
+  } remove_device{device_path};
   std::vector<std::string> loaded;
   for (const NodeletSpec& n : nodelets) {
     const std::string name = ns + "/" + n.name;
@@ -218,25 +306,25 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
     }
     loaded.push_back(name);
   }
-  if (!waitForConnections(&pub, &mon, 10.0)) {
+  if (!waitForConnections(feed, &mon, 10.0)) {
     res.error = "the nodelets did not connect within 10 s";
     for (const std::string& l : loaded) loader->unload(l);
     return res;
   }
   // Warm-up (first-frame allocations, connection set-up of the chain's inner topics).
-  runPass(bag, &pub, &mon, 0, std::min(frames, 10), 1.0, true);
+  runPass(bag, &feed, &mon, 0, std::min(frames, 10), 1.0, true);
 
   const int count = opt.frames > 0 ? std::min(opt.frames, frames) : frames;
   std::fprintf(stderr, "[bag_bench] %s: %d frames at %.2gx (%.0f Hz)\n", backend.c_str(), count,
                opt.rate, bag.rate_hz * opt.rate);
-  res.main = runPass(bag, &pub, &mon, 0, count, opt.rate, false);
+  res.main = runPass(bag, &feed, &mon, 0, count, opt.rate, false);
   poseStats(bag, res.main, &res.pose);
 
   if (opt.search) {
     const int first = std::min(opt.search_start, std::max(0, frames - opt.search_frames));
     const int n = std::min(opt.search_frames, frames - first);
     auto passes = [&](double x) {
-      const PassResult p = runPass(bag, &pub, &mon, first, n, x, false);
+      const PassResult p = runPass(bag, &feed, &mon, first, n, x, false);
       std::fprintf(stderr, "[bag_bench] %s: %6.2fx (%6.0f Hz): %3d/%d dropped (%.1f%%)\n", backend.c_str(), x,
                    x * bag.rate_hz, p.dropped, p.published, 100.0 * p.dropFraction());
       return p.dropFraction() < kMaxDropFraction;
@@ -299,9 +387,30 @@ const BackendResult* find(const std::vector<BackendResult>& rs, const std::strin
   return nullptr;
 }
 
+// Frames that both a and b detected (*both) and whose detections are equal (*same): ids, corners,
+// pose, in order (the chain, fused and fpga backends run the same back end on the same segments).
+void sameDetections(const BackendResult& a, const BackendResult& b, int* both, int* same) {
+  *both = *same = 0;
+  const size_t n = std::min(a.main.outputs.size(), b.main.outputs.size());
+  for (size_t f = 0; f < n; ++f) {
+    const FrameOutput& x = a.main.outputs[f];
+    const FrameOutput& y = b.main.outputs[f];
+    if (!x.detected || !y.detected || !x.detections || !y.detections) continue;
+    ++*both;
+    const auto& dx = x.detections->detections;
+    const auto& dy = y.detections->detections;
+    bool eq = dx.size() == dy.size();
+    for (size_t i = 0; eq && i < dx.size(); ++i) {
+      eq = dx[i].id == dy[i].id && dx[i].corners == dy[i].corners && dx[i].pose.pose.pose == dy[i].pose.pose.pose;
+    }
+    if (eq) ++*same;
+  }
+}
+
 void printReport(const Options& opt, const FlightBag& bag, const std::vector<BackendResult>& rs) {
-  std::printf("\nbag_bench: %s, %zu frames at %.0f Hz, playback %.2gx; latency = image stamp -> arrival\n",
-              opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate);
+  std::printf("\nbag_bench: %s, %zu frames at %.0f Hz, playback %.2gx, ~threads %d, %d worker threads; "
+              "latency = image stamp -> arrival\n",
+              opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate, opt.threads, opt.workers);
   std::printf("%-10s %7s %7s %6s %9s %9s %9s %9s %9s %7s %11s %8s %8s %8s\n", "backend", "frames", "dropped",
               "dets", "det_mean", "det_p99", "tf_mean", "tf_p99", "cpu_ms/f", "%core", "max_rate", "pos_cm",
               "pos_p95", "rot_deg");
@@ -338,6 +447,25 @@ void printReport(const Options& opt, const FlightBag& bag, const std::vector<Bac
                   ratio(mean(r.main.det_latency_ms), mean(ref->main.det_latency_ms)),
                   ratio(r.max_rate_x, ref->max_rate_x),
                   ratio(r.main.detections, ref->main.detections), ratio(mean(r.pose.pos_cm), mean(ref->pose.pos_cm)));
+    }
+  }
+
+  if (const BackendResult* chain = find(rs, "chain")) {
+    std::printf("\nagainst the chain (same run): cpu = pipeline CPU per frame (fpga: decode + back end; its\n"
+                "emulated device's model is the FPGA's work, shown apart); same = frames whose detections equal\n"
+                "the chain's (ids, corners, pose), of the frames both detected\n");
+    std::printf("%-10s %9s %9s %11s %9s %13s\n", "backend", "cpu_ms/f", "vs chain", "device_ms/f", "det_p99",
+                "same frames");
+    const double chain_cpu = chain->main.cpu_s / std::max(1, chain->main.published);
+    for (const BackendResult& r : rs) {
+      if (!r.ok) continue;
+      const double cpu = r.main.cpu_s / std::max(1, r.main.published);
+      int both = 0, same = 0;
+      sameDetections(*chain, r, &both, &same);
+      char dev[32] = "-";
+      if (r.main.device_cpu_s > 0) std::snprintf(dev, sizeof(dev), "%.2f", 1e3 * r.main.device_cpu_s / std::max(1, r.main.published));
+      std::printf("%-10s %9.2f %9.2f %11s %7.2fms %6d / %-5d\n", r.backend.c_str(), 1e3 * cpu,
+                  chain_cpu > 0 ? cpu / chain_cpu : 0.0, dev, percentile(r.main.det_latency_ms, 99), same, both);
     }
   }
 
@@ -390,6 +518,7 @@ bool writeJson(const Options& opt, const FlightBag& bag, const std::vector<Backe
   if (!f) return false;
   std::fprintf(f, "{\n  \"bag\": \"%s\",\n  \"frames\": %zu,\n  \"bag_rate_hz\": %.3f,\n  \"rate\": %.4g,\n",
                opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate);
+  std::fprintf(f, "  \"threads\": %d,\n  \"workers\": %d,\n", opt.threads, opt.workers);
   std::fprintf(f, "  \"max_drop_fraction\": %.3f,\n  \"near_m\": %.2f,\n  \"backends\": {", kMaxDropFraction, kNearM);
   bool first = true;
   for (const BackendResult& r : rs) {
@@ -405,6 +534,7 @@ bool writeJson(const Options& opt, const FlightBag& bag, const std::vector<Backe
                  "      \"detection_latency_ms\": {\"mean\": %.4f, \"p50\": %.4f, \"p99\": %.4f},\n"
                  "      \"tf_latency_ms\": {\"mean\": %.4f, \"p50\": %.4f, \"p99\": %.4f},\n"
                  "      \"cpu_s\": %.4f, \"wall_s\": %.4f, \"cpu_ms_per_frame\": %.4f, \"core_percent\": %.2f,\n"
+                 "      \"device_cpu_ms_per_frame\": %.4f,\n"
                  "      \"max_rate_x\": %.4f, \"max_rate_hz\": %.2f, \"max_rate_capped\": %s,\n"
                  "      \"position_error_cm\": {\"mean\": %.4f, \"p50\": %.4f, \"p95\": %.4f, \"n\": %zu, \"all_mean\": %.4f},\n"
                  "      \"rotation_error_deg\": {\"mean\": %.4f, \"p50\": %.4f, \"p95\": %.4f},\n"
@@ -413,7 +543,8 @@ bool writeJson(const Options& opt, const FlightBag& bag, const std::vector<Backe
                  m.published, m.dropped, m.detections, m.frames_with_tags, mean(m.det_latency_ms),
                  percentile(m.det_latency_ms, 50), percentile(m.det_latency_ms, 99), mean(m.tf_latency_ms),
                  percentile(m.tf_latency_ms, 50), percentile(m.tf_latency_ms, 99), m.cpu_s, m.wall_s,
-                 1e3 * m.cpu_s / std::max(1, m.published), 100.0 * m.cpu_s / m.wall_s, r.max_rate_x,
+                 1e3 * m.cpu_s / std::max(1, m.published), 100.0 * m.cpu_s / m.wall_s,
+                 1e3 * m.device_cpu_s / std::max(1, m.published), r.max_rate_x,
                  r.max_rate_x * bag.rate_hz, r.max_rate_capped ? "true" : "false", mean(r.pose.pos_cm),
                  percentile(r.pose.pos_cm, 50), percentile(r.pose.pos_cm, 95), r.pose.pos_cm.size(),
                  mean(r.pose.pos_cm_all), mean(r.pose.rot_deg), percentile(r.pose.rot_deg, 50),
@@ -587,12 +718,13 @@ int runMonitor(const Options& opt, const FlightBag& bag) {
 
 void usage(FILE* f) {
   std::fprintf(f,
-               "usage: rosrun ravven_tag bag_bench BAG [--backend chain|fused|apriltag3|all] [--rate R]\n"
+               "usage: rosrun ravven_tag bag_bench BAG [--backend chain|fused|apriltag3|fpga|all] [--rate R]\n"
                "                                   [--out DIR] [--frames N] [--search-frames N] [--no-search]\n"
-               "                                   [--threads N] [--queue-size N] [--tag-size M] [--families F]\n"
+               "                                   [--threads N] [--workers N] [--queue-size N] [--tag-size M]\n"
+               "                                   [--families F]\n"
                "       rosrun ravven_tag bag_bench BAG --monitor NS [--out DIR]\n"
                "Needs a running ROS master (roscore); run it with rosrun.\n"
-               "Plays BAG (e.g. from make_flight_bag) through the real nodelets of each backend (all three by\n"
+               "Plays BAG (e.g. from make_flight_bag) through the real nodelets of each backend (all four by\n"
                "default, one after the other, loaded in this process as pipeline.launch loads them) at R times\n"
                "the bag's rate (default 1), restamped with the current time, and reports: latency image stamp ->\n"
                "tag_detections and -> tf (mean, p99), frames dropped, CPU (ms per frame, %% of one core, this\n"
@@ -600,6 +732,10 @@ void usage(FILE* f) {
                "1x, then bisection, over --search-frames frames), detections, and the tag-relative pose error\n"
                "against the bag's ground truth tf. Ratios against apriltag3. Writes DIR/bag_bench.json and\n"
                "DIR/flight_track.png (default DIR: bag_bench_out).\n"
+               "--threads N: ~threads of every nodelet (apriltag3: ~nthreads), default 1; --workers N: the\n"
+               "manager's callback threads (num_worker_threads), default 4.\n"
+               "fpga: FpgaFrontend + QuadDecodePose on an emulated device file that this program writes with the\n"
+               "bit-exact model (the FPGA's work: its CPU is reported apart as device ms/f, not in cpu_ms/f).\n"
                "--monitor NS: load nothing, publish nothing; watch the bag's image topic and NS/tag_detections of a\n"
                "pipeline fed by `rosbag play BAG` (demo.launch), print the detections and the camera track, then the\n"
                "same summary, JSON and plot (latency from the image's arrival here).\n");
@@ -639,11 +775,11 @@ int main(int argc, char** argv) {
     } else if (a == "--backend") {
       const std::string b = text();
       if (b == "all") {
-        opt.backends = {"chain", "fused", "apriltag3"};
+        opt.backends = {"chain", "fused", "apriltag3", "fpga"};
       } else if (!nodeletsOf(b).empty()) {
         opt.backends = {b};
       } else {
-        std::fprintf(stderr, "bag_bench: unknown backend '%s' (chain, fused, apriltag3, all)\n", b.c_str());
+        std::fprintf(stderr, "bag_bench: unknown backend '%s' (chain, fused, apriltag3, fpga, all)\n", b.c_str());
         return 2;
       }
     } else if (a == "--rate") {
@@ -660,6 +796,8 @@ int main(int argc, char** argv) {
       opt.search = false;
     } else if (a == "--threads") {
       value(1, 64, &v), opt.threads = static_cast<int>(v);
+    } else if (a == "--workers") {
+      value(1, 64, &v), opt.workers = static_cast<int>(v);
     } else if (a == "--queue-size") {
       value(1, 1000, &v), opt.queue_size = static_cast<int>(v);
     } else if (a == "--tag-size") {
@@ -697,7 +835,7 @@ int main(int argc, char** argv) {
   spinner.start();
   if (!opt.monitor_ns.empty()) return runMonitor(opt, bag);
 
-  ros::NodeHandle("~").setParam("num_worker_threads", opt.threads);
+  ros::NodeHandle("~").setParam("num_worker_threads", opt.workers);
   std::vector<BackendResult> results;
   {
     nodelet::Loader loader(false);

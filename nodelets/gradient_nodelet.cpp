@@ -36,7 +36,8 @@ class GradientNodelet : public StageNodelet {
 
     std::vector<StageTiming> timings;
     StageClock clock(&timings);
-    sensor_msgs::Image::Ptr out = boost::make_shared<sensor_msgs::Image>();
+    sensor_msgs::Image::Ptr out =
+        pool_.acquire(static_cast<std::size_t>(smoothed.width) * smoothed.height * 2 * sizeof(int16_t));
     allocatePlanes<int16_t>(msg->header, smoothed.width, smoothed.height, 2, out.get());
     ImageView<int16_t> magnitude, theta;
     st = planeView(*out, 2, 0, &magnitude);
@@ -61,6 +62,7 @@ class GradientNodelet : public StageNodelet {
 
   ros::Subscriber smoothed_sub_;
   ros::Publisher planes_pub_;
+  ImagePool pool_;
   DebugOutputs debug_;
   FrontEndFrame debug_frame_;
 };

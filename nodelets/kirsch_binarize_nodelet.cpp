@@ -105,7 +105,8 @@ class KirschBinarizeNodelet : public StageNodelet {
     const FrameStatistics thresholds_from =
         options.statistics_mode == StatisticsMode::kCurrentFrame ? stats : previous_;
     previous_ = stats;
-    sensor_msgs::Image::Ptr out = boost::make_shared<sensor_msgs::Image>();
+    sensor_msgs::Image::Ptr out =
+        pool_.acquire(static_cast<std::size_t>(gray.width) * gray.height * kNumDirections);
     allocatePlanes<uint8_t>(gray_msg->header, gray.width, gray.height, kNumDirections, out.get());
     std::array<ImageView<uint8_t>, kNumDirections> bw;
     for (int d = 0; d < kNumDirections && st.ok(); ++d)
@@ -141,6 +142,7 @@ class KirschBinarizeNodelet : public StageNodelet {
   message_filters::Subscriber<sensor_msgs::Image> gray_sub_, gradient_sub_;
   std::unique_ptr<message_filters::Synchronizer<Policy>> sync_;
   ros::Publisher planes_pub_;
+  ImagePool pool_;
   DebugOutputs debug_;
   FrontEndFrame debug_frame_;
 

@@ -18,6 +18,7 @@ void usage(FILE* f) {
   std::fprintf(f,
                "usage: rosrun ravven_tag make_flight_bag OUT.bag [--seconds S] [--start S] [--seed N]\n"
                "                                         [--supersample N] [--no-compress] [--png DIR]\n"
+               "                                         [--map FILE]\n"
                "       rosrun ravven_tag make_flight_bag --live [--seconds S] [--start S] [--seed N]\n"
                "                                         [--rate HZ] [--loops N]\n"
                "Renders a deterministic synthetic flight: a 752x480 mono8 camera at 60 Hz over a\n"
@@ -26,7 +27,9 @@ void usage(FILE* f) {
                "15 s (900 frames, ~330 MB raw, LZ4-compressed chunks). The bag holds\n"
                "/camera/image_raw, /camera/camera_info, /tf (map -> camera, ground truth) and\n"
                "/tf_static (map -> tag_<id>). Progress on stderr. --png DIR also writes one frame a\n"
-               "second as DIR/flight_<frame>.png (to look at).\n"
+               "second as DIR/flight_<frame>.png (to look at). The floor's tag map (docs/tag_map.md,\n"
+               "native format, for the Localizer) is written beside the bag as OUT_map.yaml\n"
+               "(OUT.bag -> OUT_map.yaml), or to --map FILE; --map FILE without OUT.bag writes the map only.\n"
                "--live: needs a ROS master; renders the frames first, then publishes `image` and\n"
                "`camera_info` (remappable) at --rate (default 60) stamped with the current time,\n"
                "--loops times (0 = until shut down, the default).\n");
@@ -75,7 +78,7 @@ int main(int argc, char** argv) {
   // ros::init strips remapping arguments (image:=...) before the flags are read.
   ros::init(argc, argv, "make_flight_bag", ros::init_options::AnonymousName);
   ravven_tag::flight::FlightSpec spec;
-  std::string out, png_dir;
+  std::string out, png_dir, map_path;
   bool live = false, compress = true;
   double rate_hz = 60.0;
   int loops = 0;
@@ -88,6 +91,12 @@ int main(int argc, char** argv) {
       live = true;
     } else if (a == "--no-compress") {
       compress = false;
+    } else if (a == "--map") {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "make_flight_bag: --map needs a file\n");
+        return 2;
+      }
+      map_path = argv[++i];
     } else if (a == "--png") {
       if (i + 1 >= argc) {
         std::fprintf(stderr, "make_flight_bag: --png needs a directory\n");
@@ -131,6 +140,16 @@ int main(int argc, char** argv) {
     }
   }
   if (live) return runLive(spec, rate_hz, loops);
+  if (out.empty() && !map_path.empty()) {
+    // The map alone (for a bag written before the maps were).
+    const ravven_tag::Status map_st = ravven_tag::flight::writeFlightMap(spec, map_path);
+    if (!map_st.ok()) {
+      std::fprintf(stderr, "make_flight_bag: %s\n", map_st.toString().c_str());
+      return 1;
+    }
+    std::fprintf(stderr, "make_flight_bag: wrote the tag map %s\n", map_path.c_str());
+    return 0;
+  }
   if (out.empty()) {
     usage(stderr);
     return 2;
@@ -163,6 +182,13 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "make_flight_bag: %s\n", st.toString().c_str());
     return 1;
   }
+  if (map_path.empty()) map_path = ravven_tag::flight::flightMapPath(out);
+  st = ravven_tag::flight::writeFlightMap(spec, map_path);
+  if (!st.ok()) {
+    std::fprintf(stderr, "make_flight_bag: %s\n", st.toString().c_str());
+    return 1;
+  }
+  std::fprintf(stderr, "make_flight_bag: wrote the tag map %s\n", map_path.c_str());
   const int frames = ravven_tag::flight::frameCount(spec);
   std::fprintf(stderr,
                "make_flight_bag: wrote %s: %d frames (%.1f s at %.0f Hz), %.1f tags fully in view "

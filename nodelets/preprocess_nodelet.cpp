@@ -54,7 +54,7 @@ class PreprocessNodelet : public StageNodelet {
       gray_msg = msg;
       gray = in;
     } else {
-      sensor_msgs::Image::Ptr out = boost::make_shared<sensor_msgs::Image>();
+      sensor_msgs::Image::Ptr out = gray_pool_.acquire(static_cast<std::size_t>(in.width) * in.height);
       allocatePlanes<uint8_t>(msg->header, in.width, in.height, 1, out.get());
       ImageView<uint8_t> g;
       st = planeView(*out, 1, 0, &g);
@@ -63,7 +63,8 @@ class PreprocessNodelet : public StageNodelet {
       gray_msg = out;
       gray = g;
     }
-    sensor_msgs::Image::Ptr smoothed = boost::make_shared<sensor_msgs::Image>();
+    sensor_msgs::Image::Ptr smoothed =
+        smoothed_pool_.acquire(static_cast<std::size_t>(in.width) * in.height * sizeof(int16_t));
     allocatePlanes<int16_t>(msg->header, in.width, in.height, 1, smoothed.get());
     ImageView<int16_t> s;
     st = planeView(*smoothed, 1, 0, &s);
@@ -89,6 +90,7 @@ class PreprocessNodelet : public StageNodelet {
   std::unique_ptr<ReconfigureServer> reconfigure_;
   ros::Subscriber image_sub_;
   ros::Publisher gray_pub_, smoothed_pub_;
+  ImagePool gray_pool_, smoothed_pool_;
   DebugOutputs debug_;
   FrontEndFrame debug_frame_;
 };

@@ -74,6 +74,10 @@ if [ -n "$peer" ] && [ -d "$peer/apriltag-test" ]; then
 fi
 
 echo
+echo "== the flight: a synthetic 60 Hz flight bag played through pipeline.launch (the fused nodelet)"
+bash "$(dirname "${BASH_SOURCE[0]}")/demo_flight.sh" "$out/flight" fused || status=1
+
+echo
 echo "Detections drawn (outline, corner 0 in red, family and id), one folder per backend:"
 for f in "$out"/detections/ravven/*_detections.png; do echo "  $f"; done
 echo "  (the same names under $out/detections/apriltag3/)"
@@ -87,4 +91,5 @@ echo "  (also kirsch_/binary_/segments_ NW, W, SW in the same folder)"
 for f in "${peer_outputs[@]}"; do
   [ -e "$f" ] && echo "  $f"
 done
+echo "The flight: $out/flight/flight_track.png (estimated against true position), $out/flight/bag_bench.json"
 exit $status

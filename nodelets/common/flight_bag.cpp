@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include <boost/make_shared.hpp>
 #include <rosbag/bag.h>
@@ -261,6 +262,41 @@ bool cameraPositionFromTag(const FlightBag& bag, int tag_id, const Eigen::Isomet
   if (it == bag.map_from_tag.end()) return false;
   *map_position = (it->second * camera_from_tag.inverse()).translation();
   return true;
+}
+
+std::string flightMapYaml(const FlightSpec& spec) {
+  std::string y =
+      "# Tag map of the synthetic flight (make_flight_bag, docs/flight_bag.md; format: docs/tag_map.md,\n"
+      "# native). Floor tags face up, apriltag_ros tag frame: map -> tag_<id> as in the bag's /tf_static.\n"
+      "frame_id: map\n"
+      "tags:\n";
+  char line[256];
+  for (const FlightTag& tag : flightTags(spec)) {
+    const Eigen::Vector3d p = tag.map_from_tag.translation();
+    const Eigen::Quaterniond q(tag.map_from_tag.linear());
+    std::snprintf(line, sizeof(line),
+                  "  - {id: %d, size: %.6f, pose: {x: %.6f, y: %.6f, z: %.6f, qw: %.9f, qx: %.9f, qy: %.9f, "
+                  "qz: %.9f}}\n",
+                  tag.id, tag.size_m, p.x(), p.y(), p.z(), q.w(), q.x(), q.y(), q.z());
+    y += line;
+  }
+  return y;
+}
+
+std::string flightMapPath(const std::string& bag_path) {
+  const std::string ext = ".bag";
+  const bool has_ext = bag_path.size() > ext.size() &&
+                       bag_path.compare(bag_path.size() - ext.size(), ext.size(), ext) == 0;
+  return (has_ext ? bag_path.substr(0, bag_path.size() - ext.size()) : bag_path) + "_map.yaml";
+}
+
+Status writeFlightMap(const FlightSpec& spec, const std::string& path) {
+  const std::string yaml = flightMapYaml(spec);
+  FILE* f = std::fopen(path.c_str(), "w");
+  if (!f) return Status::Error(StatusCode::kIoError, "cannot write the map " + path);
+  const bool ok = std::fwrite(yaml.data(), 1, yaml.size(), f) == yaml.size();
+  if (std::fclose(f) != 0 || !ok) return Status::Error(StatusCode::kIoError, "cannot write the map " + path);
+  return Status::Ok();
 }
 
 }  // namespace flight

@@ -41,6 +41,14 @@ sensor_msgs::ImagePtr imageMsg(const cv::Mat& image, double stamp_s);
 Status writeFlightBag(const FlightSpec& spec, const std::string& path, bool compress,
                       const std::function<void(const FrameTruth&, const cv::Mat& image, int frames)>& progress);
 
+// The flight's tag map (tag_map.h native format: frame_id map, one `tags:` entry per floor tag
+// with its exact map -> tag_<id> pose in apriltag_ros's tag frame, as in /tf_static), the map
+// the Localizer needs to fly the bag. flightMapPath: where make_flight_bag writes it beside a bag
+// (OUT.bag -> OUT_map.yaml). Errors: the file cannot be written. Never throws.
+std::string flightMapYaml(const FlightSpec& spec);
+std::string flightMapPath(const std::string& bag_path);
+Status writeFlightMap(const FlightSpec& spec, const std::string& path);
+
 struct FlightBag {
   std::vector<sensor_msgs::ImageConstPtr> images;       // in bag order (empty if not loaded)
   std::vector<sensor_msgs::CameraInfoConstPtr> infos;   // the latest info at each image

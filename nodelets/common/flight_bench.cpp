@@ -30,6 +30,14 @@ bool FramePublisher::publish(const FlightBag& bag, int frame, const ros::Time& s
   return true;
 }
 
+bool FramePublisher::publishInfo(const FlightBag& bag, int frame, const ros::Time& stamp) {
+  if (frame < 0 || frame >= static_cast<int>(bag.infos.size()) || !bag.infos[frame]) return false;
+  auto info = boost::make_shared<sensor_msgs::CameraInfo>(*bag.infos[frame]);
+  info->header.stamp = stamp;
+  info_pub_.publish(info);
+  return true;
+}
+
 OutputMonitor::OutputMonitor(ros::NodeHandle nh, const std::string& ns, const std::string& camera_frame,
                              const std::string& tag_prefix, int frames)
     : camera_frame_(camera_frame), tag_prefix_(tag_prefix) {

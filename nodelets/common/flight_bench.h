@@ -35,6 +35,8 @@ class FramePublisher {
   // Publishes camera_info then the image of `frame`, both stamped `stamp`. False when the bag has
   // no image loaded for it.
   bool publish(const FlightBag& bag, int frame, const ros::Time& stamp);
+  // Publishes only the camera_info of `frame` (the fpga backend's images go to the device).
+  bool publishInfo(const FlightBag& bag, int frame, const ros::Time& stamp);
   // Subscribers of the image topic (a pipeline that has not subscribed yet would miss frames).
   uint32_t imageSubscribers() const { return image_pub_.getNumSubscribers(); }
 

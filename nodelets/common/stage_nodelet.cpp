@@ -3,6 +3,8 @@
 
 #include "ravven_tag/parallel.h"
 
+#include <boost/make_shared.hpp>
+
 #include <algorithm>
 #include <cinttypes>
 #include <cstdio>
@@ -15,6 +17,20 @@ std::string hexAddress(const void* p) {
   char buf[32];
   std::snprintf(buf, sizeof(buf), "0x%" PRIxPTR, reinterpret_cast<std::uintptr_t>(p));
   return buf;
+}
+
+sensor_msgs::Image::Ptr ImagePool::acquire(std::size_t bytes) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (sensor_msgs::Image::Ptr& m : images_) {
+    // use_count() == 1: only this pool holds it (nobody can get a new reference but through us).
+    if (m.use_count() != 1) continue;
+    if (m->data.size() != bytes) m->data.assign(bytes, 0);
+    return m;
+  }
+  sensor_msgs::Image::Ptr m = boost::make_shared<sensor_msgs::Image>();
+  m->data.resize(bytes);
+  if (images_.size() < kMaxImages) images_.push_back(m);
+  return m;
 }
 
 StageNodelet::~StageNodelet() { diagnostic_timer_.stop(); }
@@ -62,12 +78,12 @@ std::string StageNodelet::relativeTopic(const ros::Publisher& pub) const {
 
 void StageNodelet::noteInput(const std::string& topic, const void* buffer) {
   std::lock_guard<std::mutex> lock(stats_mutex_);
-  in_buffers_[topic] = hexAddress(buffer);
+  in_buffers_[topic] = buffer;
 }
 
 void StageNodelet::noteOutput(const std::string& topic, const void* buffer) {
   std::lock_guard<std::mutex> lock(stats_mutex_);
-  out_buffers_[topic] = hexAddress(buffer);
+  out_buffers_[topic] = buffer;
 }
 
 void StageNodelet::frameDone(const std_msgs::Header& header) {
@@ -192,8 +208,8 @@ void StageNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat) {
   stat.add("warnings", warnings);
   stat.add("segment overflow", segment_overflow_);
   stat.add("dropped pixels", dropped_pixels_);
-  for (const auto& b : in_buffers_) stat.add("in " + b.first + " buffer", b.second);
-  for (const auto& b : out_buffers_) stat.add("out " + b.first + " buffer", b.second);
+  for (const auto& b : in_buffers_) stat.add("in " + b.first + " buffer", hexAddress(b.second));
+  for (const auto& b : out_buffers_) stat.add("out " + b.first + " buffer", hexAddress(b.second));
 }
 
 }  // namespace ravven_tag

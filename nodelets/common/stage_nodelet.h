@@ -44,6 +44,25 @@ const void* bufferOf(const M& m) {
   return &m;
 }
 
+// Output images of one publisher, recycled once nobody holds them. A stage that allocated a
+// fresh message per frame paid, per frame, the allocation, the value-initialization that
+// std::vector::resize does (zeros the stage then overwrites) and, for buffers of a megabyte and
+// more, the page faults of memory glibc had given back (bag_bench: ~3.6 MB a frame in the chain).
+// A message is handed out again only when the pool holds its only reference: every subscriber,
+// synchronizer queue and in-flight callback has let go, so no published message is ever
+// rewritten while anybody can see it. When all are still held, a new one is allocated.
+class ImagePool {
+ public:
+  // A message whose data has `bytes` bytes of unspecified contents (the caller writes all of
+  // them; allocatePlanes() sets the other fields).
+  sensor_msgs::Image::Ptr acquire(std::size_t bytes);
+
+ private:
+  static constexpr std::size_t kMaxImages = 8;  // > queue sizes in flight at 60 Hz
+  std::mutex mutex_;
+  std::vector<sensor_msgs::Image::Ptr> images_;
+};
+
 class StageNodelet : public nodelet::Nodelet {
  public:
   ~StageNodelet() override;
@@ -144,7 +163,8 @@ class StageNodelet : public nodelet::Nodelet {
   ros::Time last_error_time_;
   std::string config_error_;
   std::map<std::string, std::string> warnings_;
-  std::map<std::string, std::string> in_buffers_, out_buffers_;
+  // Formatted only when the diagnostic is published, not per frame.
+  std::map<std::string, const void*> in_buffers_, out_buffers_;
   ros::WallTime last_log_, last_forced_;
 };
 

@@ -14,6 +14,7 @@
 #include <map>
 #include <string>
 
+#include "ros_test_util.h"
 #include "common/ros_conversions.h"
 #include "ravven_tag/SegmentArray.h"
 #include "ravven_tag/TagDetectionArray.h"
@@ -22,26 +23,11 @@
 
 namespace {
 
+using ravven_tag::rostest_util::diagnosticValue;
+using ravven_tag::rostest_util::waitFor;
+
 using namespace ravven_tag;
 using diagnostic_msgs::DiagnosticStatus;
-
-template <typename F>
-bool waitFor(F done, double timeout_s) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    ros::spinOnce();
-    if (done()) return true;
-    ros::WallDuration(0.005).sleep();
-  }
-  ros::spinOnce();
-  return done();
-}
-
-std::string valueOf(const DiagnosticStatus& s, const std::string& key) {
-  for (const auto& kv : s.values)
-    if (kv.key == key) return kv.value;
-  return "";
-}
 
 // Everything the tests share: the demo scene through the core's front end (the expected planes),
 // the latest diagnostic status per nodelet, the latest message per output topic.
@@ -91,7 +77,7 @@ class Harness {
   uint64_t errorsOf(const std::string& node) {
     ros::spinOnce();
     const auto it = diagnostics_.find(node);
-    return it == diagnostics_.end() ? 0 : std::stoull("0" + valueOf(it->second, "errors"));
+    return it == diagnostics_.end() ? 0 : std::stoull("0" + diagnosticValue(it->second, "errors"));
   }
   // Waits for an ERROR status of `node` that counts more errors than `errors_before`.
   ::testing::AssertionResult errorReported(const std::string& node, uint64_t errors_before,
@@ -100,7 +86,7 @@ class Harness {
         [&] {
           const auto it = diagnostics_.find(node);
           return it != diagnostics_.end() && it->second.level == DiagnosticStatus::ERROR &&
-                 std::stoull("0" + valueOf(it->second, "errors")) > errors_before;
+                 std::stoull("0" + diagnosticValue(it->second, "errors")) > errors_before;
         },
         8);
     if (ok) return ::testing::AssertionSuccess() << diagnostics_[node].message;

@@ -17,6 +17,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "ros_test_util.h"
 #include "ravven_tag/SegmentArray.h"
 #include "ravven_tag/TagDetectionArray.h"
 #include "ravven_tag/detection.h"
@@ -26,20 +27,10 @@
 
 namespace {
 
+using ravven_tag::rostest_util::waitFor;
+
 using ravven_tag::SegmentArray;
 using ravven_tag::TagDetectionArray;
-
-template <typename F>
-bool waitFor(F done, double timeout_s) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    ros::spinOnce();
-    if (done()) return true;
-    ros::WallDuration(0.005).sleep();
-  }
-  ros::spinOnce();
-  return done();
-}
 
 class FpgaEmulatedTest : public ::testing::Test {
  protected:

@@ -19,34 +19,20 @@
 #include <sensor_msgs/Image.h>
 #include <std_msgs/String.h>
 
+#include "ros_test_util.h"
 #include "ravven_tag/SegmentArray.h"
 #include "ravven_tag/TagDetectionArray.h"
 #include "ravven_tag/sim/scene.h"
 
 namespace {
 
+using ravven_tag::rostest_util::waitFor;
+using ravven_tag::rostest_util::diagnosticValue;
+
 using ravven_tag::SegmentArray;
 using ravven_tag::TagDetectionArray;
 
 constexpr double kStallTimeout = 0.3;  // fpga_faults.test
-
-template <typename F>
-bool waitFor(F done, double timeout_s) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    ros::spinOnce();
-    if (done()) return true;
-    ros::WallDuration(0.005).sleep();
-  }
-  ros::spinOnce();
-  return done();
-}
-
-std::string valueOf(const diagnostic_msgs::DiagnosticStatus& s, const std::string& key) {
-  for (const auto& kv : s.values)
-    if (kv.key == key) return kv.value;
-  return "";
-}
 
 class FpgaFaultsTest : public ::testing::Test {
  protected:
@@ -109,7 +95,7 @@ class FpgaFaultsTest : public ::testing::Test {
     waitFor([] { return false; }, 0.2);  // the emulator receives it before the next frames
   }
 
-  long counter(const std::string& key) { return std::atol(valueOf(device_, key).c_str()); }
+  long counter(const std::string& key) { return std::atol(diagnosticValue(device_, key).c_str()); }
 
   // Non-empty detection arrays with a stamp after t.
   int detectionsAfter(const ros::Time& t) {
@@ -132,8 +118,8 @@ class FpgaFaultsTest : public ::testing::Test {
 TEST_F(FpgaFaultsTest, FlipsTruncationStallAndFailover) {
   ASSERT_TRUE(waitFor([&] { return detections_sub_.getNumPublishers() > 0 && image_pub_.getNumSubscribers() > 0; }, 60));
   // Streaming, with detections from the FPGA source.
-  ASSERT_TRUE(streamUntil([&] { return detectionsAfter(ros::Time()) >= 3 && valueOf(device_, "state") == "fpga"; }, 60))
-      << "state '" << valueOf(device_, "state") << "', " << detections_.size() << " detection arrays";
+  ASSERT_TRUE(streamUntil([&] { return detectionsAfter(ros::Time()) >= 3 && diagnosticValue(device_, "state") == "fpga"; }, 60))
+      << "state '" << diagnosticValue(device_, "state") << "', " << detections_.size() << " detection arrays";
 
   // Bit flips in the payload of one list: the check word fails, the frame is dropped and counted.
   const long corrupt0 = counter("corrupt frames");
@@ -148,7 +134,7 @@ TEST_F(FpgaFaultsTest, FlipsTruncationStallAndFailover) {
   const long corrupt2 = counter("corrupt frames");
   fault("truncate 40");
   ASSERT_TRUE(streamUntil([&] { return counter("corrupt frames") >= corrupt2 + 1; }, 20));
-  EXPECT_EQ(valueOf(device_, "state"), "fpga");
+  EXPECT_EQ(diagnosticValue(device_, "state"), "fpga");
   // Detections go on after the faults.
   const ros::Time after_faults = ros::Time::now();
   ASSERT_TRUE(streamUntil([&] { return detectionsAfter(after_faults) >= 3; }, 20));
@@ -160,9 +146,9 @@ TEST_F(FpgaFaultsTest, FlipsTruncationStallAndFailover) {
   const ros::Time stalled_at = ros::Time::now();
   ASSERT_TRUE(streamUntil([&] { return counter("stalls") >= stalls0 + 1 && !first_error_wall_.isZero(); }, 20));
   EXPECT_EQ(device_.level, diagnostic_msgs::DiagnosticStatus::ERROR) << device_.message;
-  EXPECT_EQ(valueOf(device_, "state"), "failover");
+  EXPECT_EQ(diagnosticValue(device_, "state"), "failover");
   // The nodelet's own measure: time from the last frame to the report, within 100 ms of the deadline.
-  const double delay = std::atof(valueOf(device_, "stall detected after (s)").c_str());
+  const double delay = std::atof(diagnosticValue(device_, "stall detected after (s)").c_str());
   EXPECT_GE(delay, kStallTimeout);
   EXPECT_LE(delay, kStallTimeout + 0.1);
   // Failover: the CPU front end on /camera/image keeps the detections coming.
@@ -172,7 +158,7 @@ TEST_F(FpgaFaultsTest, FlipsTruncationStallAndFailover) {
 
   // Frames resume: the FPGA source takes over again.
   fault("stall 0");
-  ASSERT_TRUE(streamUntil([&] { return valueOf(device_, "state") == "fpga"; }, 20)) << valueOf(device_, "state");
+  ASSERT_TRUE(streamUntil([&] { return diagnosticValue(device_, "state") == "fpga"; }, 20)) << diagnosticValue(device_, "state");
   EXPECT_NE(device_.level, diagnostic_msgs::DiagnosticStatus::ERROR) << device_.message;
   const long failover_frames = counter("failover frames");
   const long decoded = counter("frames decoded");

@@ -32,11 +32,14 @@
 #include <string>
 #include <vector>
 
+#include "ros_test_util.h"
 #include "ravven_tag/TagDetectionArray.h"
 #include "ravven_tag/localizer.h"
 #include "ravven_tag/tag_map.h"
 
 namespace {
+
+using ravven_tag::rostest_util::waitFor;
 
 using namespace ravven_tag;
 using Mat3 = Eigen::Matrix3d;
@@ -191,18 +194,6 @@ sensor_msgs::CameraInfo cameraInfo() {
   info.P = {c.fx, 0, c.cx, 0, 0, c.fy, c.cy, 0, 0, 0, 1, 0};
   info.R = {1, 0, 0, 0, 1, 0, 0, 0, 1};
   return info;
-}
-
-template <typename F>
-bool waitFor(F done, double timeout_s) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    ros::spinOnce();
-    if (done()) return true;
-    ros::WallDuration(0.005).sleep();
-  }
-  ros::spinOnce();
-  return done();
 }
 
 bool loadNodelet(const std::string& name) {

@@ -12,31 +12,16 @@
 #include <map>
 #include <string>
 
+#include "ros_test_util.h"
 #include "ravven_tag/TagDetectionArray.h"
 #include "ravven_tag/sim/scene.h"
 
 namespace {
 
+using ravven_tag::rostest_util::waitFor;
+using ravven_tag::rostest_util::diagnosticValue;
+
 using ravven_tag::TagDetectionArray;
-
-// Spins until `done()` or the timeout; false on timeout.
-template <typename F>
-bool waitFor(F done, double timeout_s) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    ros::spinOnce();
-    if (done()) return true;
-    ros::WallDuration(0.005).sleep();
-  }
-  ros::spinOnce();
-  return done();
-}
-
-std::string valueOf(const diagnostic_msgs::DiagnosticStatus& s, const std::string& key) {
-  for (const auto& kv : s.values)
-    if (kv.key == key) return kv.value;
-  return "";
-}
 
 class ZeroCopyTest : public ::testing::Test {
  protected:
@@ -135,7 +120,7 @@ TEST_F(ZeroCopyTest, BuffersArePassedAlongTheChainAndChainEqualsFused) {
       [&] {
         for (const auto& n : names) {
           const auto it = diagnostics_.find(n);
-          if (it == diagnostics_.end() || valueOf(it->second, "frames") != std::to_string(kFrames))
+          if (it == diagnostics_.end() || diagnosticValue(it->second, "frames") != std::to_string(kFrames))
             return false;
         }
         return true;
@@ -143,7 +128,7 @@ TEST_F(ZeroCopyTest, BuffersArePassedAlongTheChainAndChainEqualsFused) {
       15))
       << "no diagnostics with frames = " << kFrames << " from every chain nodelet";
   auto value = [&](const std::string& node, const std::string& key) {
-    const std::string v = valueOf(diagnostics_[node], key);
+    const std::string v = diagnosticValue(diagnostics_[node], key);
     EXPECT_FALSE(v.empty()) << node << " has no '" << key << "'";
     EXPECT_NE(v, "0x0") << node << " " << key;
     return v;
@@ -151,7 +136,7 @@ TEST_F(ZeroCopyTest, BuffersArePassedAlongTheChainAndChainEqualsFused) {
   for (const auto& n : names) {
     EXPECT_EQ(diagnostics_[n].level, diagnostic_msgs::DiagnosticStatus::OK)
         << n << ": " << diagnostics_[n].message;
-    EXPECT_EQ(valueOf(diagnostics_[n], "frames dropped"), "0") << n;
+    EXPECT_EQ(diagnosticValue(diagnostics_[n], "frames dropped"), "0") << n;
   }
   // mono8 without padding: Preprocess forwards the input message itself as preprocess/gray.
   EXPECT_EQ(value("chain/preprocess", "out preprocess/gray buffer"),

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Stage 9 `localize` on the synthetic flight (docs/localization.md "On the flight bag"): generates
+# the flight bag and its tag map once (OUTDIR/flight.bag, OUTDIR/flight_map.yaml), runs
+# localize_bench on it for the fused and AprilTag 3 backends (one process, real nodelets + the
+# Localizer nodelet), prints the error table and writes OUTDIR/localize_track.png (estimated track
+# in map against the truth, with the error figures) and OUTDIR/localize.json.
+#   usage: scripts/demo_localize.sh OUTDIR [BACKENDS]     (BACKENDS default fused,apriltag3; or all)
+# Needs the package built and sourced. Starts a roscore when none answers at ROS_MASTER_URI and
+# stops it on exit.
+set -euo pipefail
+export PATH=/usr/bin:/bin:$PATH   # Debian's ROS tools need Debian's python3
+
+OUT=${1:?usage: demo_localize.sh OUTDIR [fused,apriltag3|all]}
+BACKENDS=${2:-fused,apriltag3}
+mkdir -p "$OUT"
+OUT=$(cd "$OUT" && pwd)
+BAG=$OUT/flight.bag
+MAP=$OUT/flight_map.yaml
+
+pids=()
+cleanup() {
+  for ((i = ${#pids[@]} - 1; i >= 0; i--)); do
+    kill -INT "${pids[i]}" 2>/dev/null || true
+    wait "${pids[i]}" 2>/dev/null || true
+  done
+}
+trap cleanup EXIT
+
+if [ ! -s "$BAG" ]; then
+  echo "[demo_localize] generating $BAG (15 s, 900 frames; takes a minute or two)"
+  rosrun ravven_tag make_flight_bag "$BAG.tmp" --map "$MAP" && mv "$BAG.tmp" "$BAG"
+fi
+# A bag made by demo_flight.sh has no map beside it: the map is a function of the spec alone.
+[ -s "$MAP" ] || rosrun ravven_tag make_flight_bag --map "$MAP"
+
+if ! rosnode list >/dev/null 2>&1; then
+  echo "[demo_localize] starting roscore at ${ROS_MASTER_URI:-http://localhost:11311}"
+  roscore -p "$(echo "${ROS_MASTER_URI:-http://localhost:11311}" | sed -E 's/.*:([0-9]+).*/\1/')" \
+    >"$OUT/roscore_localize.log" 2>&1 &
+  pids+=($!)
+  for _ in $(seq 50); do rosnode list >/dev/null 2>&1 && break; sleep 0.2; done
+  rosnode list >/dev/null 2>&1 || { echo "[demo_localize] roscore did not start (see $OUT/roscore_localize.log)"; exit 1; }
+fi
+
+rosrun ravven_tag localize_bench "$BAG" --map "$MAP" --backend "$BACKENDS" --out "$OUT" 2>"$OUT/localize_bench.log"
+echo "[demo_localize] plot: $OUT/localize_track.png  (log: $OUT/localize_bench.log)"
