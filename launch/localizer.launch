@@ -20,7 +20,7 @@
   <arg name="publish_tf" default="true"/>
   <arg name="publish_odometry" default="false"/>
   <arg name="assume_camera_is_base" default="false"/>
-  <arg name="corner_sigma_px" default="0.5" doc="corner noise of the detector, pixels (the covariance scales with its square)"/>
+  <arg name="corner_sigma_px" default="0.2" doc="corner noise of the detector, pixels (the covariance scales with its square); 0.18 px measured on the flight bag by localize_bench (NEES)"/>
   <arg name="mavros" default="false" doc="true: ~pose goes to /mavros/vision_pose/pose_cov"/>
   <arg name="output" default="screen"/>
 

@@ -289,6 +289,11 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
     nh.setParam(fe + "/frame_id", opt.camera_frame);
     // The gaps between passes (drain, search) are not stalls of a streaming camera.
     nh.setParam(fe + "/stall_timeout", 30.0);
+    // Like for like with the chain, whose KirschBinarize thresholds each frame with its own
+    // statistics (the CPU default): the device is configured the same way, so that the
+    // detections can be compared frame by frame (the hardware's previous-frame mode differs on
+    // every frame after a change of light).
+    nh.setParam(fe + "/statistics_mode", 1);
   }
   struct RemoveFile {
     std::string path;

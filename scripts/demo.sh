@@ -76,6 +76,9 @@ fi
 echo
 echo "== the flight: a synthetic 60 Hz flight bag played through pipeline.launch (the fused nodelet)"
 bash "$(dirname "${BASH_SOURCE[0]}")/demo_flight.sh" "$out/flight" fused || status=1
+echo
+echo "== localization: the same flight, the drone's pose in map from the tag map (ravven and AprilTag 3)"
+bash "$(dirname "${BASH_SOURCE[0]}")/demo_localize.sh" "$out/flight" || status=1
 
 echo
 echo "Detections drawn (outline, corner 0 in red, family and id), one folder per backend:"
@@ -92,4 +95,5 @@ for f in "${peer_outputs[@]}"; do
   [ -e "$f" ] && echo "  $f"
 done
 echo "The flight: $out/flight/flight_track.png (estimated against true position), $out/flight/bag_bench.json"
+echo "Localization: $out/flight/localize_track.png (pose in map against the truth), $out/flight/localize.json"
 exit $status
