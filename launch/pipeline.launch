@@ -26,6 +26,7 @@
   <arg name="fpga_device" default="/tmp/ravven_fpga" doc="fpga backend: /dev/uioN or the emulated device file"/>
   <arg name="fpga_emulator" default="true" doc="fpga backend: start fpga_emulator on the image topic"/>
   <arg name="fpga_failover" default="false" doc="fpga backend: CPU front end on a stalled stream"/>
+  <arg name="fpga_stall_timeout" default="0.2" doc="fpga backend: s without a frame before the stream counts as stalled"/>
 
   <!-- An unknown backend stops the launch here: the lookup fails with a KeyError naming it. -->
   <arg name="_backend_is_known" value="$(eval {'chain': 1, 'fused': 1, 'apriltag3': 1, 'fpga': 1}[backend])"/>
@@ -100,5 +101,6 @@
     <arg name="queue_size" value="$(arg queue_size)"/> <arg name="output" value="$(arg output)"/>
     <arg name="source" value="$(arg fpga_source)"/> <arg name="device" value="$(arg fpga_device)"/>
     <arg name="emulator" value="$(arg fpga_emulator)"/> <arg name="failover" value="$(arg fpga_failover)"/>
+    <arg name="stall_timeout" value="$(arg fpga_stall_timeout)"/>
   </include>
 </launch>
