@@ -78,15 +78,7 @@ class QuadDecodePoseNodelet : public StageNodelet {
     o.quads.threads = threads();
     o.decode = decodeFromConfig(config);
     o.pose = poseFromConfig(config);
-    Status st;
-    if (detector_ && sameDecodeOptions(o.decode, detector_->options().decode) &&
-        samePoseOptions(o.pose, detector_->options().pose)) {
-      st = detector_->setQuadOptions(o.quads);
-    } else {
-      std::unique_ptr<Detector> d;
-      st = Detector::create(o, &d);
-      if (st.ok()) detector_ = std::move(d);
-    }
+    const Status st = applyDetectorOptions(o, false, &detector_);
     applied_generation_ = generation;
     if (!st.ok()) {
       setConfigError("detector options: " + st.message);

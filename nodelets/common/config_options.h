@@ -8,9 +8,11 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <memory>
 
 #include "ravven_tag/binarize.h"
 #include "ravven_tag/decode.h"
+#include "ravven_tag/detector.h"
 #include "ravven_tag/fixed_point.h"
 #include "ravven_tag/pose.h"
 #include "ravven_tag/preprocess.h"
@@ -106,6 +108,22 @@ inline bool samePoseOptions(const PoseOptions& a, const PoseOptions& b) {
   return a.corner_sigma_px == b.corner_sigma_px && a.sigma_from_residual == b.sigma_from_residual &&
          a.min_sigma_px == b.min_sigma_px && a.refine == b.refine &&
          a.refine_max_iterations == b.refine_max_iterations;
+}
+
+// Applies `o` to `*detector`: in place (quads, and the front end when `with_front_end`) while the
+// decode and pose options are unchanged, else through a new Detector, which replaces the old one
+// only when it could be built. The caller reports a failure and keeps the old detector.
+inline Status applyDetectorOptions(const DetectorOptions& o, bool with_front_end,
+                                   std::unique_ptr<Detector>* detector) {
+  if (*detector && sameDecodeOptions(o.decode, (*detector)->options().decode) &&
+      samePoseOptions(o.pose, (*detector)->options().pose)) {
+    Status st = with_front_end ? (*detector)->setFrontEndOptions(o.front_end) : Status::Ok();
+    return st.ok() ? (*detector)->setQuadOptions(o.quads) : st;
+  }
+  std::unique_ptr<Detector> d;
+  Status st = Detector::create(o, &d);
+  if (st.ok()) *detector = std::move(d);
+  return st;
 }
 
 }  // namespace ravven_tag

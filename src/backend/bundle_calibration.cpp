@@ -1,5 +1,6 @@
 // Stage 9 `localize`, offline: bundle layout calibration (include/ravven_tag/bundle_calibration.h
 // has the method; the layout is apriltag_ros's `tag_bundles`).
+#include "rotation_math.h"
 #include "ravven_tag/bundle_calibration.h"
 
 #include <algorithm>
@@ -20,8 +21,11 @@
 namespace ravven_tag {
 namespace {
 
-using Mat3 = Eigen::Matrix3d;
-using Vec3 = Eigen::Vector3d;
+using rotation_math::Mat3;
+using rotation_math::Vec3;
+using rotation_math::skew;
+using rotation_math::toArray;
+using rotation_math::toMat3;
 using Vec2 = Eigen::Vector2d;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
@@ -35,16 +39,6 @@ struct Pose {
   Vec3 t = Vec3::Zero();
 };
 
-Mat3 toMat3(const std::array<double, 9>& R) {
-  Mat3 m;
-  m << R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8];
-  return m;
-}
-
-std::array<double, 9> toArray(const Mat3& R) {
-  return {R(0, 0), R(0, 1), R(0, 2), R(1, 0), R(1, 1), R(1, 2), R(2, 0), R(2, 1), R(2, 2)};
-}
-
 RigidTransform toTransform(const Pose& p) {
   RigidTransform T;
   T.R = toArray(p.R);
@@ -54,12 +48,6 @@ RigidTransform toTransform(const Pose& p) {
 
 Pose compose(const Pose& a, const Pose& b) { return Pose{a.R * b.R, a.R * b.t + a.t}; }
 Pose inverse(const Pose& a) { return Pose{a.R.transpose(), -(a.R.transpose() * a.t)}; }
-
-Mat3 skew(const Vec3& v) {
-  Mat3 s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
 
 Mat3 expSo3(const Vec3& w) { return toMat3(rodriguesToRotation({w.x(), w.y(), w.z()})); }
 

@@ -1,5 +1,6 @@
 // Stage 9 `localize`: joint PnP over every visible map tag, outlier rejection, covariance and the
 // single-tag ambiguity (include/ravven_tag/localizer.h has the method; DESIGN.md "Localize").
+#include "rotation_math.h"
 #include "ravven_tag/localizer.h"
 
 #include <algorithm>
@@ -15,8 +16,11 @@
 namespace ravven_tag {
 namespace {
 
-using Mat3 = Eigen::Matrix3d;
-using Vec3 = Eigen::Vector3d;
+using rotation_math::Mat3;
+using rotation_math::Vec3;
+using rotation_math::skew;
+using rotation_math::toArray;
+using rotation_math::toMat3;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
 using Mat6 = Eigen::Matrix<double, 6, 6>;
 
@@ -46,22 +50,6 @@ struct Observation {
   int hypotheses = 0;                // 0 or 2 (pose.h's two IPPE solutions)
   std::array<CameraPose, 2> hypothesis;
 };
-
-Mat3 toMat3(const std::array<double, 9>& R) {
-  Mat3 m;
-  m << R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8];
-  return m;
-}
-
-std::array<double, 9> toArray(const Mat3& R) {
-  return {R(0, 0), R(0, 1), R(0, 2), R(1, 0), R(1, 1), R(1, 2), R(2, 0), R(2, 1), R(2, 2)};
-}
-
-Mat3 skew(const Vec3& v) {
-  Mat3 s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
 
 double rotationAngle(const Mat3& a, const Mat3& b) {
   const double c = 0.5 * ((a * b.transpose()).trace() - 1.0);
