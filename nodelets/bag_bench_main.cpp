@@ -70,28 +70,6 @@ struct Options {
   std::string camera_frame = "camera";
 };
 
-struct NodeletSpec {
-  const char* name;
-  const char* type;
-};
-
-// The nodelets of each backend, named as in pipeline.launch; the last one detects.
-std::vector<NodeletSpec> nodeletsOf(const std::string& backend) {
-  if (backend == "chain") {
-    return {{"preprocess", "ravven_tag/Preprocess"},
-            {"gradient", "ravven_tag/Gradient"},
-            {"kirsch_binarize", "ravven_tag/KirschBinarize"},
-            {"segmenter", "ravven_tag/Segmenter"},
-            {"quad_decode_pose", "ravven_tag/QuadDecodePose"}};
-  }
-  if (backend == "fused") return {{"detector", "ravven_tag/Detector"}};
-  if (backend == "apriltag3") return {{"apriltag3_detector", "ravven_tag/AprilTag3Detector"}};
-  if (backend == "fpga") {
-    return {{"fpga_frontend", "ravven_tag/FpgaFrontend"}, {"quad_decode_pose", "ravven_tag/QuadDecodePose"}};
-  }
-  return {};
-}
-
 struct PassResult {
   double rate_x = 0.0;
   int published = 0, detected = 0, dropped = 0, detections = 0, frames_with_tags = 0;
@@ -247,7 +225,7 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
   BackendResult res;
   res.backend = backend;
   const std::string ns = "/bag_bench/" + backend;
-  const std::vector<NodeletSpec> nodelets = nodeletsOf(backend);
+  const std::vector<NodeletSpec> nodelets = backendNodelets(backend);
   ros::NodeHandle nh;
   // Parameters as pipeline.launch + tags_flight.yaml set them.
   const std::string det = ns + "/" + nodelets.back().name;
@@ -781,7 +759,7 @@ int main(int argc, char** argv) {
       const std::string b = text();
       if (b == "all") {
         opt.backends = {"chain", "fused", "apriltag3", "fpga"};
-      } else if (!nodeletsOf(b).empty()) {
+      } else if (!backendNodelets(b).empty()) {
         opt.backends = {b};
       } else {
         std::fprintf(stderr, "bag_bench: unknown backend '%s' (chain, fused, apriltag3, fpga, all)\n", b.c_str());

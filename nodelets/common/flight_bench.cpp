@@ -172,5 +172,21 @@ double mean(const std::vector<double>& v) {
   return s / v.size();
 }
 
+std::vector<NodeletSpec> backendNodelets(const std::string& backend) {
+  if (backend == "chain") {
+    return {{"preprocess", "ravven_tag/Preprocess"},
+            {"gradient", "ravven_tag/Gradient"},
+            {"kirsch_binarize", "ravven_tag/KirschBinarize"},
+            {"segmenter", "ravven_tag/Segmenter"},
+            {"quad_decode_pose", "ravven_tag/QuadDecodePose"}};
+  }
+  if (backend == "fused") return {{"detector", "ravven_tag/Detector"}};
+  if (backend == "apriltag3") return {{"apriltag3_detector", "ravven_tag/AprilTag3Detector"}};
+  if (backend == "fpga") {
+    return {{"fpga_frontend", "ravven_tag/FpgaFrontend"}, {"quad_decode_pose", "ravven_tag/QuadDecodePose"}};
+  }
+  return {};
+}
+
 }  // namespace flight
 }  // namespace ravven_tag

@@ -99,5 +99,15 @@ class OutputMonitor {
 double percentile(std::vector<double> v, double p);
 double mean(const std::vector<double>& v);
 
+// One nodelet of a backend, named as pipeline.launch names it.
+struct NodeletSpec {
+  const char* name;
+  const char* type;
+};
+
+// The nodelets of backend chain, fused, apriltag3 or fpga, in pipeline order (the last one
+// detects); empty for an unknown name.
+std::vector<NodeletSpec> backendNodelets(const std::string& backend);
+
 }  // namespace flight
 }  // namespace ravven_tag

@@ -14,6 +14,7 @@
 #include <boost/make_shared.hpp>
 #include <ros/ros.h>
 
+#include "common/flight_bench.h"
 #include "common/flight_plot.h"
 
 namespace ravven_tag {
@@ -23,23 +24,9 @@ namespace {
 constexpr double kRadToDeg = 180.0 / M_PI;
 constexpr double kChi2_6_95 = 12.5916;  // 95% point of chi-square with 6 degrees of freedom
 
-struct NodeletSpec {
-  const char* name;
-  const char* type;
-};
-
-// As pipeline.launch names them; the last one detects.
+// The detecting backends the Localizer is benchmarked on (fpga needs its emulated device).
 std::vector<NodeletSpec> detectorNodelets(const std::string& backend) {
-  if (backend == "chain") {
-    return {{"preprocess", "ravven_tag/Preprocess"},
-            {"gradient", "ravven_tag/Gradient"},
-            {"kirsch_binarize", "ravven_tag/KirschBinarize"},
-            {"segmenter", "ravven_tag/Segmenter"},
-            {"quad_decode_pose", "ravven_tag/QuadDecodePose"}};
-  }
-  if (backend == "fused") return {{"detector", "ravven_tag/Detector"}};
-  if (backend == "apriltag3") return {{"apriltag3_detector", "ravven_tag/AprilTag3Detector"}};
-  return {};
+  return backend == "fpga" ? std::vector<NodeletSpec>() : backendNodelets(backend);
 }
 
 // Collects one backend's detections and the Localizer's poses, matched to frames by stamp.
