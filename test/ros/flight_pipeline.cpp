@@ -90,6 +90,16 @@ TEST(FlightPipeline, ChainEqualsFusedAndTfMatchesTruth) {
   const std::vector<FrameOutput> co = chain.outputs(), fo = fused.outputs();
   EXPECT_LE(lost, frames / 20) << "too many frames without an answer";
 
+  // tf arrives through its own connection, which may come up a few frames after the first
+  // detections: the count check starts at each backend's first frame with tf.
+  auto firstTf = [&](const std::vector<FrameOutput>& o) {
+    for (int f = 0; f < frames; ++f)
+      if (!o[f].tf_camera_from_tag.empty()) return f;
+    return frames;
+  };
+  const int first_tf_chain = firstTf(co), first_tf_fused = firstTf(fo);
+  EXPECT_LE(first_tf_chain, 10);
+  EXPECT_LE(first_tf_fused, 10);
   std::vector<double> tilted_pos, tilted_rot, all_pos, all_rot;
   for (int f = 0; f < frames; ++f) {
     if (!co[f].detected || !fo[f].detected) continue;
@@ -105,7 +115,8 @@ TEST(FlightPipeline, ChainEqualsFusedAndTfMatchesTruth) {
     }
     // The tf of both against the ground truth.
     for (const FrameOutput* o : {&co[f], &fo[f]}) {
-      EXPECT_EQ(o->tf_camera_from_tag.size(), o->detections->detections.size()) << "frame " << f;
+      if (f >= (o == &co[f] ? first_tf_chain : first_tf_fused))
+        EXPECT_EQ(o->tf_camera_from_tag.size(), o->detections->detections.size()) << "frame " << f;
       for (const auto& kv : o->tf_camera_from_tag) {
         PoseError e;
         ASSERT_TRUE(poseError(bag, f, kv.first, kv.second, &e)) << "frame " << f << " tag " << kv.first;
