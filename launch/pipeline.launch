@@ -23,7 +23,7 @@
   <arg name="output" default="screen"/>
   <arg name="threads" default="1" doc="threads per frame in every ravven nodelet (row bands; same output)"/>
   <arg name="fpga_source" default="file" doc="fpga backend: uio | devmem | file"/>
-  <arg name="fpga_device" default="/tmp/ravven_fpga" doc="fpga backend: /dev/uioN or the emulated device file"/>
+  <arg name="device" default="/tmp/ravven_fpga" doc="fpga backend: /dev/uioN, /dev/mem or the emulated device file"/>
   <arg name="fpga_emulator" default="true" doc="fpga backend: start fpga_emulator on the image topic"/>
   <arg name="fpga_failover" default="false" doc="fpga backend: CPU front end on a stalled stream"/>
   <arg name="fpga_stall_timeout" default="0.2" doc="fpga backend: s without a frame before the stream counts as stalled"/>
@@ -99,7 +99,7 @@
     <arg name="camera_info" value="$(arg camera_info)"/> <arg name="tags" value="$(arg tags)"/>
     <arg name="publish_tf" value="$(arg publish_tf)"/> <arg name="tag_frame_prefix" value="$(arg tag_frame_prefix)"/>
     <arg name="queue_size" value="$(arg queue_size)"/> <arg name="output" value="$(arg output)"/>
-    <arg name="source" value="$(arg fpga_source)"/> <arg name="device" value="$(arg fpga_device)"/>
+    <arg name="source" value="$(arg fpga_source)"/> <arg name="device" value="$(arg device)"/>
     <arg name="emulator" value="$(arg fpga_emulator)"/> <arg name="failover" value="$(arg fpga_failover)"/>
     <arg name="stall_timeout" value="$(arg fpga_stall_timeout)"/>
   </include>
