@@ -163,8 +163,10 @@ int main(int argc, char** argv) {
   std::printf("\nthresholds (issue 6): position rms <= 1%% of the distance, yaw rms <= 1 deg, no flip on the "
               "face-on segment, NEES mean ~6\n");
   for (const LocalizeMetrics& m : metrics) {
-    std::printf("%-10s %s  worst frames:", m.backend.c_str(),
-                m.position_rms_pct <= 1.0 && m.yaw_rms_deg <= 1.0 && m.face_on_flips == 0 ? "PASS" : "MISS");
+    const bool errors_ok = m.position_rms_pct <= 1.0 && m.yaw_rms_deg <= 1.0 && m.face_on_flips == 0;
+    const bool nees_ok = m.nees_mean >= m.nees_band_lo && m.nees_mean <= m.nees_band_hi;
+    std::printf("%-10s errors and flips %s, covariance (mean NEES in its 95%% band) %s  worst frames:",
+                m.backend.c_str(), errors_ok ? "PASS" : "MISS", nees_ok ? "PASS" : "MISS");
     for (int f : m.worst_frames) std::printf(" %d", f);
     std::printf("\n");
   }

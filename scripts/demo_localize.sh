@@ -42,5 +42,7 @@ if ! rosnode list >/dev/null 2>&1; then
   rosnode list >/dev/null 2>&1 || { echo "[demo_localize] roscore did not start (see $OUT/roscore_localize.log)"; exit 1; }
 fi
 
-rosrun ravven_tag localize_bench "$BAG" --map "$MAP" --backend "$BACKENDS" --out "$OUT" 2>"$OUT/localize_bench.log"
+# The corner noise of localizer.launch's default (0.18 px measured on this flight).
+rosrun ravven_tag localize_bench "$BAG" --map "$MAP" --backend "$BACKENDS" --corner-sigma 0.2 --out "$OUT" \
+  2>"$OUT/localize_bench.log"
 echo "[demo_localize] plot: $OUT/localize_track.png  (log: $OUT/localize_bench.log)"
