@@ -15,27 +15,12 @@ mkdir -p "$OUT"
 OUT=$(cd "$OUT" && pwd)
 BAG=$OUT/flight.bag
 
-pids=()
-cleanup() {
-  for ((i = ${#pids[@]} - 1; i >= 0; i--)); do
-    kill -INT "${pids[i]}" 2>/dev/null || true
-    wait "${pids[i]}" 2>/dev/null || true
-  done
-}
-trap cleanup EXIT
+TAG=demo_flight
+source "$(dirname "${BASH_SOURCE[0]}")/flight_common.sh"
 
-if [ ! -s "$BAG" ]; then
-  echo "[demo_flight] generating $BAG (15 s, 900 frames; takes a minute or two)"
-  rosrun ravven_tag make_flight_bag "$BAG.tmp" && mv "$BAG.tmp" "$BAG"
-fi
+ensure_bag "$BAG"
 
-if ! rosnode list >/dev/null 2>&1; then
-  echo "[demo_flight] starting roscore at ${ROS_MASTER_URI:-http://localhost:11311}"
-  roscore >"$OUT/roscore.log" 2>&1 &
-  pids+=($!)
-  for _ in $(seq 50); do rosnode list >/dev/null 2>&1 && break; sleep 0.2; done
-  rosnode list >/dev/null 2>&1 || { echo "[demo_flight] roscore did not start (see $OUT/roscore.log)"; exit 1; }
-fi
+ensure_roscore
 
 # The monitor first, so it sees the first frame; demo.launch waits 3 s before playing.
 rosrun ravven_tag bag_bench "$BAG" --monitor /ravven_tag --out "$OUT" &

@@ -17,30 +17,14 @@ OUT=$(cd "$OUT" && pwd)
 BAG=$OUT/flight.bag
 MAP=$OUT/flight_map.yaml
 
-pids=()
-cleanup() {
-  for ((i = ${#pids[@]} - 1; i >= 0; i--)); do
-    kill -INT "${pids[i]}" 2>/dev/null || true
-    wait "${pids[i]}" 2>/dev/null || true
-  done
-}
-trap cleanup EXIT
+TAG=demo_localize
+source "$(dirname "${BASH_SOURCE[0]}")/flight_common.sh"
 
-if [ ! -s "$BAG" ]; then
-  echo "[demo_localize] generating $BAG (15 s, 900 frames; takes a minute or two)"
-  rosrun ravven_tag make_flight_bag "$BAG.tmp" --map "$MAP" && mv "$BAG.tmp" "$BAG"
-fi
+ensure_bag "$BAG" --map "$MAP"
 # A bag made by demo_flight.sh has no map beside it: the map is a function of the spec alone.
 [ -s "$MAP" ] || rosrun ravven_tag make_flight_bag --map "$MAP"
 
-if ! rosnode list >/dev/null 2>&1; then
-  echo "[demo_localize] starting roscore at ${ROS_MASTER_URI:-http://localhost:11311}"
-  roscore -p "$(echo "${ROS_MASTER_URI:-http://localhost:11311}" | sed -E 's/.*:([0-9]+).*/\1/')" \
-    >"$OUT/roscore_localize.log" 2>&1 &
-  pids+=($!)
-  for _ in $(seq 50); do rosnode list >/dev/null 2>&1 && break; sleep 0.2; done
-  rosnode list >/dev/null 2>&1 || { echo "[demo_localize] roscore did not start (see $OUT/roscore_localize.log)"; exit 1; }
-fi
+ensure_roscore
 
 # The corner noise of localizer.launch's default (0.18 px measured on this flight).
 rosrun ravven_tag localize_bench "$BAG" --map "$MAP" --backend "$BACKENDS" --corner-sigma 0.2 --out "$OUT" \
