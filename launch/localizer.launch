@@ -20,7 +20,9 @@
   <arg name="publish_tf" default="true"/>
   <arg name="publish_odometry" default="false"/>
   <arg name="assume_camera_is_base" default="false"/>
-  <arg name="corner_sigma_px" default="0.2" doc="corner noise of the detector, pixels (the covariance scales with its square); 0.18 px measured on the flight bag by localize_bench (NEES)"/>
+  <arg name="corner_sigma_px" default="0.2" doc="nominal corner noise of the detector, pixels (the covariance scales with its square), blended with the fit's residuals (sigma_prior_dof)"/>
+  <arg name="sigma_prior_dof" default="8" doc="weight of corner_sigma_px against the residuals of the joint fit, in residual coordinates (8: one tag); mean NEES 5.97 fused / 6.76 AprilTag 3 on the flight bag (localize_bench)"/>
+  <arg name="sigma_from_residual" default="true" doc="false: the covariance uses corner_sigma_px alone"/>
   <arg name="mavros" default="false" doc="true: ~pose goes to /mavros/vision_pose/pose_cov"/>
   <arg name="output" default="screen"/>
 
@@ -50,5 +52,7 @@
     <param name="publish_odometry" value="$(arg publish_odometry)"/>
     <param name="assume_camera_is_base" value="$(arg assume_camera_is_base)"/>
     <param name="corner_sigma_px" value="$(arg corner_sigma_px)"/>
+    <param name="sigma_prior_dof" value="$(arg sigma_prior_dof)"/>
+    <param name="sigma_from_residual" value="$(arg sigma_from_residual)"/>
   </node>
 </launch>

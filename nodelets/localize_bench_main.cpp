@@ -28,13 +28,16 @@ void usage(FILE* f) {
                "usage: rosrun ravven_tag localize_bench BAG --map MAP [--backend fused|chain|apriltag3|all]\n"
                "                                        [--out DIR] [--frames N] [--face-on-s S]\n"
                "                                        [--corner-sigma PX] [--max-tag-rms PX]\n"
+               "                                        [--sigma-prior-dof N] [--fixed-sigma]\n"
                "Plays a flight bag (make_flight_bag; MAP: its OUT_map.yaml) through the backend's nodelets\n"
                "and the Localizer (camera frame = base frame), compares ~pose with the bag's map -> camera\n"
                "truth and prints per backend: frames with a pose, position RMS (m, %% of the mean camera to\n"
                "detected-tag distance), yaw and roll/pitch RMS, flips on the face-on segment (first\n"
                "--face-on-s seconds, default 3), mean NEES (expected 6). Writes DIR/localize_track.png and\n"
                "DIR/localize.json (DIR default localize_out). --backend may be a comma list; default\n"
-               "fused,apriltag3; all = chain,fused,apriltag3.\n");
+               "fused,apriltag3; all = chain,fused,apriltag3. The covariance's corner sigma is --corner-sigma\n"
+               "blended with the fit's residuals (weight --sigma-prior-dof residual coordinates, default 8, one tag),\n"
+               "or --corner-sigma alone with --fixed-sigma.\n");
 }
 
 bool number(const std::string& s, double* v) {
@@ -69,7 +72,8 @@ int main(int argc, char** argv) {
       return 0;
     }
     const bool takes = a == "--map" || a == "--backend" || a == "--out" || a == "--frames" ||
-                       a == "--face-on-s" || a == "--corner-sigma" || a == "--max-tag-rms";
+                       a == "--face-on-s" || a == "--corner-sigma" || a == "--max-tag-rms" ||
+                       a == "--sigma-prior-dof";
     if (takes) {
       if (i + 1 >= argc) {
         std::fprintf(stderr, "localize_bench: %s needs a value\n", a.c_str());
@@ -98,9 +102,13 @@ int main(int argc, char** argv) {
         face_on_s = x;
       } else if (a == "--corner-sigma") {
         opt.corner_sigma_px = x;
+      } else if (a == "--sigma-prior-dof") {
+        opt.sigma_prior_dof = x;
       } else {
         opt.max_tag_rms_px = x;
       }
+    } else if (a == "--fixed-sigma") {
+      opt.fixed_sigma = true;
     } else if (!a.empty() && a[0] == '-') {
       std::fprintf(stderr, "localize_bench: unknown option %s\n", a.c_str());
       usage(stderr);

@@ -76,6 +76,8 @@ class LocalizerNodelet : public StageNodelet {
     pnh.param("tf_timeout", tf_timeout_s_, 0.05);
     LocalizerOptions o;
     pnh.param("corner_sigma_px", o.corner_sigma_px, o.corner_sigma_px);
+    pnh.param("sigma_from_residual", o.sigma_from_residual, o.sigma_from_residual);
+    pnh.param("sigma_prior_dof", o.sigma_prior_dof, o.sigma_prior_dof);
     pnh.param("max_tag_rms_px", o.max_tag_rms_px, o.max_tag_rms_px);
     pnh.param("init_gate_px", o.init_gate_px, o.init_gate_px);
     pnh.param("branch_switch_evidence", o.branch_switch_evidence, o.branch_switch_evidence);
@@ -238,6 +240,7 @@ class LocalizerNodelet : public StageNodelet {
       last_rejected_ = result_.tags_rejected;
       last_unknown_ = result_.tags_unknown;
       last_rms_px_ = result_.rms_residual_px;
+      last_sigma_px_ = result_.sigma_px;
       last_ambiguity_ = result_.ambiguity;
       last_sigma_m_ = std::sqrt(std::max(0.0, cov[0] + cov[7] + cov[14]));
       ++localized_;
@@ -288,6 +291,7 @@ class LocalizerNodelet : public StageNodelet {
     stat.add("tags rejected total", rejected_total_);
     stat.add("tags not in map", joinIds(last_unknown_));
     stat.add("rms residual (px)", last_rms_px_);
+    stat.add("corner sigma of the covariance (px)", last_sigma_px_);
     stat.add("ambiguity", last_ambiguity_);
     stat.add("position sigma (m)", last_sigma_m_);
   }
@@ -313,7 +317,7 @@ class LocalizerNodelet : public StageNodelet {
   std::mutex diag_mutex_;
   std::string extrinsic_source_ = "none yet";
   std::vector<int> last_used_, last_rejected_, last_unknown_;
-  double last_rms_px_ = 0, last_ambiguity_ = 0, last_sigma_m_ = 0;
+  double last_rms_px_ = 0, last_ambiguity_ = 0, last_sigma_m_ = 0, last_sigma_px_ = 0;
   uint64_t localized_ = 0, frames_without_map_tags_ = 0, rejected_total_ = 0;
 };
 

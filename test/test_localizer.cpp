@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -290,44 +291,91 @@ TEST(Localizer, NoiseFreeCornersGiveTheExactPose) {
 
 // ---- covariance ------------------------------------------------------------------------------
 
-TEST(Localizer, CovarianceIsConsistentNees) {
+struct NeesStats {
+  int n = 0;
+  double mean = 0, median = 0, p99 = 0;
+};
+
+// Mean NEES over 2000 multi-tag frames whose corners get `noise_px`, the Localizer told `nominal_px`.
+NeesStats multiTagNees(const LocalizerOptions& opt, double noise_px, uint64_t seed) {
   const TagMap map = roomMap();
   const CameraIntrinsics cam = testCamera();
-  LocalizerOptions opt;
-  opt.corner_sigma_px = kNoisePx;  // the noise the corners get
   auto loc = makeLocalizer(map, opt);
-  std::mt19937_64 rng(23);
-  double sum = 0;
-  int n = 0, single = 0;
+  std::mt19937_64 rng(seed);
+  NeesStats st;
   std::vector<double> all;
-  for (int trial = 0; trial < 20000 && n < 2000; ++trial) {
+  for (int trial = 0; trial < 20000 && st.n < 2000; ++trial) {
     const Pose truth = randomCamera(rng);
-    const Frame f = renderFrame(map, truth, cam, kNoisePx, rng);
+    const Frame f = renderFrame(map, truth, cam, noise_px, rng);
     // Two or more tags: a single tag near face-on is not Gaussian (pose.h), and that case is
     // handled by the ambiguity logic, not by the covariance.
-    if (f.detections.size() < 2) {
-      single += f.detections.size() == 1;
-      continue;
-    }
+    if (f.detections.size() < 2) continue;
     LocalizerResult r;
     loc->reset();
-    ASSERT_TRUE(loc->localize(f.detections, cam, 0.0, &r).ok());
+    EXPECT_TRUE(loc->localize(f.detections, cam, 0.0, &r).ok());
     const Eigen::Matrix<double, 6, 6> P = covarianceOf(r);
-    ASSERT_LT((P - P.transpose()).norm(), 1e-12 * P.norm());
-    ASSERT_GT(P.ldlt().vectorD().minCoeff(), 0.0);
+    EXPECT_LT((P - P.transpose()).norm(), 1e-12 * P.norm());
+    EXPECT_GT(P.ldlt().vectorD().minCoeff(), 0.0);
     const Eigen::Matrix<double, 6, 1> e = poseError(r, truth);
     const double nees = e.dot(P.ldlt().solve(e));
     all.push_back(nees);
-    sum += nees;
-    ++n;
+    st.mean += nees;
+    ++st.n;
   }
-  ASSERT_GE(n, 2000);
+  if (st.n == 0) return st;
   std::sort(all.begin(), all.end());
-  const double mean = sum / n;
-  std::printf("[ localize ] NEES over %d multi-tag frames: mean %.3f (6 is exact), median %.3f, 99th %.2f\n", n,
-              mean, all[all.size() / 2], all[all.size() * 99 / 100]);
-  EXPECT_GT(mean, 4.5);
-  EXPECT_LT(mean, 8.0);
+  st.mean /= st.n;
+  st.median = all[all.size() / 2];
+  st.p99 = all[all.size() * 99 / 100];
+  return st;
+}
+
+TEST(Localizer, CovarianceIsConsistentNees) {
+  LocalizerOptions opt;
+  opt.corner_sigma_px = kNoisePx;  // the noise the corners get
+  for (bool from_residual : {false, true}) {
+    opt.sigma_from_residual = from_residual;
+    const NeesStats st = multiTagNees(opt, kNoisePx, 23);
+    ASSERT_GE(st.n, 2000);
+    std::printf("[ localize ] NEES over %d multi-tag frames, sigma %s: mean %.3f (6 is exact), median %.3f, 99th %.2f\n",
+                st.n, from_residual ? "blended with the residuals" : "fixed", st.mean, st.median, st.p99);
+    EXPECT_GT(st.mean, 4.5);
+    EXPECT_LT(st.mean, 8.0);
+  }
+}
+
+// The corners are 4x noisier than the nominal sigma (a blurred frame) or 4x cleaner: with the
+// sigma fixed the NEES is off by 16x either way; blended with the residuals (step 6) it stays near
+// 6 (within the pull of the prior's 8 coordinates).
+TEST(Localizer, ResidualSigmaFollowsTheRealNoise) {
+  for (double factor : {4.0, 0.25}) {
+    LocalizerOptions opt;
+    opt.corner_sigma_px = kNoisePx;
+    opt.sigma_from_residual = false;
+    const NeesStats fixed = multiTagNees(opt, kNoisePx * factor, 29);
+    opt.sigma_from_residual = true;
+    const NeesStats blended = multiTagNees(opt, kNoisePx * factor, 29);
+    std::printf("[ localize ] corners %.2fx the nominal noise: mean NEES fixed sigma %.2f, blended %.2f\n", factor,
+                fixed.mean, blended.mean);
+    ASSERT_GE(blended.n, 2000);
+    if (factor > 1) {
+      EXPECT_GT(fixed.mean, 40.0);
+    } else {
+      EXPECT_LT(fixed.mean, 1.0);
+    }
+    // Measured 11.8 and 2.3: the prior still counts for 8 of the 16 coordinates of a two-tag frame.
+    EXPECT_GT(blended.mean, 1.5);
+    EXPECT_LT(blended.mean, 15.0);
+  }
+}
+
+TEST(Localizer, SigmaPriorDofIsChecked) {
+  LocalizerOptions opt;
+  opt.sigma_prior_dof = -1;
+  std::unique_ptr<Localizer> loc;
+  EXPECT_FALSE(Localizer::create(roomMap(), opt, &loc).ok());
+  opt.sigma_prior_dof = std::numeric_limits<double>::infinity();
+  EXPECT_FALSE(Localizer::create(roomMap(), opt, &loc).ok());
 }
 
 // ---- outliers --------------------------------------------------------------------------------

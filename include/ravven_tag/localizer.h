@@ -29,7 +29,12 @@
 //     residual wins. This previous pose and evidence are the per-camera state: one Localizer per
 //     camera, nothing shared.
 //  6. Covariance of the fit: sigma^2 (J^T J)^-1, J the (8 n) x 6 Jacobian of the reprojections
-//     of the tags used, sigma = corner_sigma_px.
+//     of the tags used. sigma is corner_sigma_px, or with sigma_from_residual (the default) the
+//     a-posteriori estimate that blends it with the fit's own residuals, sigma^2 =
+//     (nu0 corner_sigma_px^2 + sum r^2) / (nu0 + m - 6) over the m residual coordinates
+//     (nu0 = sigma_prior_dof): a blurred or badly lit frame, whose corners are worse than the
+//     detector's nominal noise, reports a wider covariance, and a clean frame with many tags
+//     a narrower one.
 #pragma once
 
 #include <array>
@@ -47,6 +52,11 @@ struct LocalizerOptions {
   // 0.5 px is cautious for edge-refined corners, which are ~0.1-0.3 px on sharp images; set it
   // to the detector's measured corner noise). Must be > 0.
   double corner_sigma_px = 0.5;
+  // Step 6: scale the covariance by the residuals of the joint fit, corner_sigma_px being the
+  // prior worth sigma_prior_dof residual coordinates (8: one tag's corners). Default on; the
+  // dof must be >= 0 (0: the residuals alone, which needs more than 6 residual coordinates).
+  bool sigma_from_residual = true;
+  double sigma_prior_dof = 8.0;
   // A tag whose RMS corner residual after the joint fit exceeds this is rejected (moved,
   // misdetected). Several times the corner noise; a tag moved by d metres at range z shows
   // ~f d / z px, so 2 px at f = 600 px catches a 1 cm move at 3 m. Must be > 0.
@@ -86,6 +96,7 @@ struct LocalizerResult {
   std::vector<int> tags_unknown;   // detected ids that the map lacks or cannot place, ascending
   std::vector<LocalizedTag> tags;  // every observation of a placed map tag
   double rms_residual_px = 0;      // RMS over the corners of the tags used
+  double sigma_px = 0;             // the corner sigma the covariance was computed with (step 6)
   // rms_lower / rms_higher of the two minima of step 5; 0 when the other branch found no distinct
   // minimum (the usual multi-tag case). R_alt, t_alt: the minimum not returned (when ambiguity > 0).
   double ambiguity = 0;

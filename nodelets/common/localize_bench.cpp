@@ -156,6 +156,8 @@ Status runLocalizeBackend(const FlightBag& bag, const LocalizeBenchOptions& opt,
   nh.setParam(loc + "/queue_size", 5);
   if (opt.corner_sigma_px > 0) nh.setParam(loc + "/corner_sigma_px", opt.corner_sigma_px);
   if (opt.max_tag_rms_px > 0) nh.setParam(loc + "/max_tag_rms_px", opt.max_tag_rms_px);
+  if (opt.sigma_prior_dof >= 0) nh.setParam(loc + "/sigma_prior_dof", opt.sigma_prior_dof);
+  nh.setParam(loc + "/sigma_from_residual", !opt.fixed_sigma);
 
   std::set<int> map_ids;
   for (const auto& kv : bag.map_from_tag) map_ids.insert(kv.first);

@@ -51,6 +51,10 @@ struct LocalizeBenchOptions {
   // Localizer parameters (docs/localization.md); <= 0 keeps the nodelet's default.
   double corner_sigma_px = 0.0;
   double max_tag_rms_px = 0.0;
+  // < 0 keeps the nodelet's default (residual-scaled sigma, localizer.h step 6); 0 .. inf sets
+  // sigma_prior_dof; fixed_sigma turns the residual scaling off (sigma = corner_sigma_px).
+  double sigma_prior_dof = -1.0;
+  bool fixed_sigma = false;
 };
 
 struct LocalizeFrame {

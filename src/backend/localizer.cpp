@@ -212,6 +212,9 @@ Status Localizer::create(const TagMap& map, const LocalizerOptions& options, std
   if (!std::isfinite(o.corner_sigma_px) || !(o.corner_sigma_px > 0)) {
     return invalid("Localizer::create: corner_sigma_px must be finite and > 0");
   }
+  if (!std::isfinite(o.sigma_prior_dof) || !(o.sigma_prior_dof >= 0)) {
+    return invalid("Localizer::create: sigma_prior_dof must be finite and >= 0");
+  }
   if (!std::isfinite(o.max_tag_rms_px) || !(o.max_tag_rms_px > 0)) {
     return invalid("Localizer::create: max_tag_rms_px must be finite and > 0");
   }
@@ -425,7 +428,13 @@ Status Localizer::localize(const std::vector<Detection>& detections, const Camer
     if (sv.size() != 6 || !sv.allFinite() || !(sv(5) > sv(0) * 1e-12)) {
       return invalid("Localizer::localize: singular Jacobian");
     }
-    const double sigma = options_.corner_sigma_px;
+    double sigma = options_.corner_sigma_px;
+    if (options_.sigma_from_residual) {
+      const double nu0 = options_.sigma_prior_dof;
+      const double dof = nu0 + static_cast<double>(r.size()) - 6.0;
+      if (dof > 0) sigma = std::sqrt((nu0 * sigma * sigma + r.squaredNorm()) / dof);
+    }
+    res.sigma_px = sigma;
     const Eigen::MatrixXd V = svd.matrixV();
     const Mat6 cov = sigma * sigma * V * sv.cwiseAbs2().cwiseInverse().asDiagonal() * V.transpose();
     for (int a = 0; a < 6; ++a) {

@@ -161,7 +161,7 @@ inline bool sampleGray(const ImageView<const uint8_t>& g, double x, double y, do
 
 // Locates one edge of the quad (from a to b, dark inside on the left) to sub-pixel precision.
 bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double search,
-                Line* out) {
+                double extent, Line* out) {
   const Point2d d = sub(b, a);
   const double len = norm(d);
   if (len < 4) return false;
@@ -170,7 +170,12 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
   const int samples = std::clamp(static_cast<int>(len / 2), 6, 48);
   constexpr double kStep = 0.5;
   const int steps = static_cast<int>(search / kStep);
-  std::vector<double> profile(static_cast<std::size_t>(2 * steps + 3));
+  // The profile reaches `extent` (>= search) each side: the peak is looked for within the
+  // search range, the ramp it sits on may run on beyond it.
+  const int wide = std::max(steps, static_cast<int>(extent / kStep));
+  const int lo = wide - steps;  // first index of the search range (profile index of s = -search - 0.5)
+  std::vector<double> profile(static_cast<std::size_t>(2 * wide + 3));
+  std::vector<double> rise(profile.size());
   struct EdgePoint {
     double x, y, w;
   };
@@ -181,24 +186,32 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
     const double t = 0.12 + 0.76 * (k + 0.5) / samples;
     const Point2d p{a.x + t * d.x, a.y + t * d.y};
     bool ok = true;
-    for (int i = 0; i < static_cast<int>(profile.size()) && ok; ++i) {
-      const double s = (i - steps - 1) * kStep;
+    const int np = static_cast<int>(profile.size());
+    for (int i = 0; i < np && ok; ++i) {
+      const double s = (i - wide - 1) * kStep;
       ok = sampleGray(g, p.x + s * n_out.x, p.y + s * n_out.y, &profile[i]);
     }
     if (!ok) continue;
-    // The edge is at the strongest rise from dark to bright; parabola through the peak.
+    for (int i = 1; i + 1 < np; ++i) rise[i] = profile[i + 1] - profile[i - 1];
+    // The strongest rise from dark to bright within the search range.
     int best = -1;
     double best_v = 0;
-    for (int i = 1; i + 1 < static_cast<int>(profile.size()); ++i) {
-      const double v = profile[i + 1] - profile[i - 1];
-      if (v > best_v) best_v = v, best = i;
+    for (int i = lo + 1; i + 1 < np - lo; ++i) {
+      if (rise[i] > best_v) best_v = rise[i], best = i;
     }
-    if (best < 2 || best > static_cast<int>(profile.size()) - 3 || best_v < 4.0) continue;
-    const double vm = profile[best] - profile[best - 2];
-    const double vp = profile[best + 2] - profile[best];
-    const double den = vm - 2 * best_v + vp;
-    const double off = den < 0 ? std::clamp(0.5 * (vm - vp) / den, -0.5, 0.5) : 0.0;
-    const double s = (best - steps - 1 + off) * kStep;
+    if (best < lo + 2 || best > np - lo - 3 || best_v < 4.0) continue;
+    // The edge is the centre of the rise around that peak: the centroid of the rise above half
+    // the peak, over the run of samples that stay above it. On a sharp edge the run is a pixel or
+    // two and this is the peak to sub-pixel precision; on an edge smeared by motion the rise is a
+    // plateau as wide as the smear, its peak is wherever the noise puts it, and its centre is
+    // where the edge was in the middle of the exposure.
+    const double half = 0.5 * best_v;
+    int l = best, r = best;
+    while (l > 1 && rise[l - 1] >= half) --l;
+    while (r < np - 2 && rise[r + 1] >= half) ++r;
+    double sw = 0, si = 0;
+    for (int i = l; i <= r; ++i) sw += rise[i] - half, si += (rise[i] - half) * i;
+    const double s = (si / sw - wide - 1) * kStep;
     const double ex = p.x + s * n_out.x, ey = p.y + s * n_out.y;
     pts.push_back({ex, ey, best_v});
   }
@@ -470,6 +483,9 @@ Status checkQuadOptions(const QuadOptions& q) {
   return Status::Ok();
 }
 
+// Half-width of the widest ramp refinement follows, pixels: a 12 px motion smear.
+constexpr double kMaxRampHalfWidthPx = 6.0;
+
 bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad) {
   Quad q = *quad;
   // Across edge i the search stays within a sixth of the two sides next to it: the black border
@@ -490,7 +506,11 @@ bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad) {
   for (double search : {search_px, std::max(1.0, search_px / 2)}) {
     std::array<Line, 4> lines;
     for (int i = 0; i < 4; ++i) {
-      if (!refineEdge(gray, q.p[i], q.p[(i + 1) % 4], std::min(search, cap[i]), &lines[i])) return false;
+      const double s = std::min(search, cap[i]);
+      // The rise around the peak may be followed for up to a border cell (an eighth of the tag)
+      // each side: a smeared edge's ramp, but not on into the data cells.
+      const double extent = std::clamp(0.75 * cap[i], s, kMaxRampHalfWidthPx);
+      if (!refineEdge(gray, q.p[i], q.p[(i + 1) % 4], s, extent, &lines[i])) return false;
     }
     Quad r;
     for (int i = 0; i < 4; ++i) {

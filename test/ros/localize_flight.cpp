@@ -30,10 +30,9 @@ using namespace ravven_tag::flight;
 constexpr double kFaceOnS = 3.0;
 constexpr double kMaxPositionPct = 1.0;
 constexpr double kMaxYawRmsDeg = 1.0;
-// The corner noise the covariance assumes: measured on this flight (the Localizer's default 0.5 px
-// gave a mean NEES of 0.76 fused / 0.73 AprilTag 3 on these 210 frames, i.e. a real corner noise of
-// ~0.5 * sqrt(0.76 / 6) = 0.18 px; at 0.18 px the mean NEES is 5.86 fused). The band is wider than
-// 6 +- 1.96 sqrt(12 / N) since consecutive frames see the same tags and their errors correlate.
+// The nominal corner noise of the covariance (blended with the fit's residuals, localizer.h step
+// 6). The band is wider than 6 +- 1.96 sqrt(12 / N) since consecutive frames see the same tags and
+// their errors correlate.
 constexpr double kCornerSigmaPx = 0.18;
 constexpr double kNeesLo = 3.0;
 constexpr double kNeesHi = 12.0;
