@@ -4,8 +4,10 @@
 #include "ravven_tag/binarize.h"
 
 #include <algorithm>
+#include <cstring>
 
 #include "ravven_tag/fixed_point.h"
+#include "ravven_tag/simd.h"
 
 namespace ravven_tag {
 
@@ -28,31 +30,103 @@ uint64_t isqrt64(uint64_t v) {
   return res;
 }
 
-// One row of one direction. Branch-free (bitwise instead of logical operators) so that the
-// compiler vectorizes it; SSE2 everywhere, AVX2 where the CPU has it. code == nullptr: the
-// thesis's 0/1 planes.
-__attribute__((target_clones("avx2", "default")))
-void binarizeRow(const uint16_t* __restrict k, const int16_t* __restrict m, const uint8_t* __restrict code, int n,
-                 uint32_t t_lo, uint32_t t_hi, int32_t t_mag, int shift, uint8_t* __restrict out) {
-  // 32-bit signed throughout (thresholds clamped; a Kirsch value << 4 is at most 61200).
-  const int32_t lo = static_cast<int32_t>(std::min<uint32_t>(t_lo, 0x7FFFFFFF));
-  const int32_t hi = static_cast<int32_t>(std::min<uint32_t>(t_hi, 0x7FFFFFFF));
-  if (code == nullptr) {
-    for (int x = 0; x < n; ++x) {
-      const int32_t kq4 = static_cast<int32_t>(k[x]) << kStatFracBits;
-      const int32_t strong = kq4 > hi;
-      const int32_t moderate = (kq4 > lo) & (static_cast<int32_t>(m[x]) > t_mag);
-      out[x] = static_cast<uint8_t>(strong | moderate);
-    }
-    return;
+// The threshold of one row in all four directions, 0/1, and the OR of the four (`any`, for
+// applyCodesRow). Branch-free (bitwise instead of logical operators) so that the compiler
+// vectorizes it; the magnitude gate and the row of m are shared by the four planes. Why 16-bit
+// compares: (K << 4) > t  <=>  K > floor(t / 16) for integers K, t >= 0, so the Q4 thresholds
+// become uint16 ones (clamped at 65535, which no K exceeds: then nothing passes, as before) and
+// every lane is 16 bits wide.
+RAVVEN_SIMD_CLONES
+void thresholdRow(const uint16_t* __restrict k0, const uint16_t* __restrict k1, const uint16_t* __restrict k2,
+                  const uint16_t* __restrict k3, const int16_t* __restrict m, int n, const uint32_t* t_lo,
+                  const uint32_t* t_hi, int16_t t_mag, uint8_t* __restrict o0, uint8_t* __restrict o1,
+                  uint8_t* __restrict o2, uint8_t* __restrict o3, uint8_t* __restrict any) {
+  uint16_t lo[kNumDirections], hi[kNumDirections];
+  for (int d = 0; d < kNumDirections; ++d) {
+    lo[d] = static_cast<uint16_t>(std::min<uint32_t>(t_lo[d] >> kStatFracBits, 0xFFFF));
+    hi[d] = static_cast<uint16_t>(std::min<uint32_t>(t_hi[d] >> kStatFracBits, 0xFFFF));
   }
+  const uint16_t lo0 = lo[0], lo1 = lo[1], lo2 = lo[2], lo3 = lo[3];
+  const uint16_t hi0 = hi[0], hi1 = hi[1], hi2 = hi[2], hi3 = hi[3];
   for (int x = 0; x < n; ++x) {
-    const int32_t kq4 = static_cast<int32_t>(k[x]) << kStatFracBits;
-    const int32_t strong = kq4 > hi;
-    const int32_t moderate = (kq4 > lo) & (static_cast<int32_t>(m[x]) > t_mag);
-    const int32_t value = (code[x] >> shift) & 3;
-    out[x] = static_cast<uint8_t>((strong | moderate) * value);
+    const int gate = m[x] > t_mag;
+    const uint8_t b0 = static_cast<uint8_t>((k0[x] > hi0) | ((k0[x] > lo0) & gate));
+    const uint8_t b1 = static_cast<uint8_t>((k1[x] > hi1) | ((k1[x] > lo1) & gate));
+    const uint8_t b2 = static_cast<uint8_t>((k2[x] > hi2) | ((k2[x] > lo2) & gate));
+    const uint8_t b3 = static_cast<uint8_t>((k3[x] > hi3) | ((k3[x] > lo3) & gate));
+    o0[x] = b0;
+    o1[x] = b1;
+    o2[x] = b2;
+    o3[x] = b3;
+    any[x] = static_cast<uint8_t>(b0 | b1 | b2 | b3);
   }
+}
+
+// Adds the sum and the sum of squares of one row. Kirsch responses are <= kKirschMax < 4096, so
+// blocks of 128 fit 32 bits (128 * 4095^2 < 2^31) and the squares are 16 x 16 -> 32-bit products
+// (pmaddwd on x86: 16 lanes instead of 32-bit squares widened to 64). One pass: the row's maximum is taken on the way
+// and a row with larger values (only from direct callers) is redone with the 64-bit loop (the
+// 32-bit sums, unsigned so that they may wrap, are then dropped). Both are exact integer sums.
+RAVVEN_SIMD_CLONES
+void rowSums(const uint16_t* __restrict r, int n, uint64_t* sum, uint64_t* sumsq) {
+  constexpr int kBlock = 128;
+  uint64_t s1 = 0, s2 = 0;
+  uint16_t max_v = 0;
+  for (int x0 = 0; x0 < n; x0 += kBlock) {
+    const int x1 = std::min(n, x0 + kBlock);
+    uint32_t b1 = 0, b2 = 0;
+    for (int x = x0; x < x1; ++x) {
+      const uint16_t v = r[x];
+      max_v = v > max_v ? v : max_v;
+      const int16_t sv = static_cast<int16_t>(v);
+      b1 += v;
+      b2 += static_cast<uint32_t>(static_cast<int32_t>(sv) * sv);
+    }
+    s1 += b1;
+    s2 += b2;
+  }
+  if (max_v >= 4096) {
+    s1 = s2 = 0;
+    for (int x = 0; x < n; ++x) {
+      const uint32_t v = r[x];
+      s1 += v;
+      s2 += static_cast<uint64_t>(v * v);
+    }
+  }
+  *sum += s1;
+  *sumsq += s2;
+}
+
+// Polarity and orientation gate: a set pixel (1) of plane d becomes (code >> 2d) & 3. Why only
+// where some plane is set: the table lookup is a scalar gather, and the foreground is a few
+// percent of the frame, so whole words of background are skipped. Exact: a pixel that fails the
+// threshold is 0 whatever its code.
+inline void applyCode(const OrientationCodes& codes, const int16_t* th, uint8_t* const* bw, int x) {
+  const uint8_t code = codes.code(th[x]);
+  for (int d = 0; d < kNumDirections; ++d) bw[d][x] = static_cast<uint8_t>(bw[d][x] * ((code >> (2 * d)) & 3));
+}
+
+void applyCodesRow(const OrientationCodes& codes, const int16_t* th, const uint8_t* any_row, int n,
+                   uint8_t* const* bw) {
+  int x = 0;
+  for (; x + 8 <= n; x += 8) {
+    uint64_t any;
+    std::memcpy(&any, any_row + x, sizeof(any));
+#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    // Visit the set bytes only (lowest address first).
+    while (any != 0) {
+      const int i = __builtin_ctzll(any) >> 3;
+      applyCode(codes, th, bw, x + i);
+      any &= ~(uint64_t{0xFF} << (8 * i));
+    }
+#else
+    if (any == 0) continue;
+    for (int i = x; i < x + 8; ++i)
+      if (any_row[i] != 0) applyCode(codes, th, bw, i);
+#endif
+  }
+  for (; x < n; ++x)
+    if (any_row[x] != 0) applyCode(codes, th, bw, x);
 }
 
 }  // namespace
@@ -103,18 +177,7 @@ FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kN
   for (int d = d_begin; d < d_end; ++d) {
     const auto& k = kirsch[d];
     uint64_t sum = 0, sumsq = 0;
-    for (int y = 1; y < h - 1; ++y) {
-      const uint16_t* r = k.row(y);
-      uint32_t row_sum = 0;
-      uint64_t row_sq = 0;
-      for (int x = 1; x < w - 1; ++x) {
-        const uint32_t v = r[x];
-        row_sum += v;
-        row_sq += v * v;
-      }
-      sum += row_sum;
-      sumsq += row_sq;
-    }
+    for (int y = 1; y < h - 1; ++y) rowSums(k.row(y) + 1, w - 2, &sum, &sumsq);
     DirectionStatistics& s = stats.direction[d];
     s.mean_q4 = static_cast<uint32_t>((sum * 16 + n / 2) / n);
     // 256 var = 256 (n sumsq - sum^2) / n^2, exact in 128-bit arithmetic.
@@ -151,7 +214,7 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
   }
   const Status st = checkBinarizeOptions(options);
   if (!st.ok()) return st;
-  const int32_t t_mag = options.t_mag_q13;
+  const int16_t t_mag = options.t_mag_q13;
   OrientationCodes local;
   if (use_theta) {
     if (codes == nullptr) codes = &local;
@@ -166,17 +229,14 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
     }
   }
   forBands(h, threads, [&](int y_begin, int y_end) {
-  std::vector<uint8_t> code_row(use_theta ? static_cast<std::size_t>(w) : 0);
-  for (int y = y_begin; y < y_end; ++y) {
-    if (use_theta) {
-      const int16_t* th = theta_q13.row(y);
-      for (int x = 0; x < w; ++x) code_row[x] = codes->code(th[x]);
+    std::vector<uint8_t> any(static_cast<std::size_t>(w));
+    for (int y = y_begin; y < y_end; ++y) {
+      uint8_t* rows[kNumDirections];
+      for (int d = 0; d < kNumDirections; ++d) rows[d] = bw[d].row(y);
+      thresholdRow(kirsch[0].row(y), kirsch[1].row(y), kirsch[2].row(y), kirsch[3].row(y), magnitude_q13.row(y), w,
+                   t_lo.data(), t_hi.data(), t_mag, rows[0], rows[1], rows[2], rows[3], any.data());
+      if (use_theta) applyCodesRow(*codes, theta_q13.row(y), any.data(), w, rows);
     }
-    for (int d = 0; d < kNumDirections; ++d) {
-      binarizeRow(kirsch[d].row(y), magnitude_q13.row(y), use_theta ? code_row.data() : nullptr, w, t_lo[d],
-                  t_hi[d], t_mag, 2 * d, bw[d].row(y));
-    }
-  }
   });
   return Status::Ok();
 }

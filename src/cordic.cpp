@@ -3,6 +3,9 @@
 #include "ravven_tag/cordic.h"
 
 #include "ravven_tag/fixed_point.h"
+#include "ravven_tag/simd.h"
+
+#include <cstring>
 
 namespace ravven_tag {
 
@@ -79,48 +82,51 @@ CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13) {
 
 namespace {
 inline int32_t negIf(int32_t v, int32_t mask) { return (v ^ mask) - mask; }  // mask 0 or -1
-// Conditional left shift by k where mask is -1 (a blend, so it vectorizes without variable shifts).
-inline int32_t shlIf(int32_t v, int k, int32_t mask) {
-  return (v & ~mask) | (static_cast<int32_t>(static_cast<uint32_t>(v) << k) & mask);
+inline int32_t abs32(int32_t v) { return v < 0 ? -v : v; }
+
+// Sum of the LUT steps of the setup and the 10 iterations (for the z update below).
+constexpr int32_t lutSum() {
+  int32_t sum = 0;
+  for (int it = 2; it < 3 + kCordicIterations; ++it) sum += kCordicLutQ13[it];
+  return sum;
 }
 }  // namespace
 
 // Why this shape: cordicAtan2 is the readable specification; this is the same arithmetic without
-// branches or variable shifts. The normalizing shift becomes a binary search of five conditional
-// shifts (8, 4, 2, 1, 1); the K multiply (up to 35 bits) is split into two 32-bit products,
-// floor((256A + B) / 2^17) = floor((A + floor(B / 256)) / 2^9), exact because x >= 0.
-__attribute__((target_clones("avx2", "default")))
+// branches, in a form that vectorizes (AVX2 and NEON have per-lane variable shifts; the x86
+// baseline clone stays scalar, as it always was). Identities used, each exact:
+//  * the normalizing shift s = 15 - floor(log2 m), m = max(|x|, |y|) <= 16384, read from the
+//    exponent of float(m) (exact below 2^24); m = 0 is given s = 15 (its output is forced to 0);
+//  * x + negIf(y >> k, sign y) = x + |y >> k| (an arithmetic shift keeps the sign);
+//  * z - negIf(L, sign y) = z - L + (y < 0 ? 2L : 0), with the sum of the L folded into z's start;
+//  * the K multiply (up to 35 bits) is split into two 32-bit products,
+//    floor((256A + B) / 2^17) = floor((A + floor(B / 256)) / 2^9), exact because x >= 0.
+RAVVEN_SIMD_CLONES
 void cordicRow(const int32_t* __restrict ix_q13, const int32_t* __restrict iy_q13, int n,
                int16_t* __restrict magnitude_q13, int16_t* __restrict theta_q13) {
   for (int i = 0; i < n; ++i) {
-    int32_t x = ix_q13[i];
-    int32_t y = iy_q13[i];
-    const int32_t ax = x < 0 ? -x : x;
-    const int32_t ay = y < 0 ? -y : y;
-    int32_t m = ax > ay ? ax : ay;
-    int32_t s = 0;
-    int32_t c = -static_cast<int32_t>(m < (1 << 7));
-    m = shlIf(m, 8, c), x = shlIf(x, 8, c), y = shlIf(y, 8, c), s += 8 & c;
-    c = -static_cast<int32_t>(m < (1 << 11));
-    m = shlIf(m, 4, c), x = shlIf(x, 4, c), y = shlIf(y, 4, c), s += 4 & c;
-    c = -static_cast<int32_t>(m < (1 << 13));
-    m = shlIf(m, 2, c), x = shlIf(x, 2, c), y = shlIf(y, 2, c), s += 2 & c;
-    c = -static_cast<int32_t>(m < (1 << 14));
-    m = shlIf(m, 1, c), x = shlIf(x, 1, c), y = shlIf(y, 1, c), s += 1 & c;
-    c = -static_cast<int32_t>(m < (1 << 15));
-    x = shlIf(x, 1, c), y = shlIf(y, 1, c), s += 1 & c;
+    const int32_t x_in = ix_q13[i];
+    const int32_t y_in = iy_q13[i];
+    const int32_t m = abs32(x_in) > abs32(y_in) ? abs32(x_in) : abs32(y_in);
+    const float mf = static_cast<float>(m | 1);
+    uint32_t bits;
+    std::memcpy(&bits, &mf, sizeof(bits));
+    int32_t s = (kCordicNormBits - 1 + 127) - static_cast<int32_t>(bits >> 23);
+    s = s < 0 ? 0 : s;  // only outside the row domain (m >= 2^16): no negative shift counts
+    const int32_t x = static_cast<int32_t>(static_cast<uint32_t>(x_in) << s);
+    const int32_t y = static_cast<int32_t>(static_cast<uint32_t>(y_in) << s);
     const int32_t sy = y >> 31;
-    int32_t xo = negIf(y, sy);
+    int32_t xo = abs32(y);
     int32_t yo = -negIf(x, sy);
-    int32_t z = -negIf(kCordicLutQ13[1], sy);
-    z -= negIf(kCordicLutQ13[2], yo >> 31);
+    int32_t z = -negIf(kCordicLutQ13[1], sy) - lutSum();
+    z += (yo >> 31) & (2 * kCordicLutQ13[2]);
 #pragma GCC unroll 10
     for (int it = 3; it < 3 + kCordicIterations; ++it) {
       const int sh = it - 3;
+      const int32_t xn = xo + abs32(yo >> sh);
       const int32_t so = yo >> 31;
-      const int32_t xn = xo + negIf(yo >> sh, so);
       const int32_t yn = yo - negIf(xo >> sh, so);
-      z -= negIf(kCordicLutQ13[it], yn >> 31);
+      z += (yn >> 31) & (2 * kCordicLutQ13[it]);
       xo = xn;
       yo = yn;
     }
@@ -131,7 +137,7 @@ void cordicRow(const int32_t* __restrict ix_q13, const int32_t* __restrict iy_q1
     const int32_t b = (xo & 255) * kCordicGainQ17 + (1 << (kCordicGainFracBits - 1));
     const int32_t mag_scaled = (a + (b >> 8)) >> (kCordicGainFracBits - 8);
     const int32_t mag = (mag_scaled + ((1 << s) >> 1)) >> s;
-    const bool zero = (ix_q13[i] == 0) & (iy_q13[i] == 0);
+    const bool zero = m == 0;
     magnitude_q13[i] = static_cast<int16_t>(zero ? 0 : mag);
     theta_q13[i] = static_cast<int16_t>(zero ? 0 : angle);
   }

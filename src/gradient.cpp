@@ -10,6 +10,7 @@
 
 #include "ravven_tag/cordic.h"
 #include "ravven_tag/fixed_point.h"
+#include "ravven_tag/simd.h"
 
 namespace ravven_tag {
 
@@ -23,6 +24,52 @@ bool sameSize(const ImageView<T>& v, int w, int h) {
 template <typename T>
 void zeroRow(const ImageView<T>& v, int y) {
   if (!v.empty()) std::memset(v.row(y), 0, sizeof(T) * static_cast<std::size_t>(v.width));
+}
+
+// Central differences of one row into the 32-bit CORDIC inputs; returns max(|dx|, |dy|). A plain
+// loop (no optional stores inside), so it vectorizes.
+RAVVEN_SIMD_CLONES
+int32_t differenceRow(const int16_t* __restrict up, const int16_t* __restrict mid, const int16_t* __restrict dn,
+                      int n, int32_t* __restrict dx_row, int32_t* __restrict dy_row) {
+  int32_t max_abs = 0;
+  for (int x = 0; x < n; ++x) {
+    const int32_t dx = mid[x + 1] - mid[x - 1];
+    const int32_t dy = dn[x] - up[x];
+    dx_row[x] = dx;
+    dy_row[x] = dy;
+    const int32_t adx = dx < 0 ? -dx : dx;
+    const int32_t ady = dy < 0 ? -dy : dy;
+    const int32_t m = adx > ady ? adx : ady;
+    max_abs = m > max_abs ? m : max_abs;
+  }
+  return max_abs;
+}
+
+// The same with the int16 ix / iy planes (the differences truncated, as before) in the same pass.
+RAVVEN_SIMD_CLONES
+int32_t differenceRowStore(const int16_t* __restrict up, const int16_t* __restrict mid,
+                           const int16_t* __restrict dn, int n, int32_t* __restrict dx_row,
+                           int32_t* __restrict dy_row, int16_t* __restrict gx, int16_t* __restrict gy) {
+  int32_t max_abs = 0;
+  for (int x = 0; x < n; ++x) {
+    const int32_t dx = mid[x + 1] - mid[x - 1];
+    const int32_t dy = dn[x] - up[x];
+    dx_row[x] = dx;
+    dy_row[x] = dy;
+    gx[x] = static_cast<int16_t>(dx);
+    gy[x] = static_cast<int16_t>(dy);
+    const int32_t adx = dx < 0 ? -dx : dx;
+    const int32_t ady = dy < 0 ? -dy : dy;
+    const int32_t m = adx > ady ? adx : ady;
+    max_abs = m > max_abs ? m : max_abs;
+  }
+  return max_abs;
+}
+
+// The int16 ix or iy plane alone (only when the caller wants one of them).
+RAVVEN_SIMD_CLONES
+void narrowRow(const int32_t* __restrict v, int n, int16_t* __restrict out) {
+  for (int x = 0; x < n; ++x) out[x] = static_cast<int16_t>(v[x]);
 }
 
 }  // namespace
@@ -58,14 +105,13 @@ Status computeGradient(ImageView<const int16_t> s, ImageView<int16_t> ix_q13, Im
     if (gy) gy[0] = gy[w - 1] = 0;
     // Differences into 32-bit row buffers, then the CORDIC over the row in one vectorized call.
     int32_t max_abs = 0;
-    for (int x = 1; x < w - 1; ++x) {
-      const int32_t dx = mid[x + 1] - mid[x - 1];
-      const int32_t dy = dn[x] - up[x];
-      dx_row[x] = dx;
-      dy_row[x] = dy;
-      if (gx) gx[x] = static_cast<int16_t>(dx);
-      if (gy) gy[x] = static_cast<int16_t>(dy);
-      max_abs = std::max(max_abs, std::max(std::abs(dx), std::abs(dy)));
+    if (gx && gy) {
+      max_abs = differenceRowStore(up + 1, mid + 1, dn + 1, w - 2, dx_row.data() + 1, dy_row.data() + 1, gx + 1,
+                                   gy + 1);
+    } else {
+      max_abs = differenceRow(up + 1, mid + 1, dn + 1, w - 2, dx_row.data() + 1, dy_row.data() + 1);
+      if (gx) narrowRow(dx_row.data() + 1, w - 2, gx + 1);
+      if (gy) narrowRow(dy_row.data() + 1, w - 2, gy + 1);
     }
     if (max_abs <= kCordicRowMaxAbs) {
       cordicRow(dx_row.data() + 1, dy_row.data() + 1, w - 2, mag + 1, th + 1);

@@ -5,6 +5,8 @@
 #include <cstdlib>
 #include <cstring>
 
+#include "ravven_tag/simd.h"
+
 namespace ravven_tag {
 
 const char* directionName(Direction d) {
@@ -23,6 +25,35 @@ const std::array<std::array<int, 9>, kNumDirections> kKirschMasks = {{
     {{5, -3, -3, 5, 0, -3, 5, -3, -3}},   // W
     {{-3, -3, -3, 5, 0, -3, 5, 5, -3}},   // SW
 }};
+
+namespace {
+
+// One interior row. Why 8A - 3T: with T the sum of all eight neighbours and A the sum of the three
+// cells weighted 5, the mask is 5A - 3(T - A). Like the thesis's two-multiplier factorization,
+// but one neighbourhood sum is shared by all four directions. Why int16: T <= 2040, so 8A and 3T
+// are <= 6120 and 8A - 3T = 5A - 3(T - A) lies in [-3825, 3825]; 16-bit lanes hold every
+// intermediate exactly, twice the lanes of int.
+RAVVEN_SIMD_CLONES
+void kirschRow(const uint8_t* __restrict a, const uint8_t* __restrict b, const uint8_t* __restrict c, int n,
+               uint16_t* __restrict on, uint16_t* __restrict onw, uint16_t* __restrict ow,
+               uint16_t* __restrict osw) {
+  for (int x = 1; x <= n; ++x) {
+    const int16_t al = a[x - 1], am = a[x], ar = a[x + 1];
+    const int16_t bl = b[x - 1], br = b[x + 1];
+    const int16_t cl = c[x - 1], cm = c[x], cr = c[x + 1];
+    const int16_t t3 = static_cast<int16_t>(3 * (al + am + ar + bl + br + cl + cm + cr));
+    const int16_t vn = static_cast<int16_t>(8 * (al + am + ar) - t3);
+    const int16_t vnw = static_cast<int16_t>(8 * (al + am + bl) - t3);
+    const int16_t vw = static_cast<int16_t>(8 * (al + bl + cl) - t3);
+    const int16_t vsw = static_cast<int16_t>(8 * (bl + cl + cm) - t3);
+    on[x] = static_cast<uint16_t>(vn < 0 ? -vn : vn);
+    onw[x] = static_cast<uint16_t>(vnw < 0 ? -vnw : vnw);
+    ow[x] = static_cast<uint16_t>(vw < 0 ? -vw : vw);
+    osw[x] = static_cast<uint16_t>(vsw < 0 ? -vsw : vsw);
+  }
+}
+
+}  // namespace
 
 Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint16_t>, kNumDirections>& out,
                      int threads) {
@@ -49,21 +80,7 @@ Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint
     uint16_t* osw = out[3].row(y);
     on[0] = onw[0] = ow[0] = osw[0] = 0;
     on[w - 1] = onw[w - 1] = ow[w - 1] = osw[w - 1] = 0;
-    for (int x = 1; x < w - 1; ++x) {
-      // Why 8A - 3T: with T the sum of all eight neighbours and A the sum of the three cells
-      // weighted 5, the mask is 5A - 3(T - A). Like the thesis's two-multiplier factorization,
-      // but one neighbourhood sum is shared by all four directions.
-      const int t = a[x - 1] + a[x] + a[x + 1] + b[x - 1] + b[x + 1] + c[x - 1] + c[x] + c[x + 1];
-      const int t3 = 3 * t;
-      const int an = a[x - 1] + a[x] + a[x + 1];
-      const int anw = a[x - 1] + a[x] + b[x - 1];
-      const int aw = a[x - 1] + b[x - 1] + c[x - 1];
-      const int asw = b[x - 1] + c[x - 1] + c[x];
-      on[x] = static_cast<uint16_t>(std::abs(8 * an - t3));
-      onw[x] = static_cast<uint16_t>(std::abs(8 * anw - t3));
-      ow[x] = static_cast<uint16_t>(std::abs(8 * aw - t3));
-      osw[x] = static_cast<uint16_t>(std::abs(8 * asw - t3));
-    }
+    kirschRow(a, b, c, w - 2, on, onw, ow, osw);
   }
   });
   return Status::Ok();

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "ravven_tag/fixed_point.h"
+#include "ravven_tag/simd.h"
 
 namespace ravven_tag {
 
@@ -51,6 +52,62 @@ Status checkSameSize(const ImageView<A>& a, const ImageView<B>& b, const char* w
   return Status::Ok();
 }
 
+// Row kernels: plain loops over __restrict pointers so that the compiler vectorizes them.
+RAVVEN_SIMD_CLONES
+void shiftAddRow(const uint8_t* __restrict src, int w, int ri, uint8_t* __restrict dst) {
+  // eq. 4.2: three truncating shifts and two adders, no multiplier. Max 63 + 127 + 31 = 221.
+  if (ri == 0) {
+    for (int x = 0; x < w; ++x)
+      dst[x] = static_cast<uint8_t>((src[3 * x] >> 2) + (src[3 * x + 1] >> 1) + (src[3 * x + 2] >> 3));
+  } else {
+    for (int x = 0; x < w; ++x)
+      dst[x] = static_cast<uint8_t>((src[3 * x + 2] >> 2) + (src[3 * x + 1] >> 1) + (src[3 * x] >> 3));
+  }
+}
+
+RAVVEN_SIMD_CLONES
+void bt601Row(const uint8_t* __restrict src, int w, int ri, uint8_t* __restrict dst) {
+  const int bi = 2 - ri;
+  for (int x = 0; x < w; ++x) {
+    const uint8_t* p = src + 3 * x;
+    dst[x] = static_cast<uint8_t>((kBt601R * p[ri] + kBt601G * p[1] + kBt601B * p[bi] + 128) >> 8);
+  }
+}
+
+// The Gaussian in 32-bit lanes. Both taps are multiples of 4 (924 = 4 * 231, 2248 = 4 * 562), so
+// the horizontal pass keeps h / 4 = 231 (g[x-1] + g[x+1]) + 562 g[x] <= 255 * 1024 and the
+// vertical sum is 16 S with S = 231 (up + dn) + 562 mid <= 255 * 2^20 < 2^28. Then
+//   (16 S * 131586 + 2^35) >> 36 = (S * 65793 + 2^30) >> 31          (65793 = 2^16 + 2^8 + 1)
+//   = (S >> 15) + (((S & 0x7FFF) << 8) + 2^22 + S + (S >> 8)) >> 23
+// (write S = 2^15 a + b, take the whole multiples of 2^31 out, then floor by 2^8 first: the
+// dropped low bits, S & 255, are below 2^8). Every term < 2^29: exact in int32, checked against
+// the 64-bit form for every S in [0, 255 * 2^20].
+constexpr int32_t kGaussOuter4 = kGaussTapOuterQ12 / 4;
+constexpr int32_t kGaussCenter4 = kGaussTapCenterQ12 / 4;
+static_assert(kGaussOuter4 * 4 == kGaussTapOuterQ12 && kGaussCenter4 * 4 == kGaussTapCenterQ12,
+              "Gaussian taps must be multiples of 4 for the 32-bit form");
+static_assert(kGaussNormShift == 36 && kGaussNormMul == 131586, "32-bit Gaussian form derived for these");
+
+RAVVEN_SIMD_CLONES
+void gaussHRow(const uint8_t* __restrict g, int w, int32_t* __restrict dst) {
+  if (w == 1) {
+    dst[0] = (2 * kGaussOuter4 + kGaussCenter4) * g[0];
+    return;
+  }
+  dst[0] = kGaussOuter4 * (g[0] + g[1]) + kGaussCenter4 * g[0];
+  for (int x = 1; x < w - 1; ++x) dst[x] = kGaussOuter4 * (g[x - 1] + g[x + 1]) + kGaussCenter4 * g[x];
+  dst[w - 1] = kGaussOuter4 * (g[w - 2] + g[w - 1]) + kGaussCenter4 * g[w - 1];
+}
+
+RAVVEN_SIMD_CLONES
+void gaussVRow(const int32_t* __restrict up, const int32_t* __restrict mid, const int32_t* __restrict dn, int w,
+               int16_t* __restrict out) {
+  for (int x = 0; x < w; ++x) {
+    const int32_t s = kGaussOuter4 * (up[x] + dn[x]) + kGaussCenter4 * mid[x];
+    out[x] = static_cast<int16_t>((s >> 15) + ((((s & 0x7FFF) << 8) + (1 << 22) + s + (s >> 8)) >> 23));
+  }
+}
+
 }  // namespace
 
 Status toGray(ImageView<const uint8_t> in, PixelFormat format, GrayMode mode, ImageView<uint8_t> gray) {
@@ -65,26 +122,16 @@ Status toGray(ImageView<const uint8_t> in, PixelFormat format, GrayMode mode, Im
                              std::to_string(in.width * channels) + " bytes");
   }
   const int w = in.width;
+  const int ri = format == PixelFormat::kRgb8 ? 0 : 2;
   for (int y = 0; y < in.height; ++y) {
     const uint8_t* src = in.row(y);
     uint8_t* dst = gray.row(y);
     if (format == PixelFormat::kMono8) {
       std::memcpy(dst, src, static_cast<std::size_t>(w));
-      continue;
-    }
-    const int ri = format == PixelFormat::kRgb8 ? 0 : 2;
-    const int bi = 2 - ri;
-    if (mode == GrayMode::kShiftAdd) {
-      // eq. 4.2: three truncating shifts and two adders, no multiplier. Max 63 + 127 + 31 = 221.
-      for (int x = 0; x < w; ++x) {
-        const uint8_t* p = src + 3 * x;
-        dst[x] = static_cast<uint8_t>((p[ri] >> 2) + (p[1] >> 1) + (p[bi] >> 3));
-      }
+    } else if (mode == GrayMode::kShiftAdd) {
+      shiftAddRow(src, w, ri, dst);
     } else {
-      for (int x = 0; x < w; ++x) {
-        const uint8_t* p = src + 3 * x;
-        dst[x] = static_cast<uint8_t>((kBt601R * p[ri] + kBt601G * p[1] + kBt601B * p[bi] + 128) >> 8);
-      }
+      bt601Row(src, w, ri, dst);
     }
   }
   return Status::Ok();
@@ -98,37 +145,15 @@ Status gaussianSmooth(ImageView<const uint8_t> gray, ImageView<int16_t> smoothed
   // Why a ring of three horizontally filtered rows: the hardware keeps two line buffers; here
   // the same structure keeps the working set in L1 and lets the vertical pass run on whole rows.
   forBands(h, threads, [&](int y_begin, int y_end) {
-  std::vector<uint32_t> ring(static_cast<std::size_t>(3) * w);
-  auto hpass = [&](int y, uint32_t* dst) {
-    const uint8_t* g = gray.row(y);
-    if (w == 1) {
-      dst[0] = static_cast<uint32_t>(g[0]) * (1u << kGaussTapFracBits);
-      return;
+    std::vector<int32_t> ring(static_cast<std::size_t>(3) * w);
+    auto rowOf = [&](int y) { return ring.data() + static_cast<std::size_t>(y % 3) * w; };
+    // The band's first row needs the (horizontally filtered) row above it too.
+    if (y_begin > 0) gaussHRow(gray.row(y_begin - 1), w, rowOf(y_begin - 1));
+    gaussHRow(gray.row(y_begin), w, rowOf(y_begin));
+    for (int y = y_begin; y < y_end; ++y) {
+      if (y + 1 < h) gaussHRow(gray.row(y + 1), w, rowOf(y + 1));
+      gaussVRow(rowOf(y > 0 ? y - 1 : 0), rowOf(y), rowOf(y + 1 < h ? y + 1 : y), w, smoothed_q13.row(y));
     }
-    dst[0] = kGaussTapOuterQ12 * g[0] + kGaussTapCenterQ12 * g[0] + kGaussTapOuterQ12 * g[1];
-    for (int x = 1; x < w - 1; ++x) {
-      dst[x] = kGaussTapOuterQ12 * (g[x - 1] + g[x + 1]) + kGaussTapCenterQ12 * g[x];
-    }
-    dst[w - 1] = kGaussTapOuterQ12 * g[w - 2] + kGaussTapCenterQ12 * g[w - 1] + kGaussTapOuterQ12 * g[w - 1];
-  };
-  auto rowOf = [&](int y) { return ring.data() + static_cast<std::size_t>(y % 3) * w; };
-  // The band's first row needs the (horizontally filtered) row above it too.
-  if (y_begin > 0) hpass(y_begin - 1, rowOf(y_begin - 1));
-  hpass(y_begin, rowOf(y_begin));
-  for (int y = y_begin; y < y_end; ++y) {
-    if (y + 1 < h) hpass(y + 1, rowOf(y + 1));
-    const uint32_t* up = rowOf(y > 0 ? y - 1 : 0);
-    const uint32_t* mid = rowOf(y);
-    const uint32_t* dn = rowOf(y + 1 < h ? y + 1 : y);
-    int16_t* out = smoothed_q13.row(y);
-    constexpr int64_t kRound = int64_t{1} << (kGaussNormShift - 1);
-    for (int x = 0; x < w; ++x) {
-      // sum <= 255 * 4096 * 4096 < 2^32; one multiply and one rounding shift to Q13.
-      const uint64_t sum = static_cast<uint64_t>(kGaussTapOuterQ12) * (up[x] + dn[x]) +
-                           static_cast<uint64_t>(kGaussTapCenterQ12) * mid[x];
-      out[x] = static_cast<int16_t>((static_cast<int64_t>(sum) * kGaussNormMul + kRound) >> kGaussNormShift);
-    }
-  }
   });
   return Status::Ok();
 }

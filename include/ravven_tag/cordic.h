@@ -26,7 +26,7 @@ CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13);
 
 // The same function over a row, bit-identical to cordicAtan2 for |ix|, |iy| <= kCordicRowMaxAbs
 // (so that the magnitude fits int16; test_cordic checks every pair of the gradient domain): branch-free, so the compiler
-// vectorizes it (SSE2, and AVX2 where the CPU has it). Undefined results outside that domain.
+// vectorizes it (AVX-512 / AVX2 clones on x86-64, NEON on ARM; simd.h). Undefined results outside that domain.
 void cordicRow(const int32_t* ix_q13, const int32_t* iy_q13, int n, int16_t* magnitude_q13,
                int16_t* theta_q13);
 

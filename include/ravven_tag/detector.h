@@ -85,6 +85,7 @@ class Detector {
   FrontEnd front_end_;
   FrontEndFrame frame_;
   std::vector<Quad> quads_;
+  bool classic_layout_ = true;  // every family has its data inside the black border
 };
 
 }  // namespace ravven_tag

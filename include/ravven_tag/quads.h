@@ -77,6 +77,15 @@ struct QuadOptions {
   // Close chains of three sides with a fourth through the open ends, kept only when refinement
   // finds that edge on the gray image. Default on (small tags often give no segment on one side).
   bool complete_three_sides = true;
+  // Before refinement, a quad whose interior is one flat tone is dropped: the gray range over a
+  // 6x6 grid across its middle 60% must reach this fraction of the contrast across its edges.
+  // Inside a tag of the classic layout (tag36h11, tag36h10, tag25h9, tag16h5: every data cell
+  // inside the black border, which the grid samples at least once per cell) the data cells give
+  // both tones; a block of black data cells, which closes a loop of its own, is black inside.
+  // Those are most of the quads of a frame with many tags, and refinement is most of this
+  // stage's time. 0 = off; the Detector turns it off for other layouts (tagStandard*, tagCircle*).
+  // Default 0.25.
+  double min_interior_range_fraction = 0.25;
   // Most quads returned per frame (the rest are counted as dropped). Default 1024.
   int max_quads = 1024;
   // Threads for the refinement, 1 .. kMaxThreads (parallel.h); the result does not depend on it.
@@ -92,6 +101,9 @@ struct QuadCounters {
   uint32_t completed = 0;       // three-side chains closed (before refinement confirmed them)
   uint32_t quads = 0;           // accepted
   uint32_t rejected = 0;        // non-convex, tiny, degenerate or duplicate
+  uint32_t no_contrast = 0;     // dropped before refinement: a side without the border's contrast
+  uint32_t flat_interior = 0;   // dropped before refinement: one tone inside (min_interior_range_fraction)
+  uint32_t duplicates = 0;      // candidates with another's corners (to 2 px), refined only if it failed
   uint32_t dropped = 0;         // beyond max_quads
 };
 

@@ -1,6 +1,8 @@
 // The fused detector, stages 1-8 on one frame, each stage followed by a timing stamp.
 #include "ravven_tag/detector.h"
 
+#include <apriltag/apriltag.h>
+
 #include <cmath>
 
 #include "ravven_tag/stage_names.h"
@@ -23,9 +25,16 @@ Status Detector::create(const DetectorOptions& options, std::unique_ptr<Detector
     if (!st.ok()) return st;
     families.push_back(std::move(f));
   }
+  // The flat-interior test of stage 6 holds for the classic layout only (quads.h).
+  bool classic = true;
+  for (const TagFamily& f : families) {
+    const apriltag_family_t* a = f.get();
+    classic = classic && !a->reversed_border && a->total_width == a->width_at_border + 2;
+  }
   Decoder decoder(std::move(families), options.decode);
   if (!decoder.status().ok()) return decoder.status();
   out->reset(new Detector(options, std::move(decoder)));
+  (*out)->classic_layout_ = classic;
   return Status::Ok();
 }
 
@@ -74,7 +83,9 @@ Status Detector::detectFromSegments(const std::array<SegmentList, kNumDirections
     out->counters.dropped_pixels[d] = segments[d].dropped_pixels;
   }
   StageClock clock(&out->timings);
-  Status st = findQuads(segments, gray, options_.quads, &quads_, &out->counters.quads);
+  QuadOptions quad_options = options_.quads;
+  if (!classic_layout_) quad_options.min_interior_range_fraction = 0;
+  Status st = findQuads(segments, gray, quad_options, &quads_, &out->counters.quads);
   if (!st.ok()) return st;
   clock.stamp(kStageQuads);
 

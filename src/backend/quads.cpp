@@ -4,6 +4,7 @@
 #include "ravven_tag/quads.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <functional>
 #include <cstdlib>
@@ -472,11 +473,60 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
   if (counters) counters->segments_merged += static_cast<uint32_t>(out->size());
 }
 
+// The unit square (0,0) (1,0) (1,1) (0,1) onto the quad's corners p[0..3] (square-to-quad
+// projective map); false when degenerate.
+bool squareToQuad(const Quad& q, std::array<double, 9>* h) {
+  const double x0 = q.p[0].x, y0 = q.p[0].y, x1 = q.p[1].x, y1 = q.p[1].y;
+  const double x2 = q.p[2].x, y2 = q.p[2].y, x3 = q.p[3].x, y3 = q.p[3].y;
+  const double sx = x0 - x1 + x2 - x3, sy = y0 - y1 + y2 - y3;
+  const double dx1 = x1 - x2, dx2 = x3 - x2, dy1 = y1 - y2, dy2 = y3 - y2;
+  const double den = dx1 * dy2 - dx2 * dy1;
+  if (!(std::fabs(den) > 1e-12)) return false;
+  const double g = (sx * dy2 - dx2 * sy) / den, hh = (dx1 * sy - sx * dy1) / den;
+  *h = {x1 - x0 + g * x1, x3 - x0 + hh * x3, x0, y1 - y0 + g * y1, y3 - y0 + hh * y3, y0, g, hh, 1.0};
+  return true;
+}
+
+// min_interior_range_fraction's test (quads.h): true when the quad has two tones inside, or
+// when its edge contrast is too low to tell.
+bool interiorHasTwoTones(const ImageView<const uint8_t>& g, const Quad& q, double fraction, double min_contrast) {
+  std::array<double, 9> h;
+  if (!squareToQuad(q, &h)) return true;
+  auto at = [&](double u, double v, double* out) {
+    const double w = h[6] * u + h[7] * v + h[8];
+    return w > 0 && sampleGray(g, (h[0] * u + h[1] * v + h[2]) / w, (h[3] * u + h[4] * v + h[5]) / w, out);
+  };
+  // Contrast across the edges: a ring a sixteenth of the side outside against one inside.
+  double out_sum = 0, in_sum = 0;
+  int n = 0;
+  for (double t : {0.25, 0.5, 0.75}) {
+    const double ring[4][4] = {{t, -0.0625, t, 0.0625}, {1.0625, t, 0.9375, t}, {t, 1.0625, t, 0.9375},
+                               {-0.0625, t, 0.0625, t}};
+    for (const auto& r : ring) {
+      double o = 0, i = 0;
+      if (!at(r[0], r[1], &o) || !at(r[2], r[3], &i)) return true;
+      out_sum += o, in_sum += i, ++n;
+    }
+  }
+  const double contrast = (out_sum - in_sum) / n;
+  if (!(contrast > min_contrast)) return true;
+  double lo = 1e9, hi = -1e9;
+  for (int a = 0; a < 6; ++a) {
+    for (int b = 0; b < 6; ++b) {
+      double v = 0;
+      if (!at(0.2 + 0.12 * a, 0.2 + 0.12 * b, &v)) return true;
+      lo = std::min(lo, v), hi = std::max(hi, v);
+    }
+  }
+  return hi - lo >= fraction * contrast;
+}
+
 Status checkQuadOptions(const QuadOptions& q) {
   if (q.min_segment_length < 1 || !(q.max_gap_fraction >= 0) || !(q.min_gap_px >= 0) ||
       !(q.min_area_px2 >= 0) || !(q.refine_search_px > 0) || q.max_quads < 0 ||
       !(q.merge_gap_px >= 0) || !(q.merge_angle_deg >= 0) || !(q.min_contrast >= 0) ||
       !(q.max_overshoot_fraction >= 0.5 && q.max_overshoot_fraction < 1) || q.threads < 1 ||
+      !(q.min_interior_range_fraction >= 0 && q.min_interior_range_fraction <= 1) ||
       q.threads > kMaxThreads) {
     return Status::Error(StatusCode::kInvalidArgument, "quads: an option is out of range");
   }
@@ -617,6 +667,10 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
           const Point2d cd = segs[cc].end, da = segs[a].start;
           const double closing = dist(cd, da), opposite = dist(ab, bc);
           if (!(closing > 0.5 * opposite && closing < 2.0 * opposite)) continue;
+          // Each of the three segments covers at least half its side: chains of short pieces
+          // through a tag's data cells close into long thin quads that rarely do, and there are
+          // many of them on a floor of tags (most of this stage's time before this test).
+          if (len[a] < 0.5 * dist(da, ab) || len[b] < 0.5 * opposite || len[cc] < 0.5 * dist(bc, cd)) continue;
           Quad q;
           q.p = {da, ab, bc, cd};
           if (!convexCcw(q, o.min_area_px2)) continue;
@@ -630,20 +684,114 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   }
   // Refinement is most of this stage's time and each quad's is independent: bands of quads on
   // o.threads threads; the de-duplication after it stays in order.
-  std::vector<uint8_t> keep(quads.size(), 1);
+  // Before refinement, which is most of this stage's time, three cheap cuts:
+  //  1. every side of a loop must show the dark-inside contrast at its unrefined position: loops
+  //     through a tag's data cells cut across cells and fail this;
+  //  2. the interior must have two tones (min_interior_range_fraction);
+  //  3. candidates with the same corners to 2 px (one tag's loop found through different pieces
+  //     of its edges, and its completions) are refined once: the first that refines stands for
+  //     its group, the next is tried only if it fails.
+  // Each candidate's cuts and refinement are independent: bands of candidates on o.threads
+  // threads; grouping and the de-duplication after refinement stay in order.
+  const int nq = static_cast<int>(quads.size());
+  enum : uint8_t { kCut = 0, kPending = 1, kRefined = 2, kFailed = 3 };
+  std::vector<uint8_t> state(quads.size(), kPending);
+  std::vector<Quad> refined = quads;
   if (o.refine_edges) {
-    forBands(static_cast<int>(quads.size()), o.threads, [&](int begin, int end) {
+    std::atomic<uint32_t> no_contrast{0}, flat{0};
+    forBands(nq, o.threads, [&](int begin, int end) {
       for (int qi = begin; qi < end; ++qi) {
-        Quad r = quads[qi];
-        const bool refined = refineQuad(gray, o.refine_search_px, &r) && convexCcw(r, o.min_area_px2);
-        if (refined) quads[qi] = r;
-        if (!refined && static_cast<std::size_t>(qi) >= complete_quads) keep[qi] = 0;  // must be confirmed
+        // A loop's four sides are segments, each with the border's contrast when it was oriented;
+        // at the loop's corners (unrefined: lines may sit a pixel or two off the edge) each must
+        // still show it, sampled 2, 1.25 or 3 px each side. A completion is not tested here:
+        // its closing side is a guess, and refinement confirms it.
+        bool edges = true;
+        for (int k = 0; k < 4 && edges && static_cast<std::size_t>(qi) < complete_quads; ++k) {
+          const Point2d& p0 = quads[qi].p[k];
+          const Point2d& p1 = quads[qi].p[(k + 1) % 4];
+          edges = sideContrast(gray, p0, p1, o.min_contrast) > 0 || sideContrastAt(gray, p0, p1, o.min_contrast, 3.0) > 0;
+        }
+        if (!edges) {
+          state[qi] = kCut;
+          ++no_contrast;
+        } else if (o.min_interior_range_fraction > 0 &&
+                   !interiorHasTwoTones(gray, quads[qi], o.min_interior_range_fraction, o.min_contrast)) {
+          state[qi] = kCut;
+          ++flat;
+        }
       }
     });
+    c.no_contrast = no_contrast;
+    c.flat_interior = flat;
+    // Groups: a grid of corner centroids (cells of 8 px; a match is within 2 px of every corner,
+    // so its centroid is in this cell or a neighbour).
+    std::vector<int> group(quads.size(), -1);
+    std::vector<std::vector<int>> members;
+    std::unordered_map<uint64_t, std::vector<int>> cells;
+    auto cellKey = [](long cx, long cy) {
+      return (static_cast<uint64_t>(static_cast<uint32_t>(cx)) << 32) | static_cast<uint32_t>(cy);
+    };
+    for (int qi = 0; qi < nq; ++qi) {
+      if (state[qi] == kCut) continue;
+      const Quad& q = quads[qi];
+      const double mx = 0.25 * (q.p[0].x + q.p[1].x + q.p[2].x + q.p[3].x);
+      const double my = 0.25 * (q.p[0].y + q.p[1].y + q.p[2].y + q.p[3].y);
+      const long cx = static_cast<long>(std::floor(mx / 8)), cy = static_cast<long>(std::floor(my / 8));
+      for (long dx = -1; dx <= 1 && group[qi] < 0; ++dx) {
+        for (long dy = -1; dy <= 1 && group[qi] < 0; ++dy) {
+          const auto it = cells.find(cellKey(cx + dx, cy + dy));
+          if (it == cells.end()) continue;
+          for (int leader : it->second) {
+            if (sameQuad(quads[leader], q, 2.0)) {
+              group[qi] = group[leader];
+              break;
+            }
+          }
+        }
+      }
+      if (group[qi] < 0) {
+        group[qi] = static_cast<int>(members.size());
+        members.push_back({});
+        cells[cellKey(cx, cy)].push_back(qi);
+      }
+      members[static_cast<std::size_t>(group[qi])].push_back(qi);
+    }
+    c.duplicates = static_cast<uint32_t>(std::count_if(state.begin(), state.end(), [](uint8_t v) { return v != kCut; })) -
+                   static_cast<uint32_t>(members.size());
+    // Refine each group's members in order until one refines.
+    std::vector<int> winner(members.size(), -1);
+    forBands(static_cast<int>(members.size()), o.threads, [&](int begin, int end) {
+      for (int gi = begin; gi < end; ++gi) {
+        for (int qi : members[static_cast<std::size_t>(gi)]) {
+          Quad r = quads[qi];
+          if (refineQuad(gray, o.refine_search_px, &r) && convexCcw(r, o.min_area_px2)) {
+            refined[qi] = r;
+            state[qi] = kRefined;
+            winner[gi] = qi;
+            break;
+          }
+          state[qi] = kFailed;
+        }
+      }
+    });
+    // A group none of whose members refined: a loop (four segments) stands unrefined, a
+    // completion needed the confirmation and is dropped.
+    for (std::size_t gi = 0; gi < members.size(); ++gi) {
+      if (winner[gi] >= 0) continue;
+      for (int qi : members[gi]) {
+        if (static_cast<std::size_t>(qi) < complete_quads) {
+          winner[gi] = qi;
+          break;
+        }
+      }
+    }
+    std::fill(state.begin(), state.end(), kCut);
+    for (int w : winner)
+      if (w >= 0) state[static_cast<std::size_t>(w)] = kRefined;
   }
-  for (std::size_t qi = 0; qi < quads.size(); ++qi) {
-    if (!keep[qi]) continue;
-    const Quad& q = quads[qi];
+  for (int qi = 0; qi < nq; ++qi) {
+    if (state[qi] == kCut) continue;
+    const Quad& q = refined[qi];
     bool dup = false;
     for (const Quad& e : *out) dup = dup || sameQuad(e, q, 2.0);
     if (dup) {
