@@ -188,12 +188,15 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
     const Point2d p{a.x + t * d.x, a.y + t * d.y};
     bool ok = true;
     const int np = static_cast<int>(profile.size());
-    for (int i = 0; i < np && ok; ++i) {
+    // The search range first; the rest of the profile only as the run around the peak reaches it.
+    auto sampleAt = [&](int i) {
       const double s = (i - wide - 1) * kStep;
-      ok = sampleGray(g, p.x + s * n_out.x, p.y + s * n_out.y, &profile[i]);
-    }
+      return sampleGray(g, p.x + s * n_out.x, p.y + s * n_out.y, &profile[i]);
+    };
+    int s_lo = lo, s_hi = np - 1 - lo;  // sampled: [s_lo, s_hi]
+    for (int i = s_lo; i <= s_hi && ok; ++i) ok = sampleAt(i);
     if (!ok) continue;
-    for (int i = 1; i + 1 < np; ++i) rise[i] = profile[i + 1] - profile[i - 1];
+    for (int i = s_lo + 1; i < s_hi; ++i) rise[i] = profile[i + 1] - profile[i - 1];
     // The strongest rise from dark to bright within the search range.
     int best = -1;
     double best_v = 0;
@@ -208,8 +211,24 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
     // where the edge was in the middle of the exposure.
     const double half = 0.5 * best_v;
     int l = best, r = best;
-    while (l > 1 && rise[l - 1] >= half) --l;
-    while (r < np - 2 && rise[r + 1] >= half) ++r;
+    while (l > 1) {
+      if (l - 2 < s_lo) {
+        if (!sampleAt(l - 2)) break;
+        s_lo = l - 2;
+        rise[l - 1] = profile[l] - profile[l - 2];
+      }
+      if (rise[l - 1] < half) break;
+      --l;
+    }
+    while (r < np - 2) {
+      if (r + 2 > s_hi) {
+        if (!sampleAt(r + 2)) break;
+        s_hi = r + 2;
+        rise[r + 1] = profile[r + 2] - profile[r];
+      }
+      if (rise[r + 1] < half) break;
+      ++r;
+    }
     double sw = 0, si = 0;
     for (int i = l; i <= r; ++i) sw += rise[i] - half, si += (rise[i] - half) * i;
     const double s = (si / sw - wide - 1) * kStep;
@@ -487,6 +506,24 @@ bool squareToQuad(const Quad& q, std::array<double, 9>* h) {
   return true;
 }
 
+// A square seen in perspective: opposite sides within a factor kMinOppositeRatio of each other
+// (the far side of a tag at 3x the near side's depth), and no side under kMinAspect of the
+// longest (a tag seen 84 degrees off its normal). Slivers and near-triangles that close through a
+// tag's data cells or along a smeared edge fail this.
+constexpr double kMinOppositeRatio = 0.3;
+constexpr double kMinAspect = 0.1;
+bool plausibleShape(const Quad& q) {
+  double side[4];
+  for (int k = 0; k < 4; ++k) side[k] = dist(q.p[k], q.p[(k + 1) % 4]);
+  const double longest = std::max(std::max(side[0], side[1]), std::max(side[2], side[3]));
+  for (int k = 0; k < 2; ++k) {
+    if (std::min(side[k], side[k + 2]) < kMinOppositeRatio * std::max(side[k], side[k + 2])) return false;
+  }
+  for (double l : side)
+    if (l < kMinAspect * longest) return false;
+  return true;
+}
+
 // min_interior_range_fraction's test (quads.h): true when the quad has two tones inside, or
 // when its edge contrast is too low to tell.
 bool interiorHasTwoTones(const ImageView<const uint8_t>& g, const Quad& q, double fraction, double min_contrast) {
@@ -705,6 +742,11 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
         // at the loop's corners (unrefined: lines may sit a pixel or two off the edge) each must
         // still show it, sampled 2, 1.25 or 3 px each side. A completion is not tested here:
         // its closing side is a guess, and refinement confirms it.
+        if (!plausibleShape(quads[qi])) {
+          state[qi] = kCut;
+          ++no_contrast;
+          continue;
+        }
         bool edges = true;
         for (int k = 0; k < 4 && edges && static_cast<std::size_t>(qi) < complete_quads; ++k) {
           const Point2d& p0 = quads[qi].p[k];
