@@ -103,7 +103,7 @@ struct QuadCounters {
   uint32_t rejected = 0;        // non-convex, tiny, degenerate or duplicate
   uint32_t no_contrast = 0;     // dropped before refinement: a side without the border's contrast
   uint32_t flat_interior = 0;   // dropped before refinement: one tone inside (min_interior_range_fraction)
-  uint32_t duplicates = 0;      // candidates with another's corners (to 2 px), refined only if it failed
+  uint32_t duplicates = 0;      // candidates with another's corners (groupTolerance), refined only if it failed
   uint32_t dropped = 0;         // beyond max_quads
 };
 

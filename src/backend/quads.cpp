@@ -524,6 +524,17 @@ bool plausibleShape(const Quad& q) {
   return true;
 }
 
+// Candidates whose corners are all within this of a group leader's are refined through it: 2 px,
+// or an eighth of the leader's shortest side (a tag's loop found through different pieces of its
+// edges has corners that far apart before refinement; the next quad of the same polarity, the
+// border's inner edge, is a border cell away, i.e. 0.125 of the side along each axis and
+// 0.18 at the corner).
+double groupTolerance(const Quad& q) {
+  double shortest = 1e300;
+  for (int k = 0; k < 4; ++k) shortest = std::min(shortest, dist(q.p[k], q.p[(k + 1) % 4]));
+  return std::max(2.0, 0.12 * shortest);
+}
+
 // min_interior_range_fraction's test (quads.h): true when the quad has two tones inside, or
 // when its edge contrast is too low to tell.
 bool interiorHasTwoTones(const ImageView<const uint8_t>& g, const Quad& q, double fraction, double min_contrast) {
@@ -725,9 +736,9 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   //  1. every side of a loop must show the dark-inside contrast at its unrefined position: loops
   //     through a tag's data cells cut across cells and fail this;
   //  2. the interior must have two tones (min_interior_range_fraction);
-  //  3. candidates with the same corners to 2 px (one tag's loop found through different pieces
-  //     of its edges, and its completions) are refined once: the first that refines stands for
-  //     its group, the next is tried only if it fails.
+  //  3. candidates with the same corners (to groupTolerance: one tag's loop found through
+  //     different pieces of its edges, and its completions) are refined once: the first that
+  //     refines stands for its group, the next is tried only if it fails.
   // Each candidate's cuts and refinement are independent: bands of candidates on o.threads
   // threads; grouping and the de-duplication after refinement stay in order.
   const int nq = static_cast<int>(quads.size());
@@ -765,8 +776,8 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     });
     c.no_contrast = no_contrast;
     c.flat_interior = flat;
-    // Groups: a grid of corner centroids (cells of 8 px; a match is within 2 px of every corner,
-    // so its centroid is in this cell or a neighbour).
+    // Groups: a grid of corner centroids (cells of 8 px; a match within 8 px of every corner has
+    // its centroid in this cell or a neighbour; larger tolerances group less, never wrongly).
     std::vector<int> group(quads.size(), -1);
     std::vector<std::vector<int>> members;
     std::unordered_map<uint64_t, std::vector<int>> cells;
@@ -784,7 +795,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
           const auto it = cells.find(cellKey(cx + dx, cy + dy));
           if (it == cells.end()) continue;
           for (int leader : it->second) {
-            if (sameQuad(quads[leader], q, 2.0)) {
+            if (sameQuad(quads[leader], q, groupTolerance(quads[leader]))) {
               group[qi] = group[leader];
               break;
             }
