@@ -21,11 +21,17 @@
 //     grid over segment bounding boxes, not all pairs); depth-4 search for closed loops.
 //  5. Corners: intersections of consecutive segment lines; reject non-convex, tiny or
 //     degenerate quads; duplicates (the same loop found from another start) are removed.
-//  6. Refine: for each edge, sample the gray image along the normal at points spread along the
-//     edge (no farther across than a sixth of the neighbouring sides, so a small tag's data cells
-//     stay out of reach), locate the edge at the gradient peak (sub-pixel), fit a line through
-//     them (total least squares, once more without the points far off the first fit) and
-//     intersect neighbouring lines again.
+//  6. Cut before refining (refinement is most of this stage's time): slivers and near-triangles,
+//     loops whose sides do not show the border's contrast at their unrefined position,
+//     completions whose segments cover under half their sides, quads of one flat tone inside
+//     (min_interior_range_fraction); candidates with the same corners are refined once.
+//  7. Refine: for each edge, sample the gray image along the normal at points spread along the
+//     edge (the peak searched no farther across than a sixth of the neighbouring sides, so a
+//     small tag's data cells stay out of reach), locate the edge at the centre of the rise around
+//     the strongest gradient (the centroid of the rise above half its peak, followed up to a
+//     border cell: sub-pixel on a sharp edge, the middle of the exposure on a smeared one), fit
+//     a line through them (total least squares, once more without the points far off the first
+//     fit) and intersect neighbouring lines again.
 //  Step 1 also splits a long segment that fails the contrast test into the stretches along which
 //  the contrast holds (a tag edge that the blob continues past), and step 4 lets a segment run on
 //  past a corner by up to max_overshoot_fraction of its length.
