@@ -1,21 +1,38 @@
 // Row bands on a few threads: the one form of parallelism of the front end. Each stage of the
 // thesis's pipeline is a 3x3 window or a per-pixel rule, so its rows are independent given its
 // input; on a dual-core Cortex-A9 (the Zynq 7020) two bands halve a stage's latency, which is what
-// a drone's control loop waits for. Threads are started and joined inside one call: nothing
-// persists between calls, so every stage function stays reentrant.
+// a drone's control loop waits for.
+//
+// The helper threads come from one process-wide pool (src/parallel.cpp), started lazily and
+// joined at exit. Why a pool: a stage takes 0.06-0.55 ms on a 752x480 frame, and starting and
+// joining a std::thread per call (50-100 us, more under load) ate the gain of the second band.
+// The pool keeps only idle threads between calls: no data, no per-caller state. Each call puts
+// its bands up for grabs, runs the first band on the calling thread, then takes any band no
+// helper has taken yet, and returns when every band has finished. So the stage functions stay
+// reentrant: several Detectors (several nodelets in one manager) may call forBands at once, and
+// forBands may be called from inside f; a call that finds every helper busy simply runs all its
+// bands itself (it never waits for a band that has not started), so nothing can deadlock.
 #pragma once
 
 #include <algorithm>
-#include <thread>
-#include <vector>
 
 namespace ravven_tag {
 
 // Most threads a stage may use (a frame of 2048 rows still gets bands of 256 rows).
 constexpr int kMaxThreads = 8;
 
+namespace detail {
+using BandFunction = void (*)(const void* context, int begin, int end);
+// Runs fn(context, begin, end) on `bands` (2..kMaxThreads) bands of [0, n), see forBands.
+void runBands(int n, int bands, BandFunction fn, const void* context);
+}  // namespace detail
+
 // Calls f(begin, end) for `threads` consecutive bands covering [0, n), the first band on the
 // calling thread, and returns when all are done. threads <= 1 (or n < 2) is one plain call.
+// Band t is [n t / threads, n (t + 1) / threads); which thread runs bands 1.. is not fixed.
+// f must not throw; if it does anyway, the bands already started still finish, those not yet
+// started are skipped, and the first exception is rethrown on the calling thread (the pool
+// stays usable).
 template <typename F>
 void forBands(int n, int threads, const F& f) {
   threads = std::clamp(threads, 1, std::min(kMaxThreads, std::max(1, n)));
@@ -23,15 +40,9 @@ void forBands(int n, int threads, const F& f) {
     f(0, n);
     return;
   }
-  std::vector<std::thread> workers;
-  workers.reserve(static_cast<std::size_t>(threads - 1));
-  for (int t = 1; t < threads; ++t) {
-    const int begin = static_cast<int>(static_cast<long long>(n) * t / threads);
-    const int end = static_cast<int>(static_cast<long long>(n) * (t + 1) / threads);
-    workers.emplace_back([&f, begin, end] { f(begin, end); });
-  }
-  f(0, static_cast<int>(static_cast<long long>(n) / threads));
-  for (std::thread& w : workers) w.join();
+  detail::runBands(
+      n, threads, [](const void* context, int begin, int end) { (*static_cast<const F*>(context))(begin, end); },
+      &f);
 }
 
 }  // namespace ravven_tag
