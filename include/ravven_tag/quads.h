@@ -134,6 +134,8 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
 
 // Step 6 alone: refines the four edges of `quad` on `gray`; returns false (quad unchanged) when
 // an edge cannot be found.
-bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad);
+// first_edge (0..3): the edge refined first (edge i runs from p[i] to p[i+1]); the result does
+// not depend on it, only how soon a quad whose edge is missing fails.
+bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad, int first_edge = 0);
 
 }  // namespace ravven_tag

@@ -584,7 +584,7 @@ Status checkQuadOptions(const QuadOptions& q) {
 // Half-width of the widest ramp refinement follows, pixels: a 12 px motion smear.
 constexpr double kMaxRampHalfWidthPx = 6.0;
 
-bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad) {
+bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad, int first_edge) {
   Quad q = *quad;
   // Across edge i the search stays within a sixth of the two sides next to it: the black border
   // is an eighth of the tag wide (tag36h11 and the other standard families) and the next edge
@@ -603,7 +603,8 @@ bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad) {
   // Two passes: the second starts from the first's corners with half the search range.
   for (double search : {search_px, std::max(1.0, search_px / 2)}) {
     std::array<Line, 4> lines;
-    for (int i = 0; i < 4; ++i) {
+    for (int k = 0; k < 4; ++k) {
+      const int i = (first_edge + k) & 3;
       const double s = std::min(search, cap[i]);
       // The rise around the peak may be followed for up to a border cell (an eighth of the tag)
       // each side: a smeared edge's ramp, but not on into the data cells.
@@ -817,7 +818,11 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
       for (int gi = begin; gi < end; ++gi) {
         for (int qi : members[static_cast<std::size_t>(gi)]) {
           Quad r = quads[qi];
-          if (refineQuad(gray, o.refine_search_px, &r) && convexCcw(r, o.min_area_px2)) {
+          // A completion's closing side (p[3] -> p[0]) first: it is the edge most often absent
+          // (most completions are chains that do not close on a tag), and the order of the
+          // edges does not change the result.
+          const int first = static_cast<std::size_t>(qi) < complete_quads ? 0 : 3;
+          if (refineQuad(gray, o.refine_search_px, &r, first) && convexCcw(r, o.min_area_px2)) {
             refined[qi] = r;
             state[qi] = kRefined;
             winner[gi] = qi;
