@@ -1,7 +1,7 @@
-// rostest localize_flight (localize_flight.test): stage 9 `localize` (DESIGN.md "Localize") on a
-// short synthetic flight (common/flight_scenario.h: the 3 s face-on hover at 1.2 m and the start of
-// the climb), rendered into /tmp at test time with its tag map (flight_bag.h writeFlightMap), played
-// through each backend's nodelets and the ravven_tag/Localizer nodelet (common/localize_bench.h:
+// rostest localize_flight (localize_flight.test): stage 9 `localize` (DESIGN.md "Localize") on the
+// synthetic flight (common/flight_scenario.h; the test file asks for all 15 s: the 3 s face-on
+// hover at 1.2 m, the climb and the smeared pass), rendered into /tmp at test time with its tag
+// map (flight_bag.h writeFlightMap), played through each backend's nodelets and the ravven_tag/Localizer nodelet (common/localize_bench.h:
 // what is compared and how). Per backend:
 //  * position RMS <= 1% of the mean camera-to-detected-tag distance, yaw RMS <= 1 degree;
 //  * every frame with map tags localized;
@@ -51,7 +51,7 @@ std::vector<std::string> split(const std::string& s) {
 TEST(LocalizeFlight, ErrorsFlipsAndNeesOnTheFlight) {
   ros::NodeHandle pnh("~");
   FlightSpec spec;
-  pnh.param("seconds", spec.seconds, 3.5);
+  pnh.param("seconds", spec.seconds, 15.0);
   std::string backends_text;
   pnh.param<std::string>("backends", backends_text, "fused,apriltag3");
   const std::string base = "/tmp/ravven_tag_localize_flight_" + std::to_string(getpid());
