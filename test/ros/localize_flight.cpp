@@ -1,8 +1,8 @@
 // rostest localize_flight (localize_flight.test): stage 9 `localize` (DESIGN.md "Localize") on the
 // synthetic flight (common/flight_scenario.h; the test file asks for all 15 s: the 3 s face-on
 // hover at 1.2 m, the climb and the smeared pass), rendered into /tmp at test time with its tag
-// map (flight_bag.h writeFlightMap), played through each backend's nodelets and the ravven_tag/Localizer nodelet (common/localize_bench.h:
-// what is compared and how). Per backend:
+// map (flight_bag.h writeFlightMap), played through each backend's nodelets and the
+// ravven_tag/Localizer nodelet (common/localize_bench.h: what is compared and how). Per backend:
 //  * position RMS <= 1% of the mean camera-to-detected-tag distance, yaw RMS <= 1 degree;
 //  * every frame with map tags localized;
 //  * no flip (a > 5 degree jump of the estimate while the truth turns < 1 degree) on the face-on
