@@ -424,7 +424,8 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
       const bool straight = add(a, b, q13ToDouble(s.theta_q13), true);
       if (!have_features || gray.empty()) continue;
       // An L-shaped blob: two edges joined at a corner whose normals fall in one plane's window
-      // (an obtuse corner of a strongly foreshortened tag). Its longest line is the hypotenuse; the corner is the extremum (of the eight) farthest from it: try both legs.
+      // (an obtuse corner of a strongly foreshortened tag). Its longest line is the hypotenuse;
+      // the corner is the extremum (of the eight) farthest from it: try both legs.
       const BlobFeatures& f = list.features[i];
       const Point2d ext[8] = {point(f.min_x),   point(f.max_x),   point(f.min_y),    point(f.max_y),
                               point(f.min_sum), point(f.max_sum), point(f.min_diff), point(f.max_diff)};
@@ -432,9 +433,13 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
       const double len = norm(d);
       if (len < 2 * o.min_segment_length) continue;
       // A bend of a few pixels on a long blob can still pass the contrast test as one line (a
-      // flat corner of a strongly tilted tag): then the legs are added beside it.
+      // flat corner of a strongly tilted tag): then the legs are added beside it. The corner must
+      // stand off the hypotenuse by 6% of its length when the hypotenuse passed, 8% when it did
+      // not: two equal legs meeting at 160 degrees stand off by 9%. (At 15%, a threshold from
+      // before, the 150-degree corners of tags tilted past 70 degrees were lost: 7 tags of the
+      // synthetic set that AprilTag 3 finds; every leg still has to pass the contrast test.)
       int corner = -1;
-      double best = straight ? std::max(3.0, 0.06 * len) : std::max(3.0, 0.15 * len);
+      double best = std::max(3.0, (straight ? 0.06 : 0.08) * len);
       for (const Point2d& q : ext) {
         const double off = std::fabs(cross(d, sub(q, a))) / len;
         if (off > best) best = off, corner = static_cast<int>(&q - ext);
