@@ -25,6 +25,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <map>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -65,6 +66,7 @@ struct Options {
   int workers = 4;            // the manager's callback threads (pipeline.launch num_worker_threads)
   int threads = 1;            // ~threads of every ravven nodelet (pipeline.launch threads)
   int queue_size = 5;
+  int rounds = 1;             // the backends run this many times, in turn (--rounds)
   double tag_size = 0.16;
   std::string families = "tag36h11";
   std::string camera_frame = "camera";
@@ -699,12 +701,83 @@ int runMonitor(const Options& opt, const FlightBag& bag) {
   return r.main.published > 0 ? 0 : 1;
 }
 
+// --rounds N: CPU per frame and detection latency p99 of each backend in each round, the medians,
+// and per round the CPU of each backend against the chain's of the same round. Why: on a shared
+// machine one run's figures move by 20% and more from run to run (a neighbour's load, frequency);
+// backends run in turn within a round see about the same machine, so the ratio of a round is
+// steadier than any one figure, and the median over rounds steadier still.
+struct RoundFigures {
+  std::vector<double> cpu_ms, det_p99_ms;
+};
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+void printRounds(const Options& opt, const std::vector<std::string>& order,
+                 const std::map<std::string, RoundFigures>& rounds) {
+  const auto chain = rounds.find("chain");
+  std::printf("\nover %d rounds (every backend once per round, in turn): cpu ms/frame and det_p99 ms per round, "
+              "median; vs chain = cpu / the chain's cpu of the same round, median over rounds\n",
+              opt.rounds);
+  for (const std::string& b : order) {
+    const auto it = rounds.find(b);
+    if (it == rounds.end()) continue;
+    const RoundFigures& r = it->second;
+    std::string cpu, p99, vs;
+    std::vector<double> ratios;
+    char buf[32];
+    for (std::size_t i = 0; i < r.cpu_ms.size(); ++i) {
+      std::snprintf(buf, sizeof(buf), " %6.2f", r.cpu_ms[i]);
+      cpu += buf;
+      std::snprintf(buf, sizeof(buf), " %6.2f", r.det_p99_ms[i]);
+      p99 += buf;
+      if (chain != rounds.end() && i < chain->second.cpu_ms.size() && chain->second.cpu_ms[i] > 0)
+        ratios.push_back(r.cpu_ms[i] / chain->second.cpu_ms[i]);
+    }
+    if (!ratios.empty()) std::snprintf(buf, sizeof(buf), "%.3f", median(ratios)), vs = buf;
+    std::printf("%-10s cpu%s  median %6.2f | det_p99%s  median %6.2f | vs chain %s\n", b.c_str(), cpu.c_str(),
+                median(r.cpu_ms), p99.c_str(), median(r.det_p99_ms), vs.empty() ? "-" : vs.c_str());
+  }
+  const auto fused = rounds.find("fused");
+  if (chain != rounds.end() && fused != rounds.end()) {
+    std::vector<double> q;
+    std::string each;
+    for (std::size_t i = 0; i < chain->second.cpu_ms.size() && i < fused->second.cpu_ms.size(); ++i) {
+      if (fused->second.cpu_ms[i] <= 0) continue;
+      q.push_back(chain->second.cpu_ms[i] / fused->second.cpu_ms[i]);
+      char buf[32];
+      std::snprintf(buf, sizeof(buf), " %.3f", q.back());
+      each += buf;
+    }
+    std::printf("chain / fused cpu per round:%s; median %.3f\n", each.c_str(), median(q));
+  }
+  const std::string path = opt.out + "/bag_bench_rounds.json";
+  if (FILE* f = std::fopen(path.c_str(), "w")) {
+    std::fprintf(f, "{\n  \"rounds\": %d,\n  \"backends\": {", opt.rounds);
+    bool first = true;
+    for (const std::string& b : order) {
+      const auto it = rounds.find(b);
+      if (it == rounds.end()) continue;
+      std::fprintf(f, "%s\n    \"%s\": {\"cpu_ms_per_frame\": %s, \"det_p99_ms\": %s}", first ? "" : ",", b.c_str(),
+                   jsonList(it->second.cpu_ms).c_str(), jsonList(it->second.det_p99_ms).c_str());
+      first = false;
+    }
+    std::fprintf(f, "\n  }\n}\n");
+    std::fclose(f);
+    std::printf("wrote %s\n", path.c_str());
+  }
+}
+
 void usage(FILE* f) {
   std::fprintf(f,
                "usage: rosrun ravven_tag bag_bench BAG [--backend chain|fused|apriltag3|fpga|all] [--rate R]\n"
                "                                   [--out DIR] [--frames N] [--search-frames N] [--no-search]\n"
                "                                   [--threads N] [--workers N] [--queue-size N] [--tag-size M]\n"
-               "                                   [--families F]\n"
+               "                                   [--families F] [--rounds N]\n"
                "       rosrun ravven_tag bag_bench BAG --monitor NS [--out DIR]\n"
                "Needs a running ROS master (roscore); run it with rosrun.\n"
                "Plays BAG (e.g. from make_flight_bag) through the real nodelets of each backend (all four by\n"
@@ -717,6 +790,9 @@ void usage(FILE* f) {
                "DIR/flight_track.png (default DIR: bag_bench_out).\n"
                "--threads N: ~threads of every nodelet (apriltag3: ~nthreads), default 1; --workers N: the\n"
                "manager's callback threads (num_worker_threads), default 4.\n"
+               "--rounds N: run the backends N times in turn (the rate search in the first round only); the tables\n"
+               "are the first round's, then CPU and det_p99 per round with medians and, per round, each backend's\n"
+               "CPU against the chain's of the same round (steadier than one run on a shared machine).\n"
                "fpga: FpgaFrontend + QuadDecodePose on an emulated device file that this program writes with the\n"
                "bit-exact model (the FPGA's work: its CPU is reported apart as device ms/f, not in cpu_ms/f).\n"
                "--monitor NS: load nothing, publish nothing; watch the bag's image topic and NS/tag_detections of a\n"
@@ -785,6 +861,8 @@ int main(int argc, char** argv) {
       value(1, 1000, &v), opt.queue_size = static_cast<int>(v);
     } else if (a == "--tag-size") {
       value(1e-3, 100, &opt.tag_size);
+    } else if (a == "--rounds") {
+      value(1, 100, &v), opt.rounds = static_cast<int>(v);
     } else if (a == "--families") {
       opt.families = text();
     } else if (!a.empty() && a[0] == '-') {
@@ -820,16 +898,28 @@ int main(int argc, char** argv) {
 
   ros::NodeHandle("~").setParam("num_worker_threads", opt.workers);
   std::vector<BackendResult> results;
+  std::map<std::string, RoundFigures> rounds;
   {
     nodelet::Loader loader(false);
-    for (const std::string& b : opt.backends) {
-      if (!ros::ok()) break;
-      results.push_back(benchBackend(opt, bag, &loader, b));
-      if (!results.back().ok) std::fprintf(stderr, "[bag_bench] %s: %s\n", b.c_str(), results.back().error.c_str());
+    for (int round = 0; round < opt.rounds && ros::ok(); ++round) {
+      Options o = opt;
+      if (round > 0) o.search = false;
+      if (opt.rounds > 1) std::fprintf(stderr, "[bag_bench] round %d of %d\n", round + 1, opt.rounds);
+      for (const std::string& b : opt.backends) {
+        if (!ros::ok()) break;
+        BackendResult r = benchBackend(o, bag, &loader, b);
+        if (!r.ok) std::fprintf(stderr, "[bag_bench] %s: %s\n", b.c_str(), r.error.c_str());
+        if (r.ok) {
+          rounds[b].cpu_ms.push_back(1e3 * r.main.cpu_s / std::max(1, r.main.published));
+          rounds[b].det_p99_ms.push_back(percentile(r.main.det_latency_ms, 99));
+        }
+        if (round == 0) results.push_back(std::move(r));
+      }
     }
   }
   printReport(opt, bag, results);
   writeOutputs(opt, bag, results);
+  if (opt.rounds > 1) printRounds(opt, opt.backends, rounds);
   spinner.stop();
   for (const BackendResult& r : results) {
     if (!r.ok) return 1;
