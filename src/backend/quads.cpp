@@ -93,6 +93,8 @@ class PointGrid {
 // covers: a query around a point visits every segment that may pass within reach of it.
 class SegmentGrid {
  public:
+  // Each segment in every cell its bounding box, widened by its margin, touches; in a cell, in
+  // index order. Stored flat (cell_begin_ / entries_: one allocation each, not one per cell).
   SegmentGrid(double cell, const std::vector<OrientedSegment>& segs, const std::vector<double>& margin)
       : cell_(cell), stamp_(segs.size(), 0) {
     double max_x = 1, max_y = 1;
@@ -102,15 +104,24 @@ class SegmentGrid {
     }
     cols_ = static_cast<int>(max_x / cell_) + 2;
     rows_ = static_cast<int>(max_y / cell_) + 2;
-    cells_.assign(static_cast<std::size_t>(cols_) * rows_, {});
+    const std::size_t ncells = static_cast<std::size_t>(cols_) * rows_;
+    std::vector<std::array<int, 4>> box(segs.size());
     for (std::size_t i = 0; i < segs.size(); ++i) {
       const auto& s = segs[i];
-      const int x0 = clampCol(std::min(s.start.x, s.end.x) - margin[i]);
-      const int x1 = clampCol(std::max(s.start.x, s.end.x) + margin[i]);
-      const int y0 = clampRow(std::min(s.start.y, s.end.y) - margin[i]);
-      const int y1 = clampRow(std::max(s.start.y, s.end.y) + margin[i]);
-      for (int y = y0; y <= y1; ++y)
-        for (int x = x0; x <= x1; ++x) cells_[static_cast<std::size_t>(y) * cols_ + x].push_back(static_cast<int>(i));
+      box[i] = {clampCol(std::min(s.start.x, s.end.x) - margin[i]), clampCol(std::max(s.start.x, s.end.x) + margin[i]),
+                clampRow(std::min(s.start.y, s.end.y) - margin[i]), clampRow(std::max(s.start.y, s.end.y) + margin[i])};
+    }
+    cell_begin_.assign(ncells + 1, 0);
+    for (const auto& b : box)
+      for (int y = b[2]; y <= b[3]; ++y)
+        for (int x = b[0]; x <= b[1]; ++x) ++cell_begin_[static_cast<std::size_t>(y) * cols_ + x + 1];
+    for (std::size_t c = 0; c < ncells; ++c) cell_begin_[c + 1] += cell_begin_[c];
+    entries_.resize(cell_begin_[ncells]);
+    std::vector<uint32_t> fill(cell_begin_.begin(), cell_begin_.end() - 1);
+    for (std::size_t i = 0; i < segs.size(); ++i) {
+      const auto& b = box[i];
+      for (int y = b[2]; y <= b[3]; ++y)
+        for (int x = b[0]; x <= b[1]; ++x) entries_[fill[static_cast<std::size_t>(y) * cols_ + x]++] = static_cast<int>(i);
     }
   }
   // Calls f(j) once for each segment stored in the cells within `radius` of p.
@@ -118,12 +129,15 @@ class SegmentGrid {
   void forNear(const Point2d& p, double radius, F f) {
     ++query_;
     for (int y = clampRow(p.y - radius); y <= clampRow(p.y + radius); ++y)
-      for (int x = clampCol(p.x - radius); x <= clampCol(p.x + radius); ++x)
-        for (int j : cells_[static_cast<std::size_t>(y) * cols_ + x]) {
+      for (int x = clampCol(p.x - radius); x <= clampCol(p.x + radius); ++x) {
+        const std::size_t c = static_cast<std::size_t>(y) * cols_ + x;
+        for (uint32_t e = cell_begin_[c]; e < cell_begin_[c + 1]; ++e) {
+          const int j = entries_[e];
           if (stamp_[j] == query_) continue;
           stamp_[j] = query_;
           f(j);
         }
+      }
   }
 
  private:
@@ -131,7 +145,8 @@ class SegmentGrid {
   int clampRow(double y) const { return std::min(rows_ - 1, std::max(0, static_cast<int>(y / cell_))); }
   double cell_;
   int cols_ = 0, rows_ = 0;
-  std::vector<std::vector<int>> cells_;
+  std::vector<uint32_t> cell_begin_;
+  std::vector<int> entries_;
   std::vector<uint32_t> stamp_;
   uint32_t query_ = 0;
 };
@@ -150,13 +165,20 @@ bool cornerFits(const Point2d& corner, const OrientedSegment& a, double len_a, c
 }
 
 // Bilinear sample of the gray image; false outside.
-inline bool sampleGray(const ImageView<const uint8_t>& g, double x, double y, double* v) {
-  if (!(x >= 0 && y >= 0 && x <= g.width - 1.001 && y <= g.height - 1.001)) return false;
+inline bool insideForSampling(const ImageView<const uint8_t>& g, double x, double y) {
+  return x >= 0 && y >= 0 && x <= g.width - 1.001 && y <= g.height - 1.001;
+}
+// The bilinear sample at a point insideForSampling() accepted.
+inline double sampleGrayInside(const ImageView<const uint8_t>& g, double x, double y) {
   const int ix = static_cast<int>(x), iy = static_cast<int>(y);
   const double fx = x - ix, fy = y - iy;
   const uint8_t* r0 = g.row(iy) + ix;
   const uint8_t* r1 = g.row(iy + 1) + ix;
-  *v = (1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) + fy * ((1 - fx) * r1[0] + fx * r1[1]);
+  return (1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) + fy * ((1 - fx) * r1[0] + fx * r1[1]);
+}
+inline bool sampleGray(const ImageView<const uint8_t>& g, double x, double y, double* v) {
+  if (!insideForSampling(g, x, y)) return false;
+  *v = sampleGrayInside(g, x, y);
   return true;
 }
 
@@ -175,12 +197,17 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
   // search range, the ramp it sits on may run on beyond it.
   const int wide = std::max(steps, static_cast<int>(extent / kStep));
   const int lo = wide - steps;  // first index of the search range (profile index of s = -search - 0.5)
-  std::vector<double> profile(static_cast<std::size_t>(2 * wide + 3));
-  std::vector<double> rise(profile.size());
   struct EdgePoint {
     double x, y, w;
   };
-  std::vector<EdgePoint> pts;
+  // Scratch of this thread, kept from call to call: eight calls per candidate quad, hundreds of
+  // candidates a frame, and three fresh vectors each were a tenth of this stage's instructions.
+  // Contents as fresh ones (zeros, empty), so the result is the same.
+  thread_local std::vector<double> profile, rise;
+  thread_local std::vector<EdgePoint> pts;
+  profile.assign(static_cast<std::size_t>(2 * wide + 3), 0.0);
+  rise.assign(profile.size(), 0.0);
+  pts.clear();
   pts.reserve(static_cast<std::size_t>(samples));
   for (int k = 0; k < samples; ++k) {
     // Skip the ends: near a corner the profile sees the other edge too.
@@ -194,8 +221,20 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
       return sampleGray(g, p.x + s * n_out.x, p.y + s * n_out.y, &profile[i]);
     };
     int s_lo = lo, s_hi = np - 1 - lo;  // sampled: [s_lo, s_hi]
-    for (int i = s_lo; i <= s_hi && ok; ++i) ok = sampleAt(i);
+    // p + s * n_out is monotonic in s in floating point too, so the whole range is inside the
+    // image when both of its ends are (and the sample point is skipped when either is not: as
+    // sampling each point and stopping at the first outside would do).
+    auto posAt = [&](int i) {
+      const double s = (i - wide - 1) * kStep;
+      return Point2d{p.x + s * n_out.x, p.y + s * n_out.y};
+    };
+    const Point2d e0 = posAt(s_lo), e1 = posAt(s_hi);
+    ok = insideForSampling(g, e0.x, e0.y) && insideForSampling(g, e1.x, e1.y);
     if (!ok) continue;
+    for (int i = s_lo; i <= s_hi; ++i) {
+      const Point2d q = posAt(i);
+      profile[i] = sampleGrayInside(g, q.x, q.y);
+    }
     for (int i = s_lo + 1; i < s_hi; ++i) rise[i] = profile[i + 1] - profile[i - 1];
     // The strongest rise from dark to bright within the search range.
     int best = -1;
