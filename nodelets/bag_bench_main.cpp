@@ -774,7 +774,7 @@ void printRounds(const Options& opt, const std::vector<std::string>& order,
 
 void usage(FILE* f) {
   std::fprintf(f,
-               "usage: rosrun ravven_tag bag_bench BAG [--backend chain|fused|apriltag3|fpga|all] [--rate R]\n"
+               "usage: rosrun ravven_tag bag_bench BAG [--backend chain|fused|apriltag3|fpga|all|B1,B2..] [--rate R]\n"
                "                                   [--out DIR] [--frames N] [--search-frames N] [--no-search]\n"
                "                                   [--threads N] [--workers N] [--queue-size N] [--tag-size M]\n"
                "                                   [--families F] [--rounds N]\n"
@@ -833,13 +833,21 @@ int main(int argc, char** argv) {
       return 0;
     } else if (a == "--backend") {
       const std::string b = text();
-      if (b == "all") {
-        opt.backends = {"chain", "fused", "apriltag3", "fpga"};
-      } else if (!backendNodelets(b).empty()) {
-        opt.backends = {b};
-      } else {
-        std::fprintf(stderr, "bag_bench: unknown backend '%s' (chain, fused, apriltag3, fpga, all)\n", b.c_str());
-        return 2;
+      opt.backends.clear();
+      // One backend, a comma-separated list (run in that order), or all.
+      for (std::size_t at = 0; at <= b.size();) {
+        const std::size_t comma = std::min(b.find(',', at), b.size());
+        const std::string one = b.substr(at, comma - at);
+        at = comma + 1;
+        if (one == "all") {
+          for (const char* x : {"chain", "fused", "apriltag3", "fpga"}) opt.backends.push_back(x);
+        } else if (!backendNodelets(one).empty()) {
+          opt.backends.push_back(one);
+        } else {
+          std::fprintf(stderr, "bag_bench: unknown backend '%s' (chain, fused, apriltag3, fpga, all, or a comma list)\n",
+                       one.c_str());
+          return 2;
+        }
       }
     } else if (a == "--rate") {
       value(1e-3, 1e3, &opt.rate);
