@@ -9,7 +9,9 @@
 // same bits; only the speed differs.
 #pragma once
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+// -DRAVVEN_NO_SIMD_CLONES turns the clones off (one baseline build): for ThreadSanitizer, which
+// does not run the ifunc resolvers of the clones here.
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(RAVVEN_NO_SIMD_CLONES)
 #define RAVVEN_SIMD_CLONES __attribute__((target_clones("arch=x86-64-v4", "avx2", "default")))
 #else
 #define RAVVEN_SIMD_CLONES
