@@ -25,11 +25,12 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <map>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <limits>
+#include <map>
 #include <memory>
 #include <set>
 #include <string>
@@ -710,7 +711,9 @@ struct RoundFigures {
   std::vector<double> cpu_ms, det_p99_ms;
 };
 
+// Of the finite values (a failed round is NaN); 0 when there are none.
 double median(std::vector<double> v) {
+  v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
   const std::size_t n = v.size();
@@ -735,7 +738,8 @@ void printRounds(const Options& opt, const std::vector<std::string>& order,
       cpu += buf;
       std::snprintf(buf, sizeof(buf), " %6.2f", r.det_p99_ms[i]);
       p99 += buf;
-      if (chain != rounds.end() && i < chain->second.cpu_ms.size() && chain->second.cpu_ms[i] > 0)
+      if (chain != rounds.end() && i < chain->second.cpu_ms.size() && chain->second.cpu_ms[i] > 0 &&
+          std::isfinite(r.cpu_ms[i]))
         ratios.push_back(r.cpu_ms[i] / chain->second.cpu_ms[i]);
     }
     if (!ratios.empty()) std::snprintf(buf, sizeof(buf), "%.3f", median(ratios)), vs = buf;
@@ -747,7 +751,7 @@ void printRounds(const Options& opt, const std::vector<std::string>& order,
     std::vector<double> q;
     std::string each;
     for (std::size_t i = 0; i < chain->second.cpu_ms.size() && i < fused->second.cpu_ms.size(); ++i) {
-      if (fused->second.cpu_ms[i] <= 0) continue;
+      if (!(fused->second.cpu_ms[i] > 0) || !std::isfinite(chain->second.cpu_ms[i])) continue;
       q.push_back(chain->second.cpu_ms[i] / fused->second.cpu_ms[i]);
       char buf[32];
       std::snprintf(buf, sizeof(buf), " %.3f", q.back());
@@ -762,8 +766,18 @@ void printRounds(const Options& opt, const std::vector<std::string>& order,
     for (const std::string& b : order) {
       const auto it = rounds.find(b);
       if (it == rounds.end()) continue;
+      // A failed round is null.
+      auto list = [](const std::vector<double>& v) {
+        std::string t = "[";
+        char num[32];
+        for (std::size_t i = 0; i < v.size(); ++i) {
+          if (std::isfinite(v[i])) std::snprintf(num, sizeof(num), "%.4g", v[i]);
+          t += (i ? ", " : "") + std::string(std::isfinite(v[i]) ? num : "null");
+        }
+        return t + "]";
+      };
       std::fprintf(f, "%s\n    \"%s\": {\"cpu_ms_per_frame\": %s, \"det_p99_ms\": %s}", first ? "" : ",", b.c_str(),
-                   jsonList(it->second.cpu_ms).c_str(), jsonList(it->second.det_p99_ms).c_str());
+                   list(it->second.cpu_ms).c_str(), list(it->second.det_p99_ms).c_str());
       first = false;
     }
     std::fprintf(f, "\n  }\n}\n");
@@ -917,10 +931,10 @@ int main(int argc, char** argv) {
         if (!ros::ok()) break;
         BackendResult r = benchBackend(o, bag, &loader, b);
         if (!r.ok) std::fprintf(stderr, "[bag_bench] %s: %s\n", b.c_str(), r.error.c_str());
-        if (r.ok) {
-          rounds[b].cpu_ms.push_back(1e3 * r.main.cpu_s / std::max(1, r.main.published));
-          rounds[b].det_p99_ms.push_back(percentile(r.main.det_latency_ms, 99));
-        }
+        // A failed run keeps its round's place (NaN), so that round i of every backend lines up.
+        const double nan = std::numeric_limits<double>::quiet_NaN();
+        rounds[b].cpu_ms.push_back(r.ok ? 1e3 * r.main.cpu_s / std::max(1, r.main.published) : nan);
+        rounds[b].det_p99_ms.push_back(r.ok ? percentile(r.main.det_latency_ms, 99) : nan);
         if (round == 0) results.push_back(std::move(r));
       }
     }
