@@ -9,8 +9,9 @@
 // same bits; only the speed differs.
 #pragma once
 
-// -DRAVVEN_NO_SIMD_CLONES turns the clones off (one baseline build): for ThreadSanitizer, which
-// does not run the ifunc resolvers of the clones here.
+// -DRAVVEN_NO_SIMD_CLONES turns the clones off (one baseline build): for ThreadSanitizer, whose
+// test binaries crash with the ifunc-resolved clones here (test_front_end: SIGSEGV; without the
+// clones it runs clean).
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(RAVVEN_NO_SIMD_CLONES)
 #define RAVVEN_SIMD_CLONES __attribute__((target_clones("arch=x86-64-v4", "avx2", "default")))
 #else
