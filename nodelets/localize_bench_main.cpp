@@ -159,22 +159,29 @@ int main(int argc, char** argv) {
   std::printf("\nLocalizer on %s (%zu frames; compared: camera optical frame in map vs /tf map -> camera;\n"
               "distance = mean true camera-to-detected-tag distance; face-on = first %.1f s)\n\n",
               bag_path.c_str(), bag.images.size(), face_on_s);
-  std::printf("%-10s %6s %6s %8s %9s %7s %8s %8s %9s %6s %6s %8s %8s %15s %7s\n", "backend", "frames", "pose",
+  std::printf("%-10s %6s %6s %8s %9s %7s %8s %8s %9s %6s %6s %8s %8s %15s %15s %7s\n", "backend", "frames", "pose",
               "dist m", "pos rms", "pos %", "pos max", "yaw rms", "tilt rms", "flip0", "flips", "NEES", "NEESmed",
-              "band95", "<12.59");
+              "band95 indep", "band95 batch", "<12.59");
   for (const LocalizeMetrics& m : metrics) {
-    std::printf("%-10s %6d %6d %8.3f %7.1fmm %6.2f%% %6.1fmm %6.3fdg %7.3fdg %6d %6d %8.2f %8.2f [%5.2f,%5.2f] %6.1f%%\n",
+    std::printf("%-10s %6d %6d %8.3f %7.1fmm %6.2f%% %6.1fmm %6.3fdg %7.3fdg %6d %6d %8.2f %8.2f [%5.2f,%5.2f] "
+                "[%5.2f,%5.2f] %6.1f%%\n",
                 m.backend.c_str(), m.frames, m.frames_with_pose, m.mean_distance_m, 1e3 * m.position_rms_m,
                 m.position_rms_pct, 1e3 * m.position_max_m, m.yaw_rms_deg, m.tilt_rms_deg, m.face_on_flips, m.flips,
-                m.nees_mean, m.nees_median, m.nees_band_lo, m.nees_band_hi, 100.0 * m.nees_within_95);
+                m.nees_mean, m.nees_median, m.nees_band_lo, m.nees_band_hi, m.nees_batch_lo, m.nees_batch_hi,
+                100.0 * m.nees_within_95);
   }
+  std::printf("(band95 indep: 6 +- 1.96 sqrt(12 / N), as if the frames were independent; band95 batch: from the "
+              "spread of 30-frame batch means,\n which takes the correlation of consecutive frames in: the test of "
+              "the mean NEES)\n");
   std::printf("\nthresholds (issue 6): position rms <= 1%% of the distance, yaw rms <= 1 deg, no flip on the "
               "face-on segment, NEES mean ~6\n");
   for (const LocalizeMetrics& m : metrics) {
     const bool errors_ok = m.position_rms_pct <= 1.0 && m.yaw_rms_deg <= 1.0 && m.face_on_flips == 0;
-    const bool nees_ok = m.nees_mean >= m.nees_band_lo && m.nees_mean <= m.nees_band_hi;
-    std::printf("%-10s errors and flips %s, covariance (mean NEES in its 95%% band) %s  worst frames:",
-                m.backend.c_str(), errors_ok ? "PASS" : "MISS", nees_ok ? "PASS" : "MISS");
+    const bool nees_ok = m.nees_mean >= m.nees_batch_lo && m.nees_mean <= m.nees_batch_hi;
+    const bool nees_tight = m.nees_mean >= m.nees_band_lo && m.nees_mean <= m.nees_band_hi;
+    std::printf("%-10s errors and flips %s, covariance (mean NEES in its batch-means 95%% band) %s (independent-frames "
+                "band: %s)  worst frames:",
+                m.backend.c_str(), errors_ok ? "PASS" : "MISS", nees_ok ? "PASS" : "MISS", nees_tight ? "in" : "out");
     for (int f : m.worst_frames) std::printf(" %d", f);
     std::printf("\n");
   }

@@ -23,6 +23,7 @@ namespace {
 
 constexpr double kRadToDeg = 180.0 / M_PI;
 constexpr double kChi2_6_95 = 12.5916;  // 95% point of chi-square with 6 degrees of freedom
+constexpr std::size_t kNeesBatchFrames = 30;  // batch-means band: frames per batch
 
 // The detecting backends the Localizer is benchmarked on (fpga needs its emulated device).
 std::vector<NodeletSpec> detectorNodelets(const std::string& backend) {
@@ -322,6 +323,28 @@ LocalizeMetrics localizeMetrics(const FlightBag& bag, const LocalizeRun& run, do
     const double half = 1.96 * std::sqrt(12.0 / nees.size());
     m.nees_band_lo = 6.0 - half;
     m.nees_band_hi = 6.0 + half;
+    // The band that takes the correlation in: batch means. The frames in order, cut into batches
+    // of kNeesBatchFrames (half a second at 60 Hz: the drone moves on by a good part of a tag in
+    // that time, so batch means are close to independent where single frames are not); the
+    // spread of the batch means estimates that of the overall mean: 6 +- 1.96 sd(batch means) /
+    // sqrt(batches). Needs at least 4 batches; else it is the independent band.
+    const std::size_t batches = nees.size() / kNeesBatchFrames;
+    m.nees_batch_lo = m.nees_band_lo;
+    m.nees_batch_hi = m.nees_band_hi;
+    if (batches >= 4) {
+      std::vector<double> means(batches, 0.0);
+      for (std::size_t b = 0; b < batches; ++b) {
+        for (std::size_t k = 0; k < kNeesBatchFrames; ++k) means[b] += nees[b * kNeesBatchFrames + k];
+        means[b] /= static_cast<double>(kNeesBatchFrames);
+      }
+      const double mu = average(means);
+      double ss = 0.0;
+      for (double v : means) ss += (v - mu) * (v - mu);
+      const double sd = std::sqrt(ss / static_cast<double>(batches - 1));
+      const double batch_half = std::max(half, 1.96 * sd / std::sqrt(static_cast<double>(batches)));
+      m.nees_batch_lo = 6.0 - batch_half;
+      m.nees_batch_hi = 6.0 + batch_half;
+    }
     m.nees_within_95 =
         static_cast<double>(std::count_if(nees.begin(), nees.end(), [](double v) { return v < kChi2_6_95; })) /
         nees.size();
@@ -370,7 +393,7 @@ Status writeLocalizeJson(const std::string& path, const std::string& bag_path, c
                  "      \"position_rms_m\": %.5f, \"position_rms_pct_of_distance\": %.4f, \"position_max_m\": %.4f,\n"
                  "      \"yaw_rms_deg\": %.4f, \"roll_pitch_rms_deg\": %.4f, \"rotation_max_deg\": %.3f,\n"
                  "      \"face_on_frames\": %d, \"face_on_flips\": %d, \"flips\": %d,\n"
-                 "      \"nees_frames\": %d, \"nees_mean\": %.3f, \"nees_median\": %.3f, \"nees_band95\": [%.3f, %.3f],"
+                 "      \"nees_frames\": %d, \"nees_mean\": %.3f, \"nees_median\": %.3f, \"nees_band95\": [%.3f, %.3f], \"nees_band95_batch_means\": [%.3f, %.3f],"
                  " \"nees_fraction_under_chi2_95\": %.4f,\n"
                  "      \"worst_frames\": %s,\n"
                  "      \"per_frame\": {\"frame\": %s, \"t_s\": %s, \"pos_err_m\": %s, \"yaw_err_deg\": %s,"
@@ -378,7 +401,8 @@ Status writeLocalizeJson(const std::string& path, const std::string& bag_path, c
                  m.backend.c_str(), m.frames, m.frames_with_map_tags, m.frames_with_pose, m.mean_distance_m,
                  m.mean_nearest_m, m.position_rms_m, m.position_rms_pct, m.position_max_m, m.yaw_rms_deg,
                  m.tilt_rms_deg, m.rotation_max_deg, m.face_on_frames, m.face_on_flips, m.flips, m.nees_frames,
-                 m.nees_mean, m.nees_median, m.nees_band_lo, m.nees_band_hi, m.nees_within_95, worst.c_str(),
+                 m.nees_mean, m.nees_median, m.nees_band_lo, m.nees_band_hi, m.nees_batch_lo, m.nees_batch_hi,
+                 m.nees_within_95, worst.c_str(),
                  jsonNumbers(frame, "%.0f").c_str(), jsonNumbers(m.t_s, "%.4f").c_str(),
                  jsonNumbers(m.pos_err_m, "%.5f").c_str(), jsonNumbers(m.yaw_err_deg, "%.4f").c_str(),
                  jsonNumbers(m.tilt_err_deg, "%.4f").c_str(), jsonNumbers(m.nees, "%.3f").c_str(),

@@ -87,7 +87,10 @@ struct LocalizeMetrics {
   double yaw_rms_deg = 0.0, tilt_rms_deg = 0.0, rotation_max_deg = 0.0;
   int face_on_frames = 0, face_on_flips = 0, flips = 0;
   int nees_frames = 0;
-  double nees_mean = 0.0, nees_median = 0.0, nees_band_lo = 0.0, nees_band_hi = 0.0;
+  double nees_mean = 0.0, nees_median = 0.0;
+  // 95% bands for the mean NEES around 6: frames taken as independent (the narrowest), and from
+  // the spread of the means of 30-frame batches (takes the correlation of consecutive frames in).
+  double nees_band_lo = 0.0, nees_band_hi = 0.0, nees_batch_lo = 0.0, nees_batch_hi = 0.0;
   double nees_within_95 = 0.0;  // fraction of frames with NEES under chi2_6's 95% point (12.59)
   // Per frame with a pose, for the plot and the JSON.
   std::vector<int> frame;
