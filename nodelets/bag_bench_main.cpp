@@ -356,11 +356,16 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
 
 // ---- report ---------------------------------------------------------------------------------
 
+// A JSON array; a value that is not finite (a failed run) is null.
 std::string jsonList(const std::vector<double>& v) {
   std::string s = "[";
   char b[32];
   for (size_t i = 0; i < v.size(); ++i) {
-    std::snprintf(b, sizeof(b), "%s%.4g", i ? ", " : "", v[i]);
+    if (std::isfinite(v[i])) {
+      std::snprintf(b, sizeof(b), "%s%.4g", i ? ", " : "", v[i]);
+    } else {
+      std::snprintf(b, sizeof(b), "%snull", i ? ", " : "");
+    }
     s += b;
   }
   return s + "]";
@@ -720,6 +725,14 @@ double median(std::vector<double> v) {
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
+// num[i] / den[i] for the rounds where both ran (finite) and den[i] > 0.
+std::vector<double> roundRatios(const std::vector<double>& num, const std::vector<double>& den) {
+  std::vector<double> q;
+  for (std::size_t i = 0; i < num.size() && i < den.size(); ++i)
+    if (std::isfinite(num[i]) && std::isfinite(den[i]) && den[i] > 0) q.push_back(num[i] / den[i]);
+  return q;
+}
+
 void printRounds(const Options& opt, const std::vector<std::string>& order,
                  const std::map<std::string, RoundFigures>& rounds) {
   const auto chain = rounds.find("chain");
@@ -731,30 +744,26 @@ void printRounds(const Options& opt, const std::vector<std::string>& order,
     if (it == rounds.end()) continue;
     const RoundFigures& r = it->second;
     std::string cpu, p99, vs;
-    std::vector<double> ratios;
     char buf[32];
     for (std::size_t i = 0; i < r.cpu_ms.size(); ++i) {
       std::snprintf(buf, sizeof(buf), " %6.2f", r.cpu_ms[i]);
       cpu += buf;
       std::snprintf(buf, sizeof(buf), " %6.2f", r.det_p99_ms[i]);
       p99 += buf;
-      if (chain != rounds.end() && i < chain->second.cpu_ms.size() && chain->second.cpu_ms[i] > 0 &&
-          std::isfinite(r.cpu_ms[i]))
-        ratios.push_back(r.cpu_ms[i] / chain->second.cpu_ms[i]);
     }
+    const std::vector<double> ratios =
+        chain != rounds.end() ? roundRatios(r.cpu_ms, chain->second.cpu_ms) : std::vector<double>();
     if (!ratios.empty()) std::snprintf(buf, sizeof(buf), "%.3f", median(ratios)), vs = buf;
     std::printf("%-10s cpu%s  median %6.2f | det_p99%s  median %6.2f | vs chain %s\n", b.c_str(), cpu.c_str(),
                 median(r.cpu_ms), p99.c_str(), median(r.det_p99_ms), vs.empty() ? "-" : vs.c_str());
   }
   const auto fused = rounds.find("fused");
   if (chain != rounds.end() && fused != rounds.end()) {
-    std::vector<double> q;
+    const std::vector<double> q = roundRatios(chain->second.cpu_ms, fused->second.cpu_ms);
     std::string each;
-    for (std::size_t i = 0; i < chain->second.cpu_ms.size() && i < fused->second.cpu_ms.size(); ++i) {
-      if (!(fused->second.cpu_ms[i] > 0) || !std::isfinite(chain->second.cpu_ms[i])) continue;
-      q.push_back(chain->second.cpu_ms[i] / fused->second.cpu_ms[i]);
+    for (double x : q) {
       char buf[32];
-      std::snprintf(buf, sizeof(buf), " %.3f", q.back());
+      std::snprintf(buf, sizeof(buf), " %.3f", x);
       each += buf;
     }
     std::printf("chain / fused cpu per round:%s; median %.3f\n", each.c_str(), median(q));
@@ -766,18 +775,8 @@ void printRounds(const Options& opt, const std::vector<std::string>& order,
     for (const std::string& b : order) {
       const auto it = rounds.find(b);
       if (it == rounds.end()) continue;
-      // A failed round is null.
-      auto list = [](const std::vector<double>& v) {
-        std::string t = "[";
-        char num[32];
-        for (std::size_t i = 0; i < v.size(); ++i) {
-          if (std::isfinite(v[i])) std::snprintf(num, sizeof(num), "%.4g", v[i]);
-          t += (i ? ", " : "") + std::string(std::isfinite(v[i]) ? num : "null");
-        }
-        return t + "]";
-      };
       std::fprintf(f, "%s\n    \"%s\": {\"cpu_ms_per_frame\": %s, \"det_p99_ms\": %s}", first ? "" : ",", b.c_str(),
-                   list(it->second.cpu_ms).c_str(), list(it->second.det_p99_ms).c_str());
+                   jsonList(it->second.cpu_ms).c_str(), jsonList(it->second.det_p99_ms).c_str());
       first = false;
     }
     std::fprintf(f, "\n  }\n}\n");

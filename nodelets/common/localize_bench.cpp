@@ -327,7 +327,8 @@ LocalizeMetrics localizeMetrics(const FlightBag& bag, const LocalizeRun& run, do
     // of kNeesBatchFrames (half a second at 60 Hz: the drone moves on by a good part of a tag in
     // that time, so batch means are close to independent where single frames are not); the
     // spread of the batch means estimates that of the overall mean: 6 +- 1.96 sd(batch means) /
-    // sqrt(batches). Needs at least 4 batches; else it is the independent band.
+    // sqrt(batches), never narrower than the independent band. Needs at least 4 batches; else it
+    // is the independent band.
     const std::size_t batches = nees.size() / kNeesBatchFrames;
     m.nees_batch_lo = m.nees_band_lo;
     m.nees_batch_hi = m.nees_band_hi;

@@ -213,24 +213,23 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
     // Skip the ends: near a corner the profile sees the other edge too.
     const double t = 0.12 + 0.76 * (k + 0.5) / samples;
     const Point2d p{a.x + t * d.x, a.y + t * d.y};
-    bool ok = true;
     const int np = static_cast<int>(profile.size());
+    // Profile index i samples the normal at s = (i - wide - 1) * kStep.
+    auto posAt = [&](int i) {
+      const double s = (i - wide - 1) * kStep;
+      return Point2d{p.x + s * n_out.x, p.y + s * n_out.y};
+    };
     // The search range first; the rest of the profile only as the run around the peak reaches it.
     auto sampleAt = [&](int i) {
-      const double s = (i - wide - 1) * kStep;
-      return sampleGray(g, p.x + s * n_out.x, p.y + s * n_out.y, &profile[i]);
+      const Point2d q = posAt(i);
+      return sampleGray(g, q.x, q.y, &profile[i]);
     };
     int s_lo = lo, s_hi = np - 1 - lo;  // sampled: [s_lo, s_hi]
     // p + s * n_out is monotonic in s in floating point too, so the whole range is inside the
     // image when both of its ends are (and the sample point is skipped when either is not: as
     // sampling each point and stopping at the first outside would do).
-    auto posAt = [&](int i) {
-      const double s = (i - wide - 1) * kStep;
-      return Point2d{p.x + s * n_out.x, p.y + s * n_out.y};
-    };
     const Point2d e0 = posAt(s_lo), e1 = posAt(s_hi);
-    ok = insideForSampling(g, e0.x, e0.y) && insideForSampling(g, e1.x, e1.y);
-    if (!ok) continue;
+    if (!insideForSampling(g, e0.x, e0.y) || !insideForSampling(g, e1.x, e1.y)) continue;
     for (int i = s_lo; i <= s_hi; ++i) {
       const Point2d q = posAt(i);
       profile[i] = sampleGrayInside(g, q.x, q.y);
