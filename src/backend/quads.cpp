@@ -893,8 +893,13 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   for (int qi = 0; qi < nq; ++qi) {
     if (state[qi] == kCut) continue;
     const Quad& q = refined[qi];
+    // Only near-copies (0.5 px) are dropped here. Two loops of one tag that refine to corners a
+    // pixel or two apart both go to the decoder, whose de-duplication keeps the better read
+    // (hamming, then margin), i.e. the better-placed quad: on a small tag whose edge runs beside
+    // a bright one (the lit edge of its box) one loop's line can start on the bright edge and
+    // refine there, while another's starts on the tag's edge. At 2 px the first in order was kept.
     bool dup = false;
-    for (const Quad& e : *out) dup = dup || sameQuad(e, q, 2.0);
+    for (const Quad& e : *out) dup = dup || sameQuad(e, q, 0.5);
     if (dup) {
       ++c.rejected;
       continue;
