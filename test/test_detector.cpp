@@ -2,11 +2,16 @@
 // frames: ids, corners against the ground truth, pose.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <tuple>
 
 #include "ravven_tag/apriltag3_reference.h"
+#include "ravven_tag/decode.h"
 #include "ravven_tag/detector.h"
+#include "ravven_tag/front_end.h"
+#include "ravven_tag/quads.h"
 #include "ravven_tag/sim/dataset.h"
 #include "ravven_tag/sim/scene.h"
 
@@ -125,4 +130,54 @@ TEST(Detector, ThreadsGiveTheSameDetections) {
     total += static_cast<int>(a.detections.size());
   }
   EXPECT_GT(total, 10);
+}
+
+// The detector decodes each quad as findQuads outputs it and skips the candidates inside a tag
+// it has read (quads.h): the detections must be those of refining every candidate and decoding
+// every quad afterwards, on a set with many tags per frame, blur, tilt and distractors.
+TEST(Detector, SkippingThePiecesOfReadTagsChangesNoDetection) {
+  sim::DatasetSpec spec;
+  spec.frames_per_bin = 1;
+  spec.distractors_per_kind = 1;
+  const auto frames = sim::makeSyntheticSet(spec);
+  DetectorOptions o;
+  std::unique_ptr<Detector> det;
+  ASSERT_TRUE(Detector::create(o, &det).ok());
+  std::vector<TagFamily> families(1);
+  ASSERT_TRUE(TagFamily::create("tag36h11", &families[0]).ok());
+  Decoder decoder(std::move(families), o.decode);
+  ASSERT_TRUE(decoder.status().ok());
+  FrontEnd fe(o.front_end);
+  FrontEndFrame f;
+  auto key = [](const Detection& d) { return std::make_tuple(d.id, d.p[0].x, d.p[0].y, d.p[2].x, d.p[2].y); };
+  int total = 0;
+  uint32_t skipped = 0, refined_all = 0, refined_skipping = 0;
+  for (std::size_t i = 0; i < frames.size(); i += 2) {
+    sim::RenderedScene scene;
+    ASSERT_TRUE(sim::renderFrame(frames[i], &scene).ok());
+    const ImageView<const uint8_t> v(scene.image.data, scene.image.cols, scene.image.rows, scene.image.step);
+    DetectionResult a;
+    ASSERT_TRUE(det->detect(v, PixelFormat::kMono8, nullptr, &a).ok());
+    ASSERT_TRUE(fe.process(v, PixelFormat::kMono8, &f).ok());
+    std::vector<Quad> quads;
+    QuadCounters c;
+    ASSERT_TRUE(findQuads(f.segments, f.gray.cview(), o.quads, &quads, &c).ok());
+    EXPECT_EQ(c.inside_tag, 0u);
+    std::vector<Detection> b;
+    for (const Quad& q : quads) ASSERT_TRUE(decoder.decode(f.gray.cview(), q, &b).ok());
+    deduplicate(&b);
+    auto sa = a.detections;
+    std::sort(sa.begin(), sa.end(), [&](const Detection& x, const Detection& y) { return key(x) < key(y); });
+    std::sort(b.begin(), b.end(), [&](const Detection& x, const Detection& y) { return key(x) < key(y); });
+    ASSERT_EQ(sa.size(), b.size()) << frames[i].name;
+    for (std::size_t k = 0; k < sa.size(); ++k) EXPECT_EQ(key(sa[k]), key(b[k])) << frames[i].name;
+    total += static_cast<int>(b.size());
+    skipped += a.counters.quads.inside_tag;
+    refined_all += c.quads;
+    refined_skipping += a.counters.quads.quads;
+  }
+  std::printf("[skip] %d detections; %u candidate groups skipped inside read tags; quads out %u -> %u\n", total,
+              skipped, refined_all, refined_skipping);
+  EXPECT_GT(total, 30);
+  EXPECT_GT(skipped, 100u);
 }

@@ -39,6 +39,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "ravven_tag/detection.h"
@@ -111,6 +112,7 @@ struct QuadCounters {
   uint32_t flat_interior = 0;   // dropped before refinement: one tone inside (min_interior_range_fraction)
   uint32_t duplicates = 0;      // candidates with another's corners (groupTolerance), refined only if it failed
   uint32_t dropped = 0;         // beyond max_quads
+  uint32_t inside_tag = 0;      // candidate groups not refined: inside a quad the visitor read as a tag
 };
 
 // Ok when every option is inside its range (lengths, gaps, areas >= 0, search > 0, overshoot in
@@ -128,9 +130,21 @@ struct OrientedSegment {
 void orientSegments(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
                     const QuadOptions& options, std::vector<OrientedSegment>* out, QuadCounters* counters);
 
+// Called by findQuads for every quad it outputs, in output order, on the calling thread (the
+// detector decodes there). Returns true when the quad holds a tag whose interior cannot hold
+// another (the classic layouts: tag36h11, tag25h9, tag16h5).
+using QuadVisitor = std::function<bool(const Quad&)>;
+
 // Reentrant: all scratch memory is local or in `out`.
+// With a visitor (and refine_edges), candidates run in two waves: first the groups that lie
+// inside no larger candidate, then the rest, less those inside a quad the visitor read as a tag
+// (its data cells and the inner edge of its border make many smaller loops; on a floor of tags
+// they were three quarters of the refinements). Tags of a classic layout do not nest and are a
+// margin apart, so what is skipped could only have been a piece of that tag. Without a visitor
+// every group is refined, as before.
 Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
-                 const QuadOptions& options, std::vector<Quad>* out, QuadCounters* counters);
+                 const QuadOptions& options, std::vector<Quad>* out, QuadCounters* counters,
+                 const QuadVisitor* visit = nullptr);
 
 // Step 6 alone: refines the four edges of `quad` on `gray`; returns false (quad unchanged) when
 // an edge cannot be found.

@@ -3,6 +3,8 @@
 
 #include <apriltag/apriltag.h>
 
+#include <chrono>
+
 #include <cmath>
 
 #include "ravven_tag/stage_names.h"
@@ -85,18 +87,29 @@ Status Detector::detectFromSegments(const std::array<SegmentList, kNumDirections
   StageClock clock(&out->timings);
   QuadOptions quad_options = options_.quads;
   if (!classic_layout_) quad_options.min_interior_range_fraction = 0;
-  Status st = findQuads(segments, gray, quad_options, &quads_, &out->counters.quads);
+  // Each quad is decoded as findQuads outputs it, so that it can skip the pieces of a tag it has
+  // read (classic layouts only: other layouts may hold a tag inside a tag). The decodes' time
+  // is moved from the quads stage to the decode stage.
+  Status decoded = Status::Ok();
+  double decode_ms = 0;
+  const QuadVisitor visit = [&](const Quad& q) {
+    if (!decoded.ok()) return false;
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::size_t before = out->detections.size();
+    decoded = decoder_.decode(gray, q, &out->detections);
+    decode_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    return decoded.ok() && classic_layout_ && out->detections.size() > before;
+  };
+  Status st = findQuads(segments, gray, quad_options, &quads_, &out->counters.quads, &visit);
   if (!st.ok()) return st;
+  if (!decoded.ok()) return decoded;
   clock.stamp(kStageQuads);
-
-  for (const Quad& q : quads_) {
-    st = decoder_.decode(gray, q, &out->detections);
-    if (!st.ok()) return st;
-  }
+  out->timings.back().ms = std::max(0.0, out->timings.back().ms - decode_ms);
   out->counters.decoded = static_cast<uint32_t>(out->detections.size());
   deduplicate(&out->detections);
   out->counters.detections = static_cast<uint32_t>(out->detections.size());
   clock.stamp(kStageDecode);
+  out->timings.back().ms += decode_ms;
 
   if (camera != nullptr) {
     out->poses.resize(out->detections.size());

@@ -320,6 +320,46 @@ bool convexCcw(const Quad& q, double min_area) {
   return -0.5 * area2 >= min_area;
 }
 
+// A candidate's outline, for the containment test of the waves (findQuads in quads.h).
+constexpr double kPieceArea = 0.7;
+struct QuadShape {
+  Quad q;
+  double area = 0, cx = 0, cy = 0, x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  QuadShape() = default;
+  explicit QuadShape(const Quad& quad) : q(quad) {
+    x0 = x1 = q.p[0].x;
+    y0 = y1 = q.p[0].y;
+    double a2 = 0;
+    for (int k = 0; k < 4; ++k) {
+      const Point2d& p = q.p[k];
+      const Point2d& n = q.p[(k + 1) % 4];
+      a2 += p.x * n.y - n.x * p.y;
+      cx += 0.25 * p.x, cy += 0.25 * p.y;
+      x0 = std::min(x0, p.x), x1 = std::max(x1, p.x), y0 = std::min(y0, p.y), y1 = std::max(y1, p.y);
+    }
+    area = 0.5 * std::fabs(a2);
+  }
+  // True when `l` is a piece of this quad: under kPieceArea of its area (two loops of one tag's
+  // outline are not), every corner inside it grown by a tenth of its side (a border cell is an
+  // eighth of a tag; the next tag is at least two cells away).
+  bool holds(const QuadShape& l) const {
+    if (!(l.area < kPieceArea * area)) return false;
+    const double grow = 0.1 * std::sqrt(area);
+    if (l.x0 < x0 - grow || l.x1 > x1 + grow || l.y0 < y0 - grow || l.y1 > y1 + grow) return false;
+    for (int k = 0; k < 4; ++k) {
+      const Point2d& a = q.p[k];
+      const Point2d e = sub(q.p[(k + 1) % 4], a);
+      const double len = norm(e);
+      if (!(len > 0)) return false;
+      const double inside = cross(e, Point2d{cx - a.x, cy - a.y}) > 0 ? 1.0 : -1.0;
+      for (const Point2d& p : l.q.p) {
+        if (inside * cross(e, sub(p, a)) / len < -grow) return false;
+      }
+    }
+    return true;
+  }
+};
+
 bool sameQuad(const Quad& a, const Quad& b, double tol) {
   for (int shift = 0; shift < 4; ++shift) {
     bool all = true;
@@ -666,7 +706,7 @@ bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad, int
 }
 
 Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
-                 const QuadOptions& o, std::vector<Quad>* out, QuadCounters* counters) {
+                 const QuadOptions& o, std::vector<Quad>* out, QuadCounters* counters, const QuadVisitor* visit) {
   if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "findQuads: null output");
   out->clear();
   const Status valid = checkQuadOptions(o);
@@ -786,9 +826,29 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   // Each candidate's cuts and refinement are independent: bands of candidates on o.threads
   // threads; grouping and the de-duplication after refinement stay in order.
   const int nq = static_cast<int>(quads.size());
-  enum : uint8_t { kCut = 0, kPending = 1, kRefined = 2, kFailed = 3 };
+  enum : uint8_t { kCut = 0, kPending = 1 };
   std::vector<uint8_t> state(quads.size(), kPending);
   std::vector<Quad> refined = quads;
+  // The last step of every quad output: near-copies dropped, max_quads, the visitor.
+  // Only near-copies (0.5 px) are dropped here. Two loops of one tag that refine to corners a
+  // pixel or two apart both go to the decoder, whose de-duplication keeps the better read
+  // (hamming, then margin), i.e. the better-placed quad: on a small tag whose edge runs beside
+  // a bright one (the lit edge of its box) one loop's line can start on the bright edge and
+  // refine there, while another's starts on the tag's edge. At 2 px the first in order was kept.
+  auto emit = [&](const Quad& q) {
+    bool dup = false;
+    for (const Quad& e : *out) dup = dup || sameQuad(e, q, 0.5);
+    if (dup) {
+      ++c.rejected;
+      return false;
+    }
+    if (static_cast<int>(out->size()) >= o.max_quads) {
+      ++c.dropped;
+      return false;
+    }
+    out->push_back(q);
+    return visit != nullptr && (*visit)(q);
+  };
   if (o.refine_edges) {
     std::atomic<uint32_t> no_contrast{0}, flat{0};
     forBands(nq, o.threads, [&](int begin, int end) {
@@ -855,60 +915,98 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     }
     c.duplicates = static_cast<uint32_t>(std::count_if(state.begin(), state.end(), [](uint8_t v) { return v != kCut; })) -
                    static_cast<uint32_t>(members.size());
-    // Refine each group's members in order until one refines.
-    std::vector<int> winner(members.size(), -1);
-    forBands(static_cast<int>(members.size()), o.threads, [&](int begin, int end) {
-      for (int gi = begin; gi < end; ++gi) {
-        for (int qi : members[static_cast<std::size_t>(gi)]) {
-          Quad r = quads[qi];
-          // A completion's closing side (p[3] -> p[0]) first: it is the edge most often absent
-          // (most completions are chains that do not close on a tag), and the order of the
-          // edges does not change the result.
-          const int first = static_cast<std::size_t>(qi) < complete_quads ? 0 : 3;
-          if (refineQuad(gray, o.refine_search_px, &r, first) && convexCcw(r, o.min_area_px2)) {
-            refined[qi] = r;
-            state[qi] = kRefined;
-            winner[gi] = qi;
-            break;
+    // Waves (with a visitor): a group whose leader lies inside a larger group's leader waits
+    // for the second wave (findQuads in quads.h). Leaders are found through a grid of their
+    // bounding boxes (cells of 32 px), queried at the smaller one's centroid.
+    std::vector<QuadShape> shape(members.size());
+    for (std::size_t gi = 0; gi < members.size(); ++gi) shape[gi] = QuadShape(quads[members[gi][0]]);
+    std::vector<int> wave1, wave2;
+    if (visit == nullptr) {
+      for (int gi = 0; gi < static_cast<int>(members.size()); ++gi) wave1.push_back(gi);
+    } else {
+      constexpr double kCell = 32;
+      std::unordered_map<uint64_t, std::vector<int>> boxes;
+      auto cellKey = [](long cx, long cy) {
+        return (static_cast<uint64_t>(static_cast<uint32_t>(cx)) << 32) | static_cast<uint32_t>(cy);
+      };
+      for (int gi = 0; gi < static_cast<int>(members.size()); ++gi) {
+        const QuadShape& m = shape[gi];
+        for (long cx = static_cast<long>(std::floor(m.x0 / kCell)); cx <= static_cast<long>(std::floor(m.x1 / kCell)); ++cx)
+          for (long cy = static_cast<long>(std::floor(m.y0 / kCell)); cy <= static_cast<long>(std::floor(m.y1 / kCell)); ++cy)
+            boxes[cellKey(cx, cy)].push_back(gi);
+      }
+      for (int gi = 0; gi < static_cast<int>(members.size()); ++gi) {
+        const QuadShape& l = shape[gi];
+        bool inner = false;
+        const auto it = boxes.find(cellKey(static_cast<long>(std::floor(l.cx / kCell)), static_cast<long>(std::floor(l.cy / kCell))));
+        if (it != boxes.end()) {
+          for (int hj : it->second) {
+            if (hj != gi && shape[hj].holds(l)) {
+              inner = true;
+              break;
+            }
           }
-          state[qi] = kFailed;
         }
-      }
-    });
-    // A group none of whose members refined: a loop (four segments) stands unrefined, a
-    // completion needed the confirmation and is dropped.
-    for (std::size_t gi = 0; gi < members.size(); ++gi) {
-      if (winner[gi] >= 0) continue;
-      for (int qi : members[gi]) {
-        if (static_cast<std::size_t>(qi) < complete_quads) {
-          winner[gi] = qi;
-          break;
-        }
+        (inner ? wave2 : wave1).push_back(gi);
       }
     }
-    std::fill(state.begin(), state.end(), kCut);
-    for (int w : winner)
-      if (w >= 0) state[static_cast<std::size_t>(w)] = kRefined;
-  }
-  for (int qi = 0; qi < nq; ++qi) {
-    if (state[qi] == kCut) continue;
-    const Quad& q = refined[qi];
-    // Only near-copies (0.5 px) are dropped here. Two loops of one tag that refine to corners a
-    // pixel or two apart both go to the decoder, whose de-duplication keeps the better read
-    // (hamming, then margin), i.e. the better-placed quad: on a small tag whose edge runs beside
-    // a bright one (the lit edge of its box) one loop's line can start on the bright edge and
-    // refine there, while another's starts on the tag's edge. At 2 px the first in order was kept.
-    bool dup = false;
-    for (const Quad& e : *out) dup = dup || sameQuad(e, q, 0.5);
-    if (dup) {
-      ++c.rejected;
-      continue;
+    std::vector<int> winner(members.size(), -1);
+    // Refines each listed group's members in order until one refines (its winner); a group none
+    // of whose members refined: a loop (four segments) stands unrefined, a completion needed the
+    // confirmation and is dropped.
+    auto refineGroups = [&](const std::vector<int>& list) {
+      forBands(static_cast<int>(list.size()), o.threads, [&](int begin, int end) {
+        for (int li = begin; li < end; ++li) {
+          const int gi = list[static_cast<std::size_t>(li)];
+          for (int qi : members[static_cast<std::size_t>(gi)]) {
+            Quad r = quads[qi];
+            // A completion's closing side (p[3] -> p[0]) first: it is the edge most often absent
+            // (most completions are chains that do not close on a tag), and the order of the
+            // edges does not change the result.
+            const int first = static_cast<std::size_t>(qi) < complete_quads ? 0 : 3;
+            if (refineQuad(gray, o.refine_search_px, &r, first) && convexCcw(r, o.min_area_px2)) {
+              refined[qi] = r;
+              winner[static_cast<std::size_t>(gi)] = qi;
+              break;
+            }
+          }
+        }
+      });
+      std::vector<int> kept;
+      for (int gi : list) {
+        if (winner[static_cast<std::size_t>(gi)] < 0) {
+          for (int qi : members[static_cast<std::size_t>(gi)]) {
+            if (static_cast<std::size_t>(qi) < complete_quads) {
+              winner[static_cast<std::size_t>(gi)] = qi;
+              break;
+            }
+          }
+        }
+        if (winner[static_cast<std::size_t>(gi)] >= 0) kept.push_back(winner[static_cast<std::size_t>(gi)]);
+      }
+      std::sort(kept.begin(), kept.end());  // output in candidate order
+      return kept;
+    };
+    std::vector<QuadShape> tags;  // the first wave's quads the visitor read as tags
+    for (int qi : refineGroups(wave1)) {
+      if (emit(refined[qi])) tags.emplace_back(refined[qi]);
     }
-    if (static_cast<int>(out->size()) >= o.max_quads) {
-      ++c.dropped;
-      continue;
+    if (!wave2.empty()) {
+      std::vector<int> rest;
+      for (int gi : wave2) {
+        bool inside = false;
+        for (const QuadShape& t : tags) inside = inside || t.holds(shape[gi]);
+        if (inside) {
+          ++c.inside_tag;
+        } else {
+          rest.push_back(gi);
+        }
+      }
+      for (int qi : refineGroups(rest)) emit(refined[qi]);
     }
-    out->push_back(q);
+  } else {
+    for (int qi = 0; qi < nq; ++qi)
+      if (state[qi] != kCut) emit(quads[qi]);
   }
   c.quads = static_cast<uint32_t>(out->size());
   return Status::Ok();
