@@ -918,17 +918,15 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     // Waves (with a visitor): a group whose leader lies inside a larger group's leader waits
     // for the second wave (findQuads in quads.h). Leaders are found through a grid of their
     // bounding boxes (cells of 32 px), queried at the smaller one's centroid.
-    std::vector<QuadShape> shape(members.size());
-    for (std::size_t gi = 0; gi < members.size(); ++gi) shape[gi] = QuadShape(quads[members[gi][0]]);
+    std::vector<QuadShape> shape;
     std::vector<int> wave1, wave2;
     if (visit == nullptr) {
       for (int gi = 0; gi < static_cast<int>(members.size()); ++gi) wave1.push_back(gi);
     } else {
+      shape.reserve(members.size());
+      for (const auto& m : members) shape.emplace_back(quads[m[0]]);
       constexpr double kCell = 32;
       std::unordered_map<uint64_t, std::vector<int>> boxes;
-      auto cellKey = [](long cx, long cy) {
-        return (static_cast<uint64_t>(static_cast<uint32_t>(cx)) << 32) | static_cast<uint32_t>(cy);
-      };
       for (int gi = 0; gi < static_cast<int>(members.size()); ++gi) {
         const QuadShape& m = shape[gi];
         for (long cx = static_cast<long>(std::floor(m.x0 / kCell)); cx <= static_cast<long>(std::floor(m.x1 / kCell)); ++cx)
