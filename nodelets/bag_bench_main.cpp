@@ -68,6 +68,7 @@ struct Options {
   int threads = 1;            // ~threads of every ravven nodelet (pipeline.launch threads)
   int queue_size = 5;
   int rounds = 1;             // the backends run this many times, in turn (--rounds)
+  int stage_frames = -1;      // frames of the pass for the per-stage table (--stage-frames; -1: as the main pass, 0: none)
   double tag_size = 0.16;
   std::string families = "tag36h11";
   std::string camera_frame = "camera";
@@ -303,8 +304,21 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
   const int count = opt.frames > 0 ? std::min(opt.frames, frames) : frames;
   std::fprintf(stderr, "[bag_bench] %s: %d frames at %.2gx (%.0f Hz)\n", backend.c_str(), count,
                opt.rate, bag.rate_hz * opt.rate);
+  // The main pass measures what a deployment costs: tag_detections and tf listened to, the
+  // stages' lazy stage_timings not (the chain would otherwise pay five messages a frame to this
+  // program, the fused nodelet one: about a tenth of the chain's CPU on this machine). The
+  // per-stage table comes from a pass of its own that listens to them too.
+  mon.listenToStageTimings(false);
   res.main = runPass(bag, &feed, &mon, 0, count, opt.rate, false);
   poseStats(bag, res.main, &res.pose);
+  res.main.stage_ms.clear();
+  if (opt.stage_frames != 0) {
+    mon.listenToStageTimings(true);
+    const int n = opt.stage_frames < 0 ? count : std::min(opt.stage_frames, frames);
+    std::fprintf(stderr, "[bag_bench] %s: %d frames again, for the per-stage table\n", backend.c_str(), n);
+    res.main.stage_ms = runPass(bag, &feed, &mon, 0, n, opt.rate, false).stage_ms;
+    mon.listenToStageTimings(false);
+  }
 
   if (opt.search) {
     const int first = std::min(opt.search_start, std::max(0, frames - opt.search_frames));
@@ -790,7 +804,7 @@ void usage(FILE* f) {
                "usage: rosrun ravven_tag bag_bench BAG [--backend chain|fused|apriltag3|fpga|all|B1,B2..] [--rate R]\n"
                "                                   [--out DIR] [--frames N] [--search-frames N] [--no-search]\n"
                "                                   [--threads N] [--workers N] [--queue-size N] [--tag-size M]\n"
-               "                                   [--families F] [--rounds N]\n"
+               "                                   [--families F] [--rounds N] [--stage-frames N]\n"
                "       rosrun ravven_tag bag_bench BAG --monitor NS [--out DIR]\n"
                "Needs a running ROS master (roscore); run it with rosrun.\n"
                "Plays BAG (e.g. from make_flight_bag) through the real nodelets of each backend (all four by\n"
@@ -803,6 +817,9 @@ void usage(FILE* f) {
                "DIR/flight_track.png (default DIR: bag_bench_out).\n"
                "--threads N: ~threads of every nodelet (apriltag3: ~nthreads), default 1; --workers N: the\n"
                "manager's callback threads (num_worker_threads), default 4.\n"
+               "--stage-frames N: the per-stage table comes from a pass of its own over the first N frames, the only\n"
+               "pass that listens to the stages' stage_timings (default: as many frames as the main pass; 0: no table).\n"
+               "The CPU and latency figures come from the main pass, which does not listen to them (as a deployment).\n"
                "--rounds N: run the backends N times in turn (the rate search in the first round only); the tables\n"
                "are the first round's, then CPU and det_p99 per round with medians and, per round, each backend's\n"
                "CPU against the chain's of the same round (steadier than one run on a shared machine).\n"
@@ -882,6 +899,8 @@ int main(int argc, char** argv) {
       value(1, 1000, &v), opt.queue_size = static_cast<int>(v);
     } else if (a == "--tag-size") {
       value(1e-3, 100, &opt.tag_size);
+    } else if (a == "--stage-frames") {
+      value(0, 1e9, &v), opt.stage_frames = static_cast<int>(v);
     } else if (a == "--rounds") {
       value(1, 100, &v), opt.rounds = static_cast<int>(v);
     } else if (a == "--families") {
@@ -924,7 +943,7 @@ int main(int argc, char** argv) {
     nodelet::Loader loader(false);
     for (int round = 0; round < opt.rounds && ros::ok(); ++round) {
       Options o = opt;
-      if (round > 0) o.search = false;
+      if (round > 0) o.search = false, o.stage_frames = 0;  // the tables are the first round's
       if (opt.rounds > 1) std::fprintf(stderr, "[bag_bench] round %d of %d\n", round + 1, opt.rounds);
       for (const std::string& b : opt.backends) {
         if (!ros::ok()) break;

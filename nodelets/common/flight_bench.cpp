@@ -40,12 +40,23 @@ bool FramePublisher::publishInfo(const FlightBag& bag, int frame, const ros::Tim
 
 OutputMonitor::OutputMonitor(ros::NodeHandle nh, const std::string& ns, const std::string& camera_frame,
                              const std::string& tag_prefix, int frames)
-    : camera_frame_(camera_frame), tag_prefix_(tag_prefix) {
+    : camera_frame_(camera_frame), tag_prefix_(tag_prefix), base_(ns.empty() || ns.back() == '/' ? ns : ns + "/"), nh_(nh) {
   reset(frames);
-  const std::string base = ns.empty() || ns.back() == '/' ? ns : ns + "/";
-  detections_sub_ = nh.subscribe(base + "tag_detections", 100, &OutputMonitor::detectionsCb, this);
-  timings_sub_ = nh.subscribe(base + "stage_timings", 100, &OutputMonitor::timingsCb, this);
+  detections_sub_ = nh.subscribe(base_ + "tag_detections", 100, &OutputMonitor::detectionsCb, this);
+  timings_sub_ = nh.subscribe(base_ + "stage_timings", 100, &OutputMonitor::timingsCb, this);
   tf_sub_ = nh.subscribe("/tf", 200, &OutputMonitor::tfCb, this);
+}
+
+uint32_t OutputMonitor::listenToStageTimings(bool on, double timeout_s) {
+  if (!on) {
+    timings_sub_.shutdown();
+    return 0;
+  }
+  if (!timings_sub_) timings_sub_ = nh_.subscribe(base_ + "stage_timings", 100, &OutputMonitor::timingsCb, this);
+  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(timeout_s);
+  while (timings_sub_.getNumPublishers() == 0 && ros::WallTime::now() < until && ros::ok())
+    ros::WallDuration(0.01).sleep();
+  return timings_sub_.getNumPublishers();
 }
 
 void OutputMonitor::reset(int frames) {

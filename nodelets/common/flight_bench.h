@@ -77,6 +77,11 @@ class OutputMonitor {
   std::map<std::string, std::vector<double>> stageMs() const;
   ros::WallTime lastArrival() const;
   uint32_t detectionPublishers() const { return detections_sub_.getNumPublishers(); }
+  // Subscribes to (true) or drops (false) the pipeline's stage_timings; subscribed from the start.
+  // Every ravven nodelet publishes it, lazily: a chain of five pays five messages a frame while
+  // someone listens, the fused nodelet one; a deployment listens to none. Returns the
+  // publishers now connected (after up to timeout_s for the first one, when subscribing).
+  uint32_t listenToStageTimings(bool on, double timeout_s = 2.0);
 
  private:
   void detectionsCb(const TagDetectionArray::ConstPtr& msg);
@@ -84,7 +89,8 @@ class OutputMonitor {
   void tfCb(const tf2_msgs::TFMessage::ConstPtr& msg);
   int frameOf(const ros::Time& stamp) const;  // -1 if unknown; mutex held
 
-  std::string camera_frame_, tag_prefix_;
+  std::string camera_frame_, tag_prefix_, base_;
+  ros::NodeHandle nh_;
   ros::Subscriber detections_sub_, timings_sub_, tf_sub_;
   mutable std::mutex mutex_;
   std::condition_variable cv_;
