@@ -311,7 +311,6 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
   mon.listenToStageTimings(false);
   res.main = runPass(bag, &feed, &mon, 0, count, opt.rate, false);
   poseStats(bag, res.main, &res.pose);
-  res.main.stage_ms.clear();
   if (opt.stage_frames != 0) {
     mon.listenToStageTimings(true);
     const int n = opt.stage_frames < 0 ? count : std::min(opt.stage_frames, frames);

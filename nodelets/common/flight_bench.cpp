@@ -43,7 +43,7 @@ OutputMonitor::OutputMonitor(ros::NodeHandle nh, const std::string& ns, const st
     : camera_frame_(camera_frame), tag_prefix_(tag_prefix), base_(ns.empty() || ns.back() == '/' ? ns : ns + "/"), nh_(nh) {
   reset(frames);
   detections_sub_ = nh.subscribe(base_ + "tag_detections", 100, &OutputMonitor::detectionsCb, this);
-  timings_sub_ = nh.subscribe(base_ + "stage_timings", 100, &OutputMonitor::timingsCb, this);
+  listenToStageTimings(true, 0.0);
   tf_sub_ = nh.subscribe("/tf", 200, &OutputMonitor::tfCb, this);
 }
 

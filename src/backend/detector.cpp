@@ -4,7 +4,6 @@
 #include <apriltag/apriltag.h>
 
 #include <chrono>
-
 #include <cmath>
 
 #include "ravven_tag/stage_names.h"
