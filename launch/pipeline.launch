@@ -22,6 +22,8 @@
   <arg name="queue_size" default="5" doc="input queue of every nodelet (frames beyond it are dropped)"/>
   <arg name="output" default="screen"/>
   <arg name="threads" default="1" doc="threads per frame in every ravven nodelet (row bands; same output)"/>
+  <arg name="inline_chain" default="true"
+       doc="chain: stages 2..5 run inside their upstream's publish call (no hand-over to the manager's threads; common/stage_nodelet.h); false: through the manager's queues"/>
   <arg name="fpga_source" default="file" doc="fpga backend: uio | devmem | file"/>
   <arg name="device" default="/tmp/ravven_fpga" doc="fpga backend: /dev/uioN, /dev/mem or the emulated device file"/>
   <arg name="fpga_emulator" default="true" doc="fpga backend: start fpga_emulator on the image topic"/>
@@ -47,16 +49,19 @@
           output="$(arg output)">
       <param name="queue_size" value="$(arg queue_size)"/>
       <param name="threads" value="$(arg threads)"/>
+      <param name="inline_input" value="$(arg inline_chain)"/>
     </node>
     <node pkg="nodelet" type="nodelet" name="kirsch_binarize" args="load ravven_tag/KirschBinarize $(arg manager)"
           output="$(arg output)">
       <param name="queue_size" value="$(arg queue_size)"/>
       <param name="threads" value="$(arg threads)"/>
+      <param name="inline_input" value="$(arg inline_chain)"/>
     </node>
     <node pkg="nodelet" type="nodelet" name="segmenter" args="load ravven_tag/Segmenter $(arg manager)"
           output="$(arg output)">
       <param name="queue_size" value="$(arg queue_size)"/>
       <param name="threads" value="$(arg threads)"/>
+      <param name="inline_input" value="$(arg inline_chain)"/>
     </node>
     <node pkg="nodelet" type="nodelet" name="quad_decode_pose" args="load ravven_tag/QuadDecodePose $(arg manager)"
           output="$(arg output)">
@@ -66,6 +71,7 @@
       <param name="publish_tf" value="$(arg publish_tf)"/>
       <param name="tag_frame_prefix" value="$(arg tag_frame_prefix)"/>
       <param name="threads" value="$(arg threads)"/>
+      <param name="inline_input" value="$(arg inline_chain)"/>
     </node>
   </group>
 

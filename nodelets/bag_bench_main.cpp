@@ -67,6 +67,7 @@ struct Options {
   int workers = 4;            // the manager's callback threads (pipeline.launch num_worker_threads)
   int threads = 1;            // ~threads of every ravven nodelet (pipeline.launch threads)
   int queue_size = 5;
+  bool inline_chain = true;   // ~inline_input of the chain's stages 2..5 (pipeline.launch inline_chain)
   int rounds = 1;             // the backends run this many times, in turn (--rounds)
   int stage_frames = -1;      // frames of the pass for the per-stage table (--stage-frames; -1: as the main pass, 0: none)
   double tag_size = 0.16;
@@ -240,6 +241,7 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
   for (const NodeletSpec& n : nodelets) {
     nh.setParam(ns + "/" + n.name + "/queue_size", opt.queue_size);
     nh.setParam(ns + "/" + n.name + "/threads", opt.threads);
+    nh.setParam(ns + "/" + n.name + "/inline_input", n.inline_input && opt.inline_chain);
   }
   if (backend == "apriltag3") nh.setParam(det + "/nthreads", opt.threads);
 
@@ -412,9 +414,10 @@ void sameDetections(const BackendResult& a, const BackendResult& b, int* both, i
 }
 
 void printReport(const Options& opt, const FlightBag& bag, const std::vector<BackendResult>& rs) {
-  std::printf("\nbag_bench: %s, %zu frames at %.0f Hz, playback %.2gx, ~threads %d, %d worker threads; "
-              "latency = image stamp -> arrival\n",
-              opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate, opt.threads, opt.workers);
+  std::printf("\nbag_bench: %s, %zu frames at %.0f Hz, playback %.2gx, ~threads %d, %d worker threads, "
+              "chain inputs %s; latency = image stamp -> arrival\n",
+              opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate, opt.threads, opt.workers,
+              opt.inline_chain ? "inline" : "queued");
   std::printf("%-10s %7s %7s %6s %9s %9s %9s %9s %9s %7s %11s %8s %8s %8s\n", "backend", "frames", "dropped",
               "dets", "det_mean", "det_p99", "tf_mean", "tf_p99", "cpu_ms/f", "%core", "max_rate", "pos_cm",
               "pos_p95", "rot_deg");
@@ -522,7 +525,8 @@ bool writeJson(const Options& opt, const FlightBag& bag, const std::vector<Backe
   if (!f) return false;
   std::fprintf(f, "{\n  \"bag\": \"%s\",\n  \"frames\": %zu,\n  \"bag_rate_hz\": %.3f,\n  \"rate\": %.4g,\n",
                opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate);
-  std::fprintf(f, "  \"threads\": %d,\n  \"workers\": %d,\n", opt.threads, opt.workers);
+  std::fprintf(f, "  \"threads\": %d,\n  \"workers\": %d,\n  \"inline_chain\": %s,\n", opt.threads,
+               opt.workers, opt.inline_chain ? "true" : "false");
   std::fprintf(f, "  \"max_drop_fraction\": %.3f,\n  \"near_m\": %.2f,\n  \"backends\": {", kMaxDropFraction, kNearM);
   bool first = true;
   for (const BackendResult& r : rs) {
@@ -802,7 +806,7 @@ void usage(FILE* f) {
   std::fprintf(f,
                "usage: rosrun ravven_tag bag_bench BAG [--backend chain|fused|apriltag3|fpga|all|B1,B2..] [--rate R]\n"
                "                                   [--out DIR] [--frames N] [--search-frames N] [--no-search]\n"
-               "                                   [--threads N] [--workers N] [--queue-size N] [--tag-size M]\n"
+               "                                   [--threads N] [--workers N] [--queue-size N] [--queued-chain] [--tag-size M]\n"
                "                                   [--families F] [--rounds N] [--stage-frames N]\n"
                "       rosrun ravven_tag bag_bench BAG --monitor NS [--out DIR]\n"
                "Needs a running ROS master (roscore); run it with rosrun.\n"
@@ -816,6 +820,8 @@ void usage(FILE* f) {
                "DIR/flight_track.png (default DIR: bag_bench_out).\n"
                "--threads N: ~threads of every nodelet (apriltag3: ~nthreads), default 1; --workers N: the\n"
                "manager's callback threads (num_worker_threads), default 4.\n"
+               "--queued-chain: the chain's stages 2..5 take their inputs through the manager's queues\n"
+               "(pipeline.launch inline_chain:=false) instead of running inside their upstream's publish.\n"
                "--stage-frames N: the per-stage table comes from a pass of its own over the first N frames, the only\n"
                "pass that listens to the stages' stage_timings (default: as many frames as the main pass; 0: no table).\n"
                "The CPU and latency figures come from the main pass, which does not listen to them (as a deployment).\n"
@@ -890,6 +896,8 @@ int main(int argc, char** argv) {
       value(10, 1e7, &v), opt.search_frames = static_cast<int>(v);
     } else if (a == "--no-search") {
       opt.search = false;
+    } else if (a == "--queued-chain") {
+      opt.inline_chain = false;
     } else if (a == "--threads") {
       value(1, 64, &v), opt.threads = static_cast<int>(v);
     } else if (a == "--workers") {

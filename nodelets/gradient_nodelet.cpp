@@ -23,7 +23,7 @@ class GradientNodelet : public StageNodelet {
   }
 
   void subscribe() override {
-    smoothed_sub_ = getNodeHandle().subscribe("preprocess/smoothed", queueSize(),
+    smoothed_sub_ = chainInputNodeHandle().subscribe("preprocess/smoothed", queueSize(),
                                               &GradientNodelet::smoothedCb, this);
   }
   void unsubscribe() override { smoothed_sub_.shutdown(); }

@@ -45,8 +45,8 @@ class KirschBinarizeNodelet : public StageNodelet {
   }
 
   void subscribe() override {
-    gray_sub_.subscribe(getNodeHandle(), "preprocess/gray", queueSize());
-    gradient_sub_.subscribe(getNodeHandle(), "gradient/planes", queueSize());
+    gray_sub_.subscribe(chainInputNodeHandle(), "preprocess/gray", queueSize());
+    gradient_sub_.subscribe(chainInputNodeHandle(), "gradient/planes", queueSize());
   }
   void unsubscribe() override {
     gray_sub_.unsubscribe();

@@ -47,8 +47,8 @@ class QuadDecodePoseNodelet : public StageNodelet {
 
   bool alwaysSubscribed() const override { return tag_params_.publish_tf; }
   void subscribe() override {
-    gray_sub_.subscribe(getNodeHandle(), "preprocess/gray", queueSize());
-    segments_sub_.subscribe(getNodeHandle(), "segmenter/segments", queueSize());
+    gray_sub_.subscribe(chainInputNodeHandle(), "preprocess/gray", queueSize());
+    segments_sub_.subscribe(chainInputNodeHandle(), "segmenter/segments", queueSize());
     info_sub_ = getNodeHandle().subscribe<sensor_msgs::CameraInfo>(
         "camera_info", 2,
         [this](const sensor_msgs::CameraInfoConstPtr& m) { camera_info_.set(m); });

@@ -42,8 +42,8 @@ class SegmenterNodelet : public StageNodelet {
   }
 
   void subscribe() override {
-    binary_sub_.subscribe(getNodeHandle(), "binarize/planes", queueSize());
-    gradient_sub_.subscribe(getNodeHandle(), "gradient/planes", queueSize());
+    binary_sub_.subscribe(chainInputNodeHandle(), "binarize/planes", queueSize());
+    gradient_sub_.subscribe(chainInputNodeHandle(), "gradient/planes", queueSize());
   }
   void unsubscribe() override {
     binary_sub_.unsubscribe();

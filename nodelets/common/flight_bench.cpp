@@ -186,10 +186,10 @@ double mean(const std::vector<double>& v) {
 std::vector<NodeletSpec> backendNodelets(const std::string& backend) {
   if (backend == "chain") {
     return {{"preprocess", "ravven_tag/Preprocess"},
-            {"gradient", "ravven_tag/Gradient"},
-            {"kirsch_binarize", "ravven_tag/KirschBinarize"},
-            {"segmenter", "ravven_tag/Segmenter"},
-            {"quad_decode_pose", "ravven_tag/QuadDecodePose"}};
+            {"gradient", "ravven_tag/Gradient", true},
+            {"kirsch_binarize", "ravven_tag/KirschBinarize", true},
+            {"segmenter", "ravven_tag/Segmenter", true},
+            {"quad_decode_pose", "ravven_tag/QuadDecodePose", true}};
   }
   if (backend == "fused") return {{"detector", "ravven_tag/Detector"}};
   if (backend == "apriltag3") return {{"apriltag3_detector", "ravven_tag/AprilTag3Detector"}};

@@ -109,6 +109,9 @@ double mean(const std::vector<double>& v);
 struct NodeletSpec {
   const char* name;
   const char* type;
+  // Its inputs come from the nodelet before it in the same manager: pipeline.launch sets
+  // ~inline_input for it (common/stage_nodelet.h, InlineCallbackQueue).
+  bool inline_input = false;
 };
 
 // The nodelets of backend chain, fused, apriltag3 or fpga, in pipeline order (the last one

@@ -149,7 +149,10 @@ Status runLocalizeBackend(const FlightBag& bag, const LocalizeBenchOptions& opt,
   nh.setParam(det + "/tag_size", opt.tag_size);
   nh.setParam(det + "/publish_tf", false);
   // Lockstep playback: no frame waits behind another, but keep the inputs deep enough anyway.
-  for (const NodeletSpec& n : nodelets) nh.setParam(ns + "/" + n.name + "/queue_size", 5);
+  for (const NodeletSpec& n : nodelets) {
+    nh.setParam(ns + "/" + n.name + "/queue_size", 5);
+    nh.setParam(ns + "/" + n.name + "/inline_input", n.inline_input);
+  }
   const std::string loc = ns + "/localizer";
   nh.setParam(loc + "/map_file", opt.map_file);
   nh.setParam(loc + "/assume_camera_is_base", true);

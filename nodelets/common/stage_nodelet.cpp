@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cinttypes>
 #include <cstdio>
+#include <thread>
 
 #include "common/ros_conversions.h"
 
@@ -33,6 +34,19 @@ sensor_msgs::Image::Ptr ImagePool::acquire(std::size_t bytes) {
   return m;
 }
 
+void InlineCallbackQueue::addCallback(const ros::CallbackInterfacePtr& callback, uint64_t) {
+  // TryAgain: the same subscription's callback is running on another thread (never in a chain,
+  // whose first stage runs its frames one after the other); wait for it rather than lose the
+  // message, which stays queued in the subscription until it is called.
+  // An exception is stopped here, as the manager's queue would stop it, not passed to the
+  // upstream stage's publish call.
+  try {
+    while (callback->call() == ros::CallbackInterface::TryAgain) std::this_thread::yield();
+  } catch (const std::exception& e) {
+    ROS_ERROR_THROTTLE(1.0, "ravven_tag: exception in an inline callback: %s", e.what());
+  }
+}
+
 StageNodelet::~StageNodelet() { diagnostic_timer_.stop(); }
 
 void StageNodelet::initStage(const std::string& task_name) {
@@ -42,14 +56,21 @@ void StageNodelet::initStage(const std::string& task_name) {
   if (queue_size_ < 1) queue_size_ = 1;
   pnh.param("threads", threads_, 1);
   threads_ = std::clamp(threads_, 1, kMaxThreads);
+  pnh.param("inline_input", inline_input_, false);
+  if (inline_input_) {
+    inline_nh_ = nh;  // same namespace and remappings
+    inline_nh_.setCallbackQueue(&inline_queue_);
+  }
   updater_.reset(new diagnostic_updater::Updater(nh, pnh, getName()));
   updater_->setHardwareID("ravven_tag");
   updater_->add(task_name, this, &StageNodelet::diagnose);
   report_time_ = ros::WallTime::now();
-  // Why a timer on the nodelet's own queue: Updater::update() only publishes once its period
-  // (~diagnostic_period, 1 s) has passed, so polling it faster costs nothing.
+  // A timer on the nodelet's own queue: Updater::update() publishes once its period
+  // (~diagnostic_period, 1 s) has passed. Polled at half the period (a report is at most half a
+  // period late): each tick wakes two of the manager's threads, and a chain has five nodelets.
+  const double poll_s = std::max(0.05, 0.5 * updater_->getPeriod());
   diagnostic_timer_ =
-      nh.createTimer(ros::Duration(0.1), [this](const ros::TimerEvent&) { updater_->update(); });
+      nh.createTimer(ros::Duration(poll_s), [this](const ros::TimerEvent&) { updater_->update(); });
   timings_pub_ = advertiseLazy<StageTimings>("stage_timings", 10);
 }
 

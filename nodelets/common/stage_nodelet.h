@@ -19,6 +19,7 @@
 
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <nodelet/nodelet.h>
+#include <ros/callback_queue_interface.h>
 #include <ros/ros.h>
 #include <sensor_msgs/Image.h>
 #include <std_msgs/Header.h>
@@ -61,6 +62,20 @@ class ImagePool {
   static constexpr std::size_t kMaxImages = 8;  // > queue sizes in flight at 60 Hz
   std::mutex mutex_;
   std::vector<sensor_msgs::Image::Ptr> images_;
+};
+
+// A callback queue that runs each callback at once, on the thread that queued it. For a
+// subscription inside one manager that thread is the publisher's: roscpp hands an intraprocess
+// message to the subscription queue from Publisher::publish(), so the downstream stage runs inside
+// the upstream stage's publish call, with no hand-over to the manager's threads. Why: each
+// hand-over through the nodelet manager wakes two threads (its dispatcher, then a worker), and on
+// a small machine (or a VM) those wake-ups were most of what the five-nodelet chain cost over
+// the fused nodelet. Only for inputs published by nodelets of the same manager: a message from
+// another process arrives on roscpp's network thread, which must not run a stage.
+class InlineCallbackQueue : public ros::CallbackQueueInterface {
+ public:
+  void addCallback(const ros::CallbackInterfacePtr& callback, uint64_t owner_id) override;
+  void removeByID(uint64_t owner_id) override {}
 };
 
 class StageNodelet : public nodelet::Nodelet {
@@ -128,6 +143,12 @@ class StageNodelet : public nodelet::Nodelet {
   // Extra key/values for the diagnostic status (called with no lock of this class held).
   virtual void addDiagnostics(diagnostic_updater::DiagnosticStatusWrapper& stat) {}
 
+  // The node handle for the inputs that come from upstream stages of the same chain: with
+  // `~inline_input` true (pipeline.launch sets it for the chain's stages 2..5) a node handle on an
+  // InlineCallbackQueue, so that the stage runs on its upstream's thread inside its publish call;
+  // else (the default) getNodeHandle(). Inputs from outside the chain (camera_info, a camera's
+  // images) always use getNodeHandle().
+  ros::NodeHandle& chainInputNodeHandle() { return inline_input_ ? inline_nh_ : getNodeHandle(); }
   // The queue size of the input subscriptions (~queue_size, default 5).
   int queueSize() const { return queue_size_; }
   // `~threads` (default 1, 1..kMaxThreads): threads per frame for the core stage calls (row
@@ -146,6 +167,9 @@ class StageNodelet : public nodelet::Nodelet {
   bool subscribed_ = false;
   int queue_size_ = 5;
   int threads_ = 1;
+  bool inline_input_ = false;
+  InlineCallbackQueue inline_queue_;  // outlives the subclasses' subscriptions (a base member)
+  ros::NodeHandle inline_nh_;
 
   std::unique_ptr<diagnostic_updater::Updater> updater_;
   ros::Timer diagnostic_timer_;
