@@ -641,15 +641,20 @@ bool interiorHasTwoTones(const ImageView<const uint8_t>& g, const Quad& q, doubl
   }
   const double contrast = (out_sum - in_sum) / n;
   if (!(contrast > min_contrast)) return true;
+  // The range only grows, and a sample outside the image also answers true: so the first
+  // sample that makes the range wide enough ends the test with the answer of all 36 (on a tag,
+  // within the first few data cells).
+  const double wanted = fraction * contrast;
   double lo = 1e9, hi = -1e9;
   for (int a = 0; a < 6; ++a) {
     for (int b = 0; b < 6; ++b) {
       double v = 0;
       if (!at(0.2 + 0.12 * a, 0.2 + 0.12 * b, &v)) return true;
       lo = std::min(lo, v), hi = std::max(hi, v);
+      if (hi - lo >= wanted) return true;
     }
   }
-  return hi - lo >= fraction * contrast;
+  return false;
 }
 
 Status checkQuadOptions(const QuadOptions& q) {
