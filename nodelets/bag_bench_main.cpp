@@ -52,6 +52,7 @@ namespace {
 
 constexpr double kMaxDropFraction = 0.05;  // the "sustained rate" criterion
 constexpr double kMaxRateFactor = 64.0;    // the search stops doubling here
+constexpr double kMinFeedFraction = 0.95;  // a search pass counts only if the feed played this much of its rate
 constexpr int kBisections = 4;
 constexpr double kNearM = 3.0;             // pose error statistics over tags nearer than this
 constexpr int kFpgaBuffers = 4;            // the emulated device's ring (fpga_emulator's default)
@@ -81,6 +82,7 @@ struct PassResult {
   std::vector<double> det_latency_ms, tf_latency_ms;
   double cpu_s = 0.0, wall_s = 0.0;
   double device_cpu_s = 0.0;  // fpga: the emulated device's model (excluded from cpu_s)
+  double feed_rate_x = 0.0;   // the playback factor the feed achieved (fpga: the model in the loop)
   std::map<std::string, std::vector<double>> stage_ms;
   std::vector<FrameOutput> outputs;
   double dropFraction() const { return published > 0 ? static_cast<double>(dropped) / published : 1.0; }
@@ -174,6 +176,13 @@ PassResult runPass(const FlightBag& bag, Feed* feed, OutputMonitor* mon, int fir
     mon->expect(f, stamp);
     feed->feed(bag, f, stamp, &r.device_cpu_s);
     if (lockstep && k >= feed->lag()) mon->waitFor(f - feed->lag(), 2.0);
+  }
+  if (count > 1) {
+    // Frames 0 .. count-1 were due over (count - 1) periods; the feed took this long for them.
+    const double fed_s = (ros::WallTime::now() - start).toSec();
+    r.feed_rate_x = fed_s > 0 ? rate_x * std::min(1.0, (count - 1) * period / fed_s) : rate_x;
+  } else {
+    r.feed_rate_x = rate_x;
   }
   for (int k = 0; k < feed->lag() && count > 0 && ros::ok(); ++k) {
     if (!lockstep) {
@@ -326,9 +335,14 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
     const int n = std::min(opt.search_frames, frames - first);
     auto passes = [&](double x) {
       const PassResult p = runPass(bag, &feed, &mon, first, n, x, false);
-      std::fprintf(stderr, "[bag_bench] %s: %6.2fx (%6.0f Hz): %3d/%d dropped (%.1f%%)\n", backend.c_str(), x,
-                   x * bag.rate_hz, p.dropped, p.published, 100.0 * p.dropFraction());
-      return p.dropFraction() < kMaxDropFraction;
+      // A rate the feed could not play is not reached, whatever the drops: the fpga feed runs
+      // the device model in this program's publishing thread, so it may fall behind the clock
+      // (then no frame is dropped because frames come slower than asked).
+      const bool kept_up = p.feed_rate_x >= kMinFeedFraction * x;
+      std::fprintf(stderr, "[bag_bench] %s: %6.2fx (%6.0f Hz): %3d/%d dropped (%.1f%%)%s\n", backend.c_str(), x,
+                   x * bag.rate_hz, p.dropped, p.published, 100.0 * p.dropFraction(),
+                   kept_up ? "" : (", the feed reached only " + std::to_string(p.feed_rate_x).substr(0, 5) + "x").c_str());
+      return p.dropFraction() < kMaxDropFraction && kept_up;
     };
     double lo = 0.0, hi = 0.0;
     // Doubling from 1x (or halving when 1x already drops), then bisection.
@@ -439,8 +453,9 @@ void printReport(const Options& opt, const FlightBag& bag, const std::vector<Bac
                 1e3 * m.cpu_s / std::max(1, m.published), 100.0 * m.cpu_s / m.wall_s, rate,
                 mean(r.pose.pos_cm), percentile(r.pose.pos_cm, 95), mean(r.pose.rot_deg));
   }
-  std::printf("(max_rate: playback factor x %.0f Hz with < %.0f%% dropped; pos/rot: tag-relative pose error "
-              "of tags nearer than %.0f m)\n", bag.rate_hz, 100 * kMaxDropFraction, kNearM);
+  std::printf("(max_rate: playback factor x %.0f Hz with < %.0f%% dropped, as played (fpga: the device model runs in "
+              "the feed); pos/rot: tag-relative pose error of tags nearer than %.0f m)\n",
+              bag.rate_hz, 100 * kMaxDropFraction, kNearM);
 
   if (const BackendResult* ref = find(rs, "apriltag3")) {
     std::printf("\nratios against apriltag3 (same run): <1 is less CPU / latency, >1 is a higher rate\n");
@@ -815,7 +830,9 @@ void usage(FILE* f) {
                "the bag's rate (default 1), restamped with the current time, and reports: latency image stamp ->\n"
                "tag_detections and -> tf (mean, p99), frames dropped, CPU (ms per frame, %% of one core, this\n"
                "program's publishing excluded), per-stage times, the highest rate with < 5%% dropped (doubling from\n"
-               "1x, then bisection, over --search-frames frames), detections, and the tag-relative pose error\n"
+               "1x, then bisection, over --search-frames frames; a rate the feed could not play does not count:\n"
+               "for fpga the feed runs the device model, so its rate is this machine's with the model), detections,\n"
+               "and the tag-relative pose error\n"
                "against the bag's ground truth tf. Ratios against apriltag3. Writes DIR/bag_bench.json and\n"
                "DIR/flight_track.png (default DIR: bag_bench_out).\n"
                "--threads N: ~threads of every nodelet (apriltag3: ~nthreads), default 1; --workers N: the\n"
