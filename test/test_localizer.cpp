@@ -296,7 +296,15 @@ struct NeesStats {
   double mean = 0, median = 0, p99 = 0;
 };
 
-// Mean NEES over 2000 multi-tag frames whose corners get `noise_px`, the Localizer told `nominal_px`.
+// Frames of the NEES tests: 2000; 500 under the sanitizers, where they took 4 minutes (the mean
+// NEES of 500 frames is still within about 0.2 of its expectation of 6, far inside the bounds).
+#ifdef RAVVEN_SANITIZED
+constexpr int kNeesFrames = 500;
+#else
+constexpr int kNeesFrames = 2000;
+#endif
+
+// Mean NEES over kNeesFrames multi-tag frames whose corners get `noise_px`, the Localizer told `nominal_px`.
 NeesStats multiTagNees(const LocalizerOptions& opt, double noise_px, uint64_t seed) {
   const TagMap map = roomMap();
   const CameraIntrinsics cam = testCamera();
@@ -304,7 +312,7 @@ NeesStats multiTagNees(const LocalizerOptions& opt, double noise_px, uint64_t se
   std::mt19937_64 rng(seed);
   NeesStats st;
   std::vector<double> all;
-  for (int trial = 0; trial < 20000 && st.n < 2000; ++trial) {
+  for (int trial = 0; trial < 10 * kNeesFrames && st.n < kNeesFrames; ++trial) {
     const Pose truth = randomCamera(rng);
     const Frame f = renderFrame(map, truth, cam, noise_px, rng);
     // Two or more tags: a single tag near face-on is not Gaussian (pose.h), and that case is
@@ -336,7 +344,7 @@ TEST(Localizer, CovarianceIsConsistentNees) {
   for (bool from_residual : {false, true}) {
     opt.sigma_from_residual = from_residual;
     const NeesStats st = multiTagNees(opt, kNoisePx, 23);
-    ASSERT_GE(st.n, 2000);
+    ASSERT_GE(st.n, kNeesFrames);
     std::printf("[ localize ] NEES over %d multi-tag frames, sigma %s: mean %.3f (6 is exact), median %.3f, 99th %.2f\n",
                 st.n, from_residual ? "blended with the residuals" : "fixed", st.mean, st.median, st.p99);
     EXPECT_GT(st.mean, 4.5);
@@ -357,7 +365,7 @@ TEST(Localizer, ResidualSigmaFollowsTheRealNoise) {
     const NeesStats blended = multiTagNees(opt, kNoisePx * factor, 29);
     std::printf("[ localize ] corners %.2fx the nominal noise: mean NEES fixed sigma %.2f, blended %.2f\n", factor,
                 fixed.mean, blended.mean);
-    ASSERT_GE(blended.n, 2000);
+    ASSERT_GE(blended.n, kNeesFrames);
     if (factor > 1) {
       EXPECT_GT(fixed.mean, 40.0);
     } else {
