@@ -339,9 +339,10 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
       // the device model in this program's publishing thread, so it may fall behind the clock
       // (then no frame is dropped because frames come slower than asked).
       const bool kept_up = p.feed_rate_x >= kMinFeedFraction * x;
+      char behind[64] = "";
+      if (!kept_up) std::snprintf(behind, sizeof(behind), ", the feed reached only %.2fx", p.feed_rate_x);
       std::fprintf(stderr, "[bag_bench] %s: %6.2fx (%6.0f Hz): %3d/%d dropped (%.1f%%)%s\n", backend.c_str(), x,
-                   x * bag.rate_hz, p.dropped, p.published, 100.0 * p.dropFraction(),
-                   kept_up ? "" : (", the feed reached only " + std::to_string(p.feed_rate_x).substr(0, 5) + "x").c_str());
+                   x * bag.rate_hz, p.dropped, p.published, 100.0 * p.dropFraction(), behind);
       return p.dropFraction() < kMaxDropFraction && kept_up;
     };
     double lo = 0.0, hi = 0.0;

@@ -56,10 +56,9 @@ void StageNodelet::initStage(const std::string& task_name) {
   if (queue_size_ < 1) queue_size_ = 1;
   pnh.param("threads", threads_, 1);
   threads_ = std::clamp(threads_, 1, kMaxThreads);
-  pnh.param("inline_input", inline_input_, false);
-  if (inline_input_) {
-    inline_nh_ = nh;  // same namespace and remappings
-    inline_nh_.setCallbackQueue(&inline_queue_);
+  if (pnh.param("inline_input", false)) {
+    inline_nh_.reset(new ros::NodeHandle(nh));  // same namespace and remappings
+    inline_nh_->setCallbackQueue(&inline_queue_);
   }
   updater_.reset(new diagnostic_updater::Updater(nh, pnh, getName()));
   updater_->setHardwareID("ravven_tag");

@@ -148,7 +148,7 @@ class StageNodelet : public nodelet::Nodelet {
   // InlineCallbackQueue, so that the stage runs on its upstream's thread inside its publish call;
   // else (the default) getNodeHandle(). Inputs from outside the chain (camera_info, a camera's
   // images) always use getNodeHandle().
-  ros::NodeHandle& chainInputNodeHandle() { return inline_input_ ? inline_nh_ : getNodeHandle(); }
+  ros::NodeHandle& chainInputNodeHandle() { return inline_nh_ ? *inline_nh_ : getNodeHandle(); }
   // The queue size of the input subscriptions (~queue_size, default 5).
   int queueSize() const { return queue_size_; }
   // `~threads` (default 1, 1..kMaxThreads): threads per frame for the core stage calls (row
@@ -167,9 +167,8 @@ class StageNodelet : public nodelet::Nodelet {
   bool subscribed_ = false;
   int queue_size_ = 5;
   int threads_ = 1;
-  bool inline_input_ = false;
   InlineCallbackQueue inline_queue_;  // outlives the subclasses' subscriptions (a base member)
-  ros::NodeHandle inline_nh_;
+  std::unique_ptr<ros::NodeHandle> inline_nh_;  // with ~inline_input only
 
   std::unique_ptr<diagnostic_updater::Updater> updater_;
   ros::Timer diagnostic_timer_;
