@@ -166,10 +166,32 @@ std::vector<cv::Point2d> shifted(const std::vector<cv::Point2d>& p, int k) {
   return out;
 }
 
+std::array<double, 9> rotationArray(const cv::Vec3d& rvec) {
+  return rodriguesToRotation({rvec[0], rvec[1], rvec[2]});
+}
+
+// A camera without distortion (all coefficients 0): the pixel of camera-frame point (x, y, z),
+// in cv::projectPoints' order of operations (x times 1/z, then f and c; its distortion terms are
+// then exact ones and zeros). Why not cv::projectPoints: its set-up costs ~25 K instructions a
+// call, which was half of the pose stage on a frame of 30 tags.
+cv::Point2d pinholePixel(const cv::Matx33d& K, double x, double y, double z) {
+  const double iz = z != 0 ? 1.0 / z : 1.0;
+  return {x * iz * K(0, 0) + K(0, 2), y * iz * K(1, 1) + K(1, 2)};
+}
+
 double rmsError(const std::vector<cv::Point3d>& obj, const std::vector<cv::Point2d>& px,
-                const Solution& s, const cv::Matx33d& K, const cv::Mat& D) {
+                const Solution& s, const cv::Matx33d& K, const cv::Mat& D, bool pinhole) {
   std::vector<cv::Point2d> proj;
-  cv::projectPoints(obj, s.rvec, s.tvec, K, D, proj);
+  if (pinhole) {
+    const std::array<double, 9> R = rotationArray(s.rvec);
+    for (const cv::Point3d& p : obj) {
+      proj.push_back(pinholePixel(K, R[0] * p.x + R[1] * p.y + R[2] * p.z + s.tvec[0],
+                                  R[3] * p.x + R[4] * p.y + R[5] * p.z + s.tvec[1],
+                                  R[6] * p.x + R[7] * p.y + R[8] * p.z + s.tvec[2]));
+    }
+  } else {
+    cv::projectPoints(obj, s.rvec, s.tvec, K, D, proj);
+  }
   double sum = 0.0;
   for (size_t i = 0; i < px.size(); ++i) {
     const double dx = proj[i].x - px[i].x, dy = proj[i].y - px[i].y;
@@ -178,16 +200,12 @@ double rmsError(const std::vector<cv::Point3d>& obj, const std::vector<cv::Point
   return std::sqrt(sum / static_cast<double>(px.size()));
 }
 
-std::array<double, 9> rotationArray(const cv::Vec3d& rvec) {
-  return rodriguesToRotation({rvec[0], rvec[1], rvec[2]});
-}
-
 // 8x6 Jacobian of the distorted reprojections w.r.t. (dtheta, dt), R' = exp([dtheta]x) R,
 // t' = t + dt. With X = R P + t in the camera frame, dX/ddtheta = -[R P]x and dX/ddt = I; the
 // projection's d pixel / dX comes from cv::projectPoints of X with rvec = tvec = 0 (its tvec
 // columns are d pixel / dX).
 bool reprojectionJacobian(const std::vector<cv::Point3d>& obj, const std::array<double, 9>& R,
-                          const cv::Vec3d& t, const cv::Matx33d& K, const cv::Mat& D,
+                          const cv::Vec3d& t, const cv::Matx33d& K, const cv::Mat& D, bool pinhole,
                           Eigen::Matrix<double, 8, 6>* J) {
   std::vector<cv::Point3d> cam_pts(obj.size());
   std::vector<Eigen::Vector3d> rp(obj.size());
@@ -201,11 +219,18 @@ bool reprojectionJacobian(const std::vector<cv::Point3d>& obj, const std::array<
   }
   std::vector<cv::Point2d> img;
   cv::Mat jac;
-  cv::projectPoints(cam_pts, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), K, D, img, jac);
+  if (!pinhole) cv::projectPoints(cam_pts, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), K, D, img, jac);
   for (size_t i = 0; i < obj.size(); ++i) {
     Eigen::Matrix<double, 2, 3> dp_dx;
-    for (int r = 0; r < 2; ++r) {
-      for (int c = 0; c < 3; ++c) dp_dx(r, c) = jac.at<double>(static_cast<int>(2 * i) + r, 3 + c);
+    if (pinhole) {
+      // d (f x / z + c) / d (x, y, z), and the same for y.
+      const cv::Point3d& X = cam_pts[i];
+      const double iz = 1.0 / X.z;
+      dp_dx << K(0, 0) * iz, 0, -K(0, 0) * X.x * iz * iz, 0, K(1, 1) * iz, -K(1, 1) * X.y * iz * iz;
+    } else {
+      for (int r = 0; r < 2; ++r) {
+        for (int c = 0; c < 3; ++c) dp_dx(r, c) = jac.at<double>(static_cast<int>(2 * i) + r, 3 + c);
+      }
     }
     Eigen::Matrix3d skew;
     const Eigen::Vector3d& v = rp[i];
@@ -245,6 +270,7 @@ Status estimateTagPose(const Detection& det, const CameraIntrinsics& cam, double
 
   const cv::Matx33d K = cameraMatrix(cam);
   const cv::Mat D = distCoeffs(cam);
+  const bool pinhole = !hasDistortion(cam);
   const std::vector<cv::Point3d> obj = objectPoints(tag_size_m);
   std::vector<Solution> sols;
   std::array<double, 36> covariance{};
@@ -274,7 +300,7 @@ Status estimateTagPose(const Detection& det, const CameraIntrinsics& cam, double
       s.rvec = cv::Vec3d(r.ptr<double>()[0], r.ptr<double>()[1], r.ptr<double>()[2]);
       s.tvec = cv::Vec3d(t.ptr<double>()[0], t.ptr<double>()[1], t.ptr<double>()[2]);
       if (!allFinite(s.rvec.val, 3) || !allFinite(s.tvec.val, 3)) continue;
-      s.rms = rmsError(obj, px_k, s, K, D);
+      s.rms = rmsError(obj, px_k, s, K, D, pinhole);
       if (!std::isfinite(s.rms)) continue;
       sols.push_back(s);
     }
@@ -292,7 +318,7 @@ Status estimateTagPose(const Detection& det, const CameraIntrinsics& cam, double
                            cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS,
                                             opt.refine_max_iterations, 1e-12));
       if (allFinite(r.rvec.val, 3) && allFinite(r.tvec.val, 3)) {
-        r.rms = rmsError(obj, px_k, r, K, D);
+        r.rms = rmsError(obj, px_k, r, K, D, pinhole);
         if (std::isfinite(r.rms) && r.rms <= sols[0].rms) sols[0] = r;
       }
     }
@@ -300,7 +326,7 @@ Status estimateTagPose(const Detection& det, const CameraIntrinsics& cam, double
 
     // Covariance of the best solution.
     Eigen::Matrix<double, 8, 6> J;
-    if (!reprojectionJacobian(obj, untwist(rotationArray(sols[0].rvec), turns), sols[0].tvec, K, D, &J)) {
+    if (!reprojectionJacobian(obj, untwist(rotationArray(sols[0].rvec), turns), sols[0].tvec, K, D, pinhole, &J)) {
       return invalid("estimateTagPose: Jacobian not finite");
     }
     double sigma = opt.corner_sigma_px;
