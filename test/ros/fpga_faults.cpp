@@ -97,6 +97,19 @@ class FpgaFaultsTest : public ::testing::Test {
 
   long counter(const std::string& key) { return std::atol(diagnosticValue(device_, key).c_str()); }
 
+  // Injects `f` into the next frame and streams until `key` has grown, up to `tries` times. Why
+  // more than once: the fault is one frame's, and a frame the nodelet does not read before the
+  // device's ring overwrites it (a loaded machine) is counted as overwritten, not as corrupt.
+  // That a corrupt list is always caught is test_emulated_device's (every seed).
+  bool faultUntilCounted(const std::string& f, const std::string& key, int tries = 5) {
+    const long before = counter(key);
+    for (int i = 0; i < tries; ++i) {
+      fault(f);
+      if (streamUntil([&] { return counter(key) >= before + 1; }, 4)) return true;
+    }
+    return false;
+  }
+
   // Non-empty detection arrays with a stamp after t.
   int detectionsAfter(const ros::Time& t) {
     int n = 0;
@@ -122,18 +135,14 @@ TEST_F(FpgaFaultsTest, FlipsTruncationStallAndFailover) {
       << "state '" << diagnosticValue(device_, "state") << "', " << detections_.size() << " detection arrays";
 
   // Bit flips in the payload of one list: the check word fails, the frame is dropped and counted.
-  const long corrupt0 = counter("corrupt frames");
-  fault("flip 3");
-  ASSERT_TRUE(streamUntil([&] { return counter("corrupt frames") >= corrupt0 + 1; }, 20))
-      << "corrupt frames " << counter("corrupt frames");
+  ASSERT_TRUE(faultUntilCounted("flip 3", "corrupt frames"))
+      << "corrupt frames " << counter("corrupt frames") << ", overwritten " << counter("overwritten frames");
   // Any bit, check words included.
-  const long corrupt1 = counter("corrupt frames");
-  fault("flip_any 1");
-  ASSERT_TRUE(streamUntil([&] { return counter("corrupt frames") >= corrupt1 + 1; }, 20));
+  ASSERT_TRUE(faultUntilCounted("flip_any 1", "corrupt frames"))
+      << "corrupt frames " << counter("corrupt frames") << ", overwritten " << counter("overwritten frames");
   // A list cut short (the rest idle): rejected.
-  const long corrupt2 = counter("corrupt frames");
-  fault("truncate 40");
-  ASSERT_TRUE(streamUntil([&] { return counter("corrupt frames") >= corrupt2 + 1; }, 20));
+  ASSERT_TRUE(faultUntilCounted("truncate 40", "corrupt frames"))
+      << "corrupt frames " << counter("corrupt frames") << ", overwritten " << counter("overwritten frames");
   EXPECT_EQ(diagnosticValue(device_, "state"), "fpga");
   // Detections go on after the faults.
   const ros::Time after_faults = ros::Time::now();
