@@ -179,10 +179,11 @@ cv::Point2d pinholePixel(const cv::Matx33d& K, double x, double y, double z) {
   return {x * iz * K(0, 0) + K(0, 2), y * iz * K(1, 1) + K(1, 2)};
 }
 
+// D empty: a camera without distortion (estimateTagPose), projected by pinholePixel.
 double rmsError(const std::vector<cv::Point3d>& obj, const std::vector<cv::Point2d>& px,
-                const Solution& s, const cv::Matx33d& K, const cv::Mat& D, bool pinhole) {
+                const Solution& s, const cv::Matx33d& K, const cv::Mat& D) {
   std::vector<cv::Point2d> proj;
-  if (pinhole) {
+  if (D.empty()) {
     const std::array<double, 9> R = rotationArray(s.rvec);
     for (const cv::Point3d& p : obj) {
       proj.push_back(pinholePixel(K, R[0] * p.x + R[1] * p.y + R[2] * p.z + s.tvec[0],
@@ -203,10 +204,11 @@ double rmsError(const std::vector<cv::Point3d>& obj, const std::vector<cv::Point
 // 8x6 Jacobian of the distorted reprojections w.r.t. (dtheta, dt), R' = exp([dtheta]x) R,
 // t' = t + dt. With X = R P + t in the camera frame, dX/ddtheta = -[R P]x and dX/ddt = I; the
 // projection's d pixel / dX comes from cv::projectPoints of X with rvec = tvec = 0 (its tvec
-// columns are d pixel / dX).
+// columns are d pixel / dX), or for an empty D (no distortion) from the pinhole model.
 bool reprojectionJacobian(const std::vector<cv::Point3d>& obj, const std::array<double, 9>& R,
-                          const cv::Vec3d& t, const cv::Matx33d& K, const cv::Mat& D, bool pinhole,
+                          const cv::Vec3d& t, const cv::Matx33d& K, const cv::Mat& D,
                           Eigen::Matrix<double, 8, 6>* J) {
+  const bool pinhole = D.empty();
   std::vector<cv::Point3d> cam_pts(obj.size());
   std::vector<Eigen::Vector3d> rp(obj.size());
   for (size_t i = 0; i < obj.size(); ++i) {
@@ -269,8 +271,8 @@ Status estimateTagPose(const Detection& det, const CameraIntrinsics& cam, double
   }
 
   const cv::Matx33d K = cameraMatrix(cam);
-  const cv::Mat D = distCoeffs(cam);
-  const bool pinhole = !hasDistortion(cam);
+  // Empty without distortion: the reprojections then take the pinhole model (rmsError).
+  const cv::Mat D = hasDistortion(cam) ? distCoeffs(cam) : cv::Mat();
   const std::vector<cv::Point3d> obj = objectPoints(tag_size_m);
   std::vector<Solution> sols;
   std::array<double, 36> covariance{};
@@ -300,7 +302,7 @@ Status estimateTagPose(const Detection& det, const CameraIntrinsics& cam, double
       s.rvec = cv::Vec3d(r.ptr<double>()[0], r.ptr<double>()[1], r.ptr<double>()[2]);
       s.tvec = cv::Vec3d(t.ptr<double>()[0], t.ptr<double>()[1], t.ptr<double>()[2]);
       if (!allFinite(s.rvec.val, 3) || !allFinite(s.tvec.val, 3)) continue;
-      s.rms = rmsError(obj, px_k, s, K, D, pinhole);
+      s.rms = rmsError(obj, px_k, s, K, D);
       if (!std::isfinite(s.rms)) continue;
       sols.push_back(s);
     }
@@ -318,7 +320,7 @@ Status estimateTagPose(const Detection& det, const CameraIntrinsics& cam, double
                            cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS,
                                             opt.refine_max_iterations, 1e-12));
       if (allFinite(r.rvec.val, 3) && allFinite(r.tvec.val, 3)) {
-        r.rms = rmsError(obj, px_k, r, K, D, pinhole);
+        r.rms = rmsError(obj, px_k, r, K, D);
         if (std::isfinite(r.rms) && r.rms <= sols[0].rms) sols[0] = r;
       }
     }
@@ -326,7 +328,7 @@ Status estimateTagPose(const Detection& det, const CameraIntrinsics& cam, double
 
     // Covariance of the best solution.
     Eigen::Matrix<double, 8, 6> J;
-    if (!reprojectionJacobian(obj, untwist(rotationArray(sols[0].rvec), turns), sols[0].tvec, K, D, pinhole, &J)) {
+    if (!reprojectionJacobian(obj, untwist(rotationArray(sols[0].rvec), turns), sols[0].tvec, K, D, &J)) {
       return invalid("estimateTagPose: Jacobian not finite");
     }
     double sigma = opt.corner_sigma_px;

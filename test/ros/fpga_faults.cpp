@@ -96,6 +96,10 @@ class FpgaFaultsTest : public ::testing::Test {
   }
 
   long counter(const std::string& key) { return std::atol(diagnosticValue(device_, key).c_str()); }
+  std::string frameCounters() {
+    return "corrupt frames " + std::to_string(counter("corrupt frames")) + ", overwritten " +
+           std::to_string(counter("overwritten frames"));
+  }
 
   // Injects `f` into the next frame and streams until `key` has grown, up to `tries` times. Why
   // more than once: the fault is one frame's, and a frame the nodelet does not read before the
@@ -136,13 +140,13 @@ TEST_F(FpgaFaultsTest, FlipsTruncationStallAndFailover) {
 
   // Bit flips in the payload of one list: the check word fails, the frame is dropped and counted.
   ASSERT_TRUE(faultUntilCounted("flip 3", "corrupt frames"))
-      << "corrupt frames " << counter("corrupt frames") << ", overwritten " << counter("overwritten frames");
+      << frameCounters();
   // Any bit, check words included.
   ASSERT_TRUE(faultUntilCounted("flip_any 1", "corrupt frames"))
-      << "corrupt frames " << counter("corrupt frames") << ", overwritten " << counter("overwritten frames");
+      << frameCounters();
   // A list cut short (the rest idle): rejected.
   ASSERT_TRUE(faultUntilCounted("truncate 40", "corrupt frames"))
-      << "corrupt frames " << counter("corrupt frames") << ", overwritten " << counter("overwritten frames");
+      << frameCounters();
   EXPECT_EQ(diagnosticValue(device_, "state"), "fpga");
   // Detections go on after the faults.
   const ros::Time after_faults = ros::Time::now();
