@@ -128,6 +128,8 @@ if(NOT RAVVEN_CORE_ONLY)
   install(TARGETS ravven_tag_nodelets LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
   install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
   install(DIRECTORY launch cfg DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+  # pipeline.launch runs its manager through it ($(find ravven_tag)/scripts/realtime_exec).
+  install(PROGRAMS scripts/realtime_exec DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/scripts)
 endif()
 
 # ---- tests -------------------------------------------------------------------------------------

@@ -15,6 +15,8 @@
   <arg name="manager" default="ravven_tag_manager" doc="nodelet manager name"/>
   <arg name="start_manager" default="true" doc="false: load into an existing manager called $(arg manager)"/>
   <arg name="num_worker_threads" default="4" doc="the manager's callback threads"/>
+  <arg name="realtime_priority" default="0"
+       doc="1..99: the manager and all its threads run under SCHED_FIFO at this priority (scripts/realtime_exec; needs root or CAP_SYS_NICE, else a warning and normal scheduling); 0: normal scheduling"/>
   <arg name="tags" default="$(find ravven_tag)/launch/tags_flight.yaml"
        doc="YAML with families, tag_size, standalone_tags, loaded into the detecting nodelet"/>
   <arg name="publish_tf" default="true"/>
@@ -34,7 +36,7 @@
   <arg name="_backend_is_known" value="$(eval {'chain': 1, 'fused': 1, 'apriltag3': 1, 'fpga': 1}[backend])"/>
 
   <node if="$(arg start_manager)" pkg="nodelet" type="nodelet" name="$(arg manager)" args="manager"
-        output="$(arg output)">
+        output="$(arg output)" launch-prefix="$(find ravven_tag)/scripts/realtime_exec $(arg realtime_priority)">
     <param name="num_worker_threads" value="$(arg num_worker_threads)"/>
   </node>
 

@@ -20,6 +20,7 @@
 // --monitor NS instead attaches to a pipeline started elsewhere (pipeline.launch fed by
 // `rosbag play`, as demo_flight.sh does): it publishes nothing, prints each frame's detections
 // and the camera track they imply, and measures latency from the image's arrival here.
+#include <sched.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -70,6 +71,8 @@ struct Options {
   int queue_size = 5;
   bool inline_chain = true;   // ~inline_input of the chain's stages 2..5 (pipeline.launch inline_chain)
   int rounds = 1;             // the backends run this many times, in turn (--rounds)
+  int realtime = 0;           // SCHED_FIFO priority of every thread of this program (--realtime; 0: normal)
+  std::string realtime_error; // why --realtime could not be applied ("" when it was, or not asked)
   int stage_frames = -1;      // frames of the pass for the per-stage table (--stage-frames; -1: as the main pass, 0: none)
   double tag_size = 0.16;
   std::string families = "tag36h11";
@@ -428,11 +431,18 @@ void sameDetections(const BackendResult& a, const BackendResult& b, int* both, i
   }
 }
 
+// The scheduling every thread of this program ran under, for the report's header.
+std::string schedulingText(const Options& opt) {
+  if (opt.realtime == 0) return "normal scheduling";
+  if (!opt.realtime_error.empty()) return "normal scheduling (--realtime " + std::to_string(opt.realtime) + " refused: " + opt.realtime_error + ")";
+  return "SCHED_FIFO priority " + std::to_string(opt.realtime);
+}
+
 void printReport(const Options& opt, const FlightBag& bag, const std::vector<BackendResult>& rs) {
   std::printf("\nbag_bench: %s, %zu frames at %.0f Hz, playback %.2gx, ~threads %d, %d worker threads, "
-              "chain inputs %s; latency = image stamp -> arrival\n",
+              "chain inputs %s, %s; latency = image stamp -> arrival\n",
               opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate, opt.threads, opt.workers,
-              opt.inline_chain ? "inline" : "queued");
+              opt.inline_chain ? "inline" : "queued", schedulingText(opt).c_str());
   std::printf("%-10s %7s %7s %6s %9s %9s %9s %9s %9s %7s %11s %8s %8s %8s\n", "backend", "frames", "dropped",
               "dets", "det_mean", "det_p99", "tf_mean", "tf_p99", "cpu_ms/f", "%core", "max_rate", "pos_cm",
               "pos_p95", "rot_deg");
@@ -543,6 +553,7 @@ bool writeJson(const Options& opt, const FlightBag& bag, const std::vector<Backe
                opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate);
   std::fprintf(f, "  \"threads\": %d,\n  \"workers\": %d,\n  \"inline_chain\": %s,\n", opt.threads,
                opt.workers, opt.inline_chain ? "true" : "false");
+  std::fprintf(f, "  \"realtime_priority\": %d,\n", opt.realtime_error.empty() ? opt.realtime : 0);
   std::fprintf(f, "  \"max_drop_fraction\": %.3f,\n  \"near_m\": %.2f,\n  \"backends\": {", kMaxDropFraction, kNearM);
   bool first = true;
   for (const BackendResult& r : rs) {
@@ -823,7 +834,7 @@ void usage(FILE* f) {
                "usage: rosrun ravven_tag bag_bench BAG [--backend chain|fused|apriltag3|fpga|all|B1,B2..] [--rate R]\n"
                "                                   [--out DIR] [--frames N] [--search-frames N] [--no-search]\n"
                "                                   [--threads N] [--workers N] [--queue-size N] [--queued-chain] [--tag-size M]\n"
-               "                                   [--families F] [--rounds N] [--stage-frames N]\n"
+               "                                   [--families F] [--rounds N] [--stage-frames N] [--realtime P]\n"
                "       rosrun ravven_tag bag_bench BAG --monitor NS [--out DIR]\n"
                "Needs a running ROS master (roscore); run it with rosrun.\n"
                "Plays BAG (e.g. from make_flight_bag) through the real nodelets of each backend (all four by\n"
@@ -843,6 +854,9 @@ void usage(FILE* f) {
                "--stage-frames N: the per-stage table comes from a pass of its own over the first N frames, the only\n"
                "pass that listens to the stages' stage_timings (default: as many frames as the main pass; 0: no table).\n"
                "The CPU and latency figures come from the main pass, which does not listen to them (as a deployment).\n"
+               "--realtime P: run every thread of this program (the nodelets' included) under SCHED_FIFO at\n"
+               "priority P (1..99), as pipeline.launch realtime_priority:=P runs the manager; needs root or\n"
+               "CAP_SYS_NICE (otherwise a warning, and the run goes on with normal scheduling).\n"
                "--rounds N: run the backends N times in turn (the rate search in the first round only); the tables\n"
                "are the first round's, then CPU and det_p99 per round with medians and, per round, each backend's\n"
                "CPU against the chain's of the same round (steadier than one run on a shared machine).\n"
@@ -861,9 +875,36 @@ bool number(const char* s, double* v) {
 
 }  // namespace
 
+// SCHED_FIFO at `priority` for the calling thread; the threads it starts afterwards (ROS's, the
+// nodelet manager's, the row-band pool's) inherit it. "" on success, else the reason.
+static std::string applyRealtime(int priority) {
+  sched_param p{};
+  p.sched_priority = priority;
+  if (sched_setscheduler(0, SCHED_FIFO, &p) != 0) return std::strerror(errno);
+  return "";
+}
+
 int main(int argc, char** argv) {
+  // --realtime first, before ros::init starts any thread, so that every thread inherits it.
+  int realtime = 0;
+  std::string realtime_error;
+  for (int i = 1; i + 1 < argc; ++i) {
+    double v = 0.0;
+    if (std::string(argv[i]) != "--realtime") continue;
+    if (!number(argv[i + 1], &v) || v < 1 || v > 99 || v != std::floor(v)) {
+      std::fprintf(stderr, "bag_bench: --realtime needs a priority 1..99\n");
+      return 2;
+    }
+    realtime = static_cast<int>(v);
+    realtime_error = applyRealtime(realtime);
+    if (!realtime_error.empty())
+      std::fprintf(stderr, "[bag_bench] warning: SCHED_FIFO priority %d refused (%s); normal scheduling\n", realtime,
+                   realtime_error.c_str());
+  }
   ros::init(argc, argv, "bag_bench", ros::init_options::NoSigintHandler);
   Options opt;
+  opt.realtime = realtime;
+  opt.realtime_error = realtime_error;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&](double lo, double hi, double* v) {
@@ -914,6 +955,8 @@ int main(int argc, char** argv) {
       value(10, 1e7, &v), opt.search_frames = static_cast<int>(v);
     } else if (a == "--no-search") {
       opt.search = false;
+    } else if (a == "--realtime") {
+      value(1, 99, &v);  // applied above, before ros::init
     } else if (a == "--queued-chain") {
       opt.inline_chain = false;
     } else if (a == "--threads") {
