@@ -45,6 +45,14 @@ Line lineOf(const OrientedSegment& s) {
   return {s.start, {d.x / n, d.y / n}};
 }
 
+// A run of indices in a flat array (a row of a compressed adjacency list).
+struct IndexSpan {
+  const int* first;
+  const int* last;
+  const int* begin() const { return first; }
+  const int* end() const { return last; }
+};
+
 // Uniform grid over the image holding segment indices by a key point, for neighbour queries.
 class PointGrid {
  public:
@@ -739,35 +747,44 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   std::vector<double> margin(n);
   for (std::size_t i = 0; i < n; ++i) margin[i] = std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
   SegmentGrid grid(16.0, segs, margin);
-  std::vector<std::vector<int>> children(n);
+  // Flat (child_begin / child_list, in the order found): one allocation, not one per segment.
+  std::vector<int> child_begin(n + 1, 0), child_list;
+  child_list.reserve(4 * n);
   const double min_sin = std::sin(o.min_turn_deg * kDegToRad);
   for (std::size_t i = 0; i < n; ++i) {
+    child_begin[i] = static_cast<int>(child_list.size());
     grid.forNear(segs[i].end, std::max(o.min_gap_px, o.max_overshoot_fraction * len[i]), [&](int j) {
       if (j == static_cast<int>(i)) return;
       if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
       const double gap = std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]));
       Point2d corner;
       if (!intersect(lines[i], lines[j], &corner) || !cornerFits(corner, segs[i], len[i], segs[j], len[j], gap, o.max_overshoot_fraction)) return;
-      children[i].push_back(j);
+      child_list.push_back(j);
     });
   }
+  child_begin[n] = static_cast<int>(child_list.size());
+  const auto children = [&](std::size_t i) {
+    return IndexSpan{child_list.data() + child_begin[i], child_list.data() + child_begin[i + 1]};
+  };
   // Depth-4 loop search; the first segment has the smallest index, so each loop is found once.
   // Every three consecutive sides of a loop are remembered with the loop's quad, so that the
   // completion below does not refine the same quad again from each of its four three-side chains
   // (it still tries a chain whose closing side differs from the loop's fourth side).
   std::vector<Quad> quads;
-  std::unordered_map<uint64_t, int> in_loop;
+  // (key, quad) of every three consecutive sides of a loop, in the order found; sorted by key
+  // (stably: the first loop of a chain is the one looked up) before the completions.
+  std::vector<std::pair<uint64_t, int>> in_loop;
   auto chainKey = [](int x, int y, int z) {
     return (static_cast<uint64_t>(x) << 42) | (static_cast<uint64_t>(y) << 21) | static_cast<uint64_t>(z);
   };
   for (std::size_t a = 0; a < n; ++a) {
-    for (int b : children[a]) {
+    for (int b : children(a)) {
       if (b <= static_cast<int>(a)) continue;
-      for (int cc : children[b]) {
+      for (int cc : children(b)) {
         if (cc <= static_cast<int>(a)) continue;
-        for (int d : children[cc]) {
+        for (int d : children(cc)) {
           if (d <= static_cast<int>(a) || d == b) continue;
-          const auto& kids = children[d];
+          const IndexSpan kids = children(d);
           if (std::find(kids.begin(), kids.end(), static_cast<int>(a)) == kids.end()) continue;
           ++c.loops;
           const int loop[4] = {static_cast<int>(a), b, cc, d};
@@ -782,7 +799,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
             continue;
           }
           for (int k = 0; k < 4; ++k)
-            in_loop.emplace(chainKey(loop[k], loop[(k + 1) % 4], loop[(k + 2) % 4]), static_cast<int>(quads.size()));
+            in_loop.emplace_back(chainKey(loop[k], loop[(k + 1) % 4], loop[(k + 2) % 4]), static_cast<int>(quads.size()));
           quads.push_back(q);
         }
       }
@@ -794,10 +811,12 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   // the length of the side opposite it). Only kept if refinement then finds all four edges on the
   // gray image, and the decoder still has to read a code in it.
   const std::size_t complete_quads = quads.size();
+  std::stable_sort(in_loop.begin(), in_loop.end(),
+                   [](const std::pair<uint64_t, int>& x, const std::pair<uint64_t, int>& y) { return x.first < y.first; });
   if (o.complete_three_sides && o.refine_edges) {
     for (std::size_t a = 0; a < n; ++a) {
-      for (int b : children[a]) {
-        for (int cc : children[b]) {
+      for (int b : children(a)) {
+        for (int cc : children(b)) {
           if (cc == static_cast<int>(a)) continue;
           Point2d ab, bc;
           if (!intersect(lines[a], lines[b], &ab) || !intersect(lines[b], lines[cc], &bc)) continue;
@@ -811,8 +830,10 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
           Quad q;
           q.p = {da, ab, bc, cd};
           if (!convexCcw(q, o.min_area_px2)) continue;
-          const auto loop = in_loop.find(chainKey(static_cast<int>(a), b, cc));
-          if (loop != in_loop.end() && sameQuad(quads[loop->second], q, 3.0)) continue;
+          const uint64_t key = chainKey(static_cast<int>(a), b, cc);
+          const auto loop = std::lower_bound(in_loop.begin(), in_loop.end(), key,
+                                             [](const std::pair<uint64_t, int>& x, uint64_t k) { return x.first < k; });
+          if (loop != in_loop.end() && loop->first == key && sameQuad(quads[loop->second], q, 3.0)) continue;
           ++c.completed;
           quads.push_back(q);
         }
@@ -887,9 +908,12 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     c.flat_interior = flat;
     // Groups: a grid of corner centroids (cells of 8 px; a match within 8 px of every corner has
     // its centroid in this cell or a neighbour; larger tolerances group less, never wrongly).
-    std::vector<int> group(quads.size(), -1);
-    std::vector<std::vector<int>> members;
-    std::unordered_map<uint64_t, std::vector<int>> cells;
+    // A cell's leaders in the order they came: first_leader / last_leader per cell (a map),
+    // next_leader per candidate (a list threaded through the candidates, no vector per cell).
+    std::vector<int> group(quads.size(), -1), next_leader(quads.size(), -1);
+    int groups = 0;
+    std::unordered_map<uint64_t, std::pair<int, int>> cells;  // first, last leader
+    cells.reserve(static_cast<std::size_t>(nq));
     auto cellKey = [](long cx, long cy) {
       return (static_cast<uint64_t>(static_cast<uint32_t>(cx)) << 32) | static_cast<uint32_t>(cy);
     };
@@ -903,7 +927,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
         for (long dy = -1; dy <= 1 && group[qi] < 0; ++dy) {
           const auto it = cells.find(cellKey(cx + dx, cy + dy));
           if (it == cells.end()) continue;
-          for (int leader : it->second) {
+          for (int leader = it->second.first; leader >= 0; leader = next_leader[leader]) {
             if (sameQuad(quads[leader], q, groupTolerance(quads[leader]))) {
               group[qi] = group[leader];
               break;
@@ -912,48 +936,60 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
         }
       }
       if (group[qi] < 0) {
-        group[qi] = static_cast<int>(members.size());
-        members.push_back({});
-        cells[cellKey(cx, cy)].push_back(qi);
+        group[qi] = groups++;
+        const auto ins = cells.emplace(cellKey(cx, cy), std::make_pair(qi, qi));
+        if (!ins.second) next_leader[ins.first->second.second] = qi, ins.first->second.second = qi;
       }
-      members[static_cast<std::size_t>(group[qi])].push_back(qi);
     }
+    // Each group's members in candidate order, flat (member_begin / member_list).
+    std::vector<int> member_begin(static_cast<std::size_t>(groups) + 1, 0), member_list;
+    for (int qi = 0; qi < nq; ++qi)
+      if (group[qi] >= 0) ++member_begin[static_cast<std::size_t>(group[qi]) + 1];
+    for (int gi = 0; gi < groups; ++gi) member_begin[gi + 1] += member_begin[gi];
+    member_list.resize(static_cast<std::size_t>(member_begin[groups]));
+    {
+      std::vector<int> fill(member_begin.begin(), member_begin.end() - 1);
+      for (int qi = 0; qi < nq; ++qi)
+        if (group[qi] >= 0) member_list[static_cast<std::size_t>(fill[group[qi]]++)] = qi;
+    }
+    const auto members = [&](int gi) {
+      return IndexSpan{member_list.data() + member_begin[gi], member_list.data() + member_begin[gi + 1]};
+    };
     c.duplicates = static_cast<uint32_t>(std::count_if(state.begin(), state.end(), [](uint8_t v) { return v != kCut; })) -
-                   static_cast<uint32_t>(members.size());
+                   static_cast<uint32_t>(groups);
     // Waves (with a visitor): a group whose leader lies inside a larger group's leader waits
     // for the second wave (findQuads in quads.h). Leaders are found through a grid of their
     // bounding boxes (cells of 32 px), queried at the smaller one's centroid.
     std::vector<QuadShape> shape;
     std::vector<int> wave1, wave2;
     if (visit == nullptr) {
-      for (int gi = 0; gi < static_cast<int>(members.size()); ++gi) wave1.push_back(gi);
+      for (int gi = 0; gi < groups; ++gi) wave1.push_back(gi);
     } else {
-      shape.reserve(members.size());
-      for (const auto& m : members) shape.emplace_back(quads[m[0]]);
+      shape.reserve(static_cast<std::size_t>(groups));
+      for (int gi = 0; gi < groups; ++gi) shape.emplace_back(quads[*members(gi).begin()]);
       constexpr double kCell = 32;
-      std::unordered_map<uint64_t, std::vector<int>> boxes;
-      for (int gi = 0; gi < static_cast<int>(members.size()); ++gi) {
+      // (cell, group) for every cell each leader's box touches, sorted by cell (stably: a cell's
+      // groups in group order).
+      std::vector<std::pair<uint64_t, int>> boxes;
+      for (int gi = 0; gi < groups; ++gi) {
         const QuadShape& m = shape[gi];
         for (long cx = static_cast<long>(std::floor(m.x0 / kCell)); cx <= static_cast<long>(std::floor(m.x1 / kCell)); ++cx)
           for (long cy = static_cast<long>(std::floor(m.y0 / kCell)); cy <= static_cast<long>(std::floor(m.y1 / kCell)); ++cy)
-            boxes[cellKey(cx, cy)].push_back(gi);
+            boxes.emplace_back(cellKey(cx, cy), gi);
       }
-      for (int gi = 0; gi < static_cast<int>(members.size()); ++gi) {
+      const auto byCell = [](const std::pair<uint64_t, int>& x, const std::pair<uint64_t, int>& y) { return x.first < y.first; };
+      std::stable_sort(boxes.begin(), boxes.end(), byCell);
+      for (int gi = 0; gi < groups; ++gi) {
         const QuadShape& l = shape[gi];
         bool inner = false;
-        const auto it = boxes.find(cellKey(static_cast<long>(std::floor(l.cx / kCell)), static_cast<long>(std::floor(l.cy / kCell))));
-        if (it != boxes.end()) {
-          for (int hj : it->second) {
-            if (hj != gi && shape[hj].holds(l)) {
-              inner = true;
-              break;
-            }
-          }
-        }
+        const std::pair<uint64_t, int> cell{
+            cellKey(static_cast<long>(std::floor(l.cx / kCell)), static_cast<long>(std::floor(l.cy / kCell))), 0};
+        const auto range = std::equal_range(boxes.begin(), boxes.end(), cell, byCell);
+        for (auto it = range.first; it != range.second && !inner; ++it) inner = it->second != gi && shape[it->second].holds(l);
         (inner ? wave2 : wave1).push_back(gi);
       }
     }
-    std::vector<int> winner(members.size(), -1);
+    std::vector<int> winner(static_cast<std::size_t>(groups), -1);
     // Refines each listed group's members in order until one refines (its winner); a group none
     // of whose members refined: a loop (four segments) stands unrefined, a completion needed the
     // confirmation and is dropped.
@@ -961,7 +997,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
       forBands(static_cast<int>(list.size()), o.threads, [&](int begin, int end) {
         for (int li = begin; li < end; ++li) {
           const int gi = list[static_cast<std::size_t>(li)];
-          for (int qi : members[static_cast<std::size_t>(gi)]) {
+          for (int qi : members(gi)) {
             Quad r = quads[qi];
             // A completion's closing side (p[3] -> p[0]) first: it is the edge most often absent
             // (most completions are chains that do not close on a tag), and the order of the
@@ -978,7 +1014,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
       std::vector<int> kept;
       for (int gi : list) {
         if (winner[static_cast<std::size_t>(gi)] < 0) {
-          for (int qi : members[static_cast<std::size_t>(gi)]) {
+          for (int qi : members(gi)) {
             if (static_cast<std::size_t>(qi) < complete_quads) {
               winner[static_cast<std::size_t>(gi)] = qi;
               break;
