@@ -234,8 +234,14 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
 
     int x = 0;
     while (x < width) {
-      // Skip background 8 pixels at a time. A background pixel does nothing: its label is never
-      // read (readers check bw first) and blobs finish at the end of the row, not per pixel.
+      // Skip background 32, then 8 pixels at a time. A background pixel does nothing: its label is
+      // never read (readers check bw first) and blobs finish at the end of the row, not per pixel.
+      while (x + 32 <= width) {
+        uint64_t w4[4];
+        std::memcpy(w4, bw_row + x, sizeof(w4));
+        if ((w4[0] | w4[1] | w4[2] | w4[3]) != 0) break;
+        x += 32;
+      }
       while (x + 8 <= width) {
         uint64_t word;
         std::memcpy(&word, bw_row + x, sizeof(word));
@@ -253,9 +259,16 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
       // into `left`, so a run lying under one blob looks it up once.
       // A run is a stretch of one nonzero value: pixels connect only when their values are equal
       // (1 and 2 are the two polarities of an edge when binarize splits them).
+      // Features: a blob's registers are extrema over its pixels under strict total orders, so
+      // of a horizontal stretch only its first pixel (min x, x + y, x - y; min and max y, which
+      // tie to the smaller x) and its last (max x, x + y, x - y) can hold one. The stretch is
+      // the run from its first labelled pixel on (a pixel is dropped only while `left` < 0, so
+      // only before that). Its first pixel is added as it comes, the last one and the count of
+      // those between at the end of the run: the same registers and count as pixel by pixel.
       runs_.push_back(x);
       int32_t left = -1;
       int32_t last_up = -1;
+      int stretch_start = -1;
       const uint8_t value = bw_row[x];
       for (; x < width && bw_row[x] == value; ++x) {
         int32_t label = left;
@@ -290,12 +303,20 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
           e.parent = label;
           e.order = next_order++;
           open_.push_back(label);
-        } else {
+          stretch_start = x;
+        } else if (stretch_start < 0) {
           addPixel(&labels_[label].features, x, y, theta_row[x]);
+          stretch_start = x;
         }
         labels_[label].seen = 1;
         cur[x] = label;
         left = label;
+      }
+      if (stretch_start >= 0 && x - 1 > stretch_start) {
+        // `left` is the stretch's root: every merge in the run kept the survivor in it.
+        BlobFeatures& f = labels_[left].features;
+        addPixel(&f, x - 1, y, theta_row[x - 1]);
+        f.pixel_count += static_cast<uint32_t>(x - 2 - stretch_start);
       }
       runs_.push_back(x);
     }
