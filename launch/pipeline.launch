@@ -26,6 +26,8 @@
   <arg name="threads" default="1" doc="threads per frame in every ravven nodelet (row bands; same output)"/>
   <arg name="inline_chain" default="true"
        doc="chain: stages 2..5 run inside their upstream's publish call (no hand-over to the manager's threads; common/stage_nodelet.h); false: through the manager's queues"/>
+  <arg name="inline_camera" default="false"
+       doc="true: the first nodelet takes image and camera_info inside the camera driver's publish call (only for a driver nodelet in this manager; common/stage_nodelet.h cameraNodeHandle); false: through the manager's queues"/>
   <arg name="fpga_source" default="file" doc="fpga backend: uio | devmem | file"/>
   <arg name="device" default="/tmp/ravven_fpga" doc="fpga backend: /dev/uioN, /dev/mem or the emulated device file"/>
   <arg name="fpga_emulator" default="true" doc="fpga backend: start fpga_emulator on the image topic"/>
@@ -46,6 +48,7 @@
       <remap from="image" to="$(arg image)"/>
       <param name="queue_size" value="$(arg queue_size)"/>
       <param name="threads" value="$(arg threads)"/>
+      <param name="inline_camera" value="$(arg inline_camera)"/>
     </node>
     <node pkg="nodelet" type="nodelet" name="gradient" args="load ravven_tag/Gradient $(arg manager)"
           output="$(arg output)">
@@ -74,6 +77,7 @@
       <param name="tag_frame_prefix" value="$(arg tag_frame_prefix)"/>
       <param name="threads" value="$(arg threads)"/>
       <param name="inline_input" value="$(arg inline_chain)"/>
+      <param name="inline_camera" value="$(arg inline_camera)"/>
     </node>
   </group>
 
@@ -87,6 +91,7 @@
       <param name="publish_tf" value="$(arg publish_tf)"/>
       <param name="tag_frame_prefix" value="$(arg tag_frame_prefix)"/>
       <param name="threads" value="$(arg threads)"/>
+      <param name="inline_camera" value="$(arg inline_camera)"/>
     </node>
   </group>
 
@@ -99,6 +104,7 @@
       <param name="queue_size" value="$(arg queue_size)"/>
       <param name="publish_tf" value="$(arg publish_tf)"/>
       <param name="tag_frame_prefix" value="$(arg tag_frame_prefix)"/>
+      <param name="inline_camera" value="$(arg inline_camera)"/>
     </node>
   </group>
 

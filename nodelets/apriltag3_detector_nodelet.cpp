@@ -51,8 +51,8 @@ class AprilTag3DetectorNodelet : public StageNodelet {
   bool alwaysSubscribed() const override { return tag_params_.publish_tf; }
   void subscribe() override {
     image_sub_ =
-        getNodeHandle().subscribe("image", queueSize(), &AprilTag3DetectorNodelet::imageCb, this);
-    info_sub_ = getNodeHandle().subscribe<sensor_msgs::CameraInfo>(
+        cameraNodeHandle().subscribe("image", queueSize(), &AprilTag3DetectorNodelet::imageCb, this);
+    info_sub_ = cameraNodeHandle().subscribe<sensor_msgs::CameraInfo>(
         "camera_info", 2,
         [this](const sensor_msgs::CameraInfoConstPtr& m) { camera_info_.set(m); });
   }

@@ -71,6 +71,8 @@ struct Options {
   int queue_size = 5;
   bool inline_chain = true;   // ~inline_input of the chain's stages 2..5 (pipeline.launch inline_chain)
   int rounds = 1;             // the backends run this many times, in turn (--rounds)
+  bool inline_camera = false;   // --inline-camera: ~inline_camera (pipeline.launch inline_camera:=true)
+  bool queued_monitor = false;  // --queued-monitor: outputs reach the monitor through a spinner thread
   int realtime = 0;           // SCHED_FIFO priority of every thread of this program (--realtime; 0: normal)
   std::string realtime_error; // why --realtime could not be applied ("" when it was, or not asked)
   int stage_frames = -1;      // frames of the pass for the per-stage table (--stage-frames; -1: as the main pass, 0: none)
@@ -167,6 +169,7 @@ PassResult runPass(const FlightBag& bag, Feed* feed, OutputMonitor* mon, int fir
   mon->reset(static_cast<int>(bag.images.size()));
   const double period = 1.0 / (bag.rate_hz * rate_x);
   const double cpu0 = cpuSeconds(RUSAGE_SELF), pub_cpu0 = cpuSeconds(RUSAGE_THREAD);
+  const double in_publish0 = feed->pub->publishCpuSeconds();
   const ros::WallTime start = ros::WallTime::now();
   for (int k = 0; k < count && ros::ok(); ++k) {
     const int f = first + k;
@@ -198,7 +201,9 @@ PassResult runPass(const FlightBag& bag, Feed* feed, OutputMonitor* mon, int fir
   mon->drain(1.0, 10.0);
   const ros::WallTime end = std::max(mon->lastArrival(), start);
   // The publishing thread's own CPU (copying frames out of the bag) is not the pipeline's.
-  r.cpu_s = (cpuSeconds(RUSAGE_SELF) - cpu0) - (cpuSeconds(RUSAGE_THREAD) - pub_cpu0);
+  // What runs inside its publish calls is the pipeline's (all of it with --inline-camera).
+  r.cpu_s = (cpuSeconds(RUSAGE_SELF) - cpu0) - (cpuSeconds(RUSAGE_THREAD) - pub_cpu0) +
+            (feed->pub->publishCpuSeconds() - in_publish0);
   r.wall_s = std::max(1e-6, (end - start).toSec());
   r.stage_ms = mon->stageMs();
   summarize(mon->outputs(), &r);
@@ -254,12 +259,14 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
     nh.setParam(ns + "/" + n.name + "/queue_size", opt.queue_size);
     nh.setParam(ns + "/" + n.name + "/threads", opt.threads);
     nh.setParam(ns + "/" + n.name + "/inline_input", n.inline_input && opt.inline_chain);
+    // fpga: the frames come from the device file, not the image topic.
+    nh.setParam(ns + "/" + n.name + "/inline_camera", opt.inline_camera && backend != "fpga");
   }
   if (backend == "apriltag3") nh.setParam(det + "/nthreads", opt.threads);
 
   const int frames = static_cast<int>(bag.images.size());
   FramePublisher pub(nh, ns + "/image", ns + "/camera_info");
-  OutputMonitor mon(nh, ns, opt.camera_frame, "tag_", frames);
+  OutputMonitor mon(nh, ns, opt.camera_frame, "tag_", frames, !opt.queued_monitor);
   Feed feed;
   feed.pub = &pub;
   std::unique_ptr<fpga::EmulatedDevice> device;
@@ -440,9 +447,10 @@ std::string schedulingText(const Options& opt) {
 
 void printReport(const Options& opt, const FlightBag& bag, const std::vector<BackendResult>& rs) {
   std::printf("\nbag_bench: %s, %zu frames at %.0f Hz, playback %.2gx, ~threads %d, %d worker threads, "
-              "chain inputs %s, %s; latency = image stamp -> arrival\n",
+              "chain inputs %s, camera %s, %s; latency = image stamp -> %s\n",
               opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate, opt.threads, opt.workers,
-              opt.inline_chain ? "inline" : "queued", schedulingText(opt).c_str());
+              opt.inline_chain ? "inline" : "queued", opt.inline_camera ? "inline" : "queued", schedulingText(opt).c_str(),
+              opt.queued_monitor ? "arrival at a spinner thread (--queued-monitor)" : "publish");
   std::printf("%-10s %7s %7s %6s %9s %9s %9s %9s %9s %7s %11s %8s %8s %8s\n", "backend", "frames", "dropped",
               "dets", "det_mean", "det_p99", "tf_mean", "tf_p99", "cpu_ms/f", "%core", "max_rate", "pos_cm",
               "pos_p95", "rot_deg");
@@ -554,6 +562,8 @@ bool writeJson(const Options& opt, const FlightBag& bag, const std::vector<Backe
   std::fprintf(f, "  \"threads\": %d,\n  \"workers\": %d,\n  \"inline_chain\": %s,\n", opt.threads,
                opt.workers, opt.inline_chain ? "true" : "false");
   std::fprintf(f, "  \"realtime_priority\": %d,\n", opt.realtime_error.empty() ? opt.realtime : 0);
+  std::fprintf(f, "  \"latency_to\": \"%s\",\n", opt.queued_monitor ? "arrival" : "publish");
+  std::fprintf(f, "  \"inline_camera\": %s,\n", opt.inline_camera ? "true" : "false");
   std::fprintf(f, "  \"max_drop_fraction\": %.3f,\n  \"near_m\": %.2f,\n  \"backends\": {", kMaxDropFraction, kNearM);
   bool first = true;
   for (const BackendResult& r : rs) {
@@ -835,6 +845,7 @@ void usage(FILE* f) {
                "                                   [--out DIR] [--frames N] [--search-frames N] [--no-search]\n"
                "                                   [--threads N] [--workers N] [--queue-size N] [--queued-chain] [--tag-size M]\n"
                "                                   [--families F] [--rounds N] [--stage-frames N] [--realtime P]\n"
+               "                                   [--queued-monitor] [--inline-camera]\n"
                "       rosrun ravven_tag bag_bench BAG --monitor NS [--out DIR]\n"
                "Needs a running ROS master (roscore); run it with rosrun.\n"
                "Plays BAG (e.g. from make_flight_bag) through the real nodelets of each backend (all four by\n"
@@ -854,6 +865,12 @@ void usage(FILE* f) {
                "--stage-frames N: the per-stage table comes from a pass of its own over the first N frames, the only\n"
                "pass that listens to the stages' stage_timings (default: as many frames as the main pass; 0: no table).\n"
                "The CPU and latency figures come from the main pass, which does not listen to them (as a deployment).\n"
+               "Latency is taken at the publish call: this program's subscriptions to tag_detections and /tf\n"
+               "run inline, in the publishing thread (intra-process). --queued-monitor hands them to a spinner\n"
+               "thread instead (what a subscriber with its own queue sees: one hand-over more).\n"
+               "--inline-camera: the first nodelet (Preprocess, Detector, AprilTag3Detector) takes the image and\n"
+               "camera_info inside this program's publish call, as from a camera driver nodelet in the same\n"
+               "manager (pipeline.launch inline_camera:=true): no hand-over through the manager's threads.\n"
                "--realtime P: run every thread of this program (the nodelets' included) under SCHED_FIFO at\n"
                "priority P (1..99), as pipeline.launch realtime_priority:=P runs the manager; needs root or\n"
                "CAP_SYS_NICE (otherwise a warning, and the run goes on with normal scheduling).\n"
@@ -957,6 +974,10 @@ int main(int argc, char** argv) {
       opt.search = false;
     } else if (a == "--realtime") {
       value(1, 99, &v);  // applied above, before ros::init
+    } else if (a == "--inline-camera") {
+      opt.inline_camera = true;
+    } else if (a == "--queued-monitor") {
+      opt.queued_monitor = true;
     } else if (a == "--queued-chain") {
       opt.inline_chain = false;
     } else if (a == "--threads") {

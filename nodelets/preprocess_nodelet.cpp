@@ -28,7 +28,7 @@ class PreprocessNodelet : public StageNodelet {
   }
 
   void subscribe() override {
-    image_sub_ = getNodeHandle().subscribe("image", queueSize(), &PreprocessNodelet::imageCb, this);
+    image_sub_ = cameraNodeHandle().subscribe("image", queueSize(), &PreprocessNodelet::imageCb, this);
   }
   void unsubscribe() override { image_sub_.shutdown(); }
 

@@ -49,7 +49,7 @@ class QuadDecodePoseNodelet : public StageNodelet {
   void subscribe() override {
     gray_sub_.subscribe(chainInputNodeHandle(), "preprocess/gray", queueSize());
     segments_sub_.subscribe(chainInputNodeHandle(), "segmenter/segments", queueSize());
-    info_sub_ = getNodeHandle().subscribe<sensor_msgs::CameraInfo>(
+    info_sub_ = cameraNodeHandle().subscribe<sensor_msgs::CameraInfo>(
         "camera_info", 2,
         [this](const sensor_msgs::CameraInfoConstPtr& m) { camera_info_.set(m); });
   }

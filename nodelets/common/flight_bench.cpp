@@ -3,11 +3,22 @@
 
 #include <algorithm>
 #include <cmath>
+#include <ctime>
 
 #include <boost/make_shared.hpp>
 
+#include "common/stage_nodelet.h"
+
 namespace ravven_tag {
 namespace flight {
+
+namespace {
+double threadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+}  // namespace
 
 FramePublisher::FramePublisher(ros::NodeHandle nh, const std::string& image_topic,
                                const std::string& info_topic) {
@@ -24,9 +35,13 @@ bool FramePublisher::publish(const FlightBag& bag, int frame, const ros::Time& s
   if (bag.infos[frame]) {
     auto info = boost::make_shared<sensor_msgs::CameraInfo>(*bag.infos[frame]);
     info->header.stamp = stamp;
+    const double i0 = threadCpuSeconds();
     info_pub_.publish(info);
+    publish_cpu_s_ += threadCpuSeconds() - i0;
   }
+  const double p0 = threadCpuSeconds();
   image_pub_.publish(image);
+  publish_cpu_s_ += threadCpuSeconds() - p0;
   return true;
 }
 
@@ -34,17 +49,24 @@ bool FramePublisher::publishInfo(const FlightBag& bag, int frame, const ros::Tim
   if (frame < 0 || frame >= static_cast<int>(bag.infos.size()) || !bag.infos[frame]) return false;
   auto info = boost::make_shared<sensor_msgs::CameraInfo>(*bag.infos[frame]);
   info->header.stamp = stamp;
+  const double i0 = threadCpuSeconds();
   info_pub_.publish(info);
+  publish_cpu_s_ += threadCpuSeconds() - i0;
   return true;
 }
 
 OutputMonitor::OutputMonitor(ros::NodeHandle nh, const std::string& ns, const std::string& camera_frame,
-                             const std::string& tag_prefix, int frames)
+                             const std::string& tag_prefix, int frames, bool inline_outputs)
     : camera_frame_(camera_frame), tag_prefix_(tag_prefix), base_(ns.empty() || ns.back() == '/' ? ns : ns + "/"), nh_(nh) {
   reset(frames);
-  detections_sub_ = nh.subscribe(base_ + "tag_detections", 100, &OutputMonitor::detectionsCb, this);
+  ros::NodeHandle out_nh(nh);
+  if (inline_outputs) {
+    inline_queue_.reset(new InlineCallbackQueue());
+    out_nh.setCallbackQueue(inline_queue_.get());
+  }
+  detections_sub_ = out_nh.subscribe(base_ + "tag_detections", 100, &OutputMonitor::detectionsCb, this);
   listenToStageTimings(true, 0.0);
-  tf_sub_ = nh.subscribe("/tf", 200, &OutputMonitor::tfCb, this);
+  tf_sub_ = out_nh.subscribe("/tf", 200, &OutputMonitor::tfCb, this);
 }
 
 uint32_t OutputMonitor::listenToStageTimings(bool on, double timeout_s) {

@@ -7,17 +7,19 @@
 // is the stamp's age when an output arrives). OutputMonitor listens to one pipeline's
 // tag_detections and stage_timings, and to /tf for the transforms camera -> <prefix><id> it
 // publishes, and matches each to the frame by stamp. Both are thread-safe; callbacks run on the
-// global callback queue (spin it: ros::AsyncSpinner).
+// global callback queue (spin it: ros::AsyncSpinner), or inline (inline_outputs).
 #pragma once
 
 #include <condition_variable>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <unordered_map>
 #include <vector>
 
 #include <Eigen/Geometry>
+#include <ros/callback_queue_interface.h>
 #include <ros/ros.h>
 #include <tf2_msgs/TFMessage.h>
 
@@ -39,9 +41,13 @@ class FramePublisher {
   bool publishInfo(const FlightBag& bag, int frame, const ros::Time& stamp);
   // Subscribers of the image topic (a pipeline that has not subscribed yet would miss frames).
   uint32_t imageSubscribers() const { return image_pub_.getNumSubscribers(); }
+  // CPU seconds this thread spent inside the publish calls so far: with subscribers that take
+  // the messages inline (~inline_camera) that is the pipeline's own work, done on this thread.
+  double publishCpuSeconds() const { return publish_cpu_s_; }
 
  private:
   ros::Publisher image_pub_, info_pub_;
+  double publish_cpu_s_ = 0.0;
 };
 
 struct FrameOutput {
@@ -61,8 +67,12 @@ class OutputMonitor {
  public:
   // ns: the pipeline's namespace (tag_detections and stage_timings under it); camera_frame: the
   // parent frame of the tags' tf; tag_prefix: their frame prefix (tag_ -> tag_<id>).
+  // inline_outputs: tag_detections and /tf are taken inline, in the thread that publishes them
+  // (InlineCallbackQueue, stage_nodelet.h), so that a latency is the stamp's age at the publish
+  // call (for a publisher in this process) instead of after a hand-over to a spinner thread;
+  // stage_timings always go through nh's queue.
   OutputMonitor(ros::NodeHandle nh, const std::string& ns, const std::string& camera_frame,
-                const std::string& tag_prefix, int frames);
+                const std::string& tag_prefix, int frames, bool inline_outputs = false);
   // Starts a new pass: forgets outputs and stage timings.
   void reset(int frames);
   // Registers frame `frame` as published with `stamp` (call before publishing it). Latencies
@@ -91,6 +101,7 @@ class OutputMonitor {
 
   std::string camera_frame_, tag_prefix_, base_;
   ros::NodeHandle nh_;
+  std::unique_ptr<ros::CallbackQueueInterface> inline_queue_;  // with inline_outputs (before the subscribers)
   ros::Subscriber detections_sub_, timings_sub_, tf_sub_;
   mutable std::mutex mutex_;
   std::condition_variable cv_;

@@ -56,7 +56,9 @@ void StageNodelet::initStage(const std::string& task_name) {
   if (queue_size_ < 1) queue_size_ = 1;
   pnh.param("threads", threads_, 1);
   threads_ = std::clamp(threads_, 1, kMaxThreads);
-  if (pnh.param("inline_input", false)) {
+  inline_input_ = pnh.param("inline_input", false);
+  inline_camera_ = pnh.param("inline_camera", false);
+  if (inline_input_ || inline_camera_) {
     inline_nh_.reset(new ros::NodeHandle(nh));  // same namespace and remappings
     inline_nh_->setCallbackQueue(&inline_queue_);
   }

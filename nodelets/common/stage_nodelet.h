@@ -147,8 +147,14 @@ class StageNodelet : public nodelet::Nodelet {
   // `~inline_input` true (pipeline.launch sets it for the chain's stages 2..5) a node handle on an
   // InlineCallbackQueue, so that the stage runs on its upstream's thread inside its publish call;
   // else (the default) getNodeHandle(). Inputs from outside the chain (camera_info, a camera's
-  // images) always use getNodeHandle().
-  ros::NodeHandle& chainInputNodeHandle() { return inline_nh_ ? *inline_nh_ : getNodeHandle(); }
+  // images) use cameraNodeHandle().
+  ros::NodeHandle& chainInputNodeHandle() { return inline_input_ ? *inline_nh_ : getNodeHandle(); }
+  // The node handle for the camera's image and camera_info: with `~inline_camera` true (for a
+  // camera driver nodelet in the same manager: pipeline.launch inline_camera:=true) inline as
+  // above, so that the frame is processed inside the driver's publish call, with no hand-over
+  // through the manager's threads; else (the default) getNodeHandle(). Inline, a callback for a
+  // publisher in another process would run on roscpp's network thread: only for one in-process.
+  ros::NodeHandle& cameraNodeHandle() { return inline_camera_ ? *inline_nh_ : getNodeHandle(); }
   // The queue size of the input subscriptions (~queue_size, default 5).
   int queueSize() const { return queue_size_; }
   // `~threads` (default 1, 1..kMaxThreads): threads per frame for the core stage calls (row
@@ -168,7 +174,8 @@ class StageNodelet : public nodelet::Nodelet {
   int queue_size_ = 5;
   int threads_ = 1;
   InlineCallbackQueue inline_queue_;  // outlives the subclasses' subscriptions (a base member)
-  std::unique_ptr<ros::NodeHandle> inline_nh_;  // with ~inline_input only
+  std::unique_ptr<ros::NodeHandle> inline_nh_;  // with ~inline_input or ~inline_camera only
+  bool inline_input_ = false, inline_camera_ = false;
 
   std::unique_ptr<diagnostic_updater::Updater> updater_;
   ros::Timer diagnostic_timer_;
