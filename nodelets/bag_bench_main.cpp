@@ -58,6 +58,12 @@ constexpr int kBisections = 4;
 constexpr double kNearM = 3.0;             // pose error statistics over tags nearer than this
 constexpr int kFpgaBuffers = 4;            // the emulated device's ring (fpga_emulator's default)
 
+// A fixed CPU loop timed at the camera rate, the machine's own jitter (--probe-frames).
+struct HostProbe {
+  int frames = 0;
+  double min_ms = 0, p50_ms = 0, p99_ms = 0, max_ms = 0;
+};
+
 struct Options {
   std::string bag, out = "bag_bench_out", monitor_ns;
   std::vector<std::string> backends = {"chain", "fused", "apriltag3", "fpga"};
@@ -71,6 +77,9 @@ struct Options {
   int queue_size = 5;
   bool inline_chain = true;   // ~inline_input of the chain's stages 2..5 (pipeline.launch inline_chain)
   int rounds = 1;             // the backends run this many times, in turn (--rounds)
+  int probe_frames = 300;       // --probe-frames N: the host-jitter probe's runs (0: none)
+  double probe_ms = 4.0;        // its loop's length (about the detector's median frame here)
+  HostProbe probe;              // its result
   bool inline_camera = false;   // --inline-camera: ~inline_camera (pipeline.launch inline_camera:=true)
   bool queued_monitor = false;  // --queued-monitor: outputs reach the monitor through a spinner thread
   int realtime = 0;           // SCHED_FIFO priority of every thread of this program (--realtime; 0: normal)
@@ -475,6 +484,19 @@ void printReport(const Options& opt, const FlightBag& bag, const std::vector<Bac
   std::printf("(max_rate: playback factor x %.0f Hz with < %.0f%% dropped, as played (fpga: the device model runs in "
               "the feed); pos/rot: tag-relative pose error of tags nearer than %.0f m)\n",
               bag.rate_hz, 100 * kMaxDropFraction, kNearM);
+  for (const BackendResult& r : rs) {
+    // A feed that falls behind drops nothing: its frames come slower than asked (the device
+    // model in the feed, or a pipeline that runs inside the publish call with --inline-camera).
+    if (r.ok && r.main.feed_rate_x < kMinFeedFraction * opt.rate)
+      std::printf("note: %s's feed played only %.2fx of the %.2gx asked: its latency and drops are those of the "
+                  "slower rate\n", r.backend.c_str(), r.main.feed_rate_x, opt.rate);
+  }
+  if (opt.probe.frames > 0) {
+    const HostProbe& h = opt.probe;
+    std::printf("host jitter (same scheduling, before the backends): a fixed loop over 12 MB of %.2f ms (its fastest run) at "
+                "%.0f Hz, %d runs: p50 %.2f ms, p99 %.2f ms (%.2fx the p50), max %.2f ms\n",
+                h.min_ms, bag.rate_hz, h.frames, h.p50_ms, h.p99_ms, h.p50_ms > 0 ? h.p99_ms / h.p50_ms : 0.0, h.max_ms);
+  }
 
   if (const BackendResult* ref = find(rs, "apriltag3")) {
     std::printf("\nratios against apriltag3 (same run): <1 is less CPU / latency, >1 is a higher rate\n");
@@ -564,6 +586,8 @@ bool writeJson(const Options& opt, const FlightBag& bag, const std::vector<Backe
   std::fprintf(f, "  \"realtime_priority\": %d,\n", opt.realtime_error.empty() ? opt.realtime : 0);
   std::fprintf(f, "  \"latency_to\": \"%s\",\n", opt.queued_monitor ? "arrival" : "publish");
   std::fprintf(f, "  \"inline_camera\": %s,\n", opt.inline_camera ? "true" : "false");
+  std::fprintf(f, "  \"host_probe_ms\": {\"runs\": %d, \"min\": %.4f, \"p50\": %.4f, \"p99\": %.4f, \"max\": %.4f},\n",
+               opt.probe.frames, opt.probe.min_ms, opt.probe.p50_ms, opt.probe.p99_ms, opt.probe.max_ms);
   std::fprintf(f, "  \"max_drop_fraction\": %.3f,\n  \"near_m\": %.2f,\n  \"backends\": {", kMaxDropFraction, kNearM);
   bool first = true;
   for (const BackendResult& r : rs) {
@@ -845,7 +869,7 @@ void usage(FILE* f) {
                "                                   [--out DIR] [--frames N] [--search-frames N] [--no-search]\n"
                "                                   [--threads N] [--workers N] [--queue-size N] [--queued-chain] [--tag-size M]\n"
                "                                   [--families F] [--rounds N] [--stage-frames N] [--realtime P]\n"
-               "                                   [--queued-monitor] [--inline-camera]\n"
+               "                                   [--queued-monitor] [--inline-camera] [--probe-frames N]\n"
                "       rosrun ravven_tag bag_bench BAG --monitor NS [--out DIR]\n"
                "Needs a running ROS master (roscore); run it with rosrun.\n"
                "Plays BAG (e.g. from make_flight_bag) through the real nodelets of each backend (all four by\n"
@@ -868,6 +892,9 @@ void usage(FILE* f) {
                "Latency is taken at the publish call: this program's subscriptions to tag_detections and /tf\n"
                "run inline, in the publishing thread (intra-process). --queued-monitor hands them to a spinner\n"
                "thread instead (what a subscriber with its own queue sees: one hand-over more).\n"
+               "--probe-frames N: before the backends, a fixed loop of about 4 ms over 12 MB is run N times at the bag's\n"
+               "rate in the same scheduling (default 300, 0: none); its p50 / p99 / max is the machine's own jitter,\n"
+               "the floor under every latency p99 here.\n"
                "--inline-camera: the first nodelet (Preprocess, Detector, AprilTag3Detector) takes the image and\n"
                "camera_info inside this program's publish call, as from a camera driver nodelet in the same\n"
                "manager (pipeline.launch inline_camera:=true): no hand-over through the manager's threads.\n"
@@ -891,6 +918,48 @@ bool number(const char* s, double* v) {
 }
 
 }  // namespace
+
+// The host-jitter probe: a loop calibrated to about `ms` on its fastest run, then `frames` runs
+// at `rate_hz`, each timed.
+HostProbe probeHost(int frames, double ms, double rate_hz) {
+  HostProbe h;
+  if (frames <= 0) return h;
+  // Reads and writes a 12 MB buffer as the front end's planes are (a loop in registers alone
+  // misses the cache and memory interference that a shared host adds).
+  std::vector<uint32_t> buf(3u << 20, 1u);
+  volatile uint64_t sink = 0;
+  auto loop = [&](uint64_t n) {
+    uint32_t x = 0x9e3779b9u;
+    const std::size_t size = buf.size();
+    for (uint64_t i = 0, j = 0; i < n; ++i, j = j + 1 == size ? 0 : j + 1) {
+      x = x * 1664525u + buf[j];
+      buf[j] = x >> 7;
+    }
+    sink = sink + x;
+  };
+  auto timed = [&](uint64_t n) {
+    const ros::WallTime t0 = ros::WallTime::now();
+    loop(n);
+    return 1e3 * (ros::WallTime::now() - t0).toSec();
+  };
+  uint64_t n = 100000;
+  double best = 1e9;
+  for (int k = 0; k < 5; ++k) best = std::min(best, timed(n));
+  n = static_cast<uint64_t>(static_cast<double>(n) * ms / std::max(1e-3, best));
+  std::vector<double> t;
+  const ros::WallTime start = ros::WallTime::now();
+  for (int k = 0; k < frames && ros::ok(); ++k) {
+    const ros::WallDuration wait = start + ros::WallDuration(k / rate_hz) - ros::WallTime::now();
+    if (wait > ros::WallDuration(0)) wait.sleep();
+    t.push_back(timed(n));
+  }
+  h.frames = static_cast<int>(t.size());
+  h.min_ms = t.empty() ? 0 : *std::min_element(t.begin(), t.end());
+  h.p50_ms = percentile(t, 50);
+  h.p99_ms = percentile(t, 99);
+  h.max_ms = t.empty() ? 0 : *std::max_element(t.begin(), t.end());
+  return h;
+}
 
 // SCHED_FIFO at `priority` for the calling thread; the threads it starts afterwards (ROS's, the
 // nodelet manager's, the row-band pool's) inherit it. "" on success, else the reason.
@@ -974,6 +1043,8 @@ int main(int argc, char** argv) {
       opt.search = false;
     } else if (a == "--realtime") {
       value(1, 99, &v);  // applied above, before ros::init
+    } else if (a == "--probe-frames") {
+      value(0, 1e6, &v), opt.probe_frames = static_cast<int>(v);
     } else if (a == "--inline-camera") {
       opt.inline_camera = true;
     } else if (a == "--queued-monitor") {
@@ -1025,6 +1096,11 @@ int main(int argc, char** argv) {
   spinner.start();
   if (!opt.monitor_ns.empty()) return runMonitor(opt, bag);
 
+  if (opt.probe_frames > 0) {
+    std::fprintf(stderr, "[bag_bench] host-jitter probe: %d runs of a fixed loop at %.0f Hz\n", opt.probe_frames,
+                 bag.rate_hz);
+    opt.probe = probeHost(opt.probe_frames, opt.probe_ms, bag.rate_hz);
+  }
   ros::NodeHandle("~").setParam("num_worker_threads", opt.workers);
   std::vector<BackendResult> results;
   std::map<std::string, RoundFigures> rounds;
