@@ -12,13 +12,11 @@
 namespace ravven_tag {
 namespace flight {
 
-namespace {
 double threadCpuSeconds() {
   timespec ts{};
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
-}  // namespace
 
 FramePublisher::FramePublisher(ros::NodeHandle nh, const std::string& image_topic,
                                const std::string& info_topic) {
@@ -35,13 +33,9 @@ bool FramePublisher::publish(const FlightBag& bag, int frame, const ros::Time& s
   if (bag.infos[frame]) {
     auto info = boost::make_shared<sensor_msgs::CameraInfo>(*bag.infos[frame]);
     info->header.stamp = stamp;
-    const double i0 = threadCpuSeconds();
-    info_pub_.publish(info);
-    publish_cpu_s_ += threadCpuSeconds() - i0;
+    timedPublish(info_pub_, info);
   }
-  const double p0 = threadCpuSeconds();
-  image_pub_.publish(image);
-  publish_cpu_s_ += threadCpuSeconds() - p0;
+  timedPublish(image_pub_, image);
   return true;
 }
 
@@ -49,9 +43,7 @@ bool FramePublisher::publishInfo(const FlightBag& bag, int frame, const ros::Tim
   if (frame < 0 || frame >= static_cast<int>(bag.infos.size()) || !bag.infos[frame]) return false;
   auto info = boost::make_shared<sensor_msgs::CameraInfo>(*bag.infos[frame]);
   info->header.stamp = stamp;
-  const double i0 = threadCpuSeconds();
-  info_pub_.publish(info);
-  publish_cpu_s_ += threadCpuSeconds() - i0;
+  timedPublish(info_pub_, info);
   return true;
 }
 

@@ -30,6 +30,9 @@
 namespace ravven_tag {
 namespace flight {
 
+// CPU seconds of the calling thread (CLOCK_THREAD_CPUTIME_ID).
+double threadCpuSeconds();
+
 class FramePublisher {
  public:
   // Advertises image_topic and info_topic (names resolved against `nh`).
@@ -46,6 +49,12 @@ class FramePublisher {
   double publishCpuSeconds() const { return publish_cpu_s_; }
 
  private:
+  template <typename M>
+  void timedPublish(const ros::Publisher& pub, const M& msg) {
+    const double c0 = threadCpuSeconds();
+    pub.publish(msg);
+    publish_cpu_s_ += threadCpuSeconds() - c0;
+  }
   ros::Publisher image_pub_, info_pub_;
   double publish_cpu_s_ = 0.0;
 };

@@ -53,6 +53,22 @@ struct IndexSpan {
   const int* end() const { return last; }
 };
 
+// Indices 0..key.size()-1 bucketed by key (0..buckets-1; a negative key is left out), each
+// bucket in index order: bucket b is items[begin[b] .. begin[b + 1]). A counting sort.
+void bucketIndices(const std::vector<int>& key, int buckets, std::vector<int>* begin, std::vector<int>* items) {
+  begin->assign(static_cast<std::size_t>(buckets) + 1, 0);
+  for (const int k : key)
+    if (k >= 0) ++(*begin)[static_cast<std::size_t>(k) + 1];
+  for (int b = 0; b < buckets; ++b) (*begin)[b + 1] += (*begin)[b];
+  items->resize(static_cast<std::size_t>((*begin)[buckets]));
+  std::vector<int> fill(begin->begin(), begin->end() - 1);
+  for (std::size_t i = 0; i < key.size(); ++i)
+    if (key[i] >= 0) (*items)[static_cast<std::size_t>(fill[key[i]]++)] = static_cast<int>(i);
+}
+
+// (key, index) pairs ordered by key alone (sorted stably: equal keys keep their order).
+bool byKey(const std::pair<uint64_t, int>& x, const std::pair<uint64_t, int>& y) { return x.first < y.first; }
+
 // Uniform grid over the image holding segment indices by a key point, for neighbour queries.
 class PointGrid {
  public:
@@ -61,16 +77,9 @@ class PointGrid {
     for (const auto& p : points) max_x = std::max(max_x, p.x), max_y = std::max(max_y, p.y);
     cols_ = static_cast<int>(max_x / cell_) + 2;
     rows_ = static_cast<int>(max_y / cell_) + 2;
-    start_.assign(static_cast<std::size_t>(cols_) * rows_ + 1, 0);
     std::vector<int> cell_of(points.size());
-    for (std::size_t i = 0; i < points.size(); ++i) {
-      cell_of[i] = cellIndex(points[i]);
-      ++start_[cell_of[i] + 1];
-    }
-    for (std::size_t c = 1; c < start_.size(); ++c) start_[c] += start_[c - 1];
-    items_.resize(points.size());
-    std::vector<int> fill(start_.begin(), start_.end() - 1);
-    for (std::size_t i = 0; i < points.size(); ++i) items_[fill[cell_of[i]]++] = static_cast<int>(i);
+    for (std::size_t i = 0; i < points.size(); ++i) cell_of[i] = cellIndex(points[i]);
+    bucketIndices(cell_of, cols_ * rows_, &start_, &items_);
   }
 
   template <typename F>
@@ -811,8 +820,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   // the length of the side opposite it). Only kept if refinement then finds all four edges on the
   // gray image, and the decoder still has to read a code in it.
   const std::size_t complete_quads = quads.size();
-  std::stable_sort(in_loop.begin(), in_loop.end(),
-                   [](const std::pair<uint64_t, int>& x, const std::pair<uint64_t, int>& y) { return x.first < y.first; });
+  std::stable_sort(in_loop.begin(), in_loop.end(), byKey);
   if (o.complete_three_sides && o.refine_edges) {
     for (std::size_t a = 0; a < n; ++a) {
       for (int b : children(a)) {
@@ -830,10 +838,9 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
           Quad q;
           q.p = {da, ab, bc, cd};
           if (!convexCcw(q, o.min_area_px2)) continue;
-          const uint64_t key = chainKey(static_cast<int>(a), b, cc);
-          const auto loop = std::lower_bound(in_loop.begin(), in_loop.end(), key,
-                                             [](const std::pair<uint64_t, int>& x, uint64_t k) { return x.first < k; });
-          if (loop != in_loop.end() && loop->first == key && sameQuad(quads[loop->second], q, 3.0)) continue;
+          const std::pair<uint64_t, int> key{chainKey(static_cast<int>(a), b, cc), 0};
+          const auto loop = std::lower_bound(in_loop.begin(), in_loop.end(), key, byKey);
+          if (loop != in_loop.end() && loop->first == key.first && sameQuad(quads[loop->second], q, 3.0)) continue;
           ++c.completed;
           quads.push_back(q);
         }
@@ -942,16 +949,8 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
       }
     }
     // Each group's members in candidate order, flat (member_begin / member_list).
-    std::vector<int> member_begin(static_cast<std::size_t>(groups) + 1, 0), member_list;
-    for (int qi = 0; qi < nq; ++qi)
-      if (group[qi] >= 0) ++member_begin[static_cast<std::size_t>(group[qi]) + 1];
-    for (int gi = 0; gi < groups; ++gi) member_begin[gi + 1] += member_begin[gi];
-    member_list.resize(static_cast<std::size_t>(member_begin[groups]));
-    {
-      std::vector<int> fill(member_begin.begin(), member_begin.end() - 1);
-      for (int qi = 0; qi < nq; ++qi)
-        if (group[qi] >= 0) member_list[static_cast<std::size_t>(fill[group[qi]]++)] = qi;
-    }
+    std::vector<int> member_begin, member_list;
+    bucketIndices(group, groups, &member_begin, &member_list);
     const auto members = [&](int gi) {
       return IndexSpan{member_list.data() + member_begin[gi], member_list.data() + member_begin[gi + 1]};
     };
@@ -977,14 +976,13 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
           for (long cy = static_cast<long>(std::floor(m.y0 / kCell)); cy <= static_cast<long>(std::floor(m.y1 / kCell)); ++cy)
             boxes.emplace_back(cellKey(cx, cy), gi);
       }
-      const auto byCell = [](const std::pair<uint64_t, int>& x, const std::pair<uint64_t, int>& y) { return x.first < y.first; };
-      std::stable_sort(boxes.begin(), boxes.end(), byCell);
+      std::stable_sort(boxes.begin(), boxes.end(), byKey);
       for (int gi = 0; gi < groups; ++gi) {
         const QuadShape& l = shape[gi];
         bool inner = false;
         const std::pair<uint64_t, int> cell{
             cellKey(static_cast<long>(std::floor(l.cx / kCell)), static_cast<long>(std::floor(l.cy / kCell))), 0};
-        const auto range = std::equal_range(boxes.begin(), boxes.end(), cell, byCell);
+        const auto range = std::equal_range(boxes.begin(), boxes.end(), cell, byKey);
         for (auto it = range.first; it != range.second && !inner; ++it) inner = it->second != gi && shape[it->second].holds(l);
         (inner ? wave2 : wave1).push_back(gi);
       }
