@@ -57,6 +57,7 @@ constexpr double kMinFeedFraction = 0.95;  // a search pass counts only if the f
 constexpr int kBisections = 4;
 constexpr double kNearM = 3.0;             // pose error statistics over tags nearer than this
 constexpr int kFpgaBuffers = 4;            // the emulated device's ring (fpga_emulator's default)
+constexpr double kProbeMs = 4.0;           // the host-jitter probe's loop (about the detector's median frame here)
 
 // A fixed CPU loop timed at the camera rate, the machine's own jitter (--probe-frames).
 struct HostProbe {
@@ -78,7 +79,6 @@ struct Options {
   bool inline_chain = true;   // ~inline_input of the chain's stages 2..5 (pipeline.launch inline_chain)
   int rounds = 1;             // the backends run this many times, in turn (--rounds)
   int probe_frames = 300;       // --probe-frames N: the host-jitter probe's runs (0: none)
-  double probe_ms = 4.0;        // its loop's length (about the detector's median frame here)
   HostProbe probe;              // its result
   bool inline_camera = false;   // --inline-camera: ~inline_camera (pipeline.launch inline_camera:=true)
   bool queued_monitor = false;  // --queued-monitor: outputs reach the monitor through a spinner thread
@@ -118,9 +118,10 @@ struct BackendResult {
   PoseStats pose;
 };
 
-double cpuSeconds(int who) {
+// CPU seconds of the whole process (a thread's own: flight::threadCpuSeconds).
+double processCpuSeconds() {
   rusage ru{};
-  getrusage(who, &ru);
+  getrusage(RUSAGE_SELF, &ru);
   return ru.ru_utime.tv_sec + ru.ru_stime.tv_sec + 1e-6 * (ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
 }
 
@@ -159,10 +160,10 @@ struct Feed {
     PixelFormat format;
     ImageView<const uint8_t> in;
     if (!imageView(*bag.images[f], &format, &in).ok()) return;
-    const double c0 = cpuSeconds(RUSAGE_THREAD);
+    const double c0 = threadCpuSeconds();
     fpga::EmulatedFrameReport rep;
     const Status st = device->writeFrame(in, format, &rep, stamp.toNSec());
-    *device_cpu_s += cpuSeconds(RUSAGE_THREAD) - c0;
+    *device_cpu_s += threadCpuSeconds() - c0;
     if (!st.ok()) std::fprintf(stderr, "[bag_bench] emulated device: %s\n", st.message.c_str());
   }
 };
@@ -177,7 +178,7 @@ PassResult runPass(const FlightBag& bag, Feed* feed, OutputMonitor* mon, int fir
   r.rate_x = rate_x;
   mon->reset(static_cast<int>(bag.images.size()));
   const double period = 1.0 / (bag.rate_hz * rate_x);
-  const double cpu0 = cpuSeconds(RUSAGE_SELF), pub_cpu0 = cpuSeconds(RUSAGE_THREAD);
+  const double cpu0 = processCpuSeconds(), pub_cpu0 = threadCpuSeconds();
   const double in_publish0 = feed->pub->publishCpuSeconds();
   const ros::WallTime start = ros::WallTime::now();
   for (int k = 0; k < count && ros::ok(); ++k) {
@@ -211,7 +212,7 @@ PassResult runPass(const FlightBag& bag, Feed* feed, OutputMonitor* mon, int fir
   const ros::WallTime end = std::max(mon->lastArrival(), start);
   // The publishing thread's own CPU (copying frames out of the bag) is not the pipeline's.
   // What runs inside its publish calls is the pipeline's (all of it with --inline-camera).
-  r.cpu_s = (cpuSeconds(RUSAGE_SELF) - cpu0) - (cpuSeconds(RUSAGE_THREAD) - pub_cpu0) +
+  r.cpu_s = (processCpuSeconds() - cpu0) - (threadCpuSeconds() - pub_cpu0) +
             (feed->pub->publishCpuSeconds() - in_publish0);
   r.wall_s = std::max(1e-6, (end - start).toSec());
   r.stage_ms = mon->stageMs();
@@ -921,7 +922,7 @@ bool number(const char* s, double* v) {
 
 // The host-jitter probe: a loop calibrated to about `ms` on its fastest run, then `frames` runs
 // at `rate_hz`, each timed.
-HostProbe probeHost(int frames, double ms, double rate_hz) {
+static HostProbe probeHost(int frames, double ms, double rate_hz) {
   HostProbe h;
   if (frames <= 0) return h;
   // Reads and writes a 12 MB buffer as the front end's planes are (a loop in registers alone
@@ -1099,7 +1100,7 @@ int main(int argc, char** argv) {
   if (opt.probe_frames > 0) {
     std::fprintf(stderr, "[bag_bench] host-jitter probe: %d runs of a fixed loop at %.0f Hz\n", opt.probe_frames,
                  bag.rate_hz);
-    opt.probe = probeHost(opt.probe_frames, opt.probe_ms, bag.rate_hz);
+    opt.probe = probeHost(opt.probe_frames, kProbeMs, bag.rate_hz);
   }
   ros::NodeHandle("~").setParam("num_worker_threads", opt.workers);
   std::vector<BackendResult> results;

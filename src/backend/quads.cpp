@@ -53,6 +53,11 @@ struct IndexSpan {
   const int* end() const { return last; }
 };
 
+// Row i of the compressed list (begin, items): items[begin[i] .. begin[i + 1]).
+IndexSpan rowOf(const std::vector<int>& begin, const std::vector<int>& items, std::size_t i) {
+  return {items.data() + begin[i], items.data() + begin[i + 1]};
+}
+
 // Indices 0..key.size()-1 bucketed by key (0..buckets-1; a negative key is left out), each
 // bucket in index order: bucket b is items[begin[b] .. begin[b + 1]). A counting sort.
 void bucketIndices(const std::vector<int>& key, int buckets, std::vector<int>* begin, std::vector<int>* items) {
@@ -772,9 +777,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     });
   }
   child_begin[n] = static_cast<int>(child_list.size());
-  const auto children = [&](std::size_t i) {
-    return IndexSpan{child_list.data() + child_begin[i], child_list.data() + child_begin[i + 1]};
-  };
+  const auto children = [&](std::size_t i) { return rowOf(child_begin, child_list, i); };
   // Depth-4 loop search; the first segment has the smallest index, so each loop is found once.
   // Every three consecutive sides of a loop are remembered with the loop's quad, so that the
   // completion below does not refine the same quad again from each of its four three-side chains
@@ -951,9 +954,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     // Each group's members in candidate order, flat (member_begin / member_list).
     std::vector<int> member_begin, member_list;
     bucketIndices(group, groups, &member_begin, &member_list);
-    const auto members = [&](int gi) {
-      return IndexSpan{member_list.data() + member_begin[gi], member_list.data() + member_begin[gi + 1]};
-    };
+    const auto members = [&](int gi) { return rowOf(member_begin, member_list, static_cast<std::size_t>(gi)); };
     c.duplicates = static_cast<uint32_t>(std::count_if(state.begin(), state.end(), [](uint8_t v) { return v != kCut; })) -
                    static_cast<uint32_t>(groups);
     // Waves (with a visitor): a group whose leader lies inside a larger group's leader waits
