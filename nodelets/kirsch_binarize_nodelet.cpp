@@ -101,7 +101,7 @@ class KirschBinarizeNodelet : public StageNodelet {
 
     // The same order as FrontEnd::process: this frame's statistics are computed first and become
     // the "previous" ones of the next frame whichever mode thresholds this one.
-    const FrameStatistics stats = computeStatistics(kirsch_const, threads());
+    const FrameStatistics stats = computeStatistics(kirsch_const, threads(), gray);
     const FrameStatistics thresholds_from =
         options.statistics_mode == StatisticsMode::kCurrentFrame ? stats : previous_;
     previous_ = stats;

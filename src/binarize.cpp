@@ -30,36 +30,57 @@ uint64_t isqrt64(uint64_t v) {
   return res;
 }
 
+// Thresholds of one row, uint16 (see thresholdRow), per direction: `lo[d]` and `hi[d]` point to
+// one value for the whole row (stride 0) or to one per pixel (stride 1, the shadow compensation).
+struct RowThresholds {
+  const uint16_t* lo[kNumDirections];
+  const uint16_t* hi[kNumDirections];
+};
+
 // The threshold of one row in all four directions, 0/1, and the OR of the four (`any`, for
 // applyCodesRow). Branch-free (bitwise instead of logical operators) so that the compiler
 // vectorizes it; the magnitude gate and the row of m are shared by the four planes. Why 16-bit
 // compares: (K << 4) > t  <=>  K > floor(t / 16) for integers K, t >= 0, so the Q4 thresholds
-// become uint16 ones (clamped at 65535, which no K exceeds: then nothing passes, as before) and
-// every lane is 16 bits wide.
-RAVVEN_SIMD_CLONES
-void thresholdRow(const uint16_t* __restrict k0, const uint16_t* __restrict k1, const uint16_t* __restrict k2,
-                  const uint16_t* __restrict k3, const int16_t* __restrict m, int n, const uint32_t* t_lo,
-                  const uint32_t* t_hi, int16_t t_mag, uint8_t* __restrict o0, uint8_t* __restrict o1,
-                  uint8_t* __restrict o2, uint8_t* __restrict o3, uint8_t* __restrict any) {
-  uint16_t lo[kNumDirections], hi[kNumDirections];
-  for (int d = 0; d < kNumDirections; ++d) {
-    lo[d] = static_cast<uint16_t>(std::min<uint32_t>(t_lo[d] >> kStatFracBits, 0xFFFF));
-    hi[d] = static_cast<uint16_t>(std::min<uint32_t>(t_hi[d] >> kStatFracBits, 0xFFFF));
-  }
-  const uint16_t lo0 = lo[0], lo1 = lo[1], lo2 = lo[2], lo3 = lo[3];
-  const uint16_t hi0 = hi[0], hi1 = hi[1], hi2 = hi[2], hi3 = hi[3];
+// become uint16 ones (clamped at 65535, which no K exceeds: then nothing passes) and every lane
+// is 16 bits wide. kStride 0: one threshold per direction for the row; 1: one per pixel.
+template <int kStride>
+__attribute__((always_inline)) inline void thresholdPixels(const uint16_t* __restrict k0, const uint16_t* __restrict k1,
+                                                           const uint16_t* __restrict k2, const uint16_t* __restrict k3,
+                                                           const int16_t* __restrict m, int n, const RowThresholds& t,
+                                                           int16_t t_mag, uint8_t* __restrict o0,
+                                                           uint8_t* __restrict o1, uint8_t* __restrict o2,
+                                                           uint8_t* __restrict o3, uint8_t* __restrict any) {
+  const uint16_t* __restrict lo0 = t.lo[0];
+  const uint16_t* __restrict lo1 = t.lo[1];
+  const uint16_t* __restrict lo2 = t.lo[2];
+  const uint16_t* __restrict lo3 = t.lo[3];
+  const uint16_t* __restrict hi0 = t.hi[0];
+  const uint16_t* __restrict hi1 = t.hi[1];
+  const uint16_t* __restrict hi2 = t.hi[2];
+  const uint16_t* __restrict hi3 = t.hi[3];
   for (int x = 0; x < n; ++x) {
+    const int i = x * kStride;
     const int gate = m[x] > t_mag;
-    const uint8_t b0 = static_cast<uint8_t>((k0[x] > hi0) | ((k0[x] > lo0) & gate));
-    const uint8_t b1 = static_cast<uint8_t>((k1[x] > hi1) | ((k1[x] > lo1) & gate));
-    const uint8_t b2 = static_cast<uint8_t>((k2[x] > hi2) | ((k2[x] > lo2) & gate));
-    const uint8_t b3 = static_cast<uint8_t>((k3[x] > hi3) | ((k3[x] > lo3) & gate));
+    const uint8_t b0 = static_cast<uint8_t>((k0[x] > hi0[i]) | ((k0[x] > lo0[i]) & gate));
+    const uint8_t b1 = static_cast<uint8_t>((k1[x] > hi1[i]) | ((k1[x] > lo1[i]) & gate));
+    const uint8_t b2 = static_cast<uint8_t>((k2[x] > hi2[i]) | ((k2[x] > lo2[i]) & gate));
+    const uint8_t b3 = static_cast<uint8_t>((k3[x] > hi3[i]) | ((k3[x] > lo3[i]) & gate));
     o0[x] = b0;
     o1[x] = b1;
     o2[x] = b2;
     o3[x] = b3;
     any[x] = static_cast<uint8_t>(b0 | b1 | b2 | b3);
   }
+}
+
+RAVVEN_SIMD_CLONES
+void thresholdRow(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, const uint16_t* k3, const int16_t* m,
+                  int n, const RowThresholds& t, bool per_pixel, int16_t t_mag, uint8_t* o0, uint8_t* o1, uint8_t* o2,
+                  uint8_t* o3, uint8_t* any) {
+  if (per_pixel)
+    thresholdPixels<1>(k0, k1, k2, k3, m, n, t, t_mag, o0, o1, o2, o3, any);
+  else
+    thresholdPixels<0>(k0, k1, k2, k3, m, n, t, t_mag, o0, o1, o2, o3, any);
 }
 
 // Adds the sum and the sum of squares of one row. Kirsch responses are <= kKirschMax < 4096, so
@@ -95,6 +116,38 @@ void rowSums(const uint16_t* __restrict r, int n, uint64_t* sum, uint64_t* sumsq
   }
   *sum += s1;
   *sumsq += s2;
+}
+
+// Running maximum of one row into acc (vertical max over a band of rows; vectorizes).
+RAVVEN_SIMD_CLONES
+void rowMax(const uint8_t* __restrict r, int n, uint8_t* __restrict acc) {
+  for (int x = 0; x < n; ++x) acc[x] = r[x] > acc[x] ? r[x] : acc[x];
+}
+
+// The shadow compensation's tiles: the brightest gray per tile (a vertical running max over the
+// tile's rows, then across each tile's columns).
+void tileWhites(ImageView<const uint8_t> gray, FrameStatistics* stats) {
+  const int w = gray.width, h = gray.height;
+  const int tx = (w + kShadowTile - 1) >> kShadowTileShift;
+  const int ty = (h + kShadowTile - 1) >> kShadowTileShift;
+  stats->tile_white.assign(static_cast<std::size_t>(tx) * ty, 0);
+  std::vector<uint8_t> acc(static_cast<std::size_t>(w));
+  uint8_t gray_max = 0;
+  for (int j = 0; j < ty; ++j) {
+    std::fill(acc.begin(), acc.end(), uint8_t{0});
+    for (int y = j << kShadowTileShift; y < std::min(h, (j + 1) << kShadowTileShift); ++y) rowMax(gray.row(y), w, acc.data());
+    for (int i = 0; i < tx; ++i) {
+      const int x1 = std::min(w, (i + 1) << kShadowTileShift);
+      const uint8_t m = *std::max_element(acc.begin() + (i << kShadowTileShift), acc.begin() + x1);
+      stats->tile_white[static_cast<std::size_t>(j) * tx + i] = m;
+      gray_max = std::max(gray_max, m);
+    }
+  }
+  stats->width = w;
+  stats->height = h;
+  stats->tiles_x = tx;
+  stats->tiles_y = ty;
+  stats->gray_max = gray_max;
 }
 
 // Polarity and orientation gate: a set pixel (1) of plane d becomes (code >> 2d) & 3. Why only
@@ -160,11 +213,22 @@ Status checkBinarizeOptions(const BinarizeOptions& options) {
     return Status::Error(StatusCode::kInvalidArgument, "binarize: k_hi below k_lo");
   }
   if (options.t_mag_q13 < 0) return Status::Error(StatusCode::kInvalidArgument, "binarize: t_mag below 0");
+  if (options.shadow_floor_q8 < 1 || options.shadow_floor_q8 > 256)
+    return Status::Error(StatusCode::kInvalidArgument, "binarize: shadow floor outside 1 .. 256 (Q8)");
   return Status::Ok();
 }
 
+uint32_t shadowScaleQ8(const FrameStatistics& stats, int tile_x, int tile_y, uint16_t floor_q8) {
+  if (floor_q8 >= 256 || stats.gray_max == 0 || tile_x < 0 || tile_y < 0 || tile_x >= stats.tiles_x ||
+      tile_y >= stats.tiles_y)
+    return 256;
+  const uint32_t white = stats.tile_white[static_cast<std::size_t>(tile_y) * stats.tiles_x + tile_x];
+  const uint32_t s = (white * 256u * 256u) / (uint32_t{stats.gray_max} * kShadowKneeQ8);
+  return std::max<uint32_t>(floor_q8, std::min<uint32_t>(256u, s));
+}
+
 FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
-                                  int threads) {
+                                  int threads, ImageView<const uint8_t> gray) {
   FrameStatistics stats;
   const int w = kirsch[0].width;
   const int h = kirsch[0].height;
@@ -188,6 +252,7 @@ FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kN
   }
   });
   stats.valid = true;
+  if (!gray.empty() && gray.width == w && gray.height == h) tileWhites(gray, &stats);
   return stats;
 }
 
@@ -220,21 +285,53 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
     if (codes == nullptr) codes = &local;
     if (!codes->builtFor(options)) *codes = OrientationCodes(gate, split);
   }
-  std::array<uint32_t, kNumDirections> t_lo, t_hi;
+  std::array<uint64_t, kNumDirections> t_lo, t_hi;
   for (int d = 0; d < kNumDirections; ++d) {
-    t_lo[d] = t_hi[d] = 0xFFFFFFFFu;  // invalid statistics: nothing passes
+    t_lo[d] = t_hi[d] = 0xFFFFFFFFu;  // invalid statistics: nothing passes (clamped to 65535 below)
     if (stats.valid) {
       t_lo[d] = thresholdQ4(stats.direction[d], options.k_lo_q8);
       t_hi[d] = thresholdQ4(stats.direction[d], options.k_hi_q8);
     }
   }
+  // The frame's thresholds as uint16 (see thresholdPixels). With the shadow compensation, per
+  // tile row one threshold per pixel and direction, the low one of each tile scaled by its
+  // shadowScaleQ8 (rows of a tile row where every scale is 1 take the frame's).
+  const auto to16 = [](uint64_t t_q4, uint64_t scale_q8) {
+    return static_cast<uint16_t>(std::min<uint64_t>(((t_q4 * scale_q8) >> 8) >> kStatFracBits, 0xFFFF));
+  };
+  std::array<uint16_t, kNumDirections> frame_lo, frame_hi;
+  for (int d = 0; d < kNumDirections; ++d) frame_lo[d] = to16(t_lo[d], 256), frame_hi[d] = to16(t_hi[d], 256);
+  const bool shadow = stats.valid && options.shadow_floor_q8 < 256 && stats.gray_max > 0 && stats.width == w &&
+                      stats.height == h;
   forBands(h, threads, [&](int y_begin, int y_end) {
     std::vector<uint8_t> any(static_cast<std::size_t>(w));
+    std::vector<uint16_t> per_pixel;
+    RowThresholds frame_t, tile_t;
+    for (int d = 0; d < kNumDirections; ++d) frame_t.lo[d] = &frame_lo[d], frame_t.hi[d] = &frame_hi[d];
+    bool scaled = false;
+    int tiles_row = -1;
     for (int y = y_begin; y < y_end; ++y) {
+      if (shadow && (y >> kShadowTileShift) != tiles_row) {
+        tiles_row = y >> kShadowTileShift;
+        per_pixel.resize(static_cast<std::size_t>(w) * 2 * kNumDirections);
+        scaled = false;
+        for (int x0 = 0; x0 < w; x0 += kShadowTile) {
+          const uint32_t scale = shadowScaleQ8(stats, x0 >> kShadowTileShift, tiles_row, options.shadow_floor_q8);
+          scaled |= scale != 256;
+          const int x1 = std::min(w, x0 + kShadowTile);
+          for (int d = 0; d < kNumDirections; ++d) {
+            std::fill(per_pixel.begin() + d * w + x0, per_pixel.begin() + d * w + x1, to16(t_lo[d], scale));
+            std::fill(per_pixel.begin() + (kNumDirections + d) * w + x0,
+                      per_pixel.begin() + (kNumDirections + d) * w + x1, to16(t_hi[d], 256));
+          }
+        }
+        for (int d = 0; d < kNumDirections; ++d)
+          tile_t.lo[d] = per_pixel.data() + d * w, tile_t.hi[d] = per_pixel.data() + (kNumDirections + d) * w;
+      }
       uint8_t* rows[kNumDirections];
       for (int d = 0; d < kNumDirections; ++d) rows[d] = bw[d].row(y);
       thresholdRow(kirsch[0].row(y), kirsch[1].row(y), kirsch[2].row(y), kirsch[3].row(y), magnitude_q13.row(y), w,
-                   t_lo.data(), t_hi.data(), t_mag, rows[0], rows[1], rows[2], rows[3], any.data());
+                   scaled ? tile_t : frame_t, scaled, t_mag, rows[0], rows[1], rows[2], rows[3], any.data());
       if (use_theta) applyCodesRow(*codes, theta_q13.row(y), any.data(), w, rows);
     }
   });

@@ -73,7 +73,7 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
   clock.stamp(kStageKirsch);
 
   const auto kirsch = constViews(f->kirsch);
-  f->statistics = computeStatistics(kirsch, threads);
+  f->statistics = computeStatistics(kirsch, threads, f->gray.cview());
   f->thresholds_from = options_.binarize.statistics_mode == StatisticsMode::kCurrentFrame ? f->statistics : previous_;
   previous_ = f->statistics;
   st = binarize(kirsch, f->magnitude_q13.cview(), f->theta_q13.cview(), f->thresholds_from, options_.binarize,

@@ -164,3 +164,84 @@ TEST(Binarize, BadOptionsAndSizes) {
   Planes q(21, 20);
   EXPECT_FALSE(binarize(p.kv(), q.mag.cview(), {}, FrameStatistics(), faithful, p.bwv()).ok());
 }
+
+namespace {
+// The shadow compensation's rule written out independently: the tile's brightest gray, the scale
+// floor(65536 white / (gray_max 230)) clamped to [floor, 256], the low threshold scaled.
+std::vector<uint32_t> expectedScales(const Image<uint8_t>& gray, uint16_t floor_q8, int* tiles_x) {
+  const int w = gray.width(), h = gray.height();
+  const int tx = (w + 15) / 16, ty = (h + 15) / 16;
+  std::vector<int> white(static_cast<std::size_t>(tx) * ty, 0);
+  int gray_max = 0;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      int& t = white[static_cast<std::size_t>(y / 16) * tx + x / 16];
+      t = std::max<int>(t, gray.at(x, y));
+      gray_max = std::max<int>(gray_max, gray.at(x, y));
+    }
+  std::vector<uint32_t> s(white.size(), 256);
+  for (std::size_t i = 0; i < s.size() && floor_q8 < 256 && gray_max > 0; ++i) {
+    const uint32_t v = static_cast<uint32_t>(65536.0 * white[i] / (gray_max * 230.0));
+    s[i] = std::max<uint32_t>(floor_q8, std::min<uint32_t>(256, v));
+  }
+  *tiles_x = tx;
+  return s;
+}
+}  // namespace
+
+TEST(Binarize, ShadowCompensationRulePerPixel) {
+  std::mt19937 rng(17);
+  for (int trial = 0; trial < 6; ++trial) {
+    const int w = 40 + static_cast<int>(rng() % 120), h = 30 + static_cast<int>(rng() % 90);  // not multiples of 16
+    Planes p(w, h);
+    fillRandom(&p, &rng);
+    // Gray with a light level per 16 x 16 tile, some tiles deep in shadow.
+    Image<uint8_t> gray(w, h);
+    std::vector<int> level(static_cast<std::size_t>((w + 15) / 16 + 1) * ((h + 15) / 16 + 1));
+    for (int& l : level) l = 20 + static_cast<int>(rng() % 236);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        gray.at(x, y) = static_cast<uint8_t>(level[static_cast<std::size_t>(y / 16) * ((w + 15) / 16 + 1) + x / 16] *
+                                             (rng() % 100) / 99);
+    BinarizeOptions o = faithful;
+    o.shadow_floor_q8 = static_cast<uint16_t>(1 + rng() % 255);
+    const FrameStatistics s = computeStatistics(p.kv(), 1, gray.cview());
+    ASSERT_EQ(s.tiles_x, (w + 15) / 16);
+    ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), {}, s, o, p.bwv()).ok());
+    // Threads change nothing; floor 256 and statistics without tiles are the frame's thresholds.
+    Planes q(w, h), off(w, h), none(w, h);
+    for (int d = 0; d < kNumDirections; ++d) q.k[d] = p.k[d], off.k[d] = p.k[d], none.k[d] = p.k[d];
+    q.mag = off.mag = none.mag = p.mag;
+    ASSERT_TRUE(binarize(q.kv(), q.mag.cview(), {}, s, o, q.bwv(), nullptr, 3).ok());
+    BinarizeOptions o_off = o;
+    o_off.shadow_floor_q8 = 256;
+    ASSERT_TRUE(binarize(off.kv(), off.mag.cview(), {}, s, o_off, off.bwv()).ok());
+    ASSERT_TRUE(binarize(none.kv(), none.mag.cview(), {}, computeStatistics(p.kv()), o, none.bwv()).ok());
+    int tiles_x = 0;
+    const std::vector<uint32_t> scale = expectedScales(gray, o.shadow_floor_q8, &tiles_x);
+    long lowered = 0, more = 0;
+    for (int d = 0; d < kNumDirections; ++d) {
+      const uint64_t t_lo = thresholdQ4(s.direction[d], o.k_lo_q8), t_hi = thresholdQ4(s.direction[d], o.k_hi_q8);
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          const uint32_t sc = scale[static_cast<std::size_t>(y / 16) * tiles_x + x / 16];
+          const uint64_t k16 = uint64_t{p.k[d].at(x, y)} * 16;
+          const bool expect = k16 > t_hi || (k16 > ((t_lo * sc) >> 8) && p.mag.at(x, y) > o.t_mag_q13);
+          ASSERT_EQ(p.bw[d].at(x, y), expect ? 1 : 0) << d << " " << x << "," << y << " scale " << sc;
+          ASSERT_EQ(q.bw[d].at(x, y), p.bw[d].at(x, y));
+          ASSERT_EQ(none.bw[d].at(x, y), off.bw[d].at(x, y));
+          // Thresholds only fall: every pixel set without the compensation stays set.
+          ASSERT_GE(p.bw[d].at(x, y), off.bw[d].at(x, y));
+          lowered += sc < 256;
+          more += p.bw[d].at(x, y) > off.bw[d].at(x, y);
+        }
+    }
+    EXPECT_GT(lowered, 0);
+    EXPECT_GT(more, 0);
+  }
+  BinarizeOptions bad;
+  bad.shadow_floor_q8 = 0;
+  EXPECT_FALSE(checkBinarizeOptions(bad).ok());
+  bad.shadow_floor_q8 = 257;
+  EXPECT_FALSE(checkBinarizeOptions(bad).ok());
+}

@@ -2,6 +2,7 @@
 // previous-frame statistics lag, per-stage timing names, and that the core stays ROS-free.
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <dirent.h>
 #include <fstream>
 #include <random>
@@ -150,6 +151,43 @@ TEST(FrontEnd, PreviousFrameStatisticsLagOneFrame) {
   fe.reset();
   ASSERT_TRUE(fe.process(ImageView<const uint8_t>(bright.data(), 64, 48, 64), PixelFormat::kMono8, &f).ok());
   EXPECT_FALSE(f.thresholds_from.valid);
+}
+
+// The shadow compensation (BinarizeOptions::shadow_floor_q8): the same squares lit on the left
+// and in a shadow that passes 35% of the light on the right. With the frame's thresholds the
+// shadowed edges are mostly lost; with the compensation they come back, and the lit half, whose
+// tiles hold the frame's whites, is thresholded exactly as before.
+TEST(FrontEnd, ShadowCompensationKeepsShadowedEdges) {
+  const int w = 192, h = 96;
+  const auto lit = syntheticFrame(w, h, 1, 21);
+  std::vector<uint8_t> img(lit);
+  for (int y = 0; y < h; ++y)
+    for (int x = w / 2; x < w; ++x) img[static_cast<std::size_t>(y) * w + x] = static_cast<uint8_t>(lit[static_cast<std::size_t>(y) * w + x] * 35 / 100);
+  const ImageView<const uint8_t> view(img.data(), w, h, w);
+  FrontEndOptions on, off;
+  off.binarize.shadow_floor_q8 = 256;
+  ASSERT_EQ(on.binarize.shadow_floor_q8, 128);  // the default is on
+  FrontEnd fe_on(on), fe_off(off);
+  FrontEndFrame f_on, f_off;
+  ASSERT_TRUE(fe_on.process(view, PixelFormat::kMono8, &f_on).ok());
+  ASSERT_TRUE(fe_off.process(view, PixelFormat::kMono8, &f_off).ok());
+  auto count = [&](const FrontEndFrame& f, int x0, int x1) {
+    long n = 0;
+    for (int d = 0; d < kNumDirections; ++d)
+      for (int y = 0; y < h; ++y)
+        for (int x = x0; x < x1; ++x) n += f.binary[d].cview().at(x, y) != 0;
+    return n;
+  };
+  for (int d = 0; d < kNumDirections; ++d)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w / 2 - 16; ++x) ASSERT_EQ(f_on.binary[d].cview().at(x, y), f_off.binary[d].cview().at(x, y));
+  const long lit_edges = count(f_on, 8, w / 2 - 8);
+  const long shadow_on = count(f_on, w / 2 + 8, w - 8), shadow_off = count(f_off, w / 2 + 8, w - 8);
+  std::printf("[shadow] set pixels: lit half %ld; shadowed half %ld with the compensation, %ld without\n", lit_edges,
+              shadow_on, shadow_off);
+  EXPECT_LT(shadow_off, lit_edges / 4);
+  EXPECT_GT(shadow_on, lit_edges / 2);
+  for (int d = 0; d < kNumDirections; ++d) EXPECT_GT(f_on.segments[d].segments.size(), f_off.segments[d].segments.size());
 }
 
 // DESIGN.md: the core (include/ravven_tag, src) never includes a ROS header.

@@ -62,12 +62,12 @@ ImageView<const uint8_t> viewOf(const cv::Mat& m) { return ImageView<const uint8
 }  // namespace
 
 // Every tag AprilTag 3 finds in its own regression photos should be found by ravven with the
-// right id and corners within 1.0 px of AprilTag 3's expected file. Not there yet (issue 3): 44 of
-// AprilTag 3's 45. The one left is a 41 px tag on the side of a box in 34139872896 (centre near
-// (422, 305)) whose left, right and bottom edges are too faint for the global thresholds at any
-// k_lo down to 2; the three 18-19 px tags near y = 400 in 34085369442 are found with corners
-// 1.27-1.35 px from the file (AprilTag 3 itself is 0.5-0.8 px from it there). The test holds what
-// is reached as a floor, so that it can only go up.
+// right id and corners within 1.0 px of AprilTag 3's expected file. All 45 are found. The 41 px
+// tag on the shadowed side of a box in 34139872896 (centre near (422, 305)) needs the shadow
+// compensation (BinarizeOptions::shadow_floor_q8): its left and right edges are too faint for
+// the frame's thresholds. Not there yet (issue 3): one 18 px tag in 34085369442 (corner at
+// (319, 390)) is 1.22 px from the file, see below. The test holds what is reached as a floor, so
+// that it can only go up.
 TEST(Golden, AprilTagRegressionPhotos) {
   const std::string dir = kPeer + "/apriltag-test";
   if (!exists(dir + "/33369213973_9d9bb4cc96_c.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
@@ -129,7 +129,7 @@ TEST(Golden, AprilTagRegressionPhotos) {
               "%d ravven detections, %d of them real tags beyond the file; worst corner error %.3f px (tags >= 24 px), "
               "%.3f px (smaller)\n",
               expected_total, at3_found, ours_of_at3, ours_total, beyond, worst, worst_small);
-  EXPECT_GE(ours_of_at3, 44);
+  EXPECT_GE(ours_of_at3, 45);
 }
 
 TEST(Golden, VispPhotoCornersAndPoses) {

@@ -53,7 +53,28 @@ struct BinarizeOptions {
   // 30 degrees (4289) an edge near the middle of two planes' axes appears in both. Streaming:
   // theta is computed for every pixel already. Default 4289 (measured: README "Binarize").
   int16_t orientation_gate_q13 = 4289;
+  // Shadow compensation (our addition; 256 = off, the thesis's global thresholds). A tag in the
+  // shadow of a box or a wing has every contrast scaled down by the light it gets, and the
+  // frame's thresholds, set by the lit parts, miss its edges. Per tile of kShadowTile x
+  // kShadowTile pixels the low threshold is scaled by w_tile / w_frame: w_tile is the tile's
+  // brightest gray (a tag's white margin lies within two pixels of its border's edge), w_frame
+  // kShadowKneeQ8 / 256 of the frame's brightest gray (tiles that close to the brightest count
+  // as lit: the brightest pixel is a highlight or a noise peak above the usual white). The scale
+  // never goes below shadow_floor_q8 / 256 and never above 1: the threshold only falls, and only
+  // where the tile is darker than the frame's whites. The high threshold (accepted without the
+  // magnitude gate) stays the frame's. Not the brightest of the 3 x 3 tiles around: a shadowed
+  // face next to a lit one, the case this is for, would keep the lit face's threshold.
+  // Streaming: one byte per tile, taken in the same pass as the statistics (from the previous
+  // frame in the hardware mode). Range 1 .. 256, Q8; default 0.5 (128), measured: README
+  // "Binarize".
+  uint16_t shadow_floor_q8 = 128;
 };
+
+// Tile edge of the shadow compensation, pixels.
+constexpr int kShadowTileShift = 4;
+constexpr int kShadowTile = 1 << kShadowTileShift;
+// w_frame of the shadow compensation as a fraction of the frame's brightest gray, Q8 (230 = 0.9).
+constexpr uint32_t kShadowKneeQ8 = 230;
 
 // Direction of the "5" side of each Kirsch mask (y down), Q13 radians: N up (-pi/2), NW up-left
 // (-3pi/4), W left (pi), SW down-left (3pi/4). A gradient pointing there gives a positive response.
@@ -71,13 +92,27 @@ struct DirectionStatistics {
 struct FrameStatistics {
   bool valid = false;  // false: no statistics yet (first frame in kPreviousFrame mode)
   std::array<DirectionStatistics, kNumDirections> direction{};
+  // For the shadow compensation, when a gray image was given: the frame's size, its brightest
+  // gray, and per kShadowTile tile (row-major, tiles_x = ceil(width / kShadowTile)) its
+  // brightest gray. Empty without a gray image: then no compensation.
+  int width = 0, height = 0;
+  int tiles_x = 0, tiles_y = 0;
+  uint8_t gray_max = 0;
+  std::vector<uint8_t> tile_white;
 };
 
 // Integer statistics: mean_q4 = round(16 sum / n), sigma_q4 = floor(sqrt(256 var)), var exact
 // from 64-bit sums.
+// `gray` (the image the Kirsch responses were computed on, same size) adds the shadow
+// compensation's tile whites; an empty view leaves them out.
 // `threads` > 1: one direction per band (parallel.h), same result.
 FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
-                                  int threads = 1);
+                                  int threads = 1, ImageView<const uint8_t> gray = ImageView<const uint8_t>());
+
+// The shadow compensation's scale of one tile's low threshold, Q8 (256 = unchanged):
+// floor(65536 tile_white / (gray_max kShadowKneeQ8)) clamped to [floor_q8, 256]; 256 when the
+// statistics have no tiles or floor_q8 >= 256.
+uint32_t shadowScaleQ8(const FrameStatistics& stats, int tile_x, int tile_y, uint16_t floor_q8);
 
 // Threshold in Q4 for a multiplier in Q8.
 inline uint32_t thresholdQ4(const DirectionStatistics& s, uint16_t k_q8) {

@@ -67,8 +67,11 @@ void printUsage(std::ostream& os) {
         "                            (default 0.08)\n"
         "  --gate DEG                keep a pixel in a plane only within DEG of the plane's axis\n"
         "                            (default 30; 0 = off)\n"
+        "  --shadow-floor F          shadow compensation: the low threshold of a tile darker than\n"
+        "                            the frame's whites falls with its light, to F at most\n"
+        "                            (default 0.5; 1 = off, the frame's thresholds everywhere)\n"
         "  --no-polarity             0/1 planes instead of one value per edge polarity\n"
-        "  --faithful                the thesis's planes: --gate 0 --no-polarity\n"
+        "  --faithful                the thesis's planes: --gate 0 --no-polarity --shadow-floor 1\n"
         "  --repeat N                run each image N times, report mean and min (default 1)\n"
         "  --quiet                   print nothing but errors\n"
         "  -h, --help                this text\n"
@@ -201,12 +204,22 @@ bool parseArgs(int argc, char** argv, Args* args, std::string* error) {
         return false;
       }
       args->options.binarize.orientation_gate_q13 = static_cast<int16_t>(std::lround(d * M_PI / 180.0 * kQ13One));
+    } else if (opt == "--shadow-floor") {
+      std::string v;
+      double d = 0.0;
+      if (!takeValue(&v)) return false;
+      if (!parseDouble(v, &d) || d < 1.0 / 256 || d > 1.0) {
+        *error = "--shadow-floor must be a number in 0.004..1 (1 = off), not '" + v + "'";
+        return false;
+      }
+      args->options.binarize.shadow_floor_q8 = static_cast<uint16_t>(std::lround(d * 256));
     } else if (opt == "--no-polarity") {
       args->options.binarize.split_polarity = false;
     } else if (opt == "--faithful") {
-      // The thesis's planes: no orientation gate, no polarity split.
+      // The thesis's planes: no orientation gate, no polarity split, the frame's thresholds.
       args->options.binarize.orientation_gate_q13 = 0;
       args->options.binarize.split_polarity = false;
+      args->options.binarize.shadow_floor_q8 = 256;
     } else if (opt == "--repeat") {
       std::string v;
       int n = 0;
