@@ -30,7 +30,7 @@ uint64_t isqrt64(uint64_t v) {
   return res;
 }
 
-// Thresholds of one row, uint16 (see thresholdRow), per direction: `lo[d]` and `hi[d]` point to
+// Thresholds of one row, uint16 (see thresholdPixels), per direction: `lo[d]` and `hi[d]` point to
 // one value for the whole row (stride 0) or to one per pixel (stride 1, the shadow compensation).
 struct RowThresholds {
   const uint16_t* lo[kNumDirections];
