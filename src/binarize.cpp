@@ -30,8 +30,9 @@ uint64_t isqrt64(uint64_t v) {
   return res;
 }
 
-// Thresholds of one row, uint16 (see thresholdPixels), per direction: `lo[d]` and `hi[d]` point to
-// one value for the whole row (stride 0) or to one per pixel (stride 1, the shadow compensation).
+// Thresholds of one row, uint16 (see thresholdPixels), per direction: `hi[d]` points to one value
+// for the whole row, `lo[d]` to one value (stride 0) or to one per pixel (stride 1, the shadow
+// compensation).
 struct RowThresholds {
   const uint16_t* lo[kNumDirections];
   const uint16_t* hi[kNumDirections];
@@ -42,7 +43,7 @@ struct RowThresholds {
 // vectorizes it; the magnitude gate and the row of m are shared by the four planes. Why 16-bit
 // compares: (K << 4) > t  <=>  K > floor(t / 16) for integers K, t >= 0, so the Q4 thresholds
 // become uint16 ones (clamped at 65535, which no K exceeds: then nothing passes) and every lane
-// is 16 bits wide. kStride 0: one threshold per direction for the row; 1: one per pixel.
+// is 16 bits wide. kStride 0: one low threshold per direction for the row; 1: one per pixel.
 template <int kStride>
 __attribute__((always_inline)) inline void thresholdPixels(const uint16_t* __restrict k0, const uint16_t* __restrict k1,
                                                            const uint16_t* __restrict k2, const uint16_t* __restrict k3,
@@ -54,17 +55,14 @@ __attribute__((always_inline)) inline void thresholdPixels(const uint16_t* __res
   const uint16_t* __restrict lo1 = t.lo[1];
   const uint16_t* __restrict lo2 = t.lo[2];
   const uint16_t* __restrict lo3 = t.lo[3];
-  const uint16_t* __restrict hi0 = t.hi[0];
-  const uint16_t* __restrict hi1 = t.hi[1];
-  const uint16_t* __restrict hi2 = t.hi[2];
-  const uint16_t* __restrict hi3 = t.hi[3];
+  const uint16_t hi0 = *t.hi[0], hi1 = *t.hi[1], hi2 = *t.hi[2], hi3 = *t.hi[3];
   for (int x = 0; x < n; ++x) {
     const int i = x * kStride;
     const int gate = m[x] > t_mag;
-    const uint8_t b0 = static_cast<uint8_t>((k0[x] > hi0[i]) | ((k0[x] > lo0[i]) & gate));
-    const uint8_t b1 = static_cast<uint8_t>((k1[x] > hi1[i]) | ((k1[x] > lo1[i]) & gate));
-    const uint8_t b2 = static_cast<uint8_t>((k2[x] > hi2[i]) | ((k2[x] > lo2[i]) & gate));
-    const uint8_t b3 = static_cast<uint8_t>((k3[x] > hi3[i]) | ((k3[x] > lo3[i]) & gate));
+    const uint8_t b0 = static_cast<uint8_t>((k0[x] > hi0) | ((k0[x] > lo0[i]) & gate));
+    const uint8_t b1 = static_cast<uint8_t>((k1[x] > hi1) | ((k1[x] > lo1[i]) & gate));
+    const uint8_t b2 = static_cast<uint8_t>((k2[x] > hi2) | ((k2[x] > lo2[i]) & gate));
+    const uint8_t b3 = static_cast<uint8_t>((k3[x] > hi3) | ((k3[x] > lo3[i]) & gate));
     o0[x] = b0;
     o1[x] = b1;
     o2[x] = b2;
@@ -294,8 +292,8 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
     }
   }
   // The frame's thresholds as uint16 (see thresholdPixels). With the shadow compensation, per
-  // tile row one threshold per pixel and direction, the low one of each tile scaled by its
-  // shadowScaleQ8 (rows of a tile row where every scale is 1 take the frame's).
+  // tile row one low threshold per pixel and direction, each tile's scaled by its shadowScaleQ8
+  // (rows of a tile row where every scale is 1 take the frame's).
   const auto to16 = [](uint64_t t_q4, uint64_t scale_q8) {
     return static_cast<uint16_t>(std::min<uint64_t>(((t_q4 * scale_q8) >> 8) >> kStatFracBits, 0xFFFF));
   };
@@ -313,20 +311,16 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
     for (int y = y_begin; y < y_end; ++y) {
       if (shadow && (y >> kShadowTileShift) != tiles_row) {
         tiles_row = y >> kShadowTileShift;
-        per_pixel.resize(static_cast<std::size_t>(w) * 2 * kNumDirections);
+        per_pixel.resize(static_cast<std::size_t>(w) * kNumDirections);
         scaled = false;
         for (int x0 = 0; x0 < w; x0 += kShadowTile) {
           const uint32_t scale = shadowScaleQ8(stats, x0 >> kShadowTileShift, tiles_row, options.shadow_floor_q8);
           scaled |= scale != 256;
           const int x1 = std::min(w, x0 + kShadowTile);
-          for (int d = 0; d < kNumDirections; ++d) {
+          for (int d = 0; d < kNumDirections; ++d)
             std::fill(per_pixel.begin() + d * w + x0, per_pixel.begin() + d * w + x1, to16(t_lo[d], scale));
-            std::fill(per_pixel.begin() + (kNumDirections + d) * w + x0,
-                      per_pixel.begin() + (kNumDirections + d) * w + x1, to16(t_hi[d], 256));
-          }
         }
-        for (int d = 0; d < kNumDirections; ++d)
-          tile_t.lo[d] = per_pixel.data() + d * w, tile_t.hi[d] = per_pixel.data() + (kNumDirections + d) * w;
+        for (int d = 0; d < kNumDirections; ++d) tile_t.lo[d] = per_pixel.data() + d * w, tile_t.hi[d] = &frame_hi[d];
       }
       uint8_t* rows[kNumDirections];
       for (int d = 0; d < kNumDirections; ++d) rows[d] = bw[d].row(y);

@@ -104,7 +104,7 @@ TEST(Golden, AprilTagRegressionPhotos) {
       EXPECT_EQ(d.id, match->id) << stem;
       const double side = std::hypot(d.p[0].x - d.p[1].x, d.p[0].y - d.p[1].y);
       // 1.0 px for tags of 24 px and more; the smaller ones (16-20 px on the far boxes) are held
-      // at 1.3 px. One of them, at (309, 400) in 34085369442, is 1.23 px from the file: there
+      // at 1.3 px. One of them, at (309, 400) in 34085369442, is 1.22 px from the file: there
       // the file's top edge lies a pixel outside the black border (column 315: rows 389..392 read
       // 153 127 66 23, the margin is 150 on the tag's sides, so the black/margin midpoint is at
       // row 390.7, where ours is; the file has 389.8), pulled by the box's lit edge at row 386
