@@ -130,7 +130,7 @@ TEST_F(StagesToolTest, RenderedSceneWritesEveryPictureAndTheTimingTable) {
   EXPECT_EQ(r.rc, 0) << r.err;
   EXPECT_TRUE(r.err.empty()) << r.err;
   expectAllPictures("scene", 320, 240);
-  EXPECT_EQ(stagePictureNames().size(), 17u);
+  EXPECT_EQ(stagePictureNames().size(), 18u);
   for (const char* stage : {kStagePreprocess, kStageGradient, kStageKirsch, kStageBinarize,
                             kStageSegmenter}) {
     EXPECT_NE(r.out.find(stage), std::string::npos) << stage << "\n" << r.out;

@@ -228,6 +228,36 @@ cv::Mat segmentsPicture(const FrontEndFrame& f, int d, double dim) {
   return bgr;
 }
 
+// The shadow compensation (binarize): each tile whose low threshold was scaled down tinted blue,
+// the more the lower; the statistics the frame was thresholded with, the floor from the options.
+cv::Mat shadowPicture(const FrontEndFrame& f, uint16_t floor_q8) {
+  cv::Mat bgr = grayBgr(f);
+  const FrameStatistics& s = f.thresholds_from;
+  int lowered = 0;
+  uint32_t lowest = 256;
+  for (int j = 0; j < s.tiles_y; ++j)
+    for (int i = 0; i < s.tiles_x; ++i) {
+      const uint32_t scale = shadowScaleQ8(s, i, j, floor_q8);
+      if (scale >= 256) continue;
+      ++lowered;
+      lowest = std::min(lowest, scale);
+      const double a = 0.5 * (256.0 - scale) / std::max(1.0, 256.0 - floor_q8);
+      const cv::Rect tile(i * kShadowTile, j * kShadowTile, kShadowTile, kShadowTile);
+      cv::Mat roi = bgr(tile & cv::Rect(0, 0, bgr.cols, bgr.rows));
+      cv::addWeighted(roi, 1.0 - a, cv::Mat(roi.size(), roi.type(), cv::Scalar(255, 64, 0)), a, 0.0, roi);
+    }
+  std::vector<std::string> lines = {"shadow compensation (binarize): low threshold scaled per 16x16 tile"};
+  if (s.tiles_x == 0 || floor_q8 >= 256) {
+    lines.push_back(floor_q8 >= 256 ? "off (shadow_floor 1)" : "no tiles in these statistics");
+  } else {
+    lines.push_back(format("floor %.2f: %.0f of %.0f tiles lowered", floor_q8 / 256.0, lowered,
+                           static_cast<double>(s.tiles_x) * s.tiles_y));
+    if (lowered > 0) lines.push_back(format("lowest scale %.2f (bluest)", lowest / 256.0));
+  }
+  drawLegend(&bgr, lines);
+  return bgr;
+}
+
 cv::Mat segmentsAllPicture(const FrontEndFrame& f, double dim) {
   cv::Mat bgr = grayBgr(f, dim);
   size_t total = 0;
@@ -254,6 +284,7 @@ std::vector<std::string> stagePictureNames() {
   std::vector<std::string> names = {"gray", "smoothed", "magnitude", "theta"};
   for (const char* prefix : {"kirsch_", "binary_", "segments_"}) {
     for (const char* d : kDirectionSuffix) names.push_back(std::string(prefix) + d);
+    if (std::string(prefix) == "binary_") names.push_back("shadow");
   }
   names.push_back("segments_all");
   return names;
@@ -285,6 +316,7 @@ std::vector<StagePicture> makeStagePictures(const FrontEndFrame& f,
   for (int d = 0; d < kNumDirections; ++d) {
     add(std::string("binary_") + kDirectionSuffix[d], binaryPicture(f, d));
   }
+  add("shadow", shadowPicture(f, options.shadow_floor_q8));
   for (int d = 0; d < kNumDirections; ++d) {
     add(std::string("segments_") + kDirectionSuffix[d],
         segmentsPicture(f, d, options.segment_background_dim));

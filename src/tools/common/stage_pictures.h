@@ -26,10 +26,13 @@ struct StagePictureOptions {
   int magnitude_white_q13 = 0;
   // Gray level factor under the segment drawings (Fig. 5.51's dimmed background).
   double segment_background_dim = 0.4;
+  // The shadow compensation's floor the frame was binarized with (BinarizeOptions), for the
+  // "shadow" picture.
+  uint16_t shadow_floor_q8 = BinarizeOptions().shadow_floor_q8;
 };
 
 // The picture names in the order makeStagePictures() returns them: gray, smoothed, magnitude,
-// theta, kirsch_{N,NW,W,SW}, binary_{N,NW,W,SW}, segments_{N,NW,W,SW}, segments_all.
+// theta, kirsch_{N,NW,W,SW}, binary_{N,NW,W,SW}, shadow, segments_{N,NW,W,SW}, segments_all.
 std::vector<std::string> stagePictureNames();
 
 // Draws every picture of one processed frame. The frame must come from a successful

@@ -372,7 +372,9 @@ bool processImage(const std::string& label, const InputImage& img, const Args& a
               (ec ? ec.message() : std::string("not a folder"));
     return false;
   }
-  const std::vector<StagePicture> pictures = makeStagePictures(frame);
+  StagePictureOptions picture_options;
+  picture_options.shadow_floor_q8 = args.options.binarize.shadow_floor_q8;
+  const std::vector<StagePicture> pictures = makeStagePictures(frame, picture_options);
   for (const StagePicture& p : pictures) {
     const fs::path file = dir / (p.name + ".png");
     if (!cv::imwrite(file.string(), p.bgr)) {
