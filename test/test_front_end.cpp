@@ -147,6 +147,11 @@ TEST(FrontEnd, PreviousFrameStatisticsLagOneFrame) {
   ASSERT_TRUE(fe.process(ImageView<const uint8_t>(flat.data(), 64, 48, 64), PixelFormat::kMono8, &f).ok());
   ASSERT_TRUE(f.thresholds_from.valid);
   EXPECT_EQ(f.thresholds_from.direction[0].mean_q4, first.direction[0].mean_q4);
+  // The shadow compensation's tiles lag with the statistics (the hardware keeps one byte per tile).
+  EXPECT_EQ(f.thresholds_from.tile_white, first.tile_white);
+  EXPECT_EQ(f.thresholds_from.gray_max, first.gray_max);
+  EXPECT_EQ(f.statistics.gray_max, 128);
+  EXPECT_EQ(f.statistics.tile_white, std::vector<uint8_t>(4 * 3, 128));
   EXPECT_EQ(f.statistics.direction[0].mean_q4, 0u);  // flat frame
   fe.reset();
   ASSERT_TRUE(fe.process(ImageView<const uint8_t>(bright.data(), 64, 48, 64), PixelFormat::kMono8, &f).ok());
