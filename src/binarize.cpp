@@ -30,12 +30,12 @@ uint64_t isqrt64(uint64_t v) {
   return res;
 }
 
-// Thresholds of one row, uint16 (see thresholdPixels), per direction: `hi[d]` points to one value
-// for the whole row, `lo[d]` to one value (stride 0) or to one per pixel (stride 1, the shadow
+// Thresholds of one row, uint16 (see thresholdPixels), per direction: `hi[d]` one value for the
+// whole row, `lo[d]` points to one value (stride 0) or to one per pixel (stride 1, the shadow
 // compensation).
 struct RowThresholds {
   const uint16_t* lo[kNumDirections];
-  const uint16_t* hi[kNumDirections];
+  uint16_t hi[kNumDirections];
 };
 
 // The threshold of one row in all four directions, 0/1, and the OR of the four (`any`, for
@@ -55,7 +55,7 @@ __attribute__((always_inline)) inline void thresholdPixels(const uint16_t* __res
   const uint16_t* __restrict lo1 = t.lo[1];
   const uint16_t* __restrict lo2 = t.lo[2];
   const uint16_t* __restrict lo3 = t.lo[3];
-  const uint16_t hi0 = *t.hi[0], hi1 = *t.hi[1], hi2 = *t.hi[2], hi3 = *t.hi[3];
+  const uint16_t hi0 = t.hi[0], hi1 = t.hi[1], hi2 = t.hi[2], hi3 = t.hi[3];
   for (int x = 0; x < n; ++x) {
     const int i = x * kStride;
     const int gate = m[x] > t_mag;
@@ -297,30 +297,39 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
   const auto to16 = [](uint64_t t_q4, uint64_t scale_q8) {
     return static_cast<uint16_t>(std::min<uint64_t>(((t_q4 * scale_q8) >> 8) >> kStatFracBits, 0xFFFF));
   };
-  std::array<uint16_t, kNumDirections> frame_lo, frame_hi;
-  for (int d = 0; d < kNumDirections; ++d) frame_lo[d] = to16(t_lo[d], 256), frame_hi[d] = to16(t_hi[d], 256);
-  const bool shadow = stats.valid && options.shadow_floor_q8 < 256 && stats.gray_max > 0 && stats.width == w &&
-                      stats.height == h;
+  std::array<uint16_t, kNumDirections> frame_lo;
+  RowThresholds frame_t;
+  for (int d = 0; d < kNumDirections; ++d) {
+    frame_lo[d] = to16(t_lo[d], 256);
+    frame_t.lo[d] = &frame_lo[d];
+    frame_t.hi[d] = to16(t_hi[d], 256);
+  }
+  const bool shadow = stats.valid && options.shadow_floor_q8 < 256 && stats.width == w && stats.height == h;
+  const int tiles_x = (w + kShadowTile - 1) >> kShadowTileShift;
   forBands(h, threads, [&](int y_begin, int y_end) {
     std::vector<uint8_t> any(static_cast<std::size_t>(w));
+    std::vector<uint32_t> scales(static_cast<std::size_t>(tiles_x));
     std::vector<uint16_t> per_pixel;
-    RowThresholds frame_t, tile_t;
-    for (int d = 0; d < kNumDirections; ++d) frame_t.lo[d] = &frame_lo[d], frame_t.hi[d] = &frame_hi[d];
+    RowThresholds tile_t = frame_t;
     bool scaled = false;
     int tiles_row = -1;
     for (int y = y_begin; y < y_end; ++y) {
       if (shadow && (y >> kShadowTileShift) != tiles_row) {
         tiles_row = y >> kShadowTileShift;
-        per_pixel.resize(static_cast<std::size_t>(w) * kNumDirections);
         scaled = false;
-        for (int x0 = 0; x0 < w; x0 += kShadowTile) {
-          const uint32_t scale = shadowScaleQ8(stats, x0 >> kShadowTileShift, tiles_row, options.shadow_floor_q8);
-          scaled |= scale != 256;
-          const int x1 = std::min(w, x0 + kShadowTile);
-          for (int d = 0; d < kNumDirections; ++d)
-            std::fill(per_pixel.begin() + d * w + x0, per_pixel.begin() + d * w + x1, to16(t_lo[d], scale));
+        for (int i = 0; i < tiles_x; ++i) {
+          scales[i] = shadowScaleQ8(stats, i, tiles_row, options.shadow_floor_q8);
+          scaled |= scales[i] != 256;
         }
-        for (int d = 0; d < kNumDirections; ++d) tile_t.lo[d] = per_pixel.data() + d * w, tile_t.hi[d] = &frame_hi[d];
+        if (scaled) {
+          per_pixel.resize(static_cast<std::size_t>(w) * kNumDirections);
+          for (int d = 0; d < kNumDirections; ++d) {
+            uint16_t* lo = per_pixel.data() + static_cast<std::size_t>(d) * w;
+            for (int i = 0; i < tiles_x; ++i)
+              std::fill(lo + (i << kShadowTileShift), lo + std::min(w, (i + 1) << kShadowTileShift), to16(t_lo[d], scales[i]));
+            tile_t.lo[d] = lo;
+          }
+        }
       }
       uint8_t* rows[kNumDirections];
       for (int d = 0; d < kNumDirections; ++d) rows[d] = bw[d].row(y);

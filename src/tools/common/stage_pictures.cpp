@@ -282,10 +282,13 @@ cv::Mat segmentsAllPicture(const FrontEndFrame& f, double dim) {
 
 std::vector<std::string> stagePictureNames() {
   std::vector<std::string> names = {"gray", "smoothed", "magnitude", "theta"};
-  for (const char* prefix : {"kirsch_", "binary_", "segments_"}) {
-    for (const char* d : kDirectionSuffix) names.push_back(std::string(prefix) + d);
-    if (std::string(prefix) == "binary_") names.push_back("shadow");
-  }
+  const auto per_direction = [&](const std::string& prefix) {
+    for (const char* d : kDirectionSuffix) names.push_back(prefix + d);
+  };
+  per_direction("kirsch_");
+  per_direction("binary_");
+  names.push_back("shadow");
+  per_direction("segments_");
   names.push_back("segments_all");
   return names;
 }
