@@ -66,7 +66,7 @@ class AprilTag3DetectorNodelet : public StageNodelet {
     if (!detector_) return dropFrame("no detector (see the configuration error)");
     PixelFormat format;
     ImageView<const uint8_t> in;
-    Status st = imageView(*msg, &format, &in);
+    Status st = imageView(*msg, &format, &in, false);
     if (!st.ok()) return dropFrame("image: " + st.message);
     CameraIntrinsics storage;
     const CameraIntrinsics* camera = output_.camera(camera_info_, in.width, in.height, &storage);

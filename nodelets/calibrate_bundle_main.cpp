@@ -245,7 +245,7 @@ int main(int argc, char** argv) {
       const sensor_msgs::ImageConstPtr img = m.instantiate<sensor_msgs::Image>();
       PixelFormat format;
       ImageView<const uint8_t> v;
-      if (!img || !imageView(*img, &format, &v).ok() || !detector->detect(v, format, nullptr, &result).ok()) {
+      if (!img || !imageView(*img, &format, &v, false).ok() || !detector->detect(v, format, nullptr, &result).ok()) {
         ++bad_images;
         continue;
       }

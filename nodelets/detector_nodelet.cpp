@@ -82,7 +82,7 @@ class DetectorNodelet : public StageNodelet {
     if (!updateDetector()) return dropFrame("no detector (see the configuration error)");
     PixelFormat format;
     ImageView<const uint8_t> in;
-    Status st = imageView(*msg, &format, &in);
+    Status st = imageView(*msg, &format, &in, false);
     if (!st.ok()) return dropFrame("image: " + st.message);
     CameraIntrinsics storage;
     const CameraIntrinsics* camera = output_.camera(camera_info_, in.width, in.height, &storage);
@@ -95,7 +95,7 @@ class DetectorNodelet : public StageNodelet {
     }
     setSegmentCounters(overflow, dropped);
     const FrontEndFrame& frame = detector_->lastFrame();
-    output_.publish(result_, msg->header, frame.gray.cview());
+    output_.publish(result_, msg->header, detector_->lastGray());  // the input's size
     publishTimings(result_.timings, msg->header);
     debug_.publish(frame, msg->header);
     frameDone(msg->header);

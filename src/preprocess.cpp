@@ -3,6 +3,7 @@
 #include "ravven_tag/parallel.h"
 #include "ravven_tag/preprocess.h"
 
+#include <algorithm>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -19,6 +20,40 @@ bool parsePixelFormat(const char* encoding, PixelFormat* out) {
   else if (std::strcmp(encoding, "bgr8") == 0) *out = PixelFormat::kBgr8;
   else return false;
   return true;
+}
+
+Status decimateGray(ImageView<const uint8_t> in, int factor, ImageView<uint8_t> out) {
+  if (factor < 1 || factor > 8)
+    return Status::Error(StatusCode::kInvalidArgument, "decimate: factor " + std::to_string(factor) + " not in 1..8");
+  if (in.data == nullptr || out.data == nullptr || out.width != in.width / factor || out.height != in.height / factor ||
+      in.stride < in.width || out.stride < out.width)
+    return Status::Error(StatusCode::kInvalidArgument, "decimate: output must be " + std::to_string(in.width / factor) +
+                                                           "x" + std::to_string(in.height / factor));
+  const int area = factor * factor;
+  std::vector<uint32_t> sums(static_cast<std::size_t>(out.width));
+  for (int y = 0; y < out.height; ++y) {
+    std::fill(sums.begin(), sums.end(), 0u);
+    for (int r = 0; r < factor; ++r) {
+      const uint8_t* src = in.row(y * factor + r);
+      for (int x = 0; x < out.width; ++x) {
+        uint32_t s = 0;
+        for (int k = 0; k < factor; ++k) s += src[x * factor + k];
+        sums[static_cast<std::size_t>(x)] += s;
+      }
+    }
+    uint8_t* dst = out.row(y);
+    for (int x = 0; x < out.width; ++x) dst[x] = static_cast<uint8_t>((sums[static_cast<std::size_t>(x)] + area / 2) / area);
+  }
+  return Status::Ok();
+}
+
+int fittingDecimation(int width, int height) {
+  for (int f = 1; f <= 8; ++f) {
+    const int w = width / f, h = height / f;
+    if (w < kMinImageSide || h < kMinImageSide) return 0;
+    if (w <= kMaxImageWidth && h <= kMaxImageHeight) return f;
+  }
+  return 0;
 }
 
 Status checkFrameSize(int width, int height) {

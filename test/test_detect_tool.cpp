@@ -7,11 +7,13 @@
 #include <filesystem>
 #include <unistd.h>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "common/detect_tool.h"
 #include "ravven_tag/sim/scene.h"
@@ -141,10 +143,55 @@ TEST_F(DetectToolTest, BadInputGivesOneLineAndNonZeroExit) {
            {"--family", "tag99h99", scene_path_},
            {"--backend", "opencv", scene_path_},
            {"--max-hamming", "9", scene_path_},
+           {"--decimate", "9", scene_path_},
+           {"--decimate", "x", scene_path_},
            {"--frobnicate", scene_path_},
            {}}) {
     const ToolRun r = runTool(args);
     EXPECT_EQ(r.code, 2) << (args.empty() ? "(no args)" : args[0]);
     EXPECT_FALSE(r.err.empty());
+  }
+}
+
+// A photo beyond the front end's 2048 x 2048 (the scene upscaled x3, 2256 x 1440) is detected by
+// both backends: ravven decimates it by 2 and reports corners at the photo's own resolution
+// (the x3 of the scene's, within 1.5 px); --decimate 2 applies at any size.
+TEST_F(DetectToolTest, LargePhotosAreDetected) {
+  cv::Mat big;
+  cv::resize(scene_.image, big, cv::Size(), 3, 3, cv::INTER_CUBIC);
+  const std::string path = (dir_ / "big.png").string();
+  ASSERT_TRUE(cv::imwrite(path, big));
+  // id -> the 8 corner coordinates of a run's plain output (the last line is the summary).
+  auto corners = [](const std::string& out) {
+    std::map<int, std::vector<double>> m;
+    const auto ls = lines(out);
+    for (std::size_t i = 0; i + 1 < ls.size(); ++i) {
+      std::istringstream in(ls[i]);
+      std::string file;
+      int id = 0;
+      double hamming = 0, margin = 0;
+      in >> file >> id >> hamming >> margin;
+      std::vector<double> v(8);
+      for (double& x : v) in >> x;
+      m[id] = v;
+    }
+    return m;
+  };
+  const ToolRun small = runTool({scene_path_});
+  ASSERT_EQ(small.code, 0) << small.err;
+  const auto expected = corners(small.out);
+  ASSERT_EQ(expected.size(), scene_.truth.size());
+  for (const std::vector<std::string>& extra : {std::vector<std::string>{}, {"--decimate", "2"}, {"--backend", "apriltag3"}}) {
+    std::vector<std::string> args = extra;
+    args.push_back(path);
+    const ToolRun r = runTool(args);
+    ASSERT_EQ(r.code, 0) << r.err;
+    const auto got = corners(r.out);
+    ASSERT_EQ(got.size(), expected.size()) << r.out;
+    for (const auto& [id, v] : expected) {
+      ASSERT_EQ(got.count(id), 1u) << "tag " << id;
+      // AprilTag 3's convention: continuous coordinates, so x3 exactly.
+      for (int k = 0; k < 8; ++k) EXPECT_NEAR(got.at(id)[k], 3 * v[k], 1.5) << "tag " << id << " " << r.out;
+    }
   }
 }

@@ -181,3 +181,130 @@ TEST(Detector, SkippingThePiecesOfReadTagsChangesNoDetection) {
   EXPECT_GT(total, 30);
   EXPECT_GT(skipped, 100u);
 }
+
+namespace {
+
+// The demo scene with every camera dimension multiplied by `scale` (the same view at a higher
+// resolution; blur in pixels scaled with it).
+sim::SceneSpec scaledDemoScene(double scale) {
+  sim::SceneSpec spec = sim::defaultDemoScene();
+  spec.camera.width = static_cast<int>(std::lround(spec.camera.width * scale));
+  spec.camera.height = static_cast<int>(std::lround(spec.camera.height * scale));
+  spec.camera.fx *= scale, spec.camera.fy *= scale;
+  spec.camera.cx = (spec.camera.cx + 0.5) * scale - 0.5, spec.camera.cy = (spec.camera.cy + 0.5) * scale - 0.5;
+  spec.blur_sigma_px *= scale;
+  spec.texture_scale_px *= scale;
+  spec.supersample = 2;
+  return spec;
+}
+
+ImageView<const uint8_t> viewOf(const cv::Mat& m) { return ImageView<const uint8_t>(m.data, m.cols, m.rows, m.step); }
+
+}  // namespace
+
+// An image beyond the front end's 2048 x 2048 (the demo scene at 2256 x 1440) is decimated by 2
+// automatically; the quads are refined and decoded on the full image, so every tag is found with
+// corners as close to the truth as AprilTag 3's at full resolution, and the poses hold.
+TEST(Detector, LargeImageIsDecimatedAndKeepsFullResolutionCorners) {
+  const sim::SceneSpec spec = scaledDemoScene(3.0);
+  sim::RenderedScene scene;
+  ASSERT_TRUE(sim::renderScene(spec, &scene).ok());
+  ASSERT_GT(scene.image.cols, kMaxImageWidth);
+  DetectorOptions o;
+  o.default_tag_size_m = spec.tags[0].size_m;
+  std::unique_ptr<Detector> det;
+  ASSERT_TRUE(Detector::create(o, &det).ok());
+  CameraIntrinsics cam;
+  cam.fx = spec.camera.fx, cam.fy = spec.camera.fy, cam.cx = spec.camera.cx, cam.cy = spec.camera.cy;
+  DetectionResult r;
+  ASSERT_TRUE(det->detect(viewOf(scene.image), PixelFormat::kMono8, &cam, &r).ok());
+  EXPECT_EQ(det->lastDecimation(), 2);
+  EXPECT_EQ(det->lastFrame().gray.width(), scene.image.cols / 2);
+  std::unique_ptr<AprilTag3Detector> ref;
+  ASSERT_TRUE(AprilTag3Detector::create(AprilTag3Options(), &ref).ok());
+  std::vector<Detection> at3;
+  ASSERT_TRUE(ref->detect(viewOf(scene.image), &at3).ok());
+  int found = 0, found_at3 = 0;
+  double sq = 0, sq_at3 = 0;
+  for (const auto& t : scene.truth) {
+    for (std::size_t i = 0; i < r.detections.size(); ++i) {
+      const auto& d = r.detections[i];
+      if (d.id != t.id) continue;
+      ++found;
+      EXPECT_LT(cornerError(d, t), 1.5) << "tag " << t.id;  // 0.5 px of the 752 x 480 scene
+      for (int k = 0; k < 4; ++k) sq += std::pow(d.p[k].x - t.corners[k].x, 2) + std::pow(d.p[k].y - t.corners[k].y, 2);
+      ASSERT_TRUE(r.pose_status[i].ok()) << r.pose_status[i].toString();
+      EXPECT_NEAR(r.poses[i].t[0], t.tvec[0], 0.02 * t.tvec[2]);
+      EXPECT_NEAR(r.poses[i].t[1], t.tvec[1], 0.02 * t.tvec[2]);
+      EXPECT_NEAR(r.poses[i].t[2], t.tvec[2], 0.03 * t.tvec[2]);
+    }
+    for (const auto& d : at3) {
+      if (d.id != t.id) continue;
+      ++found_at3;
+      for (int k = 0; k < 4; ++k) sq_at3 += std::pow(d.p[k].x - t.corners[k].x, 2) + std::pow(d.p[k].y - t.corners[k].y, 2);
+    }
+  }
+  const double rms = std::sqrt(sq / std::max(1, 4 * found)), rms_at3 = std::sqrt(sq_at3 / std::max(1, 4 * found_at3));
+  std::printf("[detector] demo scene x3 (%dx%d, decimated by %d): ravven %d/%zu tags, corner RMS %.3f px; "
+              "AprilTag 3 (full resolution) %d, corner RMS %.3f px\n",
+              scene.image.cols, scene.image.rows, det->lastDecimation(), found, scene.truth.size(), rms, found_at3, rms_at3);
+  EXPECT_EQ(found, static_cast<int>(scene.truth.size()));
+  EXPECT_EQ(r.detections.size(), scene.truth.size());
+  EXPECT_LE(rms, 1.2 * rms_at3);
+  // An explicit factor applies at any size; one that leaves the image too large is refused.
+  o.decimate = 2;
+  ASSERT_TRUE(Detector::create(o, &det).ok());
+  const sim::SceneSpec spec2 = scaledDemoScene(2.0);
+  sim::RenderedScene scene2;
+  ASSERT_TRUE(sim::renderScene(spec2, &scene2).ok());
+  ASSERT_TRUE(det->detect(viewOf(scene2.image), PixelFormat::kMono8, nullptr, &r).ok());
+  EXPECT_EQ(det->lastDecimation(), 2);
+  EXPECT_EQ(r.detections.size(), scene2.truth.size());
+  o.decimate = 1;
+  ASSERT_TRUE(Detector::create(o, &det).ok());
+  const Status st = det->detect(viewOf(scene.image), PixelFormat::kMono8, nullptr, &r);
+  EXPECT_EQ(st.code, StatusCode::kImageTooLarge) << st.toString();
+  o.decimate = 9;
+  EXPECT_FALSE(Detector::create(o, &det).ok());
+}
+
+// The segment capacity grows with the image area beyond 2^19 pixels: with a capacity that a
+// 1504 x 960 frame overruns, the fixed capacity loses segments (and tags) while the grown one
+// keeps them all; at 752 x 480 nothing changes.
+TEST(Detector, SegmentCapacityGrowsWithTheImage) {
+  EXPECT_EQ(grownCapacity(2048, 752, 480), 2048);
+  EXPECT_EQ(grownCapacity(2048, 1024, 512), 2048);
+  EXPECT_EQ(grownCapacity(2048, 1504, 960), (2048L * 1504 * 960 + kCapacityReferencePixels - 1) / kCapacityReferencePixels);
+  EXPECT_EQ(grownCapacity(2048, 2048, 2048), 16384);
+  EXPECT_EQ(grownCapacity(20000, 2048, 2048), 65535);
+  const sim::SceneSpec spec = scaledDemoScene(2.0);
+  sim::RenderedScene scene;
+  ASSERT_TRUE(sim::renderScene(spec, &scene).ok());
+  DetectorOptions o;
+  std::unique_ptr<Detector> det;
+  ASSERT_TRUE(Detector::create(o, &det).ok());
+  DetectionResult full;
+  ASSERT_TRUE(det->detect(viewOf(scene.image), PixelFormat::kMono8, nullptr, &full).ok());
+  uint32_t most = 0;
+  for (uint32_t n : full.counters.segments) most = std::max(most, n);
+  ASSERT_GT(most, 8u);
+  // A configured capacity of half the busiest direction's count: overrun at the fixed capacity.
+  o.front_end.segmenter.segment_capacity = static_cast<int>(most / 2);
+  o.grow_capacity = false;
+  ASSERT_TRUE(Detector::create(o, &det).ok());
+  DetectionResult fixed;
+  ASSERT_TRUE(det->detect(viewOf(scene.image), PixelFormat::kMono8, nullptr, &fixed).ok());
+  uint32_t overflow = 0;
+  for (uint32_t n : fixed.counters.segment_overflow) overflow += n;
+  EXPECT_GT(overflow, 0u);
+  EXPECT_LT(fixed.detections.size(), full.detections.size());
+  o.grow_capacity = true;  // x2.75 at 1504 x 960: more than the busiest direction needs
+  ASSERT_TRUE(Detector::create(o, &det).ok());
+  DetectionResult grown;
+  ASSERT_TRUE(det->detect(viewOf(scene.image), PixelFormat::kMono8, nullptr, &grown).ok());
+  for (uint32_t n : grown.counters.segment_overflow) EXPECT_EQ(n, 0u);
+  ASSERT_EQ(grown.detections.size(), full.detections.size());
+  for (std::size_t i = 0; i < grown.detections.size(); ++i) EXPECT_EQ(grown.detections[i].id, full.detections[i].id);
+  // The configured capacity stays what was set (options()), only the front end's copy grows.
+  EXPECT_EQ(det->options().front_end.segmenter.segment_capacity, static_cast<int>(most / 2));
+}

@@ -3,6 +3,7 @@
 //  * visp-apriltag/: ViSP's photo of 12 tags with ground-truth corners and poses.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "ravven_tag/apriltag3_reference.h"
 #include "ravven_tag/detector.h"
@@ -130,6 +132,56 @@ TEST(Golden, AprilTagRegressionPhotos) {
               "%.3f px (smaller)\n",
               expected_total, at3_found, ours_of_at3, ours_total, beyond, worst, worst_small);
   EXPECT_GE(ours_of_at3, 45);
+}
+
+// The same photos at a higher resolution (upscaled x2 and x3, bicubic), as from a camera of more
+// megapixels: 1598 x 1066 is beyond the hardware's 2048 segments per direction (the capacity
+// grows with the area), 2397 x 1599 beyond its 2048 x 2048 (decimated by 2; quads refined and
+// decoded at full resolution). Over the three photos ravven finds at least as many of the file's
+// tags as AprilTag 3 (decimate 1) on the same upscaled images, with the right ids and the corners
+// within 1.0 px of the file's in the photo's own pixels for tags of 24 px and more (1.5 px for
+// the 13-20 px ones, where AprilTag 3 is up to 1.5 px off too).
+TEST(Golden, AprilTagRegressionPhotosUpscaled) {
+  const std::string dir = kPeer + "/apriltag-test";
+  if (!exists(dir + "/33369213973_9d9bb4cc96_c.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  std::unique_ptr<Detector> det;
+  ASSERT_TRUE(Detector::create(DetectorOptions(), &det).ok());
+  std::unique_ptr<AprilTag3Detector> ref;
+  ASSERT_TRUE(AprilTag3Detector::create(AprilTag3Options(), &ref).ok());
+  for (const int scale : {2, 3}) {
+    int ours = 0, theirs = 0;
+    double worst = 0, worst_small = 0;
+    for (const char* stem : {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
+      const cv::Mat photo = readGray(dir + "/" + stem + ".jpg");
+      ASSERT_FALSE(photo.empty()) << stem;
+      cv::Mat big;
+      cv::resize(photo, big, cv::Size(), scale, scale, cv::INTER_CUBIC);
+      // Continuous coordinates scale by `scale`; ours put pixel centres at integers.
+      auto expected = readAprilTagExpected(dir + "/" + stem + ".txt");
+      for (auto& e : expected)
+        for (auto& p : e.p) p = {(p.x + 0.5) * scale - 0.5, (p.y + 0.5) * scale - 0.5};
+      DetectionResult r;
+      ASSERT_TRUE(det->detect(viewOf(big), PixelFormat::kMono8, nullptr, &r).ok());
+      EXPECT_EQ(det->lastDecimation(), big.cols > kMaxImageWidth ? 2 : 1);
+      std::vector<Detection> at3;
+      ASSERT_TRUE(ref->detect(viewOf(big), &at3).ok());
+      for (const auto& e : expected) {
+        double best = 1e9, best_at3 = 1e9;
+        for (const auto& d : r.detections) best = std::min(best, maxCornerError(d.p, e.p) / scale + (d.id == e.id ? 0 : 1e6));
+        for (const auto& d : at3) best_at3 = std::min(best_at3, maxCornerError(d.p, e.p) / scale + (d.id == e.id ? 0 : 1e6));
+        theirs += best_at3 <= 2.0;
+        if (best > 2.0) continue;
+        ++ours;
+        const double side = std::hypot(e.p[0].x - e.p[1].x, e.p[0].y - e.p[1].y) / scale;
+        EXPECT_LE(best, side >= 24 ? 1.0 : 1.5) << stem << " x" << scale << ": tag " << side << " px";
+        (side >= 24 ? worst : worst_small) = std::max(side >= 24 ? worst : worst_small, best);
+      }
+    }
+    std::printf("[golden] apriltag-test upscaled x%d: ravven finds %d of the file's tags, AprilTag 3 %d; worst corner "
+                "error %.3f px (tags >= 24 px), %.3f px (smaller), in the photos' own pixels\n",
+                scale, ours, theirs, worst, worst_small);
+    EXPECT_GE(ours, theirs) << "x" << scale;
+  }
 }
 
 TEST(Golden, VispPhotoCornersAndPoses) {

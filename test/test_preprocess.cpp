@@ -2,6 +2,7 @@
 // reference (within one Q13 LSB).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <vector>
@@ -135,4 +136,39 @@ TEST(Preprocess, GaussianWithinOneLsbOfDoubleReference) {
   ASSERT_TRUE(gaussianSmooth(white.cview(), s.view()).ok());
   EXPECT_EQ(s.at(5, 5), kQ13One);
   EXPECT_EQ(s.at(0, 0), kQ13One);
+}
+
+// Box decimation (used by the fused Detector for images beyond 2048 x 2048): every output pixel
+// is the rounded mean of its block, against a plain loop over random images of odd sizes and
+// strides; the partial last block of a row or column is dropped.
+TEST(Preprocess, DecimateGrayIsTheRoundedBlockMean) {
+  std::mt19937 rng(7);
+  for (int factor = 1; factor <= 8; ++factor) {
+    const int w = 17 + static_cast<int>(rng() % 90), h = 11 + static_cast<int>(rng() % 70), stride = w + 5;
+    std::vector<uint8_t> in(static_cast<std::size_t>(stride) * h);
+    for (auto& v : in) v = static_cast<uint8_t>(rng());
+    Image<uint8_t> out(w / factor, h / factor);
+    ASSERT_TRUE(decimateGray(ImageView<const uint8_t>(in.data(), w, h, stride), factor, out.view()).ok()) << factor;
+    for (int y = 0; y < h / factor; ++y)
+      for (int x = 0; x < w / factor; ++x) {
+        double sum = 0;
+        for (int j = 0; j < factor; ++j)
+          for (int i = 0; i < factor; ++i) sum += in[static_cast<std::size_t>(y * factor + j) * stride + x * factor + i];
+        const int expected = static_cast<int>(std::floor(sum / (factor * factor) + 0.5));
+        ASSERT_EQ(out.at(x, y), expected) << "factor " << factor << " at " << x << "," << y;
+      }
+  }
+  Image<uint8_t> wrong(5, 5);
+  std::vector<uint8_t> in(40 * 30, 9);
+  EXPECT_FALSE(decimateGray(ImageView<const uint8_t>(in.data(), 40, 30, 40), 2, wrong.view()).ok());  // not 20x15
+  EXPECT_FALSE(decimateGray(ImageView<const uint8_t>(in.data(), 40, 30, 40), 0, wrong.view()).ok());
+  EXPECT_FALSE(decimateGray(ImageView<const uint8_t>(in.data(), 40, 30, 40), 9, wrong.view()).ok());
+  // The smallest factor that fits 2048 x 2048: none needed up to it, 2 for a 12 MP photo.
+  EXPECT_EQ(fittingDecimation(752, 480), 1);
+  EXPECT_EQ(fittingDecimation(2048, 2048), 1);
+  EXPECT_EQ(fittingDecimation(2049, 100), 2);
+  EXPECT_EQ(fittingDecimation(4032, 3024), 2);
+  EXPECT_EQ(fittingDecimation(6000, 4000), 3);
+  EXPECT_EQ(fittingDecimation(20000, 100), 0);  // even 8 leaves it 2500 wide
+  EXPECT_EQ(fittingDecimation(4, 4), 0);
 }

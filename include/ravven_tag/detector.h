@@ -31,7 +31,29 @@ struct DetectorOptions {
   // default; <= 0 means "unknown size": no pose for that tag (reported in pose_status).
   double default_tag_size_m = 0.0;
   std::map<int, double> tag_sizes_m;
+  // Images larger than the front end's kMaxImageWidth x kMaxImageHeight (2048 x 2048: the
+  // hardware's 11-bit coordinates), such as an 8-12 MP photo: stages 1-6 run on the gray image
+  // box-decimated by this factor (decimateGray), then every quad found is scaled up, refined
+  // again on the full image and decoded there, so corners and poses keep full-resolution
+  // precision. 0 (default): automatic, 1 for every image that fits (no change), else the smallest
+  // factor that fits (fittingDecimation); 1..8: that factor always (as AprilTag 3's quad_decimate,
+  // e.g. 2 for speed on a large image with large tags).
+  int decimate = 0;
+  // The segmenter keeps at most SegmenterOptions::segment_capacity segments per direction and
+  // frame (2048 by default, the hardware's results BRAM); on a busy image of several megapixels
+  // that runs out, and the tags in the lowest rows are lost. true (default): the segment and
+  // label capacities grow with the front end's image area beyond kCapacityReferencePixels
+  // (2^19, e.g. x3.3 for 1600 x 1064), up to 65535. Frames up to 2^19 pixels (752 x 480 and
+  // 1024 x 512 included) keep the configured capacity, so the fused Detector stays identical to
+  // the stage chain and the FPGA there. false: the configured capacity at every size.
+  bool grow_capacity = true;
 };
+
+// See DetectorOptions::grow_capacity.
+constexpr long kCapacityReferencePixels = 1L << 19;
+// The capacity `configured` grown for a front-end image of width x height (at least configured,
+// at most 65535).
+int grownCapacity(int configured, int width, int height);
 
 struct DetectorCounters {
   std::array<uint32_t, kNumDirections> segments{};
@@ -65,10 +87,15 @@ class Detector {
   Status setQuadOptions(const QuadOptions& options);
 
   // `in` as for toGray(). `camera` may be null (no pose). The last front-end frame (every stage's
-  // plane, for pictures and debug topics) stays available through lastFrame().
+  // plane, for pictures and debug topics) stays available through lastFrame(); for a decimated
+  // image (DetectorOptions::decimate) it is the decimated one, and lastDecimation() says by how
+  // much. Detections and poses are always in the coordinates of `in`.
   Status detect(ImageView<const uint8_t> in, PixelFormat format, const CameraIntrinsics* camera,
                 DetectionResult* out);
   const FrontEndFrame& lastFrame() const { return frame_; }
+  int lastDecimation() const { return last_decimation_; }
+  // The last frame's gray image at the input's size (lastFrame().gray unless it was decimated).
+  ImageView<const uint8_t> lastGray() const { return last_decimation_ > 1 ? full_gray_.cview() : frame_.gray.cview(); }
 
   // Stages 6-8 alone, on segments and a gray image from elsewhere (the FPGA front end).
   Status detectFromSegments(const std::array<SegmentList, kNumDirections>& segments,
@@ -79,12 +106,19 @@ class Detector {
 
  private:
   Detector(const DetectorOptions& options, Decoder decoder);
+  // Stages 6-8 on segments found in `gray`; quads are scaled by `factor` and refined and decoded
+  // on `full_gray` when factor > 1 (gray is then full_gray decimated by factor).
+  Status backEnd(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
+                 ImageView<const uint8_t> full_gray, int factor, const CameraIntrinsics* camera,
+                 DetectionResult* out);
 
   DetectorOptions options_;
   Decoder decoder_;
   FrontEnd front_end_;
   FrontEndFrame frame_;
   std::vector<Quad> quads_;
+  Image<uint8_t> full_gray_, decimated_;  // decimation only
+  int last_decimation_ = 1;
   bool classic_layout_ = true;  // every family has its data inside the black border
 };
 

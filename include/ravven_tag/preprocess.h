@@ -31,6 +31,17 @@ Status checkFrameSize(int width, int height);
 Status toGray(ImageView<const uint8_t> in, PixelFormat format, GrayMode mode,
               ImageView<uint8_t> gray);
 
+// Box decimation of a gray image: out(x, y) is the rounded mean of the factor x factor block
+// in(factor x .. factor x + factor - 1, factor y ..), out is in.width / factor x in.height / factor
+// (the last partial block of a row or column is dropped, as AprilTag 3's quad_decimate does).
+// Not a hardware stage: the fused Detector uses it for images larger than the front end's
+// 2048 x 2048 (DetectorOptions::decimate). factor 1..8; out must have the decimated size.
+Status decimateGray(ImageView<const uint8_t> in, int factor, ImageView<uint8_t> out);
+
+// The smallest decimation factor (1..8) that brings width x height within kMaxImageWidth x
+// kMaxImageHeight; 0 when even 8 does not (or the image is below kMinImageSide).
+int fittingDecimation(int width, int height);
+
 // smoothed_q13 = Gaussian(gray) / 255 in Q13 ([0, 8192]). Border: the edge row/column is
 // replicated (clamped coordinates), so every output pixel is defined.
 // `threads` > 1: row bands (parallel.h), same output.

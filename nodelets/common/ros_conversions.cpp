@@ -12,14 +12,16 @@ namespace ravven_tag {
 
 namespace enc = sensor_msgs::image_encodings;
 
-Status imageView(const sensor_msgs::Image& msg, PixelFormat* format, ImageView<const uint8_t>* view) {
+Status imageView(const sensor_msgs::Image& msg, PixelFormat* format, ImageView<const uint8_t>* view,
+                 bool front_end_limits) {
   if (!parsePixelFormat(msg.encoding.c_str(), format))
     return Status::Error(StatusCode::kUnsupportedEncoding,
                          "encoding '" + msg.encoding + "' not supported (mono8, rgb8, bgr8)");
   if (msg.width == 0 || msg.height == 0 || msg.data.empty())
     return Status::Error(StatusCode::kInvalidArgument, "empty image (" + std::to_string(msg.width) + "x" +
                                                            std::to_string(msg.height) + ")");
-  Status st = checkFrameSize(static_cast<int>(msg.width), static_cast<int>(msg.height));
+  const int w = static_cast<int>(msg.width), h = static_cast<int>(msg.height);
+  Status st = front_end_limits || w < kMinImageSide || h < kMinImageSide ? checkFrameSize(w, h) : Status::Ok();
   if (!st.ok()) return st;
   const std::size_t bpp = *format == PixelFormat::kMono8 ? 1 : 3;
   if (msg.step < msg.width * bpp)

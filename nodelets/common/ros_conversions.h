@@ -31,7 +31,10 @@ namespace ravven_tag {
 
 // A camera image (mono8, rgb8, bgr8; anything else, or a size/step/data mismatch, or a size the
 // front end refuses, is an error naming the problem). `view.width` is in pixels.
-Status imageView(const sensor_msgs::Image& msg, PixelFormat* format, ImageView<const uint8_t>* view);
+// front_end_limits: refuse images beyond the front end's 2048 x 2048 (the stage nodelets); false
+// checks only the minimum (the fused Detector decimates larger images, libapriltag has no limit).
+Status imageView(const sensor_msgs::Image& msg, PixelFormat* format, ImageView<const uint8_t>* view,
+                 bool front_end_limits = true);
 
 // Allocates a stacked-planes message (see above) for `planes` planes of width x frame_height,
 // header copied from `header`. The buffer is sized once here; the caller writes it in place.

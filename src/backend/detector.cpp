@@ -3,8 +3,10 @@
 
 #include <apriltag/apriltag.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <string>
 
 #include "ravven_tag/stage_names.h"
 
@@ -18,6 +20,9 @@ Status Detector::create(const DetectorOptions& options, std::unique_ptr<Detector
   Status st = checkFrontEndOptions(options.front_end);
   if (st.ok()) st = checkQuadOptions(options.quads);
   if (!st.ok()) return st;
+  if (options.decimate < 0 || options.decimate > 8)
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "detector: decimate must be 0 (auto) or 1..8, not " + std::to_string(options.decimate));
   if (options.families.empty()) return Status::Error(StatusCode::kInvalidArgument, "detector: no tag family");
   std::vector<TagFamily> families;
   for (const auto& name : options.families) {
@@ -59,17 +64,65 @@ double Detector::tagSize(int id) const {
   return it != options_.tag_sizes_m.end() ? it->second : options_.default_tag_size_m;
 }
 
+int grownCapacity(int configured, int width, int height) {
+  const long area = static_cast<long>(std::max(0, width)) * std::max(0, height);
+  if (area <= kCapacityReferencePixels) return configured;
+  const long grown = (static_cast<long>(configured) * area + kCapacityReferencePixels - 1) / kCapacityReferencePixels;
+  return static_cast<int>(std::min<long>(65535, std::max<long>(configured, grown)));
+}
+
 Status Detector::detect(ImageView<const uint8_t> in, PixelFormat format, const CameraIntrinsics* camera,
                         DetectionResult* out) {
   if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "detector: null result");
-  Status st = front_end_.process(in, format, &frame_);
+  int factor = options_.decimate;
+  if (factor == 0) factor = std::max(1, fittingDecimation(in.width, in.height));  // 0: let the front end say why
+  if (in.data == nullptr) factor = 1;
+  last_decimation_ = factor;
+  // The capacities for this frame's front-end size (grow_capacity); the configured ones stay in
+  // options_ (what setFrontEndOptions set), the front end gets the grown copy.
+  FrontEndOptions fe = options_.front_end;
+  if (options_.grow_capacity) {
+    const int fw = in.width / factor, fh = in.height / factor;
+    fe.segmenter.segment_capacity = grownCapacity(fe.segmenter.segment_capacity, fw, fh);
+    fe.segmenter.label_capacity = grownCapacity(fe.segmenter.label_capacity, fw, fh);
+  }
+  if (fe.segmenter.segment_capacity != front_end_.options().segmenter.segment_capacity ||
+      fe.segmenter.label_capacity != front_end_.options().segmenter.label_capacity)
+    front_end_.setOptions(fe);
+  if (factor == 1) {
+    Status st = front_end_.process(in, format, &frame_);
+    if (!st.ok()) return st;
+    return backEnd(frame_.segments, frame_.gray.cview(), frame_.gray.cview(), 1, camera, out);
+  }
+  // Decimated: gray at full size (kept for the back end), then the box mean; both count as the
+  // preprocess stage.
+  const auto t0 = std::chrono::steady_clock::now();
+  Status st = checkFrameSize(in.width / factor, in.height / factor);
+  if (!st.ok())
+    return Status::Error(st.code, std::to_string(in.width) + "x" + std::to_string(in.height) + " decimated by " +
+                                      std::to_string(factor) + ": " + st.message);
+  full_gray_.resize(in.width, in.height);
+  st = toGray(in, format, options_.front_end.preprocess.gray_mode, full_gray_.view());
   if (!st.ok()) return st;
-  return detectFromSegments(frame_.segments, frame_.gray.cview(), camera, out);
+  decimated_.resize(in.width / factor, in.height / factor);
+  st = decimateGray(full_gray_.cview(), factor, decimated_.view());
+  if (!st.ok()) return st;
+  const double decimate_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  st = front_end_.process(decimated_.cview(), PixelFormat::kMono8, &frame_);
+  if (!st.ok()) return st;
+  if (!frame_.timings.empty()) frame_.timings.front().ms += decimate_ms;
+  return backEnd(frame_.segments, frame_.gray.cview(), full_gray_.cview(), factor, camera, out);
 }
 
 Status Detector::detectFromSegments(const std::array<SegmentList, kNumDirections>& segments,
                                     ImageView<const uint8_t> gray, const CameraIntrinsics* camera,
                                     DetectionResult* out) {
+  return backEnd(segments, gray, gray, 1, camera, out);
+}
+
+Status Detector::backEnd(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
+                         ImageView<const uint8_t> full_gray, int factor, const CameraIntrinsics* camera,
+                         DetectionResult* out) {
   if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "detector: null result");
   // The front end's timings when it ran in this call (detect()), none otherwise.
   const bool from_frame = &segments == &frame_.segments;
@@ -95,7 +148,19 @@ Status Detector::detectFromSegments(const std::array<SegmentList, kNumDirections
     if (!decoded.ok()) return false;
     const auto t0 = std::chrono::steady_clock::now();
     const std::size_t before = out->detections.size();
-    decoded = decoder_.decode(gray, q, &out->detections);
+    if (factor == 1) {
+      decoded = decoder_.decode(gray, q, &out->detections);
+    } else {
+      // Decimated pixel i covers full pixels factor i .. factor i + factor - 1: its centre is at
+      // factor i + (factor - 1) / 2. Refined again on the full image (kept unrefined if that
+      // fails: it was refined on the decimated one).
+      Quad full;
+      const double f = factor, shift = 0.5 * (f - 1);
+      for (int k = 0; k < 4; ++k) full.p[k] = {f * q.p[k].x + shift, f * q.p[k].y + shift};
+      Quad refined = full;
+      if (quad_options.refine_edges && refineQuad(full_gray, quad_options.refine_search_px, &refined)) full = refined;
+      decoded = decoder_.decode(full_gray, full, &out->detections);
+    }
     decode_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     return decoded.ok() && classic_layout_ && out->detections.size() > before;
   };

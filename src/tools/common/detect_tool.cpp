@@ -35,6 +35,7 @@ struct Args {
   int max_hamming = 2;
   int repeat = 1;
   int threads = 1;
+  int decimate = -1;  // --decimate N; -1: each backend's default
   bool json = false;
   bool help = false;
   std::string annotate_dir;  // --annotate DIR: a picture of the detections per image
@@ -42,13 +43,17 @@ struct Args {
 
 void printUsage(std::ostream& os) {
   os << "usage: detect [--family F]... [--backend ravven|apriltag3] [--camera fx,fy,cx,cy[,k1,k2,p1,p2,k3]]\n"
-        "              [--tag-size M] [--max-hamming N] [--repeat N] [--threads N] [--json] [--annotate DIR]\n"
+        "              [--tag-size M] [--max-hamming N] [--repeat N] [--threads N] [--decimate N] [--json]\n"
+        "              [--annotate DIR]\n"
         "              IMAGE...\n"
         "  One line per detection: FILE ID HAMMING MARGIN x0 y0 x1 y1 x2 y2 x3 y3 [tx ty tz qx qy qz qw]\n"
         "  (corners as AprilTag 3's p[0..3]: pixel centres at +0.5; pose with --camera and --tag-size).\n"
         "  --annotate DIR writes DIR/<image stem>_detections.png: outlines, ids, corner 0 marked.\n"
         "  --threads N: threads per frame (1..8, default 1; ravven: front end and quad refinement;\n"
         "  apriltag3: its nthreads).\n"
+        "  --decimate N: ravven: 0 (default) decimates only images above 2048x2048, by the smallest\n"
+        "  factor that fits; 1..8 always by N (quads are refined and decoded on the full image either way);\n"
+        "  apriltag3: its quad_decimate (default 1 here).\n"
         "  Families: ";
   const auto names = TagFamily::knownNames();
   for (std::size_t i = 0; i < names.size(); ++i) os << (i ? ", " : "") << names[i];
@@ -124,6 +129,15 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* error) {
         return false;
       }
       a->threads = static_cast<int>(n);
+    } else if (opt == "--decimate") {
+      if (!value(&v)) return false;
+      char* end = nullptr;
+      const long n = std::strtol(v.c_str(), &end, 10);
+      if (v.empty() || *end != '\0' || n < 0 || n > 8) {
+        *error = "--decimate takes 0 (auto) .. 8, got '" + v + "'";
+        return false;
+      }
+      a->decimate = static_cast<int>(n);
     } else if (opt == "--max-hamming" || opt == "--repeat") {
       if (!value(&v)) return false;
       char* end = nullptr;
@@ -249,12 +263,14 @@ int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
     o.decode.max_hamming = a.max_hamming;
     o.default_tag_size_m = a.tag_size;
     o.front_end.threads = o.quads.threads = a.threads;
+    if (a.decimate >= 0) o.decimate = a.decimate;
     st = Detector::create(o, &ravven);
   } else {
     AprilTag3Options o;
     o.families = a.families;
     o.max_hamming = a.max_hamming;
     o.nthreads = a.threads;
+    if (a.decimate > 0) o.quad_decimate = a.decimate;
     st = AprilTag3Detector::create(o, &at3);
   }
   if (!st.ok()) {
@@ -294,7 +310,8 @@ int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
         poses = std::move(r.poses);
         pose_status = std::move(r.pose_status);
       } else {
-        st = checkFrameSize(px.cols, px.rows);
+        // libapriltag has no upper size limit; the lower one is ours, for the same message.
+        st = px.cols < kMinImageSide || px.rows < kMinImageSide ? checkFrameSize(px.cols, px.rows) : Status::Ok();
         if (st.ok()) st = at3->detect(ImageView<const uint8_t>(gray.data, gray.cols, gray.rows, gray.step), &dets);
         if (st.ok() && want_pose) {
           poses.assign(dets.size(), TagPose());
