@@ -118,8 +118,11 @@ void rowSums(const uint16_t* __restrict r, int n, uint64_t* sum, uint64_t* sumsq
 
 // Running maximum of one row into acc (vertical max over a band of rows; vectorizes).
 RAVVEN_SIMD_CLONES
-void rowMax(const uint8_t* __restrict r, int n, uint8_t* __restrict acc) {
-  for (int x = 0; x < n; ++x) acc[x] = r[x] > acc[x] ? r[x] : acc[x];
+void rowMaxMin(const uint8_t* __restrict r, int n, uint8_t* __restrict acc, uint8_t* __restrict low) {
+  for (int x = 0; x < n; ++x) {
+    acc[x] = r[x] > acc[x] ? r[x] : acc[x];
+    low[x] = r[x] < low[x] ? r[x] : low[x];
+  }
 }
 
 // The shadow compensation's tiles: the brightest gray per tile (a vertical running max over the
@@ -129,11 +132,12 @@ void tileWhites(ImageView<const uint8_t> gray, FrameStatistics* stats) {
   const int tx = (w + kShadowTile - 1) >> kShadowTileShift;
   const int ty = (h + kShadowTile - 1) >> kShadowTileShift;
   stats->tile_white.assign(static_cast<std::size_t>(tx) * ty, 0);
-  std::vector<uint8_t> acc(static_cast<std::size_t>(w));
+  std::vector<uint8_t> acc(static_cast<std::size_t>(w)), low(static_cast<std::size_t>(w), uint8_t{255});
   uint8_t gray_max = 0;
   for (int j = 0; j < ty; ++j) {
     std::fill(acc.begin(), acc.end(), uint8_t{0});
-    for (int y = j << kShadowTileShift; y < std::min(h, (j + 1) << kShadowTileShift); ++y) rowMax(gray.row(y), w, acc.data());
+    for (int y = j << kShadowTileShift; y < std::min(h, (j + 1) << kShadowTileShift); ++y)
+      rowMaxMin(gray.row(y), w, acc.data(), low.data());
     for (int i = 0; i < tx; ++i) {
       const int x1 = std::min(w, (i + 1) << kShadowTileShift);
       const uint8_t m = *std::max_element(acc.begin() + (i << kShadowTileShift), acc.begin() + x1);
@@ -146,6 +150,7 @@ void tileWhites(ImageView<const uint8_t> gray, FrameStatistics* stats) {
   stats->tiles_x = tx;
   stats->tiles_y = ty;
   stats->gray_max = gray_max;
+  stats->gray_min = *std::min_element(low.begin(), low.end());
 }
 
 // Polarity and orientation gate: a set pixel (1) of plane d becomes (code >> 2d) & 3. Why only
@@ -213,7 +218,16 @@ Status checkBinarizeOptions(const BinarizeOptions& options) {
   if (options.t_mag_q13 < 0) return Status::Error(StatusCode::kInvalidArgument, "binarize: t_mag below 0");
   if (options.shadow_floor_q8 < 1 || options.shadow_floor_q8 > 256)
     return Status::Error(StatusCode::kInvalidArgument, "binarize: shadow floor outside 1 .. 256 (Q8)");
+  if (options.contrast_floor_q8 < 1 || options.contrast_floor_q8 > 256)
+    return Status::Error(StatusCode::kInvalidArgument, "binarize: contrast floor outside 1 .. 256 (Q8)");
   return Status::Ok();
+}
+
+uint32_t contrastScaleQ8(const FrameStatistics& stats, uint16_t floor_q8) {
+  if (floor_q8 >= 256 || stats.gray_max == 0 || stats.gray_max < stats.gray_min) return 256;
+  const uint32_t range = uint32_t{stats.gray_max} - stats.gray_min;
+  const uint32_t s = (range * 256u * 256u) / (255u * kShadowKneeQ8);
+  return std::max<uint32_t>(floor_q8, std::min<uint32_t>(256u, s));
 }
 
 uint32_t shadowScaleQ8(const FrameStatistics& stats, int tile_x, int tile_y, uint16_t floor_q8) {
@@ -277,7 +291,9 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
   }
   const Status st = checkBinarizeOptions(options);
   if (!st.ok()) return st;
-  const int16_t t_mag = options.t_mag_q13;
+  // The magnitude gate scaled with the statistics' frame contrast (contrast_floor_q8).
+  const int16_t t_mag = static_cast<int16_t>(
+      (static_cast<int32_t>(options.t_mag_q13) * static_cast<int32_t>(contrastScaleQ8(stats, options.contrast_floor_q8))) >> 8);
   OrientationCodes local;
   if (use_theta) {
     if (codes == nullptr) codes = &local;

@@ -2,6 +2,8 @@
 // pixel by pixel, and the previous-frame mode's one-frame lag.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <cmath>
 #include <random>
 
@@ -105,6 +107,7 @@ BinarizeOptions faithfulOptions() {
   BinarizeOptions o;
   o.split_polarity = false;
   o.orientation_gate_q13 = 0;
+  o.contrast_floor_q8 = 256;
   return o;
 }
 const BinarizeOptions faithful = faithfulOptions();
@@ -243,5 +246,60 @@ TEST(Binarize, ShadowCompensationRulePerPixel) {
   bad.shadow_floor_q8 = 0;
   EXPECT_FALSE(checkBinarizeOptions(bad).ok());
   bad.shadow_floor_q8 = 257;
+  EXPECT_FALSE(checkBinarizeOptions(bad).ok());
+}
+
+// The contrast compensation: the magnitude gate scales with the frame's gray range,
+// floor(65536 (max - min) / (255 * 230)) clamped to [floor, 256], and nothing else changes;
+// checked pixel by pixel against the rule written out here, on gray images of random ranges.
+TEST(Binarize, ContrastCompensationRulePerPixel) {
+  std::mt19937 rng(23);
+  long lowered_frames = 0;
+  for (int trial = 0; trial < 8; ++trial) {
+    const int w = 40 + static_cast<int>(rng() % 100), h = 30 + static_cast<int>(rng() % 70);
+    Planes p(w, h);
+    fillRandom(&p, &rng);
+    const int lo = static_cast<int>(rng() % 120), hi = lo + 5 + static_cast<int>(rng() % (251 - lo));
+    Image<uint8_t> gray(w, h);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) gray.at(x, y) = static_cast<uint8_t>(lo + rng() % (hi - lo + 1));
+    gray.at(1, 1) = static_cast<uint8_t>(lo), gray.at(w - 2, h - 2) = static_cast<uint8_t>(hi);
+    BinarizeOptions o = faithful;
+    o.shadow_floor_q8 = 256;
+    o.contrast_floor_q8 = static_cast<uint16_t>(1 + rng() % 200);
+    const FrameStatistics s = computeStatistics(p.kv(), 1, gray.cview());
+    ASSERT_EQ(s.gray_min, lo);
+    ASSERT_EQ(s.gray_max, hi);
+    const uint32_t scale = std::clamp<uint32_t>(static_cast<uint32_t>((hi - lo) * 65536 / (255 * 230)), o.contrast_floor_q8, 256);
+    ASSERT_EQ(contrastScaleQ8(s, o.contrast_floor_q8), scale);
+    lowered_frames += scale < 256;
+    const int32_t gate = (int32_t{o.t_mag_q13} * static_cast<int32_t>(scale)) >> 8;
+    ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), {}, s, o, p.bwv()).ok());
+    Planes q(w, h), off(w, h);
+    for (int d = 0; d < kNumDirections; ++d) q.k[d] = p.k[d], off.k[d] = p.k[d];
+    q.mag = off.mag = p.mag;
+    ASSERT_TRUE(binarize(q.kv(), q.mag.cview(), {}, s, o, q.bwv(), nullptr, 3).ok());
+    BinarizeOptions o_off = o;
+    o_off.contrast_floor_q8 = 256;
+    ASSERT_TRUE(binarize(off.kv(), off.mag.cview(), {}, s, o_off, off.bwv()).ok());
+    for (int d = 0; d < kNumDirections; ++d) {
+      const uint64_t t_lo = thresholdQ4(s.direction[d], o.k_lo_q8), t_hi = thresholdQ4(s.direction[d], o.k_hi_q8);
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          const uint64_t k16 = uint64_t{p.k[d].at(x, y)} * 16;
+          const bool expect = k16 > t_hi || (k16 > t_lo && p.mag.at(x, y) > gate);
+          ASSERT_EQ(p.bw[d].at(x, y), expect ? 1 : 0) << d << " " << x << "," << y << " scale " << scale;
+          ASSERT_EQ(q.bw[d].at(x, y), p.bw[d].at(x, y));
+          ASSERT_GE(p.bw[d].at(x, y), off.bw[d].at(x, y));  // the gate only falls
+        }
+    }
+  }
+  EXPECT_GT(lowered_frames, 0);
+  // Statistics without a gray image keep the gate.
+  EXPECT_EQ(contrastScaleQ8(FrameStatistics(), 64), 256u);
+  BinarizeOptions bad;
+  bad.contrast_floor_q8 = 0;
+  EXPECT_FALSE(checkBinarizeOptions(bad).ok());
+  bad.contrast_floor_q8 = 257;
   EXPECT_FALSE(checkBinarizeOptions(bad).ok());
 }

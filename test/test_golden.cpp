@@ -184,6 +184,52 @@ TEST(Golden, AprilTagRegressionPhotosUpscaled) {
   }
 }
 
+// The photos under-exposed (gray x 0.3) and in haze (x 0.35 + 90): the Kirsch thresholds follow
+// the frame, and the contrast compensation (BinarizeOptions::contrast_floor_q8) lowers the
+// absolute magnitude gate with the frame's gray range. Measured (tags within 2 px of the file):
+// dark 45 (42 without the compensation), low contrast 44 (43); AprilTag 3 45 in both. Held:
+// within one tag of AprilTag 3 (the one left in the low-contrast photos is the 41 px tag on the
+// shadowed side of a box in 34139872896) and more than without the compensation.
+TEST(Golden, AprilTagRegressionPhotosDarkAndLowContrast) {
+  const std::string dir = kPeer + "/apriltag-test";
+  if (!exists(dir + "/33369213973_9d9bb4cc96_c.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  DetectorOptions off;
+  off.front_end.binarize.contrast_floor_q8 = 256;
+  std::unique_ptr<Detector> det, det_off;
+  ASSERT_TRUE(Detector::create(DetectorOptions(), &det).ok());
+  ASSERT_TRUE(Detector::create(off, &det_off).ok());
+  std::unique_ptr<AprilTag3Detector> ref;
+  ASSERT_TRUE(AprilTag3Detector::create(AprilTag3Options(), &ref).ok());
+  const struct {
+    const char* name;
+    double gain, offset;
+  } looks[] = {{"dark (x0.3)", 0.3, 0}, {"low contrast (x0.35 + 90)", 0.35, 90}};
+  for (const auto& look : looks) {
+    int ours = 0, ours_off = 0, theirs = 0;
+    for (const char* stem : {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
+      cv::Mat g = readGray(dir + "/" + stem + ".jpg");
+      ASSERT_FALSE(g.empty()) << stem;
+      g.convertTo(g, CV_8U, look.gain, look.offset);
+      const auto expected = readAprilTagExpected(dir + "/" + stem + ".txt");
+      DetectionResult r, r_off;
+      ASSERT_TRUE(det->detect(viewOf(g), PixelFormat::kMono8, nullptr, &r).ok());
+      ASSERT_TRUE(det_off->detect(viewOf(g), PixelFormat::kMono8, nullptr, &r_off).ok());
+      std::vector<Detection> at3;
+      ASSERT_TRUE(ref->detect(viewOf(g), &at3).ok());
+      auto found = [](const std::vector<Detection>& ds, const Expected& e) {
+        for (const auto& d : ds)
+          if (d.id == e.id && maxCornerError(d.p, e.p) <= 2.0) return 1;
+        return 0;
+      };
+      for (const auto& e : expected) ours += found(r.detections, e), ours_off += found(r_off.detections, e), theirs += found(at3, e);
+    }
+    std::printf("[golden] apriltag-test %s: ravven finds %d of the file's tags (%d without the contrast compensation), "
+                "AprilTag 3 %d\n", look.name, ours, ours_off, theirs);
+    EXPECT_GE(ours, theirs - 1) << look.name;
+    EXPECT_GT(ours, ours_off) << look.name;
+  }
+}
+
 TEST(Golden, VispPhotoCornersAndPoses) {
   const std::string dir = kPeer + "/visp-apriltag";
   if (!exists(dir + "/ground_truth_pose.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";

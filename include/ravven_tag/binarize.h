@@ -68,6 +68,17 @@ struct BinarizeOptions {
   // frame in the hardware mode). Range 1 .. 256, Q8; default 0.5 (128), measured: README
   // "Binarize".
   uint16_t shadow_floor_q8 = 128;
+  // Contrast compensation of the magnitude gate (our addition; 256 = off, the thesis's fixed
+  // t_mag). The Kirsch thresholds follow the frame (mean + k sigma) but t_mag is an absolute
+  // gradient: in an under-exposed or low-contrast frame (a dark hangar, haze) every edge's
+  // gradient is scaled down with the frame's gray range and the gate drops the fainter tags'
+  // edges. t_mag is scaled by (gray_max - gray_min) / (kShadowKneeQ8 / 256 x 255) of the
+  // statistics' frame (a frame whose range reaches 90% of the gray scale keeps t_mag), never
+  // below contrast_floor_q8 / 256 and never above 1: sensor noise does not fall with the
+  // exposure, so the gate never goes to 0. One multiply per frame, from the statistics pass (the
+  // previous frame in the hardware mode). Range 1 .. 256, Q8; default 0.25 (64), measured:
+  // README "Binarize".
+  uint16_t contrast_floor_q8 = 64;
 };
 
 // Tile edge of the shadow compensation, pixels.
@@ -98,6 +109,7 @@ struct FrameStatistics {
   int width = 0, height = 0;
   int tiles_x = 0, tiles_y = 0;
   uint8_t gray_max = 0;
+  uint8_t gray_min = 0;  // the frame's darkest gray (contrast compensation), with the tiles
   std::vector<uint8_t> tile_white;
 };
 
@@ -113,6 +125,11 @@ FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kN
 // floor(65536 tile_white / (gray_max kShadowKneeQ8)) clamped to [floor_q8, 256]; 256 when the
 // statistics have no tiles or floor_q8 >= 256.
 uint32_t shadowScaleQ8(const FrameStatistics& stats, int tile_x, int tile_y, uint16_t floor_q8);
+
+// The contrast compensation's scale of the magnitude gate, Q8 (256 = unchanged):
+// floor(65536 (gray_max - gray_min) / (255 kShadowKneeQ8)) clamped to [floor_q8, 256]; 256 when
+// the statistics have no gray extremes (no tiles) or floor_q8 >= 256.
+uint32_t contrastScaleQ8(const FrameStatistics& stats, uint16_t floor_q8);
 
 // Threshold in Q4 for a multiplier in Q8.
 inline uint32_t thresholdQ4(const DirectionStatistics& s, uint16_t k_q8) {

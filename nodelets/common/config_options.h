@@ -43,6 +43,7 @@ BinarizeOptions binarizeFromConfig(const C& c) {
   o.orientation_gate_q13 = static_cast<int16_t>(
       roundClamped(c.orientation_gate_deg * kPi / 180.0 * kQ13One, 0, kQ13HalfPi));
   o.shadow_floor_q8 = static_cast<uint16_t>(roundClamped(c.shadow_floor * 256.0, 1, 256));
+  o.contrast_floor_q8 = static_cast<uint16_t>(roundClamped(c.contrast_floor * 256.0, 1, 256));
   return o;
 }
 

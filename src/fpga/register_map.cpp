@@ -41,6 +41,7 @@ Status frontEndRegistersFromOptions(const FrontEndOptions& options, FrontEndRegi
   r.orientation_gate_q13 = static_cast<uint32_t>(options.binarize.orientation_gate_q13);
   r.min_pixels = static_cast<uint32_t>(options.segmenter.min_pixels);
   r.shadow_floor_q8 = options.binarize.shadow_floor_q8;
+  r.contrast_floor_q8 = options.binarize.contrast_floor_q8;
   *out = r;
   return Status::Ok();
 }
@@ -69,6 +70,9 @@ Status frontEndOptionsFromRegisters(const FrontEndRegisters& r, uint32_t label_c
   if (r.shadow_floor_q8 < 1 || r.shadow_floor_q8 > 256) {
     return badRegister("SHADOW_FLOOR_Q8", r.shadow_floor_q8, "not 1 .. 256");
   }
+  if (r.contrast_floor_q8 < 1 || r.contrast_floor_q8 > 256) {
+    return badRegister("CONTRAST_FLOOR_Q8", r.contrast_floor_q8, "not 1 .. 256");
+  }
   if (label_capacity > 0x7FFFFFFFu || segment_capacity > 0x7FFFFFFFu) {
     return Status::Error(StatusCode::kInvalidArgument, "segmenter capacity above 2^31 - 1");
   }
@@ -82,6 +86,7 @@ Status frontEndOptionsFromRegisters(const FrontEndRegisters& r, uint32_t label_c
   o.binarize.orientation_gate_q13 = static_cast<int16_t>(r.orientation_gate_q13);
   o.segmenter.min_pixels = static_cast<int>(r.min_pixels);
   o.binarize.shadow_floor_q8 = static_cast<uint16_t>(r.shadow_floor_q8);
+  o.binarize.contrast_floor_q8 = static_cast<uint16_t>(r.contrast_floor_q8);
   o.segmenter.label_capacity = static_cast<int>(label_capacity);
   o.segmenter.segment_capacity = static_cast<int>(segment_capacity);
   Status st = checkBinarizeOptions(o.binarize);

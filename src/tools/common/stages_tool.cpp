@@ -70,8 +70,11 @@ void printUsage(std::ostream& os) {
         "  --shadow-floor F          shadow compensation: the low threshold of a tile darker than\n"
         "                            the frame's whites falls with its light, to F at most\n"
         "                            (default 0.5; 1 = off, the frame's thresholds everywhere)\n"
+        "  --contrast-floor F        contrast compensation: the magnitude gate falls with the\n"
+        "                            frame's gray range, to F x t-mag at most (default 0.25; 1 = off)\n"
         "  --no-polarity             0/1 planes instead of one value per edge polarity\n"
         "  --faithful                the thesis's planes: --gate 0 --no-polarity --shadow-floor 1\n"
+        "                            --contrast-floor 1\n"
         "  --repeat N                run each image N times, report mean and min (default 1)\n"
         "  --quiet                   print nothing but errors\n"
         "  -h, --help                this text\n"
@@ -213,6 +216,15 @@ bool parseArgs(int argc, char** argv, Args* args, std::string* error) {
         return false;
       }
       args->options.binarize.shadow_floor_q8 = static_cast<uint16_t>(std::lround(d * 256));
+    } else if (opt == "--contrast-floor") {
+      std::string v;
+      double d = 0.0;
+      if (!takeValue(&v)) return false;
+      if (!parseDouble(v, &d) || d < 1.0 / 256 || d > 1.0) {
+        *error = "--contrast-floor must be a number in 0.004..1 (1 = off), not '" + v + "'";
+        return false;
+      }
+      args->options.binarize.contrast_floor_q8 = static_cast<uint16_t>(std::lround(d * 256));
     } else if (opt == "--no-polarity") {
       args->options.binarize.split_polarity = false;
     } else if (opt == "--faithful") {
@@ -220,6 +232,7 @@ bool parseArgs(int argc, char** argv, Args* args, std::string* error) {
       args->options.binarize.orientation_gate_q13 = 0;
       args->options.binarize.split_polarity = false;
       args->options.binarize.shadow_floor_q8 = 256;
+      args->options.binarize.contrast_floor_q8 = 256;
     } else if (opt == "--repeat") {
       std::string v;
       int n = 0;
@@ -328,6 +341,13 @@ void printReport(std::ostream& out, const std::string& label, const InputImage& 
       out << "   thresholds: none (no statistics)";
     }
     out << "\n";
+  }
+  if (frame.thresholds_from.valid) {
+    const uint32_t c = contrastScaleQ8(frame.thresholds_from, args.options.binarize.contrast_floor_q8);
+    std::snprintf(line, sizeof(line), "  gray %u .. %u: magnitude gate %.4f (t-mag x %.3f, contrast compensation)\n",
+                  frame.thresholds_from.gray_min, frame.thresholds_from.gray_max,
+                  args.options.binarize.t_mag_q13 * c / 256.0 / kQ13One, c / 256.0);
+    out << line;
   }
 }
 
