@@ -5,6 +5,8 @@
 // must also give exactly what FrontEnd::process gives (the chain is the front end, bit for bit).
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
 #include <ros/ros.h>
 #include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/Image.h>
@@ -210,6 +212,12 @@ TEST(BadInput, Preprocess) {
   bad("data shorter than step * height",
       [](sensor_msgs::Image& m) { m.data.resize(m.data.size() / 2); });
   bad("rgb8 with a mono8 step", [](sensor_msgs::Image& m) { m.encoding = "rgb8"; });
+  // Beyond the front end's 2048 x 2048 (the hardware's 11-bit coordinates): refused by the stage
+  // nodelets (the fused Detector decimates it instead, see checkImageDetector).
+  bad("above the maximum", [](sensor_msgs::Image& m) {
+    m.width = m.step = 2100;
+    m.data.assign(static_cast<std::size_t>(m.step) * m.height, 128);
+  });
 
   // Still running: a good frame gives gray (the input itself) and the smoothed plane.
   sensor_msgs::ImagePtr good = H.grayMsg(H.header());
@@ -457,6 +465,30 @@ void checkImageDetector(const std::string& node, const std::string& ns) {
     pub.publish(H.grayMsg(h));
     return h.stamp;
   });
+  // A photo beyond 2048 x 2048 (the scene upscaled x3, 2256 x 1440) is no error for the
+  // detecting nodelets: the same tags, corners x3 (the Detector decimates its front end by 2).
+  const std::string topic = "/" + ns + "/tag_detections";
+  sensor_msgs::ImagePtr small = H.grayMsg(H.header());
+  pub.publish(small);
+  ASSERT_TRUE(arrived(H.detections_, topic, small->header.stamp));
+  const auto expected = *H.detections_[topic];
+  cv::Mat big;
+  cv::resize(H.scene_.image, big, cv::Size(), 3, 3, cv::INTER_CUBIC);
+  sensor_msgs::ImagePtr large = H.grayMsg(H.header());
+  large->width = large->step = big.cols;
+  large->height = big.rows;
+  large->data.assign(big.data, big.data + big.total());
+  pub.publish(large);
+  ASSERT_TRUE(arrived(H.detections_, topic, large->header.stamp)) << node << ": no detections for a 2256x1440 image";
+  const auto& got = *H.detections_[topic];
+  ASSERT_EQ(got.detections.size(), expected.detections.size());
+  for (const auto& e : expected.detections) {
+    double off = 1e9;
+    for (const auto& g : got.detections)
+      if (g.id == e.id) off = std::hypot(g.centre[0] - 3 * e.centre[0] - 1, g.centre[1] - 3 * e.centre[1] - 1);
+    // Pixel centres at integers: x3 maps x to 3 x + 1. Within 1 px of the scene's own pixels.
+    EXPECT_LT(off, 3.0) << node << ": tag " << (e.id.empty() ? -1 : e.id[0]) << " not at x3 in the large image";
+  }
 }
 
 TEST(BadInput, Detector) {
