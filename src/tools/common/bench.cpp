@@ -614,8 +614,9 @@ bool readExpected(const std::string& path, std::vector<sim::TagGroundTruth>* out
   return true;
 }
 
+// `scale`: the image is the photo scaled by it; tolerance and errors in the photo's own pixels.
 void compareExpected(const std::vector<Detection>& dets,
-                     const std::vector<sim::TagGroundTruth>& expected, PeerDetector* p) {
+                     const std::vector<sim::TagGroundTruth>& expected, PeerDetector* p, double scale = 1.0) {
   p->has_expected = true;
   p->expected = static_cast<int>(expected.size());
   std::vector<bool> used(dets.size(), false);
@@ -625,7 +626,7 @@ void compareExpected(const std::vector<Detection>& dets,
     double best_e = 1e300;
     for (std::size_t i = 0; i < dets.size(); ++i) {
       if (used[i] || dets[i].id != t.id) continue;
-      const double e = maxCornerError(dets[i], t, 0, nullptr);
+      const double e = maxCornerError(dets[i], t, 0, nullptr) / scale;
       if (e < best_e) best_e = e, best = static_cast<int>(i);
     }
     if (best >= 0 && best_e <= kMatchTolerancePx) {
@@ -742,6 +743,144 @@ bool runPeer(const std::string& dir, std::vector<PeerImage>* images, std::ostrea
   out << "  (apriltag-test's expected corners are AprilTag 3's own output with refine_edges off; "
          "both "
          "detectors here run with it on)\n";
+  return true;
+}
+
+// ---- the regression photos transformed ---------------------------------------------------------
+// AprilTag 3's regression photos (the ones with an expected file) as another camera or another
+// day would give them: upscaled (more megapixels; x3 is beyond 2048x2048, so ravven decimates),
+// under-exposed, hazy, blurred, noisy, compressed, rotated. The expected corners go through the
+// same transform; each variant is one PeerImage summed over the photos (errors in the photos'
+// own pixels). Deterministic (the noise is seeded).
+struct PhotoVariant {
+  const char* name;
+  int scale;   // bicubic upscale
+  int rotate;  // cv::RotateFlags, -1 none
+  double gain, offset, blur_sigma, noise_sigma;
+  int jpeg_quality;  // 0: none
+};
+constexpr PhotoVariant kPhotoVariants[] = {
+    {"upscaled x2 (bicubic)", 2, -1, 1, 0, 0, 0, 0},
+    {"upscaled x3 (ravven decimates by 2)", 3, -1, 1, 0, 0, 0, 0},
+    {"under-exposed (gray x 0.3)", 1, -1, 0.3, 0, 0, 0, 0},
+    {"haze (gray x 0.35 + 90)", 1, -1, 0.35, 90, 0, 0, 0},
+    {"Gaussian blur 1.5 px", 1, -1, 1, 0, 1.5, 0, 0},
+    {"sensor noise sigma 8", 1, -1, 1, 0, 0, 8, 0},
+    {"JPEG quality 15", 1, -1, 1, 0, 0, 0, 15},
+    {"rotated 90 degrees", 1, cv::ROTATE_90_CLOCKWISE, 1, 0, 0, 0, 0},
+    {"rotated 180 degrees", 1, cv::ROTATE_180, 1, 0, 0, 0, 0},
+    {"rotated 270 degrees", 1, cv::ROTATE_90_COUNTERCLOCKWISE, 1, 0, 0, 0, 0},
+};
+
+cv::Mat transformPhoto(const cv::Mat& photo, const PhotoVariant& v, std::vector<sim::TagGroundTruth>* expected) {
+  cv::Mat g = photo.clone();
+  if (v.scale > 1) cv::resize(photo, g, cv::Size(), v.scale, v.scale, cv::INTER_CUBIC);
+  if (v.gain != 1 || v.offset != 0) g.convertTo(g, CV_8U, v.gain, v.offset);
+  if (v.blur_sigma > 0) cv::GaussianBlur(g, g, cv::Size(0, 0), v.blur_sigma);
+  if (v.noise_sigma > 0) {
+    cv::Mat noise(g.size(), CV_32F), f;
+    cv::RNG rng(5);
+    rng.fill(noise, cv::RNG::NORMAL, 0, v.noise_sigma);
+    g.convertTo(f, CV_32F);
+    f += noise;
+    f.convertTo(g, CV_8U);
+  }
+  if (v.jpeg_quality > 0) {
+    std::vector<uchar> buf;
+    cv::imencode(".jpg", g, buf, {cv::IMWRITE_JPEG_QUALITY, v.jpeg_quality});
+    g = cv::imdecode(buf, cv::IMREAD_GRAYSCALE);
+  }
+  const int w = g.cols, h = g.rows;  // before the rotation
+  if (v.rotate >= 0) cv::rotate(g, g, v.rotate);
+  for (sim::TagGroundTruth& t : *expected)
+    for (cv::Point2d& p : t.corners) {
+      // Continuous coordinates scale by `scale`; ours put pixel centres at integers.
+      p = {(p.x + 0.5) * v.scale - 0.5, (p.y + 0.5) * v.scale - 0.5};
+      if (v.rotate == cv::ROTATE_90_CLOCKWISE) p = {h - 1 - p.y, p.x};
+      if (v.rotate == cv::ROTATE_180) p = {w - 1 - p.x, h - 1 - p.y};
+      if (v.rotate == cv::ROTATE_90_COUNTERCLOCKWISE) p = {p.y, w - 1 - p.x};
+    }
+  return g;
+}
+
+bool runPhotoVariants(const std::string& dir, std::vector<PeerImage>* variants, std::ostream& out,
+                      std::ostream& err) {
+  const std::string folder = (fs::path(dir) / "apriltag-test").string();
+  std::vector<std::pair<cv::Mat, std::vector<sim::TagGroundTruth>>> photos;
+  std::error_code ec;
+  std::vector<std::string> paths;
+  for (const auto& f : fs::directory_iterator(folder, ec))
+    if (f.path().extension() == ".jpg") paths.push_back(f.path().string());
+  std::sort(paths.begin(), paths.end());
+  for (const std::string& path : paths) {
+    std::vector<sim::TagGroundTruth> expected;
+    cv::Mat g = cv::imread(path, cv::IMREAD_GRAYSCALE);
+    if (!g.empty() && readExpected(fs::path(path).replace_extension(".txt").string(), &expected) && !expected.empty())
+      photos.emplace_back(g, expected);
+  }
+  if (photos.empty()) return true;
+  int total = 0;
+  for (const auto& p : photos) total += static_cast<int>(p.second.size());
+  out << "\n== AprilTag 3's regression photos transformed: " << photos.size() << " photos, " << total
+      << " expected tags; found = right id and corners within " << kMatchTolerancePx
+      << " px of the expected file (in the photos' own pixels), summed over the photos; ms = total\n";
+  std::unique_ptr<Detector> ravven;
+  Status st = Detector::create(DetectorOptions(), &ravven);
+  std::vector<std::unique_ptr<AprilTag3Detector>> at3(2);
+  for (int k = 0; k < 2 && st.ok(); ++k) {
+    AprilTag3Options o;
+    o.quad_decimate = static_cast<float>(k + 1);
+    st = AprilTag3Detector::create(o, &at3[k]);
+  }
+  if (!st.ok()) {
+    err << kTool << ": " << st.toString() << "\n";
+    return false;
+  }
+  out << "  " << std::left << std::setw(38) << "variant" << std::setw(22) << "ravven" << std::setw(22)
+      << "AprilTag 3 dec 1" << "AprilTag 3 dec 2" << std::right << "\n";
+  for (const PhotoVariant& v : kPhotoVariants) {
+    PeerImage img;
+    img.path = std::string("apriltag-test, ") + v.name;
+    for (int k = 0; k < 3; ++k) {
+      PeerDetector sum;
+      sum.name = k == 0 ? "ravven" : apriltagName(static_cast<float>(k));
+      sum.has_expected = true;
+      double mean_sum = 0;
+      for (const auto& photo : photos) {
+        std::vector<sim::TagGroundTruth> expected = photo.second;
+        const cv::Mat g = transformPhoto(photo.first, v, &expected);
+        img.width = g.cols, img.height = g.rows;
+        std::vector<Detection> dets;
+        const auto t0 = Clock::now();
+        if (k == 0) {
+          DetectionResult res;
+          st = ravven->detect(viewOf(g), PixelFormat::kMono8, nullptr, &res);
+          dets = std::move(res.detections);
+        } else {
+          st = at3[k - 1]->detect(viewOf(g), &dets);
+        }
+        sum.ms += msSince(t0);
+        if (!st.ok()) {
+          err << kTool << ": " << v.name << ": " << st.toString() << "\n";
+          return false;
+        }
+        PeerDetector p;
+        compareExpected(dets, expected, &p, v.scale);
+        sum.detections += static_cast<int>(dets.size());
+        for (const Detection& d : dets) ++sum.ids[d.id];
+        sum.expected += p.expected, sum.matched += p.matched, sum.unmatched += p.unmatched;
+        sum.max_error_px = std::max(sum.max_error_px, p.max_error_px);
+        mean_sum += p.mean_error_px * p.matched;
+      }
+      sum.mean_error_px = sum.matched > 0 ? mean_sum / sum.matched : 0;
+      img.detectors.push_back(sum);
+    }
+    out << "  " << std::left << std::setw(38) << v.name;
+    for (const PeerDetector& p : img.detectors)
+      out << std::setw(22) << (std::to_string(p.matched) + "/" + std::to_string(p.expected) + ", " + fmt("%.0f", p.ms) + " ms");
+    out << std::right << "\n";
+    variants->push_back(img);
+  }
   return true;
 }
 
@@ -1374,7 +1513,7 @@ int runBenchTool(int argc, char** argv, std::ostream& out, std::ostream& err) {
     if (!a.no_peer) {
       const std::string dir = a.peer_given ? a.peer_dir : kDefaultPeerDir;
       if (fs::is_directory(dir, ec)) {
-        if (!runPeer(dir, &peer, out, err)) return 1;
+        if (!runPeer(dir, &peer, out, err) || !runPhotoVariants(dir, &peer, out, err)) return 1;
       } else {
         out << "\n== peer photos: " << dir << " not found (relative to "
             << fs::current_path(ec).string() << "), skipped\n";
