@@ -61,6 +61,7 @@ class DetectorNodelet : public StageNodelet {
     o.default_tag_size_m = tag_params_.default_size_m;
     o.tag_sizes_m = tag_params_.sizes_m;
     o.front_end.preprocess = preprocessFromConfig(config);
+    o.front_end.kirsch = kirschFromConfig(config);
     o.front_end.binarize = binarizeFromConfig(config);
     o.front_end.segmenter = segmenterFromConfig(config);
     o.quads = quadsFromConfig(config);

@@ -59,6 +59,7 @@ namespace {
 FrontEndOptions optionsFromConfig(const FpgaFrontendConfig& c, const FrontEndOptions& device) {
   FrontEndOptions o = device;
   o.preprocess = preprocessFromConfig(c);
+  o.kirsch = kirschFromConfig(c);
   o.binarize = binarizeFromConfig(c);
   o.segmenter.min_pixels = c.min_pixels;
   return o;

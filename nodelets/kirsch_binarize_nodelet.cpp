@@ -95,7 +95,7 @@ class KirschBinarizeNodelet : public StageNodelet {
       kirsch[d] = kirsch_[d].view();
       kirsch_const[d] = kirsch_[d].cview();
     }
-    st = computeKirsch(gray, kirsch, threads());
+    st = computeKirsch(gray, kirsch, threads(), kirschFromConfig(config));
     if (!st.ok()) return dropFrame("kirsch: " + st.message);
     clock.stamp(kStageKirsch);
 

@@ -68,7 +68,7 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
   if (!st.ok()) return st;
   clock.stamp(kStageGradient);
 
-  st = computeKirsch(f->gray.cview(), views(f->kirsch), threads);
+  st = computeKirsch(f->gray.cview(), views(f->kirsch), threads, options_.kirsch);
   if (!st.ok()) return st;
   clock.stamp(kStageKirsch);
 

@@ -1,4 +1,5 @@
-// Stage 3 `kirsch`: |N|, |NW|, |W|, |SW| compass responses (thesis 4.3.4.1, Fig. 4.12, 5.4.1).
+// Stage 3 `kirsch`: |N|, |NW|, |W|, |SW| compass responses (thesis 4.3.4.1, Fig. 4.12, 5.4.1),
+// by default symmetric (each with its opposite mask, KirschOptions).
 #include "ravven_tag/parallel.h"
 #include "ravven_tag/kirsch.h"
 
@@ -53,10 +54,33 @@ void kirschRow(const uint8_t* __restrict a, const uint8_t* __restrict b, const u
   }
 }
 
+// The symmetric responses (KirschOptions::symmetric): each plane the larger magnitude of its mask
+// and the opposite one, with the same shared neighbourhood sum.
+RAVVEN_SIMD_CLONES
+void kirschRowSymmetric(const uint8_t* __restrict a, const uint8_t* __restrict b, const uint8_t* __restrict c,
+                        int n, uint16_t* __restrict on, uint16_t* __restrict onw, uint16_t* __restrict ow,
+                        uint16_t* __restrict osw) {
+  for (int x = 1; x <= n; ++x) {
+    const int16_t al = a[x - 1], am = a[x], ar = a[x + 1];
+    const int16_t bl = b[x - 1], br = b[x + 1];
+    const int16_t cl = c[x - 1], cm = c[x], cr = c[x + 1];
+    const int16_t t3 = static_cast<int16_t>(3 * (al + am + ar + bl + br + cl + cm + cr));
+    const auto mag = [t3](int s1, int s2) {
+      const int16_t v1 = static_cast<int16_t>(8 * s1 - t3), v2 = static_cast<int16_t>(8 * s2 - t3);
+      const int16_t m1 = v1 < 0 ? static_cast<int16_t>(-v1) : v1, m2 = v2 < 0 ? static_cast<int16_t>(-v2) : v2;
+      return static_cast<uint16_t>(m1 > m2 ? m1 : m2);
+    };
+    on[x] = mag(al + am + ar, cl + cm + cr);    // N, S
+    onw[x] = mag(al + am + bl, cm + cr + br);   // NW, SE
+    ow[x] = mag(al + bl + cl, ar + br + cr);    // W, E
+    osw[x] = mag(bl + cl + cm, am + ar + br);   // SW, NE
+  }
+}
+
 }  // namespace
 
 Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint16_t>, kNumDirections>& out,
-                     int threads) {
+                     int threads, const KirschOptions& options) {
   if (g.empty() || g.stride < g.width) return Status::Error(StatusCode::kInvalidArgument, "computeKirsch: empty input");
   const int w = g.width;
   const int h = g.height;
@@ -80,7 +104,11 @@ Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint
     uint16_t* osw = out[3].row(y);
     on[0] = onw[0] = ow[0] = osw[0] = 0;
     on[w - 1] = onw[w - 1] = ow[w - 1] = osw[w - 1] = 0;
-    kirschRow(a, b, c, w - 2, on, onw, ow, osw);
+    if (options.symmetric) {
+      kirschRowSymmetric(a, b, c, w - 2, on, onw, ow, osw);
+    } else {
+      kirschRow(a, b, c, w - 2, on, onw, ow, osw);
+    }
   }
   });
   return Status::Ok();

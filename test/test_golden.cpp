@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <numeric>
 #include <set>
 #include <sstream>
 #include <string>
@@ -228,6 +229,75 @@ TEST(Golden, AprilTagRegressionPhotosDarkAndLowContrast) {
     EXPECT_GE(ours, theirs - 1) << look.name;
     EXPECT_GT(ours, ours_off) << look.name;
   }
+}
+
+// The photos in the four orientations (rotated by 0, 90, 180, 270 degrees; the expected corners
+// rotated with them), with the thesis's one-sided Kirsch planes (the default) and the symmetric
+// ones (KirschOptions::symmetric). The one-sided planes mark an edge's band half a pixel to one
+// side by its polarity, so what merges with a neighbouring edge depends on the orientation; the
+// symmetric planes rotate with the image. Held: the symmetric planes find at least as many over
+// the four orientations as the one-sided ones, and their counts differ by at most one tag
+// between orientations.
+TEST(Golden, AprilTagRegressionPhotosInFourOrientations) {
+  const std::string dir = kPeer + "/apriltag-test";
+  if (!exists(dir + "/33369213973_9d9bb4cc96_c.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  std::unique_ptr<AprilTag3Detector> ref;
+  ASSERT_TRUE(AprilTag3Detector::create(AprilTag3Options(), &ref).ok());
+  std::map<bool, std::vector<int>> counts;
+  std::vector<int> theirs;
+  for (const bool symmetric : {false, true}) {
+    DetectorOptions o;
+    o.front_end.kirsch.symmetric = symmetric;
+    std::unique_ptr<Detector> det;
+    ASSERT_TRUE(Detector::create(o, &det).ok());
+    for (const int rotation : {-1, static_cast<int>(cv::ROTATE_90_CLOCKWISE), static_cast<int>(cv::ROTATE_180),
+                               static_cast<int>(cv::ROTATE_90_COUNTERCLOCKWISE)}) {
+      int ours = 0, at3_count = 0;
+      for (const char* stem : {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
+        const cv::Mat photo = readGray(dir + "/" + stem + ".jpg");
+        ASSERT_FALSE(photo.empty()) << stem;
+        cv::Mat g = photo;
+        if (rotation >= 0) cv::rotate(photo, g, rotation);
+        auto expected = readAprilTagExpected(dir + "/" + stem + ".txt");
+        const double w = photo.cols, h = photo.rows;
+        for (auto& e : expected)
+          for (auto& p : e.p) {
+            if (rotation == cv::ROTATE_90_CLOCKWISE) p = {h - 1 - p.y, p.x};
+            if (rotation == cv::ROTATE_180) p = {w - 1 - p.x, h - 1 - p.y};
+            if (rotation == cv::ROTATE_90_COUNTERCLOCKWISE) p = {p.y, w - 1 - p.x};
+          }
+        DetectionResult r;
+        ASSERT_TRUE(det->detect(viewOf(g), PixelFormat::kMono8, nullptr, &r).ok());
+        std::vector<Detection> at3;
+        if (!symmetric) {
+          ASSERT_TRUE(ref->detect(viewOf(g), &at3).ok());
+        }
+        for (const auto& e : expected) {
+          for (const auto& d : r.detections)
+            if (d.id == e.id && maxCornerError(d.p, e.p) <= 2.0) {
+              ++ours;
+              break;
+            }
+          for (const auto& d : at3)
+            if (d.id == e.id && maxCornerError(d.p, e.p) <= 2.0) {
+              ++at3_count;
+              break;
+            }
+        }
+      }
+      counts[symmetric].push_back(ours);
+      if (!symmetric) theirs.push_back(at3_count);
+    }
+  }
+  auto sum = [](const std::vector<int>& v) { return std::accumulate(v.begin(), v.end(), 0); };
+  std::printf("[golden] apriltag-test rotated 0/90/180/270: ravven one-sided Kirsch %d %d %d %d (%d), symmetric %d %d %d %d "
+              "(%d); AprilTag 3 %d %d %d %d (%d)\n",
+              counts[false][0], counts[false][1], counts[false][2], counts[false][3], sum(counts[false]),
+              counts[true][0], counts[true][1], counts[true][2], counts[true][3], sum(counts[true]), theirs[0], theirs[1],
+              theirs[2], theirs[3], sum(theirs));
+  EXPECT_GE(sum(counts[true]), sum(counts[false]));
+  const auto [lo, hi] = std::minmax_element(counts[true].begin(), counts[true].end());
+  EXPECT_LE(*hi - *lo, 1);
 }
 
 TEST(Golden, VispPhotoCornersAndPoses) {

@@ -1,6 +1,9 @@
 // Stage 3 `kirsch`: equals an integer cv::filter2D reference exactly (correlation with the
-// Fig. 4.12 masks, absolute value; border pixels 0).
+// Fig. 4.12 masks, absolute value; border pixels 0); symmetric: the larger of the mask's and the
+// opposite mask's (the mask rotated by 180 degrees), and so equivariant under image rotations.
 #include <gtest/gtest.h>
+
+#include <algorithm>
 
 #include <opencv2/imgproc.hpp>
 #include <random>
@@ -12,7 +15,7 @@ using namespace ravven_tag;
 
 namespace {
 
-void runAndCompare(const cv::Mat& gray) {
+void runAndCompare(const cv::Mat& gray, bool symmetric) {
   const int w = gray.cols, h = gray.rows;
   std::array<Image<uint16_t>, kNumDirections> out;
   std::array<ImageView<uint16_t>, kNumDirections> views;
@@ -20,18 +23,23 @@ void runAndCompare(const cv::Mat& gray) {
     out[d].resize(w, h);
     views[d] = out[d].view();
   }
-  ASSERT_TRUE(computeKirsch(ImageView<const uint8_t>(gray.data, w, h, gray.step), views).ok());
+  KirschOptions o;
+  o.symmetric = symmetric;
+  ASSERT_TRUE(computeKirsch(ImageView<const uint8_t>(gray.data, w, h, gray.step), views, 1, o).ok());
   for (int d = 0; d < kNumDirections; ++d) {
     cv::Mat kernel(3, 3, CV_32S);
     for (int i = 0; i < 9; ++i) kernel.at<int>(i / 3, i % 3) = kKirschMasks[d][i];
-    cv::Mat kf, ref;
+    cv::Mat kf, ref, opposite, ref_opposite;
     kernel.convertTo(kf, CV_64F);
+    cv::rotate(kf, opposite, cv::ROTATE_180);
     // filter2D is a correlation (the kernel is not flipped); 64-bit float is exact here.
     cv::filter2D(gray, ref, CV_64F, kf, cv::Point(-1, -1), 0, cv::BORDER_CONSTANT);
+    cv::filter2D(gray, ref_opposite, CV_64F, opposite, cv::Point(-1, -1), 0, cv::BORDER_CONSTANT);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         const bool border = x == 0 || y == 0 || x == w - 1 || y == h - 1;
-        const int expected = border ? 0 : static_cast<int>(std::abs(ref.at<double>(y, x)));
+        const double m = std::abs(ref.at<double>(y, x)), m_opposite = std::abs(ref_opposite.at<double>(y, x));
+        const int expected = border ? 0 : static_cast<int>(symmetric ? std::max(m, m_opposite) : m);
         ASSERT_EQ(out[d].at(x, y), expected) << directionName(static_cast<Direction>(d)) << " at (" << x
                                               << "," << y << ") of " << w << "x" << h;
         ASSERT_LE(out[d].at(x, y), kKirschMax);
@@ -61,11 +69,55 @@ TEST(Kirsch, EqualsFilter2DOnRandomImages) {
       for (int x = 0; x < w; ++x)
         g.at<uint8_t>(y, x) = mode == 0 ? static_cast<uint8_t>(rng()) : mode == 1 ? ((rng() & 1) ? 255 : 0)
                                                                               : static_cast<uint8_t>((x * 13 + y * 29) & 255);
-    runAndCompare(g);
+    runAndCompare(g, trial % 2 == 0);
   }
   cv::Mat big(480, 752, CV_8U);
   cv::randu(big, 0, 256);
-  runAndCompare(big);
+  runAndCompare(big, false);
+  runAndCompare(big, true);
+}
+
+// Symmetric planes of an image rotated by 180 degrees are the planes rotated (the same plane:
+// each axis maps to itself); by 90 degrees, N <-> W and NW <-> SW swap. The thesis's one-sided
+// planes are not (they differ on most edge pixels).
+TEST(Kirsch, SymmetricPlanesRotateWithTheImage) {
+  std::mt19937 rng(9);
+  cv::Mat g(61, 87, CV_8U);
+  for (int y = 0; y < g.rows; ++y)
+    for (int x = 0; x < g.cols; ++x) g.at<uint8_t>(y, x) = static_cast<uint8_t>((x / 7 + y / 5) % 2 ? 200 : 30 + rng() % 20);
+  auto planes = [](const cv::Mat& m, bool symmetric) {
+    std::array<Image<uint16_t>, kNumDirections> out;
+    std::array<ImageView<uint16_t>, kNumDirections> views;
+    for (int d = 0; d < kNumDirections; ++d) out[d].resize(m.cols, m.rows), views[d] = out[d].view();
+    KirschOptions o;
+    o.symmetric = symmetric;
+    EXPECT_TRUE(computeKirsch(ImageView<const uint8_t>(m.data, m.cols, m.rows, m.step), views, 1, o).ok());
+    return out;
+  };
+  cv::Mat r180, r90;
+  cv::rotate(g, r180, cv::ROTATE_180);
+  cv::rotate(g, r90, cv::ROTATE_90_CLOCKWISE);
+  for (const bool symmetric : {true, false}) {
+    const auto a = planes(g, symmetric), b = planes(r180, symmetric), c = planes(r90, symmetric);
+    const int w = g.cols, h = g.rows;
+    long differ180 = 0, differ90 = 0;
+    // Rotated 90 degrees clockwise: (x, y) -> (h - 1 - y, x); an N edge becomes a W... edge: the
+    // plane of axis d becomes the plane of axis d + 90 degrees: N -> W (index 0 -> 2), NW -> NE,
+    // which is SW's axis (1 -> 3), W -> N (2 -> 0), SW -> NW (3 -> 1).
+    const int to90[kNumDirections] = {2, 3, 0, 1};
+    for (int d = 0; d < kNumDirections; ++d)
+      for (int y = 1; y < h - 1; ++y)
+        for (int x = 1; x < w - 1; ++x) {
+          differ180 += a[d].at(x, y) != b[d].at(w - 1 - x, h - 1 - y);
+          differ90 += a[d].at(x, y) != c[to90[d]].at(h - 1 - y, x);
+        }
+    if (symmetric) {
+      EXPECT_EQ(differ180, 0);
+      EXPECT_EQ(differ90, 0);
+    } else {
+      EXPECT_GT(differ180, 0);
+    }
+  }
 }
 
 TEST(Kirsch, ReachesFullScaleOnAStep) {
@@ -74,8 +126,11 @@ TEST(Kirsch, ReachesFullScaleOnAStep) {
   std::array<Image<uint16_t>, kNumDirections> out;
   std::array<ImageView<uint16_t>, kNumDirections> views;
   for (int d = 0; d < kNumDirections; ++d) out[d].resize(8, 8), views[d] = out[d].view();
-  ASSERT_TRUE(computeKirsch(ImageView<const uint8_t>(g.data, 8, 8, g.step), views).ok());
+  KirschOptions thesis;
+  thesis.symmetric = false;
+  ASSERT_TRUE(computeKirsch(ImageView<const uint8_t>(g.data, 8, 8, g.step), views, 1, thesis).ok());
   EXPECT_EQ(out[0].at(4, 4), 8 * 765 - 3 * 765);  // 8A - 3T with A = T = 3 * 255
+  EXPECT_EQ(out[0].at(4, 3), 9 * 255);            // one row up: 8 * 765 - 3 * (765 + 2 * 255) = 9 x 255
   EXPECT_EQ(out[2].at(4, 2), 0 + 0);              // W mask on a horizontal edge, above it: flat
 }
 

@@ -21,7 +21,7 @@ bool sameOptions(const FrontEndOptions& a, const FrontEndOptions& b) {
          a.binarize.split_polarity == b.binarize.split_polarity &&
          a.binarize.orientation_gate_q13 == b.binarize.orientation_gate_q13 &&
          a.binarize.shadow_floor_q8 == b.binarize.shadow_floor_q8 &&
-         a.binarize.contrast_floor_q8 == b.binarize.contrast_floor_q8 &&
+         a.binarize.contrast_floor_q8 == b.binarize.contrast_floor_q8 && a.kirsch.symmetric == b.kirsch.symmetric &&
          a.segmenter.label_capacity == b.segmenter.label_capacity &&
          a.segmenter.segment_capacity == b.segmenter.segment_capacity &&
          a.segmenter.min_pixels == b.segmenter.min_pixels;
@@ -40,6 +40,7 @@ FrontEndOptions randomValidOptions(std::mt19937_64& rng) {
   o.binarize.orientation_gate_q13 = static_cast<int16_t>(rng() % (kQ13HalfPi + 1));
   o.binarize.shadow_floor_q8 = static_cast<uint16_t>(1 + rng() % 256);
   o.binarize.contrast_floor_q8 = static_cast<uint16_t>(1 + rng() % 256);
+  o.kirsch.symmetric = rng() % 2 == 0;
   o.segmenter.min_pixels = static_cast<int>(rng() % 0x80000000ull);
   return o;
 }
@@ -143,6 +144,7 @@ TEST(RegisterMap, InvalidRegisterValuesAreRefused) {
       {"shadow floor above 1", &FrontEndRegisters::shadow_floor_q8, 257},
       {"contrast floor 0", &FrontEndRegisters::contrast_floor_q8, 0},
       {"contrast floor above 1", &FrontEndRegisters::contrast_floor_q8, 257},
+      {"kirsch mode 2", &FrontEndRegisters::kirsch_mode, 2},
   };
   for (const Case& c : cases) {
     FrontEndRegisters r = good;

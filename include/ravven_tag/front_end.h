@@ -19,6 +19,7 @@ namespace ravven_tag {
 
 struct FrontEndOptions {
   PreprocessOptions preprocess;
+  KirschOptions kirsch;
   BinarizeOptions binarize;
   SegmenterOptions segmenter;
   // Threads per stage, 1 .. kMaxThreads (parallel.h): rows in bands for stages 1-4, two

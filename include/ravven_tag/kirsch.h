@@ -17,10 +17,27 @@ const char* directionName(Direction d);  // "N", "NW", "W", "SW"
 // 5 on three cells, -3 on the other five, 0 in the centre.
 extern const std::array<std::array<int, 9>, kNumDirections> kKirschMasks;
 
-// out[d](x,y) = |mask_d (*) gray| in 0 .. kKirschMax, on the 8-bit gray image (before
-// normalization, as the thesis). Border pixels are 0.
-// `threads` > 1: row bands (parallel.h), same output.
+struct KirschOptions {
+  // Symmetric responses (our fix; false = the thesis). The thesis takes |mask_d (*) gray| for the
+  // four masks N, NW, W, SW, each of which weights one side of its axis: for a step edge the
+  // response is 15 x the step one pixel on the mask's side of it and 9 x on the other, so the
+  // band a plane marks sits half a pixel towards the N (NW, W, SW) side of a dark-above edge and
+  // half a pixel the other way for a bright-above one. Which of a tag's edges merge with a
+  // neighbour's then depends on which way up the camera is: AprilTag 3's photos rotated by 180
+  // degrees gave binary planes that differ in half of their set pixels, and 41 to 46 of their 47
+  // tags in the four orientations (AprilTag 3: 45 in each). true: plane d holds
+  // max(|mask_d (*) gray|, |opposite mask (*) gray|) (N with S, NW with SE, W with E, SW with
+  // NE), the same for both polarities, so the planes of a rotated image are the rotated planes.
+  // Four more 3x3 sums of the same neighbourhood per pixel, no new window. Default false (the
+  // thesis): on the upright photos the one-sided planes find one tag more (README "Kirsch").
+  bool symmetric = false;
+};
+
+// out[d](x,y) = |mask_d (*) gray| (symmetric: the larger of it and the opposite mask's) in
+// 0 .. kKirschMax, on the 8-bit gray image (before normalization, as the thesis). Border pixels
+// are 0. `threads` > 1: row bands (parallel.h), same output.
 Status computeKirsch(ImageView<const uint8_t> gray,
-                     const std::array<ImageView<uint16_t>, kNumDirections>& out, int threads = 1);
+                     const std::array<ImageView<uint16_t>, kNumDirections>& out, int threads = 1,
+                     const KirschOptions& options = KirschOptions());
 
 }  // namespace ravven_tag

@@ -14,6 +14,7 @@
 #include "ravven_tag/decode.h"
 #include "ravven_tag/detector.h"
 #include "ravven_tag/fixed_point.h"
+#include "ravven_tag/kirsch.h"
 #include "ravven_tag/pose.h"
 #include "ravven_tag/preprocess.h"
 #include "ravven_tag/quads.h"
@@ -27,6 +28,13 @@ template <typename C>
 PreprocessOptions preprocessFromConfig(const C& c) {
   PreprocessOptions o;
   o.gray_mode = c.gray_mode == 1 ? GrayMode::kBt601 : GrayMode::kShiftAdd;
+  return o;
+}
+
+template <typename C>
+KirschOptions kirschFromConfig(const C& c) {
+  KirschOptions o;
+  o.symmetric = c.symmetric_kirsch;
   return o;
 }
 

@@ -42,6 +42,7 @@ Status frontEndRegistersFromOptions(const FrontEndOptions& options, FrontEndRegi
   r.min_pixels = static_cast<uint32_t>(options.segmenter.min_pixels);
   r.shadow_floor_q8 = options.binarize.shadow_floor_q8;
   r.contrast_floor_q8 = options.binarize.contrast_floor_q8;
+  r.kirsch_mode = options.kirsch.symmetric ? 1u : 0u;
   *out = r;
   return Status::Ok();
 }
@@ -73,6 +74,7 @@ Status frontEndOptionsFromRegisters(const FrontEndRegisters& r, uint32_t label_c
   if (r.contrast_floor_q8 < 1 || r.contrast_floor_q8 > 256) {
     return badRegister("CONTRAST_FLOOR_Q8", r.contrast_floor_q8, "not 1 .. 256");
   }
+  if (r.kirsch_mode > 1) return badRegister("KIRSCH_MODE", r.kirsch_mode, "not 0 (thesis) or 1 (symmetric)");
   if (label_capacity > 0x7FFFFFFFu || segment_capacity > 0x7FFFFFFFu) {
     return Status::Error(StatusCode::kInvalidArgument, "segmenter capacity above 2^31 - 1");
   }
@@ -87,6 +89,7 @@ Status frontEndOptionsFromRegisters(const FrontEndRegisters& r, uint32_t label_c
   o.segmenter.min_pixels = static_cast<int>(r.min_pixels);
   o.binarize.shadow_floor_q8 = static_cast<uint16_t>(r.shadow_floor_q8);
   o.binarize.contrast_floor_q8 = static_cast<uint16_t>(r.contrast_floor_q8);
+  o.kirsch.symmetric = r.kirsch_mode == 1;
   o.segmenter.label_capacity = static_cast<int>(label_capacity);
   o.segmenter.segment_capacity = static_cast<int>(segment_capacity);
   Status st = checkBinarizeOptions(o.binarize);

@@ -219,7 +219,7 @@ Status runSyntheticBench(const BenchConfig& config, BenchResult* result) {
 
   std::unique_ptr<Detector> ravven;
   if (config.run_ravven) {
-    DetectorOptions o;
+    DetectorOptions o = config.ravven_options;
     o.default_tag_size_m = config.dataset.tag_size_m;
     const Status st = Detector::create(o, &ravven);
     if (!st.ok()) return st;
@@ -640,8 +640,8 @@ void compareExpected(const std::vector<Detection>& dets,
   p->unmatched = static_cast<int>(std::count(used.begin(), used.end(), false));
 }
 
-bool runPeer(const std::string& dir, std::vector<PeerImage>* images, std::ostream& out,
-             std::ostream& err) {
+bool runPeer(const std::string& dir, const DetectorOptions& ravven_options, std::vector<PeerImage>* images,
+             std::ostream& out, std::ostream& err) {
   std::vector<std::string> paths;
   std::error_code ec;
   for (const auto& sub : fs::directory_iterator(dir, ec)) {
@@ -660,7 +660,7 @@ bool runPeer(const std::string& dir, std::vector<PeerImage>* images, std::ostrea
   if (paths.empty()) return true;
 
   std::unique_ptr<Detector> ravven;
-  Status st = Detector::create(DetectorOptions(), &ravven);
+  Status st = Detector::create(ravven_options, &ravven);
   if (!st.ok()) {
     err << kTool << ": " << st.toString() << "\n";
     return false;
@@ -803,8 +803,8 @@ cv::Mat transformPhoto(const cv::Mat& photo, const PhotoVariant& v, std::vector<
   return g;
 }
 
-bool runPhotoVariants(const std::string& dir, std::vector<PeerImage>* variants, std::ostream& out,
-                      std::ostream& err) {
+bool runPhotoVariants(const std::string& dir, const DetectorOptions& ravven_options, std::vector<PeerImage>* variants,
+                      std::ostream& out, std::ostream& err) {
   const std::string folder = (fs::path(dir) / "apriltag-test").string();
   std::vector<std::pair<cv::Mat, std::vector<sim::TagGroundTruth>>> photos;
   std::error_code ec;
@@ -825,7 +825,7 @@ bool runPhotoVariants(const std::string& dir, std::vector<PeerImage>* variants, 
       << " expected tags; found = right id and corners within " << kMatchTolerancePx
       << " px of the expected file (in the photos' own pixels), summed over the photos; ms = total\n";
   std::unique_ptr<Detector> ravven;
-  Status st = Detector::create(DetectorOptions(), &ravven);
+  Status st = Detector::create(ravven_options, &ravven);
   std::vector<std::unique_ptr<AprilTag3Detector>> at3(2);
   for (int k = 0; k < 2 && st.ok(); ++k) {
     AprilTag3Options o;
@@ -1359,6 +1359,7 @@ struct Args {
   std::string out_dir;
   bool callgrind = false;
   bool quick = false;
+  bool symmetric_kirsch = false;
   bool help = false;
   std::string child_run, child_dir;
 };
@@ -1366,7 +1367,7 @@ struct Args {
 void printUsage(std::ostream& os) {
   os << "usage: bench [--frames-per-bin N] [--distractors-per-kind N] [--seed S] [--peer DIR | "
         "--no-peer]\n"
-        "             [--out DIR] [--callgrind] [--quick]\n"
+        "             [--out DIR] [--callgrind] [--quick] [--symmetric-kirsch]\n"
         "Runs the fused ravven Detector and AprilTag 3 (decimate 1 and 2, one thread, refine_edges "
         "on) on\n"
         "the same frames: the seeded synthetic set with ground truth (sim/dataset.h), then the "
@@ -1389,7 +1390,9 @@ void printUsage(std::ostream& os) {
         "frames)\n"
         "  --quick                  a small set ("
      << kQuickFramesPerBin << " frames per cell, " << kQuickDistractorsPerKind
-     << " per distractor kind), about 20 s\n";
+     << " per distractor kind), about 20 s\n"
+        "  --symmetric-kirsch       ravven with KirschOptions::symmetric (each plane the larger of its\n"
+        "                           mask and the opposite one)\n";
 }
 
 bool parseInt(const std::string& s, int lo, int hi, int* v) {
@@ -1448,6 +1451,8 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* why) {
       a->callgrind = true;
     } else if (arg == "--quick") {
       a->quick = true;
+    } else if (arg == "--symmetric-kirsch") {
+      a->symmetric_kirsch = true;
     } else if (arg == "--callgrind-child") {
       if (!value(&a->child_run) || !value(&a->child_dir)) return false;
     } else {
@@ -1492,6 +1497,7 @@ int runBenchTool(int argc, char** argv, std::ostream& out, std::ostream& err) {
 
     BenchConfig cfg;
     cfg.dataset.seed = a.seed;
+    cfg.ravven_options.front_end.kirsch.symmetric = a.symmetric_kirsch;
     cfg.dataset.frames_per_bin = a.frames_per_bin > 0
                                      ? a.frames_per_bin
                                      : (a.quick ? kQuickFramesPerBin : kDefaultFramesPerBin);
@@ -1513,7 +1519,9 @@ int runBenchTool(int argc, char** argv, std::ostream& out, std::ostream& err) {
     if (!a.no_peer) {
       const std::string dir = a.peer_given ? a.peer_dir : kDefaultPeerDir;
       if (fs::is_directory(dir, ec)) {
-        if (!runPeer(dir, &peer, out, err) || !runPhotoVariants(dir, &peer, out, err)) return 1;
+        if (!runPeer(dir, cfg.ravven_options, &peer, out, err) ||
+            !runPhotoVariants(dir, cfg.ravven_options, &peer, out, err))
+          return 1;
       } else {
         out << "\n== peer photos: " << dir << " not found (relative to "
             << fs::current_path(ec).string() << "), skipped\n";

@@ -83,6 +83,9 @@ struct DetectorRun {
 struct BenchConfig {
   sim::DatasetSpec dataset;
   bool run_ravven = true;
+  // ravven's options (the default_tag_size_m is the dataset's); `bench --symmetric-kirsch` sets
+  // front_end.kirsch.symmetric.
+  DetectorOptions ravven_options;
   std::vector<float> apriltag3_decimates = {1.0f, 2.0f};
   // Receives "[bench] i/n frames" lines about every 5 %; null = quiet.
   std::ostream* progress = nullptr;

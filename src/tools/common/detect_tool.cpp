@@ -36,6 +36,7 @@ struct Args {
   int repeat = 1;
   int threads = 1;
   int decimate = -1;  // --decimate N; -1: each backend's default
+  bool symmetric_kirsch = false;
   bool json = false;
   bool help = false;
   std::string annotate_dir;  // --annotate DIR: a picture of the detections per image
@@ -44,7 +45,7 @@ struct Args {
 void printUsage(std::ostream& os) {
   os << "usage: detect [--family F]... [--backend ravven|apriltag3] [--camera fx,fy,cx,cy[,k1,k2,p1,p2,k3]]\n"
         "              [--tag-size M] [--max-hamming N] [--repeat N] [--threads N] [--decimate N] [--json]\n"
-        "              [--annotate DIR]\n"
+        "              [--annotate DIR] [--symmetric-kirsch]\n"
         "              IMAGE...\n"
         "  One line per detection: FILE ID HAMMING MARGIN x0 y0 x1 y1 x2 y2 x3 y3 [tx ty tz qx qy qz qw]\n"
         "  (corners as AprilTag 3's p[0..3]: pixel centres at +0.5; pose with --camera and --tag-size).\n"
@@ -54,6 +55,7 @@ void printUsage(std::ostream& os) {
         "  --decimate N: ravven: 0 (default) decimates only images above 2048x2048, by the smallest\n"
         "  factor that fits; 1..8 always by N (quads are refined and decoded on the full image either way);\n"
         "  apriltag3: its quad_decimate (default 1 here).\n"
+        "  --symmetric-kirsch: ravven's Kirsch planes the same in every orientation (KirschOptions).\n"
         "  Families: ";
   const auto names = TagFamily::knownNames();
   for (std::size_t i = 0; i < names.size(); ++i) os << (i ? ", " : "") << names[i];
@@ -129,6 +131,8 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* error) {
         return false;
       }
       a->threads = static_cast<int>(n);
+    } else if (opt == "--symmetric-kirsch") {
+      a->symmetric_kirsch = true;
     } else if (opt == "--decimate") {
       if (!value(&v)) return false;
       char* end = nullptr;
@@ -264,6 +268,7 @@ int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
     o.default_tag_size_m = a.tag_size;
     o.front_end.threads = o.quads.threads = a.threads;
     if (a.decimate >= 0) o.decimate = a.decimate;
+    o.front_end.kirsch.symmetric = a.symmetric_kirsch;
     st = Detector::create(o, &ravven);
   } else {
     AprilTag3Options o;

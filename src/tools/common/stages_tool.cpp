@@ -70,6 +70,8 @@ void printUsage(std::ostream& os) {
         "  --shadow-floor F          shadow compensation: the low threshold of a tile darker than\n"
         "                            the frame's whites falls with its light, to F at most\n"
         "                            (default 0.5; 1 = off, the frame's thresholds everywhere)\n"
+        "  --symmetric-kirsch        each Kirsch plane the larger of its mask and the opposite one\n"
+        "                            (default: the thesis's one-sided |N|, |NW|, |W|, |SW|)\n"
         "  --contrast-floor F        contrast compensation: the magnitude gate falls with the\n"
         "                            frame's gray range, to F x t-mag at most (default 0.25; 1 = off)\n"
         "  --no-polarity             0/1 planes instead of one value per edge polarity\n"
@@ -216,6 +218,8 @@ bool parseArgs(int argc, char** argv, Args* args, std::string* error) {
         return false;
       }
       args->options.binarize.shadow_floor_q8 = static_cast<uint16_t>(std::lround(d * 256));
+    } else if (opt == "--symmetric-kirsch") {
+      args->options.kirsch.symmetric = true;
     } else if (opt == "--contrast-floor") {
       std::string v;
       double d = 0.0;
@@ -233,6 +237,7 @@ bool parseArgs(int argc, char** argv, Args* args, std::string* error) {
       args->options.binarize.split_polarity = false;
       args->options.binarize.shadow_floor_q8 = 256;
       args->options.binarize.contrast_floor_q8 = 256;
+      args->options.kirsch.symmetric = false;
     } else if (opt == "--repeat") {
       std::string v;
       int n = 0;
