@@ -1,5 +1,5 @@
 // Stage 3 `kirsch`: |N|, |NW|, |W|, |SW| compass responses (thesis 4.3.4.1, Fig. 4.12, 5.4.1),
-// by default symmetric (each with its opposite mask, KirschOptions).
+// optionally symmetric (each with its opposite mask, KirschOptions).
 #include "ravven_tag/parallel.h"
 #include "ravven_tag/kirsch.h"
 

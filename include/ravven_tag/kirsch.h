@@ -19,17 +19,18 @@ extern const std::array<std::array<int, 9>, kNumDirections> kKirschMasks;
 
 struct KirschOptions {
   // Symmetric responses (our fix; false = the thesis). The thesis takes |mask_d (*) gray| for the
-  // four masks N, NW, W, SW, each of which weights one side of its axis: for a step edge the
-  // response is 15 x the step one pixel on the mask's side of it and 9 x on the other, so the
-  // band a plane marks sits half a pixel towards the N (NW, W, SW) side of a dark-above edge and
-  // half a pixel the other way for a bright-above one. Which of a tag's edges merge with a
-  // neighbour's then depends on which way up the camera is: AprilTag 3's photos rotated by 180
-  // degrees gave binary planes that differ in half of their set pixels, and 41 to 46 of their 47
-  // tags in the four orientations (AprilTag 3: 45 in each). true: plane d holds
-  // max(|mask_d (*) gray|, |opposite mask (*) gray|) (N with S, NW with SE, W with E, SW with
-  // NE), the same for both polarities, so the planes of a rotated image are the rotated planes.
+  // four masks N, NW, W, SW, each of which weights one side of its axis: for a step edge |N| is
+  // 15 x the step on the pixel just below the edge (the 5-cells above it all on the other side)
+  // and 9 x on the pixel just above, whatever the polarity, so the band the N plane marks sits
+  // half a pixel below every edge (NW, W, SW: towards SE, E, NE). In the scene's frame that side
+  // turns with the camera, and which of a tag's edges merge with a neighbour's changes with it:
+  // AprilTag 3's photos rotated by 180 degrees gave binary planes that differ in half of their
+  // set pixels, and 41 to 45 of their 47 tags in the four orientations (AprilTag 3: 45 in each).
+  // true: plane d holds max(|mask_d (*) gray|, |opposite mask (*) gray|) (N with S, NW with SE,
+  // W with E, SW with NE), so the planes of a rotated image are the rotated planes.
   // Four more 3x3 sums of the same neighbourhood per pixel, no new window. Default false (the
-  // thesis): on the upright photos the one-sided planes find one tag more (README "Kirsch").
+  // thesis): on the upright photos the one-sided planes find one tag more (README "Kirsch
+  // symmetry").
   bool symmetric = false;
 };
 
