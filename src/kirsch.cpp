@@ -3,6 +3,7 @@
 #include "ravven_tag/parallel.h"
 #include "ravven_tag/kirsch.h"
 
+#include <algorithm>
 #include <cstdlib>
 #include <cstring>
 
@@ -29,51 +30,63 @@ const std::array<std::array<int, 9>, kNumDirections> kKirschMasks = {{
 
 namespace {
 
-// One interior row. Why 8A - 3T: with T the sum of all eight neighbours and A the sum of the three
-// cells weighted 5, the mask is 5A - 3(T - A). Like the thesis's two-multiplier factorization,
-// but one neighbourhood sum is shared by all four directions. Why int16: T <= 2040, so 8A and 3T
-// are <= 6120 and 8A - 3T = 5A - 3(T - A) lies in [-3825, 3825]; 16-bit lanes hold every
-// intermediate exactly, twice the lanes of int.
+// The 3x3 neighbourhood of pixel x of the middle row b (rows a above, c below), as the eight
+// compass masks need it. Why 8A - 3T: with T the sum of all eight neighbours and A the sum of the
+// three cells a mask weights 5, the mask is 5A - 3(T - A). Like the thesis's two-multiplier
+// factorization, but one neighbourhood sum is shared by all directions. Why int16: T <= 2040, so
+// 8A and 3T are <= 6120 and 8A - 3T = 5A - 3(T - A) lies in [-3825, 3825]; 16-bit lanes hold
+// every intermediate exactly, twice the lanes of int. Inlined into the row kernels (each its own
+// SIMD clones); the sums a kernel does not use are not computed.
+struct KirschCell {
+  int16_t t3;                     // 3 T
+  int16_t n, nw, w, sw;           // A of the thesis's four masks
+  int16_t s, se, e, ne;           // A of the opposite ones
+};
+__attribute__((always_inline)) inline KirschCell kirschCell(const uint8_t* a, const uint8_t* b, const uint8_t* c,
+                                                            int x) {
+  const int16_t al = a[x - 1], am = a[x], ar = a[x + 1];
+  const int16_t bl = b[x - 1], br = b[x + 1];
+  const int16_t cl = c[x - 1], cm = c[x], cr = c[x + 1];
+  KirschCell k;
+  k.t3 = static_cast<int16_t>(3 * (al + am + ar + bl + br + cl + cm + cr));
+  k.n = static_cast<int16_t>(al + am + ar), k.nw = static_cast<int16_t>(al + am + bl);
+  k.w = static_cast<int16_t>(al + bl + cl), k.sw = static_cast<int16_t>(bl + cl + cm);
+  k.s = static_cast<int16_t>(cl + cm + cr), k.se = static_cast<int16_t>(cm + cr + br);
+  k.e = static_cast<int16_t>(ar + br + cr), k.ne = static_cast<int16_t>(am + ar + br);
+  return k;
+}
+// |8A - 3T|
+inline uint16_t kirschMagnitude(int16_t a, int16_t t3) {
+  const int16_t v = static_cast<int16_t>(8 * a - t3);
+  return static_cast<uint16_t>(v < 0 ? -v : v);
+}
+
+// One interior row, the thesis's one-sided planes.
 RAVVEN_SIMD_CLONES
 void kirschRow(const uint8_t* __restrict a, const uint8_t* __restrict b, const uint8_t* __restrict c, int n,
                uint16_t* __restrict on, uint16_t* __restrict onw, uint16_t* __restrict ow,
                uint16_t* __restrict osw) {
   for (int x = 1; x <= n; ++x) {
-    const int16_t al = a[x - 1], am = a[x], ar = a[x + 1];
-    const int16_t bl = b[x - 1], br = b[x + 1];
-    const int16_t cl = c[x - 1], cm = c[x], cr = c[x + 1];
-    const int16_t t3 = static_cast<int16_t>(3 * (al + am + ar + bl + br + cl + cm + cr));
-    const int16_t vn = static_cast<int16_t>(8 * (al + am + ar) - t3);
-    const int16_t vnw = static_cast<int16_t>(8 * (al + am + bl) - t3);
-    const int16_t vw = static_cast<int16_t>(8 * (al + bl + cl) - t3);
-    const int16_t vsw = static_cast<int16_t>(8 * (bl + cl + cm) - t3);
-    on[x] = static_cast<uint16_t>(vn < 0 ? -vn : vn);
-    onw[x] = static_cast<uint16_t>(vnw < 0 ? -vnw : vnw);
-    ow[x] = static_cast<uint16_t>(vw < 0 ? -vw : vw);
-    osw[x] = static_cast<uint16_t>(vsw < 0 ? -vsw : vsw);
+    const KirschCell k = kirschCell(a, b, c, x);
+    on[x] = kirschMagnitude(k.n, k.t3);
+    onw[x] = kirschMagnitude(k.nw, k.t3);
+    ow[x] = kirschMagnitude(k.w, k.t3);
+    osw[x] = kirschMagnitude(k.sw, k.t3);
   }
 }
 
-// The symmetric responses (KirschOptions::symmetric): each plane the larger magnitude of its mask
-// and the opposite one, with the same shared neighbourhood sum.
+// One interior row, symmetric (KirschOptions::symmetric): each plane the larger magnitude of its
+// mask and the opposite one.
 RAVVEN_SIMD_CLONES
 void kirschRowSymmetric(const uint8_t* __restrict a, const uint8_t* __restrict b, const uint8_t* __restrict c,
                         int n, uint16_t* __restrict on, uint16_t* __restrict onw, uint16_t* __restrict ow,
                         uint16_t* __restrict osw) {
   for (int x = 1; x <= n; ++x) {
-    const int16_t al = a[x - 1], am = a[x], ar = a[x + 1];
-    const int16_t bl = b[x - 1], br = b[x + 1];
-    const int16_t cl = c[x - 1], cm = c[x], cr = c[x + 1];
-    const int16_t t3 = static_cast<int16_t>(3 * (al + am + ar + bl + br + cl + cm + cr));
-    const auto mag = [t3](int s1, int s2) {
-      const int16_t v1 = static_cast<int16_t>(8 * s1 - t3), v2 = static_cast<int16_t>(8 * s2 - t3);
-      const int16_t m1 = v1 < 0 ? static_cast<int16_t>(-v1) : v1, m2 = v2 < 0 ? static_cast<int16_t>(-v2) : v2;
-      return static_cast<uint16_t>(m1 > m2 ? m1 : m2);
-    };
-    on[x] = mag(al + am + ar, cl + cm + cr);    // N, S
-    onw[x] = mag(al + am + bl, cm + cr + br);   // NW, SE
-    ow[x] = mag(al + bl + cl, ar + br + cr);    // W, E
-    osw[x] = mag(bl + cl + cm, am + ar + br);   // SW, NE
+    const KirschCell k = kirschCell(a, b, c, x);
+    on[x] = std::max(kirschMagnitude(k.n, k.t3), kirschMagnitude(k.s, k.t3));
+    onw[x] = std::max(kirschMagnitude(k.nw, k.t3), kirschMagnitude(k.se, k.t3));
+    ow[x] = std::max(kirschMagnitude(k.w, k.t3), kirschMagnitude(k.e, k.t3));
+    osw[x] = std::max(kirschMagnitude(k.sw, k.t3), kirschMagnitude(k.ne, k.t3));
   }
 }
 

@@ -56,14 +56,14 @@ int fittingDecimation(int width, int height) {
   return 0;
 }
 
-Status checkFrameSize(int width, int height) {
+Status checkFrameSize(int width, int height, bool upper_limit) {
   if (width < kMinImageSide || height < kMinImageSide) {
     return Status::Error(StatusCode::kImageTooSmall,
                          std::to_string(width) + "x" + std::to_string(height) +
                              " is below the minimum of " + std::to_string(kMinImageSide) + "x" +
                              std::to_string(kMinImageSide));
   }
-  if (width > kMaxImageWidth || height > kMaxImageHeight) {
+  if (upper_limit && (width > kMaxImageWidth || height > kMaxImageHeight)) {
     return Status::Error(StatusCode::kImageTooLarge,
                          std::to_string(width) + "x" + std::to_string(height) +
                              " is above the maximum of " + std::to_string(kMaxImageWidth) + "x" +

@@ -19,6 +19,13 @@ using namespace ravven_tag;
 
 namespace {
 
+// Sum over the four corners of the squared distance to the truth (for corner RMS).
+double squaredCornerError(const Detection& d, const sim::TagGroundTruth& t) {
+  double sq = 0;
+  for (int k = 0; k < 4; ++k) sq += std::pow(d.p[k].x - t.corners[k].x, 2) + std::pow(d.p[k].y - t.corners[k].y, 2);
+  return sq;
+}
+
 double cornerError(const Detection& d, const sim::TagGroundTruth& t) {
   double worst = 0;
   for (int i = 0; i < 4; ++i) worst = std::max(worst, std::hypot(d.p[i].x - t.corners[i].x, d.p[i].y - t.corners[i].y));
@@ -53,7 +60,7 @@ TEST(Detector, DemoSceneAllTagsWithCorrectCornersAndPose) {
       ++found;
       const double e = cornerError(d, t);
       EXPECT_LT(e, 1.0) << "tag " << t.id;
-      for (int k = 0; k < 4; ++k) sq += std::pow(d.p[k].x - t.corners[k].x, 2) + std::pow(d.p[k].y - t.corners[k].y, 2);
+      sq += squaredCornerError(d, t);
       ASSERT_TRUE(r.pose_status[i].ok()) << r.pose_status[i].toString();
       const auto& p = r.poses[i];
       EXPECT_NEAR(p.t[0], t.tvec[0], 0.02 * t.tvec[2]);
@@ -63,7 +70,7 @@ TEST(Detector, DemoSceneAllTagsWithCorrectCornersAndPose) {
     for (const auto& d : at3) {
       if (d.id != t.id) continue;
       ++found_at3;
-      for (int k = 0; k < 4; ++k) sq_at3 += std::pow(d.p[k].x - t.corners[k].x, 2) + std::pow(d.p[k].y - t.corners[k].y, 2);
+      sq_at3 += squaredCornerError(d, t);
     }
   }
   std::printf("[detector] demo scene: ravven %d/%zu tags (corner RMS %.3f px, %zu detections), AprilTag 3 %d (corner RMS %.3f px)\n",
@@ -232,7 +239,7 @@ TEST(Detector, LargeImageIsDecimatedAndKeepsFullResolutionCorners) {
       if (d.id != t.id) continue;
       ++found;
       EXPECT_LT(cornerError(d, t), 1.5) << "tag " << t.id;  // 0.5 px of the 752 x 480 scene
-      for (int k = 0; k < 4; ++k) sq += std::pow(d.p[k].x - t.corners[k].x, 2) + std::pow(d.p[k].y - t.corners[k].y, 2);
+      sq += squaredCornerError(d, t);
       ASSERT_TRUE(r.pose_status[i].ok()) << r.pose_status[i].toString();
       EXPECT_NEAR(r.poses[i].t[0], t.tvec[0], 0.02 * t.tvec[2]);
       EXPECT_NEAR(r.poses[i].t[1], t.tvec[1], 0.02 * t.tvec[2]);
@@ -241,7 +248,7 @@ TEST(Detector, LargeImageIsDecimatedAndKeepsFullResolutionCorners) {
     for (const auto& d : at3) {
       if (d.id != t.id) continue;
       ++found_at3;
-      for (int k = 0; k < 4; ++k) sq_at3 += std::pow(d.p[k].x - t.corners[k].x, 2) + std::pow(d.p[k].y - t.corners[k].y, 2);
+      sq_at3 += squaredCornerError(d, t);
     }
   }
   const double rms = std::sqrt(sq / std::max(1, 4 * found)), rms_at3 = std::sqrt(sq_at3 / std::max(1, 4 * found_at3));

@@ -60,6 +60,9 @@ double maxCornerError(const std::array<Point2d, 4>& a, const std::array<Point2d,
 
 cv::Mat readGray(const std::string& path) { return cv::imread(path, cv::IMREAD_GRAYSCALE); }
 
+// AprilTag 3's regression photos in apriltag-test/ (each with its expected file).
+const char* const kRegressionPhotos[] = {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"};
+
 ImageView<const uint8_t> viewOf(const cv::Mat& m) { return ImageView<const uint8_t>(m.data, m.cols, m.rows, m.step); }
 
 }  // namespace
@@ -73,14 +76,14 @@ ImageView<const uint8_t> viewOf(const cv::Mat& m) { return ImageView<const uint8
 // that it can only go up.
 TEST(Golden, AprilTagRegressionPhotos) {
   const std::string dir = kPeer + "/apriltag-test";
-  if (!exists(dir + "/33369213973_9d9bb4cc96_c.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  if (!exists(dir + "/" + kRegressionPhotos[0] + ".txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
   std::unique_ptr<Detector> det;
   ASSERT_TRUE(Detector::create(DetectorOptions(), &det).ok());
   std::unique_ptr<AprilTag3Detector> ref;
   ASSERT_TRUE(AprilTag3Detector::create(AprilTag3Options(), &ref).ok());
   int at3_found = 0, ours_of_at3 = 0, ours_total = 0, expected_total = 0, beyond = 0;
   double worst = 0, worst_small = 0;
-  for (const char* stem : {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
+  for (const char* stem : kRegressionPhotos) {
     const auto expected = readAprilTagExpected(dir + "/" + stem + ".txt");
     const cv::Mat gray = readGray(dir + "/" + stem + ".jpg");
     ASSERT_FALSE(gray.empty()) << stem;
@@ -144,7 +147,7 @@ TEST(Golden, AprilTagRegressionPhotos) {
 // the 13-20 px ones, where AprilTag 3 is up to 1.5 px off too).
 TEST(Golden, AprilTagRegressionPhotosUpscaled) {
   const std::string dir = kPeer + "/apriltag-test";
-  if (!exists(dir + "/33369213973_9d9bb4cc96_c.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  if (!exists(dir + "/" + kRegressionPhotos[0] + ".txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
   std::unique_ptr<Detector> det;
   ASSERT_TRUE(Detector::create(DetectorOptions(), &det).ok());
   std::unique_ptr<AprilTag3Detector> ref;
@@ -152,7 +155,7 @@ TEST(Golden, AprilTagRegressionPhotosUpscaled) {
   for (const int scale : {2, 3}) {
     int ours = 0, theirs = 0;
     double worst = 0, worst_small = 0;
-    for (const char* stem : {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
+    for (const char* stem : kRegressionPhotos) {
       const cv::Mat photo = readGray(dir + "/" + stem + ".jpg");
       ASSERT_FALSE(photo.empty()) << stem;
       cv::Mat big;
@@ -193,7 +196,7 @@ TEST(Golden, AprilTagRegressionPhotosUpscaled) {
 // shadowed side of a box in 34139872896) and more than without the compensation.
 TEST(Golden, AprilTagRegressionPhotosDarkAndLowContrast) {
   const std::string dir = kPeer + "/apriltag-test";
-  if (!exists(dir + "/33369213973_9d9bb4cc96_c.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  if (!exists(dir + "/" + kRegressionPhotos[0] + ".txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
   DetectorOptions off;
   off.front_end.binarize.contrast_floor_q8 = 256;
   std::unique_ptr<Detector> det, det_off;
@@ -207,7 +210,7 @@ TEST(Golden, AprilTagRegressionPhotosDarkAndLowContrast) {
   } looks[] = {{"dark (x0.3)", 0.3, 0}, {"low contrast (x0.35 + 90)", 0.35, 90}};
   for (const auto& look : looks) {
     int ours = 0, ours_off = 0, theirs = 0;
-    for (const char* stem : {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
+    for (const char* stem : kRegressionPhotos) {
       cv::Mat g = readGray(dir + "/" + stem + ".jpg");
       ASSERT_FALSE(g.empty()) << stem;
       g.convertTo(g, CV_8U, look.gain, look.offset);
@@ -240,7 +243,7 @@ TEST(Golden, AprilTagRegressionPhotosDarkAndLowContrast) {
 // between orientations.
 TEST(Golden, AprilTagRegressionPhotosInFourOrientations) {
   const std::string dir = kPeer + "/apriltag-test";
-  if (!exists(dir + "/33369213973_9d9bb4cc96_c.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  if (!exists(dir + "/" + kRegressionPhotos[0] + ".txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
   std::unique_ptr<AprilTag3Detector> ref;
   ASSERT_TRUE(AprilTag3Detector::create(AprilTag3Options(), &ref).ok());
   std::map<bool, std::vector<int>> counts;
@@ -253,7 +256,7 @@ TEST(Golden, AprilTagRegressionPhotosInFourOrientations) {
     for (const int rotation : {-1, static_cast<int>(cv::ROTATE_90_CLOCKWISE), static_cast<int>(cv::ROTATE_180),
                                static_cast<int>(cv::ROTATE_90_COUNTERCLOCKWISE)}) {
       int ours = 0, at3_count = 0;
-      for (const char* stem : {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
+      for (const char* stem : kRegressionPhotos) {
         const cv::Mat photo = readGray(dir + "/" + stem + ".jpg");
         ASSERT_FALSE(photo.empty()) << stem;
         cv::Mat g = photo;

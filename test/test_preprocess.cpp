@@ -67,6 +67,8 @@ TEST(Preprocess, BadInput) {
   EXPECT_EQ(checkFrameSize(0, 0).code, StatusCode::kImageTooSmall);
   EXPECT_EQ(checkFrameSize(4000, 3000).code, StatusCode::kImageTooLarge);
   EXPECT_TRUE(checkFrameSize(752, 480).ok());
+  EXPECT_TRUE(checkFrameSize(4000, 3000, false).ok());  // no upper limit (the fused Detector)
+  EXPECT_EQ(checkFrameSize(3, 3, false).code, StatusCode::kImageTooSmall);
   PixelFormat f;
   EXPECT_TRUE(parsePixelFormat("bgr8", &f));
   EXPECT_EQ(f, PixelFormat::kBgr8);

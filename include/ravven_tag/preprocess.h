@@ -23,8 +23,10 @@ struct PreprocessOptions {
   GrayMode gray_mode = GrayMode::kShiftAdd;
 };
 
-// Checks the frame size against kMinImageSide / kMaxImageWidth / kMaxImageHeight.
-Status checkFrameSize(int width, int height);
+// Checks the frame size against kMinImageSide and, with `upper_limit`, kMaxImageWidth /
+// kMaxImageHeight (the front end's; false for the fused Detector, which decimates larger images,
+// and libapriltag, which has no limit).
+Status checkFrameSize(int width, int height, bool upper_limit = true);
 
 // in: width x height pixels; for rgb8/bgr8 a row holds 3 * width bytes and in.stride >= 3 * width
 // (in.width is the pixel count, not the byte count). gray must have the same width and height.

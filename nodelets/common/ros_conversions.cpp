@@ -20,8 +20,7 @@ Status imageView(const sensor_msgs::Image& msg, PixelFormat* format, ImageView<c
   if (msg.width == 0 || msg.height == 0 || msg.data.empty())
     return Status::Error(StatusCode::kInvalidArgument, "empty image (" + std::to_string(msg.width) + "x" +
                                                            std::to_string(msg.height) + ")");
-  const int w = static_cast<int>(msg.width), h = static_cast<int>(msg.height);
-  Status st = front_end_limits || w < kMinImageSide || h < kMinImageSide ? checkFrameSize(w, h) : Status::Ok();
+  Status st = checkFrameSize(static_cast<int>(msg.width), static_cast<int>(msg.height), front_end_limits);
   if (!st.ok()) return st;
   const std::size_t bpp = *format == PixelFormat::kMono8 ? 1 : 3;
   if (msg.step < msg.width * bpp)

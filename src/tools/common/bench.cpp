@@ -640,6 +640,21 @@ void compareExpected(const std::vector<Detection>& dets,
   p->unmatched = static_cast<int>(std::count(used.begin(), used.end(), false));
 }
 
+// The photo sections' detectors: ravven with `ravven_options`, AprilTag 3 at decimate 1 and 2.
+Status createPhotoDetectors(const DetectorOptions& ravven_options, std::unique_ptr<Detector>* ravven,
+                            std::vector<std::unique_ptr<AprilTag3Detector>>* at3) {
+  Status st = Detector::create(ravven_options, ravven);
+  at3->clear();
+  for (float dec : {1.0f, 2.0f}) {
+    if (!st.ok()) break;
+    AprilTag3Options o;
+    o.quad_decimate = dec;
+    at3->emplace_back();
+    st = AprilTag3Detector::create(o, &at3->back());
+  }
+  return st;
+}
+
 bool runPeer(const std::string& dir, const DetectorOptions& ravven_options, std::vector<PeerImage>* images,
              std::ostream& out, std::ostream& err) {
   std::vector<std::string> paths;
@@ -660,22 +675,11 @@ bool runPeer(const std::string& dir, const DetectorOptions& ravven_options, std:
   if (paths.empty()) return true;
 
   std::unique_ptr<Detector> ravven;
-  Status st = Detector::create(ravven_options, &ravven);
+  std::vector<std::unique_ptr<AprilTag3Detector>> at3;
+  Status st = createPhotoDetectors(ravven_options, &ravven, &at3);
   if (!st.ok()) {
     err << kTool << ": " << st.toString() << "\n";
     return false;
-  }
-  std::vector<std::unique_ptr<AprilTag3Detector>> at3;
-  for (float dec : {1.0f, 2.0f}) {
-    AprilTag3Options o;
-    o.quad_decimate = dec;
-    std::unique_ptr<AprilTag3Detector> d;
-    st = AprilTag3Detector::create(o, &d);
-    if (!st.ok()) {
-      err << kTool << ": " << st.toString() << "\n";
-      return false;
-    }
-    at3.push_back(std::move(d));
   }
   for (const std::string& path : paths) {
     cv::Mat gray;
@@ -825,13 +829,8 @@ bool runPhotoVariants(const std::string& dir, const DetectorOptions& ravven_opti
       << " expected tags; found = right id and corners within " << kMatchTolerancePx
       << " px of the expected file (in the photos' own pixels), summed over the photos; ms = total\n";
   std::unique_ptr<Detector> ravven;
-  Status st = Detector::create(ravven_options, &ravven);
-  std::vector<std::unique_ptr<AprilTag3Detector>> at3(2);
-  for (int k = 0; k < 2 && st.ok(); ++k) {
-    AprilTag3Options o;
-    o.quad_decimate = static_cast<float>(k + 1);
-    st = AprilTag3Detector::create(o, &at3[k]);
-  }
+  std::vector<std::unique_ptr<AprilTag3Detector>> at3;
+  Status st = createPhotoDetectors(ravven_options, &ravven, &at3);
   if (!st.ok()) {
     err << kTool << ": " << st.toString() << "\n";
     return false;
@@ -841,15 +840,18 @@ bool runPhotoVariants(const std::string& dir, const DetectorOptions& ravven_opti
   for (const PhotoVariant& v : kPhotoVariants) {
     PeerImage img;
     img.path = std::string("apriltag-test, ") + v.name;
+    img.detectors.resize(3);
+    std::vector<double> mean_sum(3, 0.0);
     for (int k = 0; k < 3; ++k) {
-      PeerDetector sum;
-      sum.name = k == 0 ? "ravven" : apriltagName(static_cast<float>(k));
-      sum.has_expected = true;
-      double mean_sum = 0;
-      for (const auto& photo : photos) {
-        std::vector<sim::TagGroundTruth> expected = photo.second;
-        const cv::Mat g = transformPhoto(photo.first, v, &expected);
-        img.width = g.cols, img.height = g.rows;
+      img.detectors[k].name = k == 0 ? "ravven" : apriltagName(static_cast<float>(k));
+      img.detectors[k].has_expected = true;
+    }
+    for (const auto& photo : photos) {
+      std::vector<sim::TagGroundTruth> expected = photo.second;
+      const cv::Mat g = transformPhoto(photo.first, v, &expected);  // once for the three detectors
+      img.width = g.cols, img.height = g.rows;
+      for (int k = 0; k < 3; ++k) {
+        PeerDetector& sum = img.detectors[k];
         std::vector<Detection> dets;
         const auto t0 = Clock::now();
         if (k == 0) {
@@ -870,10 +872,12 @@ bool runPhotoVariants(const std::string& dir, const DetectorOptions& ravven_opti
         for (const Detection& d : dets) ++sum.ids[d.id];
         sum.expected += p.expected, sum.matched += p.matched, sum.unmatched += p.unmatched;
         sum.max_error_px = std::max(sum.max_error_px, p.max_error_px);
-        mean_sum += p.mean_error_px * p.matched;
+        mean_sum[k] += p.mean_error_px * p.matched;
       }
-      sum.mean_error_px = sum.matched > 0 ? mean_sum / sum.matched : 0;
-      img.detectors.push_back(sum);
+    }
+    for (int k = 0; k < 3; ++k) {
+      PeerDetector& sum = img.detectors[k];
+      sum.mean_error_px = sum.matched > 0 ? mean_sum[k] / sum.matched : 0;
     }
     out << "  " << std::left << std::setw(38) << v.name;
     for (const PeerDetector& p : img.detectors)

@@ -316,7 +316,7 @@ int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
         pose_status = std::move(r.pose_status);
       } else {
         // libapriltag has no upper size limit; the lower one is ours, for the same message.
-        st = px.cols < kMinImageSide || px.rows < kMinImageSide ? checkFrameSize(px.cols, px.rows) : Status::Ok();
+        st = checkFrameSize(px.cols, px.rows, false);
         if (st.ok()) st = at3->detect(ImageView<const uint8_t>(gray.data, gray.cols, gray.rows, gray.step), &dets);
         if (st.ok() && want_pose) {
           poses.assign(dets.size(), TagPose());

@@ -209,30 +209,24 @@ bool parseArgs(int argc, char** argv, Args* args, std::string* error) {
         return false;
       }
       args->options.binarize.orientation_gate_q13 = static_cast<int16_t>(std::lround(d * M_PI / 180.0 * kQ13One));
-    } else if (opt == "--shadow-floor") {
+    } else if (opt == "--shadow-floor" || opt == "--contrast-floor") {
+      // A compensation's floor, 1/256 .. 1 (1 = off), into its Q8 option.
       std::string v;
       double d = 0.0;
       if (!takeValue(&v)) return false;
       if (!parseDouble(v, &d) || d < 1.0 / 256 || d > 1.0) {
-        *error = "--shadow-floor must be a number in 0.004..1 (1 = off), not '" + v + "'";
+        *error = opt + " must be a number in 0.004..1 (1 = off), not '" + v + "'";
         return false;
       }
-      args->options.binarize.shadow_floor_q8 = static_cast<uint16_t>(std::lround(d * 256));
+      (opt == "--shadow-floor" ? args->options.binarize.shadow_floor_q8 : args->options.binarize.contrast_floor_q8) =
+          static_cast<uint16_t>(std::lround(d * 256));
     } else if (opt == "--symmetric-kirsch") {
       args->options.kirsch.symmetric = true;
-    } else if (opt == "--contrast-floor") {
-      std::string v;
-      double d = 0.0;
-      if (!takeValue(&v)) return false;
-      if (!parseDouble(v, &d) || d < 1.0 / 256 || d > 1.0) {
-        *error = "--contrast-floor must be a number in 0.004..1 (1 = off), not '" + v + "'";
-        return false;
-      }
-      args->options.binarize.contrast_floor_q8 = static_cast<uint16_t>(std::lround(d * 256));
     } else if (opt == "--no-polarity") {
       args->options.binarize.split_polarity = false;
     } else if (opt == "--faithful") {
-      // The thesis's planes: no orientation gate, no polarity split, the frame's thresholds.
+      // The thesis's planes: no orientation gate, no polarity split, the frame's thresholds and
+      // gate everywhere, one-sided Kirsch masks.
       args->options.binarize.orientation_gate_q13 = 0;
       args->options.binarize.split_polarity = false;
       args->options.binarize.shadow_floor_q8 = 256;
