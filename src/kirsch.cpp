@@ -36,27 +36,25 @@ namespace {
 // factorization, but one neighbourhood sum is shared by all directions. Why int16: T <= 2040, so
 // 8A and 3T are <= 6120 and 8A - 3T = 5A - 3(T - A) lies in [-3825, 3825]; 16-bit lanes hold
 // every intermediate exactly, twice the lanes of int. Inlined into the row kernels (each its own
-// SIMD clones); the sums a kernel does not use are not computed.
+// SIMD clones); the sums a kernel does not use are not computed. The types (3T in 16 bits, the A
+// sums promoted) are the ones the one-sided kernel had before it shared this: callgrind counts
+// the same instructions for computeKirsch (12.91 M over 9 flight frames).
 struct KirschCell {
-  int16_t t3;                     // 3 T
-  int16_t n, nw, w, sw;           // A of the thesis's four masks
-  int16_t s, se, e, ne;           // A of the opposite ones
+  int16_t t3;          // 3 T
+  int n, nw, w, sw;    // A of the thesis's four masks
+  int s, se, e, ne;    // A of the opposite ones
 };
 __attribute__((always_inline)) inline KirschCell kirschCell(const uint8_t* a, const uint8_t* b, const uint8_t* c,
                                                             int x) {
   const int16_t al = a[x - 1], am = a[x], ar = a[x + 1];
   const int16_t bl = b[x - 1], br = b[x + 1];
   const int16_t cl = c[x - 1], cm = c[x], cr = c[x + 1];
-  KirschCell k;
-  k.t3 = static_cast<int16_t>(3 * (al + am + ar + bl + br + cl + cm + cr));
-  k.n = static_cast<int16_t>(al + am + ar), k.nw = static_cast<int16_t>(al + am + bl);
-  k.w = static_cast<int16_t>(al + bl + cl), k.sw = static_cast<int16_t>(bl + cl + cm);
-  k.s = static_cast<int16_t>(cl + cm + cr), k.se = static_cast<int16_t>(cm + cr + br);
-  k.e = static_cast<int16_t>(ar + br + cr), k.ne = static_cast<int16_t>(am + ar + br);
-  return k;
+  return {static_cast<int16_t>(3 * (al + am + ar + bl + br + cl + cm + cr)),
+          al + am + ar, al + am + bl, al + bl + cl, bl + cl + cm,
+          cl + cm + cr, cm + cr + br, ar + br + cr, am + ar + br};
 }
-// |8A - 3T|
-inline uint16_t kirschMagnitude(int16_t a, int16_t t3) {
+// |8A - 3T|, in 16 bits as above.
+__attribute__((always_inline)) inline uint16_t kirschMagnitude(int a, int16_t t3) {
   const int16_t v = static_cast<int16_t>(8 * a - t3);
   return static_cast<uint16_t>(v < 0 ? -v : v);
 }
