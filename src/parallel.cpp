@@ -35,6 +35,9 @@
 #if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>
 #endif
+#if defined(__linux__)
+#include <sched.h>
+#endif
 
 namespace ravven_tag {
 namespace detail {
@@ -54,6 +57,50 @@ inline void cpuRelax() {
 #endif
 }
 
+// The CPU the calling thread runs on, -1 where unknown.
+inline int currentCpu() {
+#if defined(__linux__)
+  return sched_getcpu();
+#else
+  return -1;
+#endif
+}
+
+// A helper woken onto its caller's CPU shares that CPU with it, and its band runs after the
+// caller's instead of beside it. Linux does this to a thread woken after a few milliseconds
+// asleep (the wake-affine placement: measured on the 2-vCPU EPYC VM, a helper woken after 14 ms
+// landed on its caller's CPU in 66 of 74 jobs, and four 250 us stages took 2.0 ms instead of
+// 1.1 ms; a node at a camera's frame rate sleeps that long between frames). So a helper that
+// finds itself there narrows its affinity to the CPUs it started with less the caller's, which
+// moves it at once; on the next such job it widens again around the new caller CPU. Nothing
+// happens while the caller and the helpers run on different CPUs (one sched_getcpu per job).
+class CpuAvoider {
+ public:
+  CpuAvoider() {
+#if defined(__linux__)
+    CPU_ZERO(&allowed_);
+    ok_ = sched_getaffinity(0, sizeof(allowed_), &allowed_) == 0 && CPU_COUNT(&allowed_) > 1;
+#endif
+  }
+  void avoid(int caller_cpu) {
+#if defined(__linux__)
+    if (!ok_ || caller_cpu < 0 || caller_cpu >= CPU_SETSIZE || currentCpu() != caller_cpu) return;
+    if (!CPU_ISSET(caller_cpu, &allowed_)) return;
+    cpu_set_t set = allowed_;
+    CPU_CLR(caller_cpu, &set);
+    sched_setaffinity(0, sizeof(set), &set);  // a failure only leaves the placement as it was
+#else
+    (void)caller_cpu;
+#endif
+  }
+
+ private:
+#if defined(__linux__)
+  cpu_set_t allowed_;
+  bool ok_ = false;
+#endif
+};
+
 // Spins until done() or the time is up; returns done().
 template <typename Done>
 bool spinUntil(std::chrono::microseconds limit, const Done& done) {
@@ -67,8 +114,8 @@ bool spinUntil(std::chrono::microseconds limit, const Done& done) {
 }
 
 struct Job {
-  Job(int n_, int bands_, BandFunction fn_, const void* context_)
-      : fn(fn_), context(context_), n(n_), bands(bands_) {}
+  Job(int n_, int bands_, int helpers_, BandFunction fn_, const void* context_)
+      : fn(fn_), context(context_), n(n_), bands(bands_), helpers(helpers_) {}
 
   // Band b of [0, n).
   void runBand(int b) {
@@ -104,9 +151,11 @@ struct Job {
   const BandFunction fn;
   const void* const context;
   const int n, bands;
+  const int helpers;          // most helpers wanted (1 .. bands - 1)
   std::atomic<int> next{1};  // band 0 is the caller's
   std::atomic<bool> failed{false};
   std::atomic<int> active{0};  // helpers attached: +1 under the pool's mutex, -1 in detachHelper
+  int caller_cpu = -1;         // where the caller ran when it posted the job
   int slots = 0;               // helpers still wanted (guarded by the pool's mutex)
   bool queued = false;         // in the pool's queue (guarded by the pool's mutex)
   std::mutex done_mutex;
@@ -149,7 +198,7 @@ class Pool {
     } catch (const std::bad_alloc&) {
       return false;  // the caller runs every band itself
     }
-    job->slots = job->bands - 1;
+    job->slots = job->helpers;
     job->queued = true;
     queued_.store(static_cast<int>(queue_.size()), std::memory_order_release);
     int open = 0;
@@ -179,6 +228,7 @@ class Pool {
 
  private:
   void workerLoop() {
+    CpuAvoider cpus;
     std::unique_lock<std::mutex> lock(mutex_);
     for (;;) {
       if (stop_) return;
@@ -201,7 +251,9 @@ class Pool {
         queued_.store(static_cast<int>(queue_.size()), std::memory_order_release);
       }
       --available_;
+      const int caller_cpu = job->caller_cpu;
       lock.unlock();
+      cpus.avoid(caller_cpu);
       job->drain();
       job->detachHelper();
       lock.lock();
@@ -221,8 +273,9 @@ class Pool {
 
 }  // namespace
 
-void runBands(int n, int bands, BandFunction fn, const void* context) {
-  Job job(n, bands, fn, context);
+void runBands(int n, int bands, int helpers, BandFunction fn, const void* context) {
+  Job job(n, bands, std::min(bands - 1, std::max(1, helpers)), fn, context);
+  job.caller_cpu = currentCpu();
   Pool* pool = Pool::instance();
   const bool posted = pool != nullptr && pool->post(&job);
   job.runBand(0);

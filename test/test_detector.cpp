@@ -106,33 +106,55 @@ TEST(Detector, BadOptionsAndInput) {
   for (const auto& s : r.pose_status) EXPECT_FALSE(s.ok());
 }
 
-// Several threads (front end and quad refinement) give exactly the single-thread detections.
+// Several threads (front end; orientation, connection, loop search and refinement of the quads;
+// poses) give exactly the single-thread detections, poses and counters.
 TEST(Detector, ThreadsGiveTheSameDetections) {
   sim::DatasetSpec spec;
   spec.frames_per_bin = 1;
   spec.distractors_per_kind = 1;
   const auto frames = sim::makeSyntheticSet(spec);
-  DetectorOptions one_o, two_o;
-  two_o.front_end.threads = 2;
-  two_o.quads.threads = 2;
-  std::unique_ptr<Detector> one, two;
-  ASSERT_TRUE(Detector::create(one_o, &one).ok());
-  ASSERT_TRUE(Detector::create(two_o, &two).ok());
+  std::unique_ptr<Detector> one, two, three;
+  {
+    DetectorOptions o;
+    ASSERT_TRUE(Detector::create(o, &one).ok());
+    o.front_end.threads = o.quads.threads = 2;
+    ASSERT_TRUE(Detector::create(o, &two).ok());
+    o.front_end.threads = o.quads.threads = 3;
+    ASSERT_TRUE(Detector::create(o, &three).ok());
+  }
+  CameraIntrinsics cam;
+  cam.fx = cam.fy = 500;
+  cam.cx = 376;
+  cam.cy = 240;
   int total = 0;
   for (std::size_t i = 0; i < frames.size(); i += 3) {
     sim::RenderedScene scene;
     ASSERT_TRUE(sim::renderFrame(frames[i], &scene).ok());
     const ImageView<const uint8_t> v(scene.image.data, scene.image.cols, scene.image.rows, scene.image.step);
-    DetectionResult a, b;
-    ASSERT_TRUE(one->detect(v, PixelFormat::kMono8, nullptr, &a).ok());
-    ASSERT_TRUE(two->detect(v, PixelFormat::kMono8, nullptr, &b).ok());
-    ASSERT_EQ(a.detections.size(), b.detections.size()) << frames[i].name;
-    for (std::size_t k = 0; k < a.detections.size(); ++k) {
-      EXPECT_EQ(a.detections[k].id, b.detections[k].id);
-      for (int c = 0; c < 4; ++c) {
-        EXPECT_EQ(a.detections[k].p[c].x, b.detections[k].p[c].x);
-        EXPECT_EQ(a.detections[k].p[c].y, b.detections[k].p[c].y);
+    DetectionResult a;
+    ASSERT_TRUE(one->detect(v, PixelFormat::kMono8, &cam, &a).ok());
+    for (Detector* other : {two.get(), three.get()}) {
+      DetectionResult b;
+      ASSERT_TRUE(other->detect(v, PixelFormat::kMono8, &cam, &b).ok());
+      ASSERT_EQ(a.detections.size(), b.detections.size()) << frames[i].name;
+      for (std::size_t k = 0; k < a.detections.size(); ++k) {
+        EXPECT_EQ(a.detections[k].id, b.detections[k].id);
+        for (int c = 0; c < 4; ++c) {
+          EXPECT_EQ(a.detections[k].p[c].x, b.detections[k].p[c].x);
+          EXPECT_EQ(a.detections[k].p[c].y, b.detections[k].p[c].y);
+        }
+        EXPECT_EQ(a.pose_status[k].ok(), b.pose_status[k].ok());
+        for (int j = 0; j < 3; ++j) EXPECT_EQ(a.poses[k].t[j], b.poses[k].t[j]);
+        EXPECT_EQ(a.poses[k].reprojection_error, b.poses[k].reprojection_error);
       }
+      const QuadCounters &x = a.counters.quads, &y = b.counters.quads;
+      EXPECT_EQ(x.segments_used, y.segments_used) << frames[i].name;
+      EXPECT_EQ(x.segments_merged, y.segments_merged) << frames[i].name;
+      EXPECT_EQ(x.loops, y.loops) << frames[i].name;
+      EXPECT_EQ(x.completed, y.completed) << frames[i].name;
+      EXPECT_EQ(x.quads, y.quads) << frames[i].name;
+      EXPECT_EQ(x.rejected, y.rejected) << frames[i].name;
+      EXPECT_EQ(x.duplicates, y.duplicates) << frames[i].name;
     }
     total += static_cast<int>(a.detections.size());
   }

@@ -1,9 +1,12 @@
-// forBands (parallel.h) on its helper pool: bands cover [0, n) exactly once, concurrent and
+// forBands and forChunks (parallel.h) on their helper pool: bands and chunks cover [0, n) exactly once, concurrent and
 // nested callers get correct results without deadlock, an exception reaches the caller and
 // leaves the pool usable, and a real stage's output does not depend on the thread count.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
+#include <mutex>
+#include <set>
 #include <cstdint>
 #include <random>
 #include <stdexcept>
@@ -59,6 +62,39 @@ TEST(Parallel, BandsCoverTheRangeExactlyOnce) {
           const int e = static_cast<int>(static_cast<long long>(n) * (t + 1) / expected_bands);
           EXPECT_EQ(got[static_cast<std::size_t>(t)], std::make_pair(b, e)) << "n=" << n << " threads=" << threads;
         }
+      }
+    }
+  }
+}
+
+// forChunks: the chunks are the consecutive ranges [n k / K, n (k + 1) / K), each run once,
+// K = chunks clamped to [threads, min(n, kMaxChunks)], and no more threads take part than asked.
+TEST(Parallel, ChunksCoverTheRangeExactlyOnce) {
+  for (int n : {0, 1, 2, 3, 9, 100, 480}) {
+    for (int threads : {1, 2, 3, kMaxThreads}) {
+      for (int chunks : {1, 2, 5, 16, kMaxChunks + 10}) {
+        std::vector<std::atomic<int>> hits(static_cast<std::size_t>(n));
+        std::mutex m;
+        std::vector<std::pair<int, int>> got;
+        std::set<std::thread::id> ids;
+        forChunks(n, threads, chunks, [&](int begin, int end) {
+          {
+            std::lock_guard<std::mutex> lock(m);
+            got.emplace_back(begin, end);
+            ids.insert(std::this_thread::get_id());
+          }
+          for (int i = begin; i < end; ++i) ++hits[static_cast<std::size_t>(i)];
+        });
+        for (int i = 0; i < n; ++i) ASSERT_EQ(hits[static_cast<std::size_t>(i)].load(), 1) << "n=" << n << " i=" << i;
+        const int t = std::clamp(threads, 1, std::min(kMaxThreads, std::max(1, n)));
+        const int k = t == 1 ? 1 : std::clamp(chunks, t, std::max(t, std::min(kMaxChunks, n)));
+        ASSERT_EQ(static_cast<int>(got.size()), k) << "n=" << n << " threads=" << threads << " chunks=" << chunks;
+        EXPECT_LE(static_cast<int>(ids.size()), t);
+        std::sort(got.begin(), got.end());
+        for (int c = 0; c < k; ++c)
+          EXPECT_EQ(got[static_cast<std::size_t>(c)],
+                    std::make_pair(static_cast<int>(static_cast<long long>(n) * c / k),
+                                   static_cast<int>(static_cast<long long>(n) * (c + 1) / k)));
       }
     }
   }

@@ -20,11 +20,14 @@ namespace ravven_tag {
 
 // Most threads a stage may use (a frame of 2048 rows still gets bands of 256 rows).
 constexpr int kMaxThreads = 8;
+// Most pieces forChunks splits its range into.
+constexpr int kMaxChunks = 64;
 
 namespace detail {
 using BandFunction = void (*)(const void* context, int begin, int end);
-// Runs fn(context, begin, end) on `bands` (2..kMaxThreads) bands of [0, n), see forBands.
-void runBands(int n, int bands, BandFunction fn, const void* context);
+// Runs fn(context, begin, end) on `bands` (2..kMaxChunks) bands of [0, n) with the caller and at
+// most `helpers` (1..bands - 1, at most kMaxThreads - 1) helper threads, see forBands.
+void runBands(int n, int bands, int helpers, BandFunction fn, const void* context);
 }  // namespace detail
 
 // Calls f(begin, end) for `threads` consecutive bands covering [0, n), the first band on the
@@ -41,8 +44,27 @@ void forBands(int n, int threads, const F& f) {
     return;
   }
   detail::runBands(
-      n, threads, [](const void* context, int begin, int end) { (*static_cast<const F*>(context))(begin, end); },
-      &f);
+      n, threads, threads - 1,
+      [](const void* context, int begin, int end) { (*static_cast<const F*>(context))(begin, end); }, &f);
+}
+
+// Like forBands, but [0, n) is cut into `chunks` consecutive pieces (chunk k is
+// [n k / chunks, n (k + 1) / chunks)) that `threads` threads (the caller and threads - 1 helpers)
+// draw one at a time as they come free: for work whose cost per index is uneven (a band of
+// large quads next to a band of small ones), so that no thread idles while another has a long
+// band left. Which thread runs which chunk is not fixed; chunks is clamped to [threads, min(n,
+// kMaxChunks)]. threads <= 1 (or n < 2) is one plain call f(0, n).
+template <typename F>
+void forChunks(int n, int threads, int chunks, const F& f) {
+  threads = std::clamp(threads, 1, std::min(kMaxThreads, std::max(1, n)));
+  if (threads == 1) {
+    f(0, n);
+    return;
+  }
+  chunks = std::clamp(chunks, threads, std::max(threads, std::min(kMaxChunks, n)));
+  detail::runBands(
+      n, chunks, threads - 1,
+      [](const void* context, int begin, int end) { (*static_cast<const F*>(context))(begin, end); }, &f);
 }
 
 }  // namespace ravven_tag

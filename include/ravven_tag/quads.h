@@ -95,7 +95,8 @@ struct QuadOptions {
   double min_interior_range_fraction = 0.25;
   // Most quads returned per frame (the rest are counted as dropped). Default 1024.
   int max_quads = 1024;
-  // Threads for the refinement, 1 .. kMaxThreads (parallel.h); the result does not depend on it.
+  // Threads for the orientation, the connection, the loop search and the refinement (and the
+  // Detector's pose stage), 1 .. kMaxThreads (parallel.h); the result does not depend on it.
   // Default 1.
   int threads = 1;
 };

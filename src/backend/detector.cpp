@@ -8,6 +8,7 @@
 #include <cmath>
 #include <string>
 
+#include "ravven_tag/parallel.h"
 #include "ravven_tag/stage_names.h"
 
 namespace ravven_tag {
@@ -178,15 +179,18 @@ Status Detector::backEnd(const std::array<SegmentList, kNumDirections>& segments
   if (camera != nullptr) {
     out->poses.resize(out->detections.size());
     out->pose_status.resize(out->detections.size());
-    for (std::size_t i = 0; i < out->detections.size(); ++i) {
-      const double size = tagSize(out->detections[i].id);
-      if (!(size > 0)) {
-        out->pose_status[i] = Status::Error(StatusCode::kInvalidArgument,
-                                            "unknown size of tag " + std::to_string(out->detections[i].id));
-        continue;
+    // Each tag's pose is independent: drawn tag by tag by the back end's threads.
+    forChunks(static_cast<int>(out->detections.size()), options_.quads.threads, kMaxChunks, [&](int begin, int end) {
+      for (int i = begin; i < end; ++i) {
+        const double size = tagSize(out->detections[i].id);
+        if (!(size > 0)) {
+          out->pose_status[i] = Status::Error(StatusCode::kInvalidArgument,
+                                              "unknown size of tag " + std::to_string(out->detections[i].id));
+          continue;
+        }
+        out->pose_status[i] = estimateTagPose(out->detections[i], *camera, size, options_.pose, &out->poses[i]);
       }
-      out->pose_status[i] = estimateTagPose(out->detections[i], *camera, size, options_.pose, &out->poses[i]);
-    }
+    });
   }
   clock.stamp(kStagePose);
   return Status::Ok();

@@ -118,7 +118,7 @@ class SegmentGrid {
   // Each segment in every cell its bounding box, widened by its margin, touches; in a cell, in
   // index order. Stored flat (cell_begin_ / entries_: one allocation each, not one per cell).
   SegmentGrid(double cell, const std::vector<OrientedSegment>& segs, const std::vector<double>& margin)
-      : cell_(cell), stamp_(segs.size(), 0) {
+      : cell_(cell) {
     double max_x = 1, max_y = 1;
     for (std::size_t i = 0; i < segs.size(); ++i) {
       max_x = std::max({max_x, segs[i].start.x + margin[i], segs[i].end.x + margin[i]});
@@ -146,17 +146,25 @@ class SegmentGrid {
         for (int x = b[0]; x <= b[1]; ++x) entries_[fill[static_cast<std::size_t>(y) * cols_ + x]++] = static_cast<int>(i);
     }
   }
+  // Which segments a query has visited (a segment spans several cells): one per thread that
+  // queries, so that queries from several threads share the grid.
+  struct Visits {
+    explicit Visits(std::size_t n) : stamp(n, 0) {}
+    std::vector<uint32_t> stamp;
+    uint32_t query = 0;
+  };
   // Calls f(j) once for each segment stored in the cells within `radius` of p.
   template <typename F>
-  void forNear(const Point2d& p, double radius, F f) {
-    ++query_;
+  void forNear(const Point2d& p, double radius, Visits* visits, F f) const {
+    const uint32_t q = ++visits->query;
+    uint32_t* stamp = visits->stamp.data();
     for (int y = clampRow(p.y - radius); y <= clampRow(p.y + radius); ++y)
       for (int x = clampCol(p.x - radius); x <= clampCol(p.x + radius); ++x) {
         const std::size_t c = static_cast<std::size_t>(y) * cols_ + x;
         for (uint32_t e = cell_begin_[c]; e < cell_begin_[c + 1]; ++e) {
           const int j = entries_[e];
-          if (stamp_[j] == query_) continue;
-          stamp_[j] = query_;
+          if (stamp[j] == q) continue;
+          stamp[j] = q;
           f(j);
         }
       }
@@ -169,8 +177,6 @@ class SegmentGrid {
   int cols_ = 0, rows_ = 0;
   std::vector<uint32_t> cell_begin_;
   std::vector<int> entries_;
-  std::vector<uint32_t> stamp_;
-  uint32_t query_ = 0;
 };
 
 // Where a corner between segment a (ending there) and b (starting there) may lie: on a's line
@@ -476,11 +482,12 @@ std::vector<std::pair<Point2d, Point2d>> contrastRuns(const ImageView<const uint
 
 }  // namespace
 
-void orientSegments(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
-                    const QuadOptions& o, std::vector<OrientedSegment>* out, QuadCounters* counters) {
-  out->clear();
+// The segments of one direction's list (and the legs of its L-shaped blobs), oriented and
+// filtered, appended to *raw in list order.
+void orientList(const SegmentList& list, ImageView<const uint8_t> gray, const QuadOptions& o,
+                std::vector<OrientedSegment>* out) {
   const double min_align = std::cos(o.max_theta_misalignment_deg * kDegToRad);
-  std::vector<OrientedSegment> raw;
+  std::vector<OrientedSegment>& raw = *out;
   // Orients the line a -> b (by the gray image, else by theta) and keeps it when it passes.
   std::function<bool(const Point2d&, const Point2d&, double, bool)> add;
   add = [&](const Point2d& a, const Point2d& b, double theta, bool split_runs) {
@@ -514,8 +521,7 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
     return true;
   };
   auto point = [](const FeaturePoint& p) { return Point2d{static_cast<double>(p.x), static_cast<double>(p.y)}; };
-  for (const auto& list : segments) {
-    if (counters) counters->segments_in += static_cast<uint32_t>(list.segments.size());
+  {
     const bool have_features = list.features.size() == list.segments.size();
     for (std::size_t i = 0; i < list.segments.size(); ++i) {
       const LineSegment& s = list.segments[i];
@@ -549,6 +555,24 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
       add(ext[corner], b, q13ToDouble(s.theta_q13), true);
     }
   }
+}
+
+void orientSegments(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
+                    const QuadOptions& o, std::vector<OrientedSegment>* out, QuadCounters* counters) {
+  out->clear();
+  // The lists are independent: one band of directions per thread, joined in direction order.
+  std::array<std::vector<OrientedSegment>, kNumDirections> per_list;
+  forChunks(kNumDirections, o.threads, kNumDirections, [&](int begin, int end) {
+    for (int d = begin; d < end; ++d) orientList(segments[d], gray, o, &per_list[d]);
+  });
+  std::vector<OrientedSegment> raw;
+  std::size_t total = 0;
+  for (const auto& l : per_list) total += l.size();
+  raw.reserve(total);
+  for (int d = 0; d < kNumDirections; ++d) {
+    if (counters) counters->segments_in += static_cast<uint32_t>(segments[d].segments.size());
+    raw.insert(raw.end(), per_list[d].begin(), per_list[d].end());
+  }
   if (counters) counters->segments_used += static_cast<uint32_t>(raw.size());
 
   // Collinear merge: link each segment's end to the nearest start of a nearly parallel,
@@ -557,22 +581,31 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
   for (std::size_t i = 0; i < raw.size(); ++i) starts[i] = raw[i].start;
   const PointGrid grid(std::max(8.0, o.merge_gap_px), starts);
   const double cos_merge = std::cos(o.merge_angle_deg * kDegToRad);
+  // Each segment's nearest successor (independent queries, in bands), then the links in order:
+  // a successor already claimed by an earlier segment stays with it.
+  std::vector<int> successor(raw.size(), -1);
+  forChunks(static_cast<int>(raw.size()), o.threads, 4 * o.threads, [&](int begin, int end) {
+    for (int i = begin; i < end; ++i) {
+      const Line la = lineOf(raw[i]);
+      int best = -1;
+      double best_d = o.merge_gap_px;
+      grid.forNear(raw[i].end, o.merge_gap_px, [&](int j) {
+        if (j == i) return;
+        const Line lb = lineOf(raw[j]);
+        if (dot(la.u, lb.u) < cos_merge) return;
+        const Point2d gap = sub(raw[j].start, raw[i].end);
+        const double along = dot(gap, la.u);
+        const double across = std::fabs(cross(la.u, gap));
+        if (along < -3.0 || across > 2.0) return;
+        const double dd = norm(gap);
+        if (dd <= best_d) best_d = dd, best = j;
+      });
+      successor[i] = best;
+    }
+  });
   std::vector<int> next(raw.size(), -1), prev(raw.size(), -1);
   for (std::size_t i = 0; i < raw.size(); ++i) {
-    const Line la = lineOf(raw[i]);
-    int best = -1;
-    double best_d = o.merge_gap_px;
-    grid.forNear(raw[i].end, o.merge_gap_px, [&](int j) {
-      if (j == static_cast<int>(i)) return;
-      const Line lb = lineOf(raw[j]);
-      if (dot(la.u, lb.u) < cos_merge) return;
-      const Point2d gap = sub(raw[j].start, raw[i].end);
-      const double along = dot(gap, la.u);
-      const double across = std::fabs(cross(la.u, gap));
-      if (along < -3.0 || across > 2.0) return;
-      const double dd = norm(gap);
-      if (dd <= best_d) best_d = dd, best = j;
-    });
+    const int best = successor[i];
     if (best >= 0 && prev[best] < 0) {
       next[i] = best;
       prev[best] = static_cast<int>(i);
@@ -760,21 +793,46 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   // its end with half its length.
   std::vector<double> margin(n);
   for (std::size_t i = 0; i < n; ++i) margin[i] = std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
-  SegmentGrid grid(16.0, segs, margin);
+  const SegmentGrid grid(16.0, segs, margin);
+  // The searches below are independent per segment: bands of segments (four per thread, drawn
+  // as threads come free: their costs differ) on o.threads threads, each band's results in its
+  // own lists, joined in band order (the same lists as one thread).
+  const int bands = o.threads > 1 ? std::clamp(4 * o.threads, 1, std::min(kMaxChunks, std::max<int>(1, static_cast<int>(n)))) : 1;
+  auto bandBegin = [&](int b) { return static_cast<int>(static_cast<long long>(n) * b / bands); };
   // Flat (child_begin / child_list, in the order found): one allocation, not one per segment.
   std::vector<int> child_begin(n + 1, 0), child_list;
-  child_list.reserve(4 * n);
-  const double min_sin = std::sin(o.min_turn_deg * kDegToRad);
-  for (std::size_t i = 0; i < n; ++i) {
-    child_begin[i] = static_cast<int>(child_list.size());
-    grid.forNear(segs[i].end, std::max(o.min_gap_px, o.max_overshoot_fraction * len[i]), [&](int j) {
-      if (j == static_cast<int>(i)) return;
-      if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
-      const double gap = std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]));
-      Point2d corner;
-      if (!intersect(lines[i], lines[j], &corner) || !cornerFits(corner, segs[i], len[i], segs[j], len[j], gap, o.max_overshoot_fraction)) return;
-      child_list.push_back(j);
+  {
+    std::vector<std::vector<int>> band_children(static_cast<std::size_t>(bands));
+    const double min_sin = std::sin(o.min_turn_deg * kDegToRad);
+    forChunks(bands, o.threads, bands, [&](int b_begin, int b_end) {
+      for (int b = b_begin; b < b_end; ++b) {
+        SegmentGrid::Visits visits(n);
+        std::vector<int>& list = band_children[static_cast<std::size_t>(b)];
+        list.reserve(4 * static_cast<std::size_t>(bandBegin(b + 1) - bandBegin(b)));
+        for (int i = bandBegin(b); i < bandBegin(b + 1); ++i) {
+          child_begin[static_cast<std::size_t>(i)] = static_cast<int>(list.size());  // within the band, for now
+          grid.forNear(segs[i].end, std::max(o.min_gap_px, o.max_overshoot_fraction * len[i]), &visits, [&](int j) {
+            if (j == i) return;
+            if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
+            const double gap = std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]));
+            Point2d corner;
+            if (!intersect(lines[i], lines[j], &corner) ||
+                !cornerFits(corner, segs[i], len[i], segs[j], len[j], gap, o.max_overshoot_fraction))
+              return;
+            list.push_back(j);
+          });
+        }
+      }
     });
+    std::size_t total = 0;
+    for (const auto& l : band_children) total += l.size();
+    child_list.reserve(total);
+    for (int b = 0; b < bands; ++b) {
+      const int offset = static_cast<int>(child_list.size());
+      for (int i = bandBegin(b); i < bandBegin(b + 1); ++i) child_begin[static_cast<std::size_t>(i)] += offset;
+      const auto& l = band_children[static_cast<std::size_t>(b)];
+      child_list.insert(child_list.end(), l.begin(), l.end());
+    }
   }
   child_begin[n] = static_cast<int>(child_list.size());
   const auto children = [&](std::size_t i) { return rowOf(child_begin, child_list, i); };
@@ -789,34 +847,60 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   auto chainKey = [](int x, int y, int z) {
     return (static_cast<uint64_t>(x) << 42) | (static_cast<uint64_t>(y) << 21) | static_cast<uint64_t>(z);
   };
-  for (std::size_t a = 0; a < n; ++a) {
-    for (int b : children(a)) {
-      if (b <= static_cast<int>(a)) continue;
-      for (int cc : children(b)) {
-        if (cc <= static_cast<int>(a)) continue;
-        for (int d : children(cc)) {
-          if (d <= static_cast<int>(a) || d == b) continue;
-          const IndexSpan kids = children(d);
-          if (std::find(kids.begin(), kids.end(), static_cast<int>(a)) == kids.end()) continue;
-          ++c.loops;
-          const int loop[4] = {static_cast<int>(a), b, cc, d};
-          Quad q;
-          bool ok = true;
-          for (int k = 0; k < 4 && ok; ++k) {
-            // Corner k sits between segment k-1 and segment k.
-            ok = intersect(lines[loop[(k + 3) % 4]], lines[loop[k]], &q.p[k]);
+  // What one band of first segments finds: quads in order, their chain keys (quad index within
+  // the band), and its counts.
+  struct BandQuads {
+    std::vector<Quad> quads;
+    std::vector<std::pair<uint64_t, int>> in_loop;
+    uint32_t loops = 0, rejected = 0, completed = 0;
+  };
+  std::vector<BandQuads> found(static_cast<std::size_t>(bands));
+  // Joins the bands' quads onto `quads` in band order, their keys onto `in_loop` (if given).
+  auto join = [&](std::vector<std::pair<uint64_t, int>>* keys) {
+    for (BandQuads& f : found) {
+      const int offset = static_cast<int>(quads.size());
+      quads.insert(quads.end(), f.quads.begin(), f.quads.end());
+      if (keys != nullptr)
+        for (const auto& k : f.in_loop) keys->emplace_back(k.first, k.second + offset);
+      c.loops += f.loops, c.rejected += f.rejected, c.completed += f.completed;
+      f = BandQuads();
+    }
+  };
+  forChunks(bands, o.threads, bands, [&](int b_begin, int b_end) {
+    for (int band = b_begin; band < b_end; ++band) {
+      BandQuads& f = found[static_cast<std::size_t>(band)];
+      for (int a = bandBegin(band); a < bandBegin(band + 1); ++a) {
+        for (int b : children(a)) {
+          if (b <= a) continue;
+          for (int cc : children(b)) {
+            if (cc <= a) continue;
+            for (int d : children(cc)) {
+              if (d <= a || d == b) continue;
+              const IndexSpan kids = children(d);
+              if (std::find(kids.begin(), kids.end(), a) == kids.end()) continue;
+              ++f.loops;
+              const int loop[4] = {a, b, cc, d};
+              Quad q;
+              bool ok = true;
+              for (int k = 0; k < 4 && ok; ++k) {
+                // Corner k sits between segment k-1 and segment k.
+                ok = intersect(lines[loop[(k + 3) % 4]], lines[loop[k]], &q.p[k]);
+              }
+              if (!ok || !convexCcw(q, o.min_area_px2)) {
+                ++f.rejected;
+                continue;
+              }
+              for (int k = 0; k < 4; ++k)
+                f.in_loop.emplace_back(chainKey(loop[k], loop[(k + 1) % 4], loop[(k + 2) % 4]),
+                                       static_cast<int>(f.quads.size()));
+              f.quads.push_back(q);
+            }
           }
-          if (!ok || !convexCcw(q, o.min_area_px2)) {
-            ++c.rejected;
-            continue;
-          }
-          for (int k = 0; k < 4; ++k)
-            in_loop.emplace_back(chainKey(loop[k], loop[(k + 1) % 4], loop[(k + 2) % 4]), static_cast<int>(quads.size()));
-          quads.push_back(q);
         }
       }
     }
-  }
+  });
+  join(&in_loop);
   // Three sides found, the fourth missing (on small tags one side often gives no usable
   // segment: its band merges with a neighbouring edge): close a -> b -> c with the line from c's
   // end to a's start, when the result looks like a quad (the closing side between half and twice
@@ -825,30 +909,36 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   const std::size_t complete_quads = quads.size();
   std::stable_sort(in_loop.begin(), in_loop.end(), byKey);
   if (o.complete_three_sides && o.refine_edges) {
-    for (std::size_t a = 0; a < n; ++a) {
-      for (int b : children(a)) {
-        for (int cc : children(b)) {
-          if (cc == static_cast<int>(a)) continue;
-          Point2d ab, bc;
-          if (!intersect(lines[a], lines[b], &ab) || !intersect(lines[b], lines[cc], &bc)) continue;
-          const Point2d cd = segs[cc].end, da = segs[a].start;
-          const double closing = dist(cd, da), opposite = dist(ab, bc);
-          if (!(closing > 0.5 * opposite && closing < 2.0 * opposite)) continue;
-          // Each of the three segments covers at least half its side: chains of short pieces
-          // through a tag's data cells close into long thin quads that rarely do, and there are
-          // many of them on a floor of tags (most of this stage's time before this test).
-          if (len[a] < 0.5 * dist(da, ab) || len[b] < 0.5 * opposite || len[cc] < 0.5 * dist(bc, cd)) continue;
-          Quad q;
-          q.p = {da, ab, bc, cd};
-          if (!convexCcw(q, o.min_area_px2)) continue;
-          const std::pair<uint64_t, int> key{chainKey(static_cast<int>(a), b, cc), 0};
-          const auto loop = std::lower_bound(in_loop.begin(), in_loop.end(), key, byKey);
-          if (loop != in_loop.end() && loop->first == key.first && sameQuad(quads[loop->second], q, 3.0)) continue;
-          ++c.completed;
-          quads.push_back(q);
+    forChunks(bands, o.threads, bands, [&](int b_begin, int b_end) {
+      for (int band = b_begin; band < b_end; ++band) {
+        BandQuads& f = found[static_cast<std::size_t>(band)];
+        for (int a = bandBegin(band); a < bandBegin(band + 1); ++a) {
+          for (int b : children(a)) {
+            for (int cc : children(b)) {
+              if (cc == a) continue;
+              Point2d ab, bc;
+              if (!intersect(lines[a], lines[b], &ab) || !intersect(lines[b], lines[cc], &bc)) continue;
+              const Point2d cd = segs[cc].end, da = segs[a].start;
+              const double closing = dist(cd, da), opposite = dist(ab, bc);
+              if (!(closing > 0.5 * opposite && closing < 2.0 * opposite)) continue;
+              // Each of the three segments covers at least half its side: chains of short pieces
+              // through a tag's data cells close into long thin quads that rarely do, and there are
+              // many of them on a floor of tags (most of this stage's time before this test).
+              if (len[a] < 0.5 * dist(da, ab) || len[b] < 0.5 * opposite || len[cc] < 0.5 * dist(bc, cd)) continue;
+              Quad q;
+              q.p = {da, ab, bc, cd};
+              if (!convexCcw(q, o.min_area_px2)) continue;
+              const std::pair<uint64_t, int> key{chainKey(a, b, cc), 0};
+              const auto loop = std::lower_bound(in_loop.begin(), in_loop.end(), key, byKey);
+              if (loop != in_loop.end() && loop->first == key.first && sameQuad(quads[loop->second], q, 3.0)) continue;
+              ++f.completed;
+              f.quads.push_back(q);
+            }
+          }
         }
       }
-    }
+    });
+    join(nullptr);
   }
   // Refinement is most of this stage's time and each quad's is independent: bands of quads on
   // o.threads threads; the de-duplication after it stays in order.
@@ -887,7 +977,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   };
   if (o.refine_edges) {
     std::atomic<uint32_t> no_contrast{0}, flat{0};
-    forBands(nq, o.threads, [&](int begin, int end) {
+    forChunks(nq, o.threads, 8 * o.threads, [&](int begin, int end) {
       for (int qi = begin; qi < end; ++qi) {
         // A loop's four sides are segments, each with the border's contrast when it was oriented;
         // at the loop's corners (unrefined: lines may sit a pixel or two off the edge) each must
@@ -993,7 +1083,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     // of whose members refined: a loop (four segments) stands unrefined, a completion needed the
     // confirmation and is dropped.
     auto refineGroups = [&](const std::vector<int>& list) {
-      forBands(static_cast<int>(list.size()), o.threads, [&](int begin, int end) {
+      forChunks(static_cast<int>(list.size()), o.threads, 8 * o.threads, [&](int begin, int end) {
         for (int li = begin; li < end; ++li) {
           const int gi = list[static_cast<std::size_t>(li)];
           for (int qi : members(gi)) {
