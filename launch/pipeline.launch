@@ -23,7 +23,7 @@
   <arg name="tag_frame_prefix" default="tag_"/>
   <arg name="queue_size" default="5" doc="input queue of every nodelet (frames beyond it are dropped)"/>
   <arg name="output" default="screen"/>
-  <arg name="threads" default="1" doc="threads per frame in every ravven nodelet (row bands; same output)"/>
+  <arg name="threads" default="2" doc="threads per frame in every ravven nodelet (row and candidate bands; same output); 2: the Zynq 7020 and this project's reference machine have two cores"/>
   <arg name="inline_chain" default="true"
        doc="chain: stages 2..5 run inside their upstream's publish call (no hand-over to the manager's threads; common/stage_nodelet.h); false: through the manager's queues"/>
   <arg name="inline_camera" default="false"

@@ -74,7 +74,7 @@ struct Options {
   int search_start = 180;    // frame the search passes start at (3 s in: past the first hover)
   bool search = true;
   int workers = 4;            // the manager's callback threads (pipeline.launch num_worker_threads)
-  int threads = 1;            // ~threads of every ravven nodelet (pipeline.launch threads)
+  int threads = 2;            // ~threads of every ravven nodelet (pipeline.launch threads, default 2)
   int queue_size = 5;
   bool inline_chain = true;   // ~inline_input of the chain's stages 2..5 (pipeline.launch inline_chain)
   int rounds = 1;             // the backends run this many times, in turn (--rounds)
@@ -883,7 +883,7 @@ void usage(FILE* f) {
                "and the tag-relative pose error\n"
                "against the bag's ground truth tf. Ratios against apriltag3. Writes DIR/bag_bench.json and\n"
                "DIR/flight_track.png (default DIR: bag_bench_out).\n"
-               "--threads N: ~threads of every nodelet (apriltag3: ~nthreads), default 1; --workers N: the\n"
+               "--threads N: ~threads of every nodelet (apriltag3: ~nthreads), default 2 (as pipeline.launch); --workers N: the\n"
                "manager's callback threads (num_worker_threads), default 4.\n"
                "--queued-chain: the chain's stages 2..5 take their inputs through the manager's queues\n"
                "(pipeline.launch inline_chain:=false) instead of running inside their upstream's publish.\n"

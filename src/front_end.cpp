@@ -37,6 +37,7 @@ Status checkFrontEndOptions(const FrontEndOptions& options) {
 
 Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontEndFrame* f) {
   if (f == nullptr) return Status::Error(StatusCode::kInvalidArgument, "FrontEnd::process: null frame");
+  const WarmHelpers warm(options_.threads);  // the stages' bands follow each other
   if (in.data == nullptr) return Status::Error(StatusCode::kInvalidArgument, "empty image (no data)");
   Status st = checkFrameSize(in.width, in.height);
   if (!st.ok()) return st;

@@ -11,7 +11,10 @@
 // Latency: a worker that finishes a job spins briefly for the next one (the stages of a frame
 // follow each other within microseconds) before it sleeps on the condition variable, and a
 // caller waiting for its last helper spins briefly before it sleeps too (on a 2-core EPYC, this
-// took the two-thread front end from about 1.05-1.10 to 0.95-1.0 ms per 752x480 frame).
+// took the two-thread front end from about 1.05-1.10 to 0.95-1.0 ms per 752x480 frame). While a
+// WarmHelpers scope is open (a Detector's frame) idle workers spin on until it closes: the back
+// end's jobs are 50-200 us apart (serial steps between them), longer than the short spin, and
+// waking a sleeping worker took 30-80 us on the EPYC VM, a quarter of a small job.
 //
 // Exceptions (f must not throw; if it does): a band's exception is caught where it ran, the
 // bands not yet started are skipped, and the caller rethrows the first one after every helper
@@ -46,6 +49,8 @@ namespace {
 // How long an idle worker spins for the next job, and a caller for its helpers, before sleeping.
 constexpr std::chrono::microseconds kWorkerSpin{50};
 constexpr std::chrono::microseconds kCallerSpin{100};
+// How often a helper spinning in a WarmHelpers scope yields the CPU.
+constexpr std::chrono::microseconds kWarmYield{10};
 
 inline void cpuRelax() {
 #if defined(__x86_64__) || defined(__i386__)
@@ -163,6 +168,9 @@ struct Job {
   std::exception_ptr error;  // first exception of a band (guarded by done_mutex)
 };
 
+// Open WarmHelpers scopes in the process.
+std::atomic<int> g_warm_scopes{0};
+
 // Set by ~Pool; trivially destructible, so it can be read after the pool is destroyed.
 std::atomic<bool> g_pool_gone{false};
 
@@ -234,7 +242,16 @@ class Pool {
       if (stop_) return;
       if (queue_.empty()) {
         lock.unlock();
-        spinUntil(kWorkerSpin, [this] { return queued_.load(std::memory_order_relaxed) > 0; });
+        // Spin for the next job: kWorkerSpin, and on while a WarmHelpers scope is open, yielding
+        // the CPU every kWarmYield: a caller woken onto this CPU (wake-affine placement again,
+        // e.g. after it blocked for its helpers) would otherwise wait out a scheduler time slice
+        // of this spin (3-6 ms stalls of one stage, measured) before it could post the next job.
+        while (!spinUntil(kWorkerSpin, [this] { return queued_.load(std::memory_order_relaxed) > 0; }) &&
+               g_warm_scopes.load(std::memory_order_relaxed) > 0) {
+          while (g_warm_scopes.load(std::memory_order_relaxed) > 0 &&
+                 !spinUntil(kWarmYield, [this] { return queued_.load(std::memory_order_relaxed) > 0; }))
+            std::this_thread::yield();
+        }
         lock.lock();
         if (queue_.empty() && !stop_) {
           ++sleeping_;
@@ -272,6 +289,9 @@ class Pool {
 };
 
 }  // namespace
+
+void openWarmScope() { g_warm_scopes.fetch_add(1, std::memory_order_relaxed); }
+void closeWarmScope() { g_warm_scopes.fetch_sub(1, std::memory_order_relaxed); }
 
 void runBands(int n, int bands, int helpers, BandFunction fn, const void* context) {
   Job job(n, bands, std::min(bands - 1, std::max(1, helpers)), fn, context);

@@ -25,10 +25,32 @@ constexpr int kMaxChunks = 64;
 
 namespace detail {
 using BandFunction = void (*)(const void* context, int begin, int end);
+void openWarmScope();
+void closeWarmScope();
 // Runs fn(context, begin, end) on `bands` (2..kMaxChunks) bands of [0, n) with the caller and at
 // most `helpers` (1..bands - 1, at most kMaxThreads - 1) helper threads, see forBands.
 void runBands(int n, int bands, int helpers, BandFunction fn, const void* context);
 }  // namespace detail
+
+// While one of these is alive (anywhere in the process), the pool's idle helper threads spin for
+// the next job instead of going to sleep after a short spin: for a sequence of parallel steps
+// with serial work between them (one frame of the detector), so that each step does not wait for
+// a helper to wake up. Costs CPU: the helpers spin for as long as the scope is open. threads <= 1
+// opens nothing.
+class WarmHelpers {
+ public:
+  explicit WarmHelpers(int threads) : open_(threads > 1) {
+    if (open_) detail::openWarmScope();
+  }
+  ~WarmHelpers() {
+    if (open_) detail::closeWarmScope();
+  }
+  WarmHelpers(const WarmHelpers&) = delete;
+  WarmHelpers& operator=(const WarmHelpers&) = delete;
+
+ private:
+  bool open_;
+};
 
 // Calls f(begin, end) for `threads` consecutive bands covering [0, n), the first band on the
 // calling thread, and returns when all are done. threads <= 1 (or n < 2) is one plain call.

@@ -75,6 +75,7 @@ int grownCapacity(int configured, int width, int height) {
 Status Detector::detect(ImageView<const uint8_t> in, PixelFormat format, const CameraIntrinsics* camera,
                         DetectionResult* out) {
   if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "detector: null result");
+  const WarmHelpers warm(std::max(options_.front_end.threads, options_.quads.threads));
   int factor = options_.decimate;
   if (factor == 0) factor = std::max(1, fittingDecimation(in.width, in.height));  // 0: let the front end say why
   if (in.data == nullptr) factor = 1;
@@ -125,6 +126,7 @@ Status Detector::backEnd(const std::array<SegmentList, kNumDirections>& segments
                          ImageView<const uint8_t> full_gray, int factor, const CameraIntrinsics* camera,
                          DetectionResult* out) {
   if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "detector: null result");
+  const WarmHelpers warm(options_.quads.threads);  // (nested in detect()'s: no change there)
   // The front end's timings when it ran in this call (detect()), none otherwise.
   const bool from_frame = &segments == &frame_.segments;
   out->timings = from_frame ? frame_.timings : std::vector<StageTiming>();
