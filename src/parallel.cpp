@@ -168,8 +168,9 @@ struct Job {
   std::exception_ptr error;  // first exception of a band (guarded by done_mutex)
 };
 
-// Open WarmHelpers scopes in the process.
+// Open WarmHelpers scopes in the process, and the CPU the first of them was opened on.
 std::atomic<int> g_warm_scopes{0};
+std::atomic<int> g_warm_cpu{-1};
 
 // Set by ~Pool; trivially destructible, so it can be read after the pool is destroyed.
 std::atomic<bool> g_pool_gone{false};
@@ -225,6 +226,14 @@ class Pool {
     return true;
   }
 
+  // A WarmHelpers scope opened: sleeping workers get up and spin (so that the frame's first
+  // parallel step does not wait for them to wake).
+  void wakeForScope(int cpu) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    g_warm_cpu.store(cpu, std::memory_order_relaxed);
+    if (sleeping_ > 0) wake_.notify_all();
+  }
+
   // Takes the job off the queue: after this no helper can attach to it.
   void retract(Job* job) {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -255,8 +264,16 @@ class Pool {
         lock.lock();
         if (queue_.empty() && !stop_) {
           ++sleeping_;
-          wake_.wait(lock, [this] { return stop_ || !queue_.empty(); });
+          wake_.wait(lock, [this] {
+            return stop_ || !queue_.empty() || g_warm_scopes.load(std::memory_order_relaxed) > 0;
+          });
           --sleeping_;
+          if (queue_.empty() && !stop_) {  // woken by a WarmHelpers scope: off its CPU, then spin
+            const int cpu = g_warm_cpu.load(std::memory_order_relaxed);
+            lock.unlock();
+            cpus.avoid(cpu);
+            lock.lock();
+          }
         }
         continue;
       }
@@ -290,7 +307,12 @@ class Pool {
 
 }  // namespace
 
-void openWarmScope() { g_warm_scopes.fetch_add(1, std::memory_order_relaxed); }
+void openWarmScope() {
+  if (g_warm_scopes.fetch_add(1, std::memory_order_relaxed) == 0) {
+    Pool* pool = Pool::instance();
+    if (pool != nullptr) pool->wakeForScope(currentCpu());
+  }
+}
 void closeWarmScope() { g_warm_scopes.fetch_sub(1, std::memory_order_relaxed); }
 
 void runBands(int n, int bands, int helpers, BandFunction fn, const void* context) {
