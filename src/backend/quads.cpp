@@ -153,6 +153,38 @@ class SegmentGrid {
     std::vector<uint32_t> stamp;
     uint32_t query = 0;
   };
+  // Calls f(j) once for each segment stored in the cells that pass within `eps` of the line
+  // segment p0 -> p1 (row by row, each row's cells left to right).
+  template <typename F>
+  void forAlong(const Point2d& p0, const Point2d& p1, double eps, Visits* visits, F f) const {
+    const uint32_t q = ++visits->query;
+    uint32_t* stamp = visits->stamp.data();
+    const int r0 = clampRow(std::min(p0.y, p1.y) - eps), r1 = clampRow(std::max(p0.y, p1.y) + eps);
+    const double dx = p1.x - p0.x, dy = p1.y - p0.y;
+    for (int r = r0; r <= r1; ++r) {
+      // The part of the segment with y in this row's band, grown by eps; the first and last rows
+      // take all below / above them (points outside the grid fall into its edge rows).
+      double t0 = 0, t1 = 1;
+      if (std::fabs(dy) > 1e-9) {
+        const double b0 = r == r0 ? -1e300 : r * cell_ - eps, b1 = r == r1 ? 1e300 : (r + 1) * cell_ + eps;
+        double ta = (b0 - p0.y) / dy, tb = (b1 - p0.y) / dy;
+        if (ta > tb) std::swap(ta, tb);
+        t0 = std::max(0.0, ta), t1 = std::min(1.0, tb);
+        if (t0 > t1) continue;
+      }
+      const double xa = p0.x + t0 * dx, xb = p0.x + t1 * dx;
+      const int c0 = clampCol(std::min(xa, xb) - eps), c1 = clampCol(std::max(xa, xb) + eps);
+      for (int x = c0; x <= c1; ++x) {
+        const std::size_t c = static_cast<std::size_t>(r) * cols_ + x;
+        for (uint32_t e = cell_begin_[c]; e < cell_begin_[c + 1]; ++e) {
+          const int j = entries_[e];
+          if (stamp[j] == q) continue;
+          stamp[j] = q;
+          f(j);
+        }
+      }
+    }
+  }
   // Calls f(j) once for each segment stored in the cells within `radius` of p.
   template <typename F>
   void forNear(const Point2d& p, double radius, Visits* visits, F f) const {
@@ -810,8 +842,17 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
         std::vector<int>& list = band_children[static_cast<std::size_t>(b)];
         list.reserve(4 * static_cast<std::size_t>(bandBegin(b + 1) - bandBegin(b)));
         for (int i = bandBegin(b); i < bandBegin(b + 1); ++i) {
-          child_begin[static_cast<std::size_t>(i)] = static_cast<int>(list.size());  // within the band, for now
-          grid.forNear(segs[i].end, std::max(o.min_gap_px, o.max_overshoot_fraction * len[i]), &visits, [&](int j) {
+          const std::size_t first = list.size();
+          child_begin[static_cast<std::size_t>(i)] = static_cast<int>(first);  // within the band, for now
+          // Where a child's corner may lie (cornerFits): on this segment's line from (1 - overshoot)
+          // of its length to its end plus the largest gap; every child is stored (with its margin)
+          // in the cell that holds the corner, so only the cells along that stretch are visited.
+          const Point2d u{(segs[i].end.x - segs[i].start.x) / len[i], (segs[i].end.y - segs[i].start.y) / len[i]};
+          const double from = (1 - o.max_overshoot_fraction) * len[i];
+          const double to = len[i] + std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
+          const Point2d p0{segs[i].start.x + from * u.x, segs[i].start.y + from * u.y};
+          const Point2d p1{segs[i].start.x + to * u.x, segs[i].start.y + to * u.y};
+          grid.forAlong(p0, p1, 1.0, &visits, [&](int j) {
             if (j == i) return;
             if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
             const double gap = std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]));
@@ -821,6 +862,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
               return;
             list.push_back(j);
           });
+          std::sort(list.begin() + static_cast<std::ptrdiff_t>(first), list.end());  // by index, as segments come
         }
       }
     });
