@@ -10,7 +10,6 @@
 #include "common/debug_images.h"
 #include "common/ros_conversions.h"
 #include "common/stage_nodelet.h"
-#include "ravven_tag/parallel.h"
 #include "ravven_tag/PreprocessConfig.h"
 #include "ravven_tag/stage_names.h"
 
@@ -34,10 +33,6 @@ class PreprocessNodelet : public StageNodelet {
   void unsubscribe() override { image_sub_.shutdown(); }
 
   void imageCb(const sensor_msgs::ImageConstPtr& msg) {
-    // The inline chain's stages 2..5 run inside this callback's publish calls: one warm scope for
-    // the whole frame, so that the helper threads of every stage's bands stay awake between the
-    // stages (parallel.h).
-    const WarmHelpers warm(threads());
     noteInput("image", bufferOf(*msg));
     PreprocessConfig config;
     {
