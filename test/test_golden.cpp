@@ -138,6 +138,125 @@ TEST(Golden, AprilTagRegressionPhotos) {
   EXPECT_GE(ours_of_at3, 45);
 }
 
+namespace {
+
+double bilinear(const cv::Mat& g, double x, double y) {
+  const int ix = static_cast<int>(std::floor(x)), iy = static_cast<int>(std::floor(y));
+  const double fx = x - ix, fy = y - iy;
+  auto at = [&](int u, int v) { return static_cast<double>(g.at<uint8_t>(std::clamp(v, 0, g.rows - 1), std::clamp(u, 0, g.cols - 1))); };
+  return (1 - fy) * ((1 - fx) * at(ix, iy) + fx * at(ix + 1, iy)) + fy * ((1 - fx) * at(ix, iy + 1) + fx * at(ix + 1, iy + 1));
+}
+
+// An oracle for one edge of a tag, independent of the detector's refinement (which takes the
+// centroid of the gradient peak): along the edge's middle 60%, where the profile across it
+// crosses halfway between the black border (2 px inside) and the margin (1.5 px outside), as in
+// an edge-spread model; a least-squares line through those points (point, unit direction).
+std::pair<Point2d, Point2d> halfLevelEdge(const cv::Mat& g, const Point2d& a, const Point2d& b, const Point2d& centre) {
+  const double len = std::hypot(b.x - a.x, b.y - a.y);
+  const Point2d u{(b.x - a.x) / len, (b.y - a.y) / len};
+  Point2d n{-u.y, u.x};
+  const Point2d mid{(a.x + b.x) / 2, (a.y + b.y) / 2};
+  if ((mid.x - centre.x) * n.x + (mid.y - centre.y) * n.y < 0) n = {-n.x, -n.y};  // outward
+  std::vector<Point2d> pts;
+  for (double t = 0.2; t <= 0.8001; t += 0.05) {
+    const Point2d q{a.x + t * (b.x - a.x), a.y + t * (b.y - a.y)};
+    auto prof = [&](double s) { return bilinear(g, q.x + s * n.x, q.y + s * n.y); };
+    const double level = 0.5 * (prof(-2.0) + prof(1.5));
+    for (double s = -2.0; s < 1.5; s += 0.05) {
+      const double v0 = prof(s), v1 = prof(s + 0.05);
+      if (v0 < level && v1 >= level) {
+        const double c = s + 0.05 * (level - v0) / (v1 - v0);
+        pts.push_back({q.x + c * n.x, q.y + c * n.y});
+        break;
+      }
+    }
+  }
+  Point2d m{0, 0};
+  for (const auto& p : pts) m.x += p.x / pts.size(), m.y += p.y / pts.size();
+  double sxx = 0, syy = 0, sxy = 0;
+  for (const auto& p : pts) sxx += (p.x - m.x) * (p.x - m.x), syy += (p.y - m.y) * (p.y - m.y), sxy += (p.x - m.x) * (p.y - m.y);
+  const double angle = 0.5 * std::atan2(2 * sxy, sxx - syy);
+  return {m, {std::cos(angle), std::sin(angle)}};
+}
+
+Point2d meet(const std::pair<Point2d, Point2d>& l1, const std::pair<Point2d, Point2d>& l2) {
+  const Point2d d{l2.first.x - l1.first.x, l2.first.y - l1.first.y};
+  const double den = l1.second.x * l2.second.y - l1.second.y * l2.second.x;
+  const double t = (d.x * l2.second.y - d.y * l2.second.x) / den;
+  return {l1.first.x + t * l1.second.x, l1.first.y + t * l1.second.y};
+}
+
+// The oracle's four corners of a tag: its edges from the given corners, then again from its own
+// until they settle (the profile levels are read 2 px inside and 1.5 px outside the current
+// edge); corner k lies between edge k-1 and edge k.
+std::array<Point2d, 4> halfLevelCorners(const cv::Mat& g, const std::array<Point2d, 4>& start) {
+  Point2d centre{0, 0};
+  for (const auto& p : start) centre.x += p.x / 4, centre.y += p.y / 4;
+  std::array<Point2d, 4> q = start;
+  for (int pass = 0; pass < 4; ++pass) {
+    std::array<std::pair<Point2d, Point2d>, 4> edge;
+    for (int k = 0; k < 4; ++k) edge[k] = halfLevelEdge(g, q[k], q[(k + 1) % 4], centre);
+    for (int k = 0; k < 4; ++k) q[k] = meet(edge[(k + 3) % 4], edge[k]);
+  }
+  return q;
+}
+
+}  // namespace
+
+// The one corner of the regression photos that ravven places more than 1.0 px from AprilTag 3's
+// expected file: corner 0 of the 18 px tag at (309, 400) in 34085369442 (issue 3). The file is
+// the reference there, not the photo: by the half-level oracle above the corner of the black
+// border lies 1.16 px from the file's and 0.16 px from ravven's, while over the 68 corners of the
+// tags of 24 px and more the oracle agrees with the file to 0.27 px (median; p90 0.52 px). The box's lit top face (255) runs 5 px above
+// the tag's top edge; the file's top edge sits a pixel up, in the margin. The test pins that
+// explanation: if the file or ravven's corner moves, it says so.
+TEST(Golden, TheOneCornerBeyondOnePixelIsTheFilesError) {
+  const std::string dir = kPeer + "/apriltag-test";
+  const std::string stem = "34085369442_304b6bafd9_c";
+  if (!exists(dir + "/" + stem + ".txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  const auto expected = readAprilTagExpected(dir + "/" + stem + ".txt");
+  const cv::Mat gray = readGray(dir + "/" + stem + ".jpg");
+  ASSERT_FALSE(gray.empty());
+  const Expected* tag = nullptr;
+  for (const auto& e : expected)
+    if (std::hypot(e.p[0].x - 318.58, e.p[0].y - 389.56) < 1.0) tag = &e;  // (319.08, 390.06) in the file
+  ASSERT_NE(tag, nullptr) << "the file no longer has the tag at (309, 400)";
+  const Point2d oracle = halfLevelCorners(gray, tag->p)[0];
+  // The oracle itself, over every tag of 24 px and more in the three photos: its corners against
+  // the file's (where the file is right, they should agree to a few tenths of a pixel).
+  std::vector<double> agree;
+  for (const char* s : kRegressionPhotos) {
+    const cv::Mat g = readGray(dir + "/" + s + ".jpg");
+    for (const auto& e : readAprilTagExpected(dir + "/" + s + ".txt")) {
+      if (std::hypot(e.p[0].x - e.p[1].x, e.p[0].y - e.p[1].y) < 24) continue;
+      const std::array<Point2d, 4> o = halfLevelCorners(g, e.p);
+      for (int k = 0; k < 4; ++k) agree.push_back(std::hypot(o[k].x - e.p[k].x, o[k].y - e.p[k].y));
+    }
+  }
+  std::sort(agree.begin(), agree.end());
+  ASSERT_FALSE(agree.empty());
+  std::printf("[golden] half-level oracle against the file, %zu corners of tags >= 24 px: median %.2f px, p90 %.2f px\n",
+              agree.size(), agree[agree.size() / 2], agree[agree.size() * 9 / 10]);
+  EXPECT_LT(agree[agree.size() / 2], 0.4) << "the oracle does not agree with the file where the file is right";
+  std::unique_ptr<Detector> det;
+  ASSERT_TRUE(Detector::create(DetectorOptions(), &det).ok());
+  DetectionResult r;
+  ASSERT_TRUE(det->detect(viewOf(gray), PixelFormat::kMono8, nullptr, &r).ok());
+  const Detection* ours = nullptr;
+  for (const auto& d : r.detections)
+    if (maxCornerError(d.p, tag->p) < 2.0) ours = &d;
+  ASSERT_NE(ours, nullptr);
+  const double file_off = std::hypot(tag->p[0].x - oracle.x, tag->p[0].y - oracle.y);
+  const double ours_off = std::hypot(ours->p[0].x - oracle.x, ours->p[0].y - oracle.y);
+  const double ours_file = std::hypot(ours->p[0].x - tag->p[0].x, ours->p[0].y - tag->p[0].y);
+  std::printf("[golden] 34085369442 tag at (309, 400), corner 0: half-level oracle (%.2f, %.2f); file %.2f px from it, "
+              "ravven %.2f px (%.2f px from the file)\n",
+              oracle.x + 0.5, oracle.y + 0.5, file_off, ours_off, ours_file);
+  EXPECT_GT(file_off, 1.0);
+  EXPECT_LT(ours_off, 0.35);
+  EXPECT_GT(ours_file, 1.0) << "ravven is now within 1.0 px of the file here: tighten AprilTagRegressionPhotos";
+}
+
 // The same photos at a higher resolution (upscaled x2 and x3, bicubic), as from a camera of more
 // megapixels: 1598 x 1066 is beyond the hardware's 2048 segments per direction (the capacity
 // grows with the area), 2397 x 1599 beyond its 2048 x 2048 (decimated by 2; quads refined and
