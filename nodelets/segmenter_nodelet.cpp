@@ -80,9 +80,9 @@ class SegmenterNodelet : public StageNodelet {
     std::vector<StageTiming> timings;
     StageClock clock(&timings);
     uint64_t overflow = 0, dropped = 0;
+    st = segmentDirections(&segmenters_, bw, theta, options, threads(), &lists_);
+    if (!st.ok()) return dropFrame("segmenter: " + st.message);
     for (int d = 0; d < kNumDirections; ++d) {
-      st = segmenter_.run(bw[d], theta, static_cast<Direction>(d), options, &lists_[d]);
-      if (!st.ok()) return dropFrame("segmenter: " + st.message);
       overflow += lists_[d].segment_overflow;
       dropped += lists_[d].dropped_pixels;
     }
@@ -113,7 +113,7 @@ class SegmenterNodelet : public StageNodelet {
   DebugOutputs debug_;
   FrontEndFrame debug_frame_;
 
-  Segmenter segmenter_;
+  std::array<Segmenter, kNumDirections> segmenters_;  // one per direction: directions run on several threads
   std::array<SegmentList, kNumDirections> lists_;
 };
 

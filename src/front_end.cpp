@@ -82,14 +82,10 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
   if (!st.ok()) return st;
   clock.stamp(kStageBinarize);
 
-  std::array<Status, kNumDirections> seg_status;
-  forBands(kNumDirections, threads, [&](int d_begin, int d_end) {
-    for (int d = d_begin; d < d_end; ++d)
-      seg_status[d] = segmenters_[d].run(f->binary[d].cview(), f->theta_q13.cview(), static_cast<Direction>(d),
-                                         options_.segmenter, &f->segments[d]);
-  });
-  for (const Status& s : seg_status)
-    if (!s.ok()) return s;
+  std::array<ImageView<const uint8_t>, kNumDirections> planes;
+  for (int d = 0; d < kNumDirections; ++d) planes[d] = f->binary[d].cview();
+  st = segmentDirections(&segmenters_, planes, f->theta_q13.cview(), options_.segmenter, threads, &f->segments);
+  if (!st.ok()) return st;
   clock.stamp(kStageSegmenter);
   return Status::Ok();
 }

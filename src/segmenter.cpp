@@ -8,6 +8,8 @@
 // result does not depend on the order in which the merges happen.
 #include "ravven_tag/segmenter.h"
 
+#include "ravven_tag/parallel.h"
+
 #include <algorithm>
 #include <cstdlib>
 #include <cstring>
@@ -355,6 +357,21 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
   // End of frame: every open root finishes on the last row, in first-pixel order.
   for (const int32_t label : open_) finishBlob(label, direction, options, out);
   open_.clear();
+  return Status::Ok();
+}
+
+Status segmentDirections(std::array<Segmenter, kNumDirections>* segmenters,
+                         const std::array<ImageView<const uint8_t>, kNumDirections>& bw,
+                         ImageView<const int16_t> theta_q13, const SegmenterOptions& options, int threads,
+                         std::array<SegmentList, kNumDirections>* out) {
+  if (segmenters == nullptr || out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "segmenter: null argument");
+  std::array<Status, kNumDirections> st;
+  forChunks(kNumDirections, threads, kNumDirections, [&](int d_begin, int d_end) {
+    for (int d = d_begin; d < d_end; ++d)
+      st[d] = (*segmenters)[d].run(bw[d], theta_q13, static_cast<Direction>(d), options, &(*out)[d]);
+  });
+  for (const Status& s : st)
+    if (!s.ok()) return s;
   return Status::Ok();
 }
 

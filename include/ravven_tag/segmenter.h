@@ -134,4 +134,13 @@ class Segmenter {
   std::vector<int32_t> open_;       // allocated labels, in creation order
 };
 
+// Stage 5 on a frame: direction plane d through (*segmenters)[d] (one Segmenter per direction,
+// each keeping its buffers), on up to `threads` threads, the directions drawn one at a time as
+// threads come free (their edge counts differ). The lists do not depend on `threads`. Returns
+// the first direction's error, if any.
+Status segmentDirections(std::array<Segmenter, kNumDirections>* segmenters,
+                         const std::array<ImageView<const uint8_t>, kNumDirections>& bw,
+                         ImageView<const int16_t> theta_q13, const SegmenterOptions& options, int threads,
+                         std::array<SegmentList, kNumDirections>* out);
+
 }  // namespace ravven_tag
