@@ -47,7 +47,9 @@ namespace detail {
 namespace {
 
 // How long an idle worker spins for the next job, and a caller for its helpers, before sleeping.
-constexpr std::chrono::microseconds kWorkerSpin{50};
+// 250 us covers the gap between two stages of the nodelet chain (their ROS messages between
+// them); with 50 us each stage of the chain waited for its helper to wake up.
+constexpr std::chrono::microseconds kWorkerSpin{250};
 constexpr std::chrono::microseconds kCallerSpin{100};
 // How often a helper spinning in a WarmHelpers scope yields the CPU.
 constexpr std::chrono::microseconds kWarmYield{10};
