@@ -47,8 +47,9 @@ namespace detail {
 namespace {
 
 // How long an idle worker spins for the next job, and a caller for its helpers, before sleeping.
-// 250 us covers the gap between two stages of the nodelet chain (their ROS messages between
-// them); with 50 us each stage of the chain waited for its helper to wake up.
+// 250 us is meant to cover the gap between two stages of the nodelet chain (their ROS messages
+// between them); it was 50 us (bag_bench, 3 rounds each: the fused p99 4.90 / 4.76 / 6.08 ms
+// against 5.65 / 5.39 / 4.97 before; the chain's moved within its noise).
 constexpr std::chrono::microseconds kWorkerSpin{250};
 constexpr std::chrono::microseconds kCallerSpin{100};
 // How often a helper spinning in a WarmHelpers scope yields the CPU.
