@@ -112,7 +112,7 @@ class PointGrid {
 };
 
 // Uniform grid holding each segment in every cell its bounding box, grown by its own margin,
-// covers: a query around a point visits every segment that may pass within reach of it.
+// covers: a query along a stretch of line visits every segment that may pass within reach of it.
 class SegmentGrid {
  public:
   // Each segment in every cell its bounding box, widened by its margin, touches; in a cell, in
@@ -184,22 +184,6 @@ class SegmentGrid {
         }
       }
     }
-  }
-  // Calls f(j) once for each segment stored in the cells within `radius` of p.
-  template <typename F>
-  void forNear(const Point2d& p, double radius, Visits* visits, F f) const {
-    const uint32_t q = ++visits->query;
-    uint32_t* stamp = visits->stamp.data();
-    for (int y = clampRow(p.y - radius); y <= clampRow(p.y + radius); ++y)
-      for (int x = clampCol(p.x - radius); x <= clampCol(p.x + radius); ++x) {
-        const std::size_t c = static_cast<std::size_t>(y) * cols_ + x;
-        for (uint32_t e = cell_begin_[c]; e < cell_begin_[c + 1]; ++e) {
-          const int j = entries_[e];
-          if (stamp[j] == q) continue;
-          stamp[j] = q;
-          f(j);
-        }
-      }
   }
 
  private:
@@ -820,9 +804,8 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   }
   // Children: segments turning left by min_turn_deg .. 180 - min_turn_deg degrees whose line meets this one's near its end
   // and near their own start (cornerFits), found through a grid of segment bounding boxes.
-  // The corner lies within gap <= max(min_gap, fraction * len_b) of b's span, and a's end lies
-  // within max(gap, len_a / 2) of the corner: b is stored with its own margin, a queries around
-  // its end with half its length.
+  // The corner lies within gap <= max(min_gap, fraction * len_b) of b's span: b is stored with
+  // that margin, and a queries the cells along the stretch of its line where the corner may lie.
   std::vector<double> margin(n);
   for (std::size_t i = 0; i < n; ++i) margin[i] = std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
   const SegmentGrid grid(16.0, segs, margin);
@@ -831,39 +814,44 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   // own lists, joined in band order (the same lists as one thread).
   const int bands = o.threads > 1 ? std::clamp(4 * o.threads, 1, std::min(kMaxChunks, std::max<int>(1, static_cast<int>(n)))) : 1;
   auto bandBegin = [&](int b) { return static_cast<int>(static_cast<long long>(n) * b / bands); };
-  // Flat (child_begin / child_list, in the order found): one allocation, not one per segment.
+  // f(band, first, end) for every band [first, end) of segments, on the threads.
+  auto inBands = [&](const auto& f) {
+    forChunks(bands, o.threads, bands, [&](int b_begin, int b_end) {
+      for (int b = b_begin; b < b_end; ++b) f(b, bandBegin(b), bandBegin(b + 1));
+    });
+  };
+  // Flat (child_begin / child_list, each segment's children by index): one allocation, not one
+  // per segment.
   std::vector<int> child_begin(n + 1, 0), child_list;
   {
     std::vector<std::vector<int>> band_children(static_cast<std::size_t>(bands));
     const double min_sin = std::sin(o.min_turn_deg * kDegToRad);
-    forChunks(bands, o.threads, bands, [&](int b_begin, int b_end) {
-      for (int b = b_begin; b < b_end; ++b) {
-        SegmentGrid::Visits visits(n);
-        std::vector<int>& list = band_children[static_cast<std::size_t>(b)];
-        list.reserve(4 * static_cast<std::size_t>(bandBegin(b + 1) - bandBegin(b)));
-        for (int i = bandBegin(b); i < bandBegin(b + 1); ++i) {
-          const std::size_t first = list.size();
-          child_begin[static_cast<std::size_t>(i)] = static_cast<int>(first);  // within the band, for now
-          // Where a child's corner may lie (cornerFits): on this segment's line from (1 - overshoot)
-          // of its length to its end plus the largest gap; every child is stored (with its margin)
-          // in the cell that holds the corner, so only the cells along that stretch are visited.
-          const Point2d u{(segs[i].end.x - segs[i].start.x) / len[i], (segs[i].end.y - segs[i].start.y) / len[i]};
-          const double from = (1 - o.max_overshoot_fraction) * len[i];
-          const double to = len[i] + std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
-          const Point2d p0{segs[i].start.x + from * u.x, segs[i].start.y + from * u.y};
-          const Point2d p1{segs[i].start.x + to * u.x, segs[i].start.y + to * u.y};
-          grid.forAlong(p0, p1, 1.0, &visits, [&](int j) {
-            if (j == i) return;
-            if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
-            const double gap = std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]));
-            Point2d corner;
-            if (!intersect(lines[i], lines[j], &corner) ||
-                !cornerFits(corner, segs[i], len[i], segs[j], len[j], gap, o.max_overshoot_fraction))
-              return;
-            list.push_back(j);
-          });
-          std::sort(list.begin() + static_cast<std::ptrdiff_t>(first), list.end());  // by index, as segments come
-        }
+    inBands([&](int b, int first_segment, int end_segment) {
+      SegmentGrid::Visits visits(n);
+      std::vector<int>& list = band_children[static_cast<std::size_t>(b)];
+      list.reserve(4 * static_cast<std::size_t>(end_segment - first_segment));
+      for (int i = first_segment; i < end_segment; ++i) {
+        const std::size_t first = list.size();
+        child_begin[static_cast<std::size_t>(i)] = static_cast<int>(first);  // within the band, for now
+        // Where a child's corner may lie (cornerFits): on this segment's line from (1 - overshoot)
+        // of its length to its end plus the largest gap; every child is stored (with its margin)
+        // in the cell that holds the corner, so only the cells along that stretch are visited.
+        const Point2d u{(segs[i].end.x - segs[i].start.x) / len[i], (segs[i].end.y - segs[i].start.y) / len[i]};
+        const double from = (1 - o.max_overshoot_fraction) * len[i];
+        const double to = len[i] + std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
+        const Point2d p0{segs[i].start.x + from * u.x, segs[i].start.y + from * u.y};
+        const Point2d p1{segs[i].start.x + to * u.x, segs[i].start.y + to * u.y};
+        grid.forAlong(p0, p1, 1.0, &visits, [&](int j) {
+          if (j == i) return;
+          if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
+          const double gap = std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]));
+          Point2d corner;
+          if (!intersect(lines[i], lines[j], &corner) ||
+              !cornerFits(corner, segs[i], len[i], segs[j], len[j], gap, o.max_overshoot_fraction))
+            return;
+          list.push_back(j);
+        });
+        std::sort(list.begin() + static_cast<std::ptrdiff_t>(first), list.end());  // by index, as segments come
       }
     });
     std::size_t total = 0;
@@ -908,35 +896,33 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
       f = BandQuads();
     }
   };
-  forChunks(bands, o.threads, bands, [&](int b_begin, int b_end) {
-    for (int band = b_begin; band < b_end; ++band) {
-      BandQuads& f = found[static_cast<std::size_t>(band)];
-      for (int a = bandBegin(band); a < bandBegin(band + 1); ++a) {
-        for (int b : children(a)) {
-          if (b <= a) continue;
-          for (int cc : children(b)) {
-            if (cc <= a) continue;
-            for (int d : children(cc)) {
-              if (d <= a || d == b) continue;
-              const IndexSpan kids = children(d);
-              if (std::find(kids.begin(), kids.end(), a) == kids.end()) continue;
-              ++f.loops;
-              const int loop[4] = {a, b, cc, d};
-              Quad q;
-              bool ok = true;
-              for (int k = 0; k < 4 && ok; ++k) {
-                // Corner k sits between segment k-1 and segment k.
-                ok = intersect(lines[loop[(k + 3) % 4]], lines[loop[k]], &q.p[k]);
-              }
-              if (!ok || !convexCcw(q, o.min_area_px2)) {
-                ++f.rejected;
-                continue;
-              }
-              for (int k = 0; k < 4; ++k)
-                f.in_loop.emplace_back(chainKey(loop[k], loop[(k + 1) % 4], loop[(k + 2) % 4]),
-                                       static_cast<int>(f.quads.size()));
-              f.quads.push_back(q);
+  inBands([&](int band, int first_segment, int end_segment) {
+    BandQuads& f = found[static_cast<std::size_t>(band)];
+    for (int a = first_segment; a < end_segment; ++a) {
+      for (int b : children(a)) {
+        if (b <= a) continue;
+        for (int cc : children(b)) {
+          if (cc <= a) continue;
+          for (int d : children(cc)) {
+            if (d <= a || d == b) continue;
+            const IndexSpan kids = children(d);
+            if (std::find(kids.begin(), kids.end(), a) == kids.end()) continue;
+            ++f.loops;
+            const int loop[4] = {a, b, cc, d};
+            Quad q;
+            bool ok = true;
+            for (int k = 0; k < 4 && ok; ++k) {
+              // Corner k sits between segment k-1 and segment k.
+              ok = intersect(lines[loop[(k + 3) % 4]], lines[loop[k]], &q.p[k]);
             }
+            if (!ok || !convexCcw(q, o.min_area_px2)) {
+              ++f.rejected;
+              continue;
+            }
+            for (int k = 0; k < 4; ++k)
+              f.in_loop.emplace_back(chainKey(loop[k], loop[(k + 1) % 4], loop[(k + 2) % 4]),
+                                     static_cast<int>(f.quads.size()));
+            f.quads.push_back(q);
           }
         }
       }
@@ -951,31 +937,29 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   const std::size_t complete_quads = quads.size();
   std::stable_sort(in_loop.begin(), in_loop.end(), byKey);
   if (o.complete_three_sides && o.refine_edges) {
-    forChunks(bands, o.threads, bands, [&](int b_begin, int b_end) {
-      for (int band = b_begin; band < b_end; ++band) {
-        BandQuads& f = found[static_cast<std::size_t>(band)];
-        for (int a = bandBegin(band); a < bandBegin(band + 1); ++a) {
-          for (int b : children(a)) {
-            for (int cc : children(b)) {
-              if (cc == a) continue;
-              Point2d ab, bc;
-              if (!intersect(lines[a], lines[b], &ab) || !intersect(lines[b], lines[cc], &bc)) continue;
-              const Point2d cd = segs[cc].end, da = segs[a].start;
-              const double closing = dist(cd, da), opposite = dist(ab, bc);
-              if (!(closing > 0.5 * opposite && closing < 2.0 * opposite)) continue;
-              // Each of the three segments covers at least half its side: chains of short pieces
-              // through a tag's data cells close into long thin quads that rarely do, and there are
-              // many of them on a floor of tags (most of this stage's time before this test).
-              if (len[a] < 0.5 * dist(da, ab) || len[b] < 0.5 * opposite || len[cc] < 0.5 * dist(bc, cd)) continue;
-              Quad q;
-              q.p = {da, ab, bc, cd};
-              if (!convexCcw(q, o.min_area_px2)) continue;
-              const std::pair<uint64_t, int> key{chainKey(a, b, cc), 0};
-              const auto loop = std::lower_bound(in_loop.begin(), in_loop.end(), key, byKey);
-              if (loop != in_loop.end() && loop->first == key.first && sameQuad(quads[loop->second], q, 3.0)) continue;
-              ++f.completed;
-              f.quads.push_back(q);
-            }
+    inBands([&](int band, int first_segment, int end_segment) {
+      BandQuads& f = found[static_cast<std::size_t>(band)];
+      for (int a = first_segment; a < end_segment; ++a) {
+        for (int b : children(a)) {
+          for (int cc : children(b)) {
+            if (cc == a) continue;
+            Point2d ab, bc;
+            if (!intersect(lines[a], lines[b], &ab) || !intersect(lines[b], lines[cc], &bc)) continue;
+            const Point2d cd = segs[cc].end, da = segs[a].start;
+            const double closing = dist(cd, da), opposite = dist(ab, bc);
+            if (!(closing > 0.5 * opposite && closing < 2.0 * opposite)) continue;
+            // Each of the three segments covers at least half its side: chains of short pieces
+            // through a tag's data cells close into long thin quads that rarely do, and there are
+            // many of them on a floor of tags (most of this stage's time before this test).
+            if (len[a] < 0.5 * dist(da, ab) || len[b] < 0.5 * opposite || len[cc] < 0.5 * dist(bc, cd)) continue;
+            Quad q;
+            q.p = {da, ab, bc, cd};
+            if (!convexCcw(q, o.min_area_px2)) continue;
+            const std::pair<uint64_t, int> key{chainKey(a, b, cc), 0};
+            const auto loop = std::lower_bound(in_loop.begin(), in_loop.end(), key, byKey);
+            if (loop != in_loop.end() && loop->first == key.first && sameQuad(quads[loop->second], q, 3.0)) continue;
+            ++f.completed;
+            f.quads.push_back(q);
           }
         }
       }
