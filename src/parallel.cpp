@@ -258,18 +258,15 @@ class Pool {
         // the CPU every kWarmYield: a caller woken onto this CPU (wake-affine placement again,
         // e.g. after it blocked for its helpers) would otherwise wait out a scheduler time slice
         // of this spin (3-6 ms stalls of one stage, measured) before it could post the next job.
-        while (!spinUntil(kWorkerSpin, [this] { return queued_.load(std::memory_order_relaxed) > 0; }) &&
-               g_warm_scopes.load(std::memory_order_relaxed) > 0) {
-          while (g_warm_scopes.load(std::memory_order_relaxed) > 0 &&
-                 !spinUntil(kWarmYield, [this] { return queued_.load(std::memory_order_relaxed) > 0; }))
-            std::this_thread::yield();
+        const auto job_queued = [this] { return queued_.load(std::memory_order_relaxed) > 0; };
+        const auto warm = [] { return g_warm_scopes.load(std::memory_order_relaxed) > 0; };
+        while (!spinUntil(kWorkerSpin, job_queued) && warm()) {
+          while (warm() && !spinUntil(kWarmYield, job_queued)) std::this_thread::yield();
         }
         lock.lock();
         if (queue_.empty() && !stop_) {
           ++sleeping_;
-          wake_.wait(lock, [this] {
-            return stop_ || !queue_.empty() || g_warm_scopes.load(std::memory_order_relaxed) > 0;
-          });
+          wake_.wait(lock, [this, &warm] { return stop_ || !queue_.empty() || warm(); });
           --sleeping_;
           if (queue_.empty() && !stop_) {  // woken by a WarmHelpers scope: off its CPU, then spin
             const int cpu = g_warm_cpu.load(std::memory_order_relaxed);

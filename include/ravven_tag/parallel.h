@@ -52,30 +52,16 @@ class WarmHelpers {
   bool open_;
 };
 
-// Calls f(begin, end) for `threads` consecutive bands covering [0, n), the first band on the
-// calling thread, and returns when all are done. threads <= 1 (or n < 2) is one plain call.
-// Band t is [n t / threads, n (t + 1) / threads); which thread runs bands 1.. is not fixed.
-// f must not throw; if it does anyway, the bands already started still finish, those not yet
-// started are skipped, and the first exception is rethrown on the calling thread (the pool
-// stays usable).
-template <typename F>
-void forBands(int n, int threads, const F& f) {
-  threads = std::clamp(threads, 1, std::min(kMaxThreads, std::max(1, n)));
-  if (threads == 1) {
-    f(0, n);
-    return;
-  }
-  detail::runBands(
-      n, threads, threads - 1,
-      [](const void* context, int begin, int end) { (*static_cast<const F*>(context))(begin, end); }, &f);
-}
-
-// Like forBands, but [0, n) is cut into `chunks` consecutive pieces (chunk k is
-// [n k / chunks, n (k + 1) / chunks)) that `threads` threads (the caller and threads - 1 helpers)
-// draw one at a time as they come free: for work whose cost per index is uneven (a band of
+// Calls f(begin, end) for `chunks` consecutive pieces of [0, n) (chunk k is
+// [n k / chunks, n (k + 1) / chunks)), the first on the calling thread, and returns when all are
+// done. `threads` threads (the caller and threads - 1 helpers) draw the chunks one at a time as
+// they come free: more chunks than threads suit work whose cost per index is uneven (a band of
 // large quads next to a band of small ones), so that no thread idles while another has a long
-// band left. Which thread runs which chunk is not fixed; chunks is clamped to [threads, min(n,
-// kMaxChunks)]. threads <= 1 (or n < 2) is one plain call f(0, n).
+// band left. Which thread runs which chunk is not fixed; threads is clamped to [1, min(n,
+// kMaxThreads)] and chunks to [threads, min(n, kMaxChunks)]; threads <= 1 (or n < 2) is one plain
+// call f(0, n). f must not throw; if it does anyway, the chunks already started still finish,
+// those not yet started are skipped, and the first exception is rethrown on the calling thread
+// (the pool stays usable).
 template <typename F>
 void forChunks(int n, int threads, int chunks, const F& f) {
   threads = std::clamp(threads, 1, std::min(kMaxThreads, std::max(1, n)));
@@ -87,6 +73,13 @@ void forChunks(int n, int threads, int chunks, const F& f) {
   detail::runBands(
       n, chunks, threads - 1,
       [](const void* context, int begin, int end) { (*static_cast<const F*>(context))(begin, end); }, &f);
+}
+
+// One band per thread: f(begin, end) for `threads` consecutive bands covering [0, n), band t
+// [n t / threads, n (t + 1) / threads) (forChunks with as many chunks as threads).
+template <typename F>
+void forBands(int n, int threads, const F& f) {
+  forChunks(n, threads, std::min(threads, kMaxThreads), f);
 }
 
 }  // namespace ravven_tag

@@ -640,9 +640,10 @@ void compareExpected(const std::vector<Detection>& dets,
   p->unmatched = static_cast<int>(std::count(used.begin(), used.end(), false));
 }
 
-// The photo sections' detectors: ravven with `ravven_options`, AprilTag 3 at decimate 1 and 2.
-Status createPhotoDetectors(const DetectorOptions& ravven_options, std::unique_ptr<Detector>* ravven,
-                            std::vector<std::unique_ptr<AprilTag3Detector>>* at3) {
+// The photo sections' detectors: ravven with `ravven_options`, AprilTag 3 at decimate 1 and 2;
+// false (the reason on `err`) when one cannot be created.
+bool createPhotoDetectors(const DetectorOptions& ravven_options, std::unique_ptr<Detector>* ravven,
+                          std::vector<std::unique_ptr<AprilTag3Detector>>* at3, std::ostream& err) {
   Status st = Detector::create(ravven_options, ravven);
   at3->clear();
   for (float dec : {1.0f, 2.0f}) {
@@ -652,7 +653,8 @@ Status createPhotoDetectors(const DetectorOptions& ravven_options, std::unique_p
     at3->emplace_back();
     st = AprilTag3Detector::create(o, &at3->back());
   }
-  return st;
+  if (!st.ok()) err << kTool << ": " << st.toString() << "\n";
+  return st.ok();
 }
 
 bool runPeer(const std::string& dir, const DetectorOptions& ravven_options, std::vector<PeerImage>* images,
@@ -676,11 +678,7 @@ bool runPeer(const std::string& dir, const DetectorOptions& ravven_options, std:
 
   std::unique_ptr<Detector> ravven;
   std::vector<std::unique_ptr<AprilTag3Detector>> at3;
-  Status st = createPhotoDetectors(ravven_options, &ravven, &at3);
-  if (!st.ok()) {
-    err << kTool << ": " << st.toString() << "\n";
-    return false;
-  }
+  if (!createPhotoDetectors(ravven_options, &ravven, &at3, err)) return false;
   for (const std::string& path : paths) {
     cv::Mat gray;
     try {
@@ -704,6 +702,7 @@ bool runPeer(const std::string& dir, const DetectorOptions& ravven_options, std:
     for (int k = 0; k < 3; ++k) {
       PeerDetector p;
       std::vector<Detection> dets;
+      Status st;
       const auto t0 = Clock::now();
       if (k == 0) {
         p.name = "ravven";
@@ -830,11 +829,7 @@ bool runPhotoVariants(const std::string& dir, const DetectorOptions& ravven_opti
       << " px of the expected file (in the photos' own pixels), summed over the photos; ms = total\n";
   std::unique_ptr<Detector> ravven;
   std::vector<std::unique_ptr<AprilTag3Detector>> at3;
-  Status st = createPhotoDetectors(ravven_options, &ravven, &at3);
-  if (!st.ok()) {
-    err << kTool << ": " << st.toString() << "\n";
-    return false;
-  }
+  if (!createPhotoDetectors(ravven_options, &ravven, &at3, err)) return false;
   out << "  " << std::left << std::setw(38) << "variant" << std::setw(22) << "ravven" << std::setw(22)
       << "AprilTag 3 dec 1" << "AprilTag 3 dec 2" << std::right << "\n";
   for (const PhotoVariant& v : kPhotoVariants) {
@@ -853,6 +848,7 @@ bool runPhotoVariants(const std::string& dir, const DetectorOptions& ravven_opti
       for (int k = 0; k < 3; ++k) {
         PeerDetector& sum = img.detectors[k];
         std::vector<Detection> dets;
+        Status st;
         const auto t0 = Clock::now();
         if (k == 0) {
           DetectionResult res;
