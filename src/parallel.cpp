@@ -215,9 +215,11 @@ class Pool {
     queued_.store(static_cast<int>(queue_.size()), std::memory_order_release);
     int open = 0;
     for (const Job* j : queue_) open += j->slots;
-    // Start workers while the open slots outnumber the idle workers (up to the cap). A thread
-    // that cannot be started is no error: the caller runs the band itself.
-    while (available_ < open && static_cast<int>(workers_.size()) < kMaxThreads - 1) {
+    // Start workers while the open slots outnumber the idle workers, up to the cap: no more than
+    // the widest job has asked for. A thread that cannot be started is no error: the caller runs
+    // the band itself.
+    widest_ = std::max(widest_, job->helpers);
+    while (available_ < open && static_cast<int>(workers_.size()) < std::min(kMaxThreads - 1, widest_)) {
       try {
         workers_.emplace_back(&Pool::workerLoop, this);
       } catch (const std::system_error&) {
@@ -289,9 +291,13 @@ class Pool {
       lock.unlock();
       cpus.avoid(caller_cpu);
       job->drain();
-      job->detachHelper();
+      // Idle again before the caller can see its job done: its next post (often microseconds
+      // later, the next stage) then counts this worker as available instead of starting another
+      // one. Lock order pool -> job, as everywhere (nobody takes the pool's mutex while holding
+      // a job's).
       lock.lock();
       ++available_;
+      job->detachHelper();
     }
   }
 
@@ -301,6 +307,7 @@ class Pool {
   std::atomic<int> queued_{0};   // queue_.size(), for spinning workers
   std::vector<std::thread> workers_;
   int available_ = 0;  // workers not attached to a job
+  int widest_ = 0;     // most helpers one job has asked for
   int sleeping_ = 0;   // workers waiting on wake_
   bool stop_ = false;
 };
