@@ -10,6 +10,7 @@
 #include "common/debug_images.h"
 #include "common/ros_conversions.h"
 #include "common/stage_nodelet.h"
+#include "ravven_tag/parallel.h"
 #include "ravven_tag/PreprocessConfig.h"
 #include "ravven_tag/stage_names.h"
 
@@ -33,6 +34,11 @@ class PreprocessNodelet : public StageNodelet {
   void unsubscribe() override { image_sub_.shutdown(); }
 
   void imageCb(const sensor_msgs::ImageConstPtr& msg) {
+    // The inline chain's stages 2..5 run inside this callback's publish calls: one warm scope for
+    // the whole frame, so that the helper threads of every stage's bands stay awake between the
+    // stages (parallel.h). It cost the chain 1.18x the fused nodelet's CPU while the pool ran two
+    // spinning workers; with one (af41412) 1.02-1.04x (bag_bench, 3 runs).
+    const WarmHelpers warm(threads());
     noteInput("image", bufferOf(*msg));
     PreprocessConfig config;
     {
