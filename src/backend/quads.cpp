@@ -111,40 +111,47 @@ class PointGrid {
   std::vector<int> start_, items_;
 };
 
-// Uniform grid holding each segment in every cell its bounding box, grown by its own margin,
-// covers: a query along a stretch of line visits every segment that may pass within reach of it.
+// How far (px) off a stretch the connection search's cells reach: a corner computed as the two
+// lines' intersection lies on both up to rounding.
+constexpr double kGridEps = 1.0;
+
+// Uniform grid for the connection search: each segment is stored in the cells along the stretch
+// of its line where a corner with a segment before it may lie (cornerFits: from `margin` before
+// its start to `overshoot` of its length past it), and a query visits the cells along the
+// stretch of the querying segment's line where a corner with a segment after it may lie. A corner
+// is the two lines' intersection, on both stretches, so its cell is one that both cover: every
+// pair cornerFits accepts is visited. Storing the stretch instead of the bounding box grown by
+// the margin (as before) puts a segment in about a third as many cells, and a query meets as
+// many fewer entries (the same children, found faster).
 class SegmentGrid {
  public:
-  // Each segment in every cell its bounding box, widened by its margin, touches; in a cell, in
-  // index order. Stored flat (cell_begin_ / entries_: one allocation each, not one per cell).
-  SegmentGrid(double cell, const std::vector<OrientedSegment>& segs, const std::vector<double>& margin)
+  // Each segment in the cells along its stretch (within `eps`); in a cell, in index order.
+  // Stored flat (cell_begin_ / entries_: one allocation each, not one per cell).
+  SegmentGrid(double cell, double eps, const std::vector<OrientedSegment>& segs, const std::vector<double>& len,
+              const std::vector<double>& margin, double overshoot)
       : cell_(cell) {
+    std::vector<std::pair<Point2d, Point2d>> stretch(segs.size());
     double max_x = 1, max_y = 1;
     for (std::size_t i = 0; i < segs.size(); ++i) {
-      max_x = std::max({max_x, segs[i].start.x + margin[i], segs[i].end.x + margin[i]});
-      max_y = std::max({max_y, segs[i].start.y + margin[i], segs[i].end.y + margin[i]});
+      const auto& s = segs[i];
+      const double l = len[i] > 1e-9 ? len[i] : 1.0;  // (a point: its stretch is its start)
+      const Point2d u{(s.end.x - s.start.x) / l, (s.end.y - s.start.y) / l};
+      stretch[i] = {{s.start.x - margin[i] * u.x, s.start.y - margin[i] * u.y},
+                    {s.start.x + overshoot * len[i] * u.x, s.start.y + overshoot * len[i] * u.y}};
+      max_x = std::max({max_x, stretch[i].first.x + eps, stretch[i].second.x + eps});
+      max_y = std::max({max_y, stretch[i].first.y + eps, stretch[i].second.y + eps});
     }
     cols_ = static_cast<int>(max_x / cell_) + 2;
     rows_ = static_cast<int>(max_y / cell_) + 2;
     const std::size_t ncells = static_cast<std::size_t>(cols_) * rows_;
-    std::vector<std::array<int, 4>> box(segs.size());
-    for (std::size_t i = 0; i < segs.size(); ++i) {
-      const auto& s = segs[i];
-      box[i] = {clampCol(std::min(s.start.x, s.end.x) - margin[i]), clampCol(std::max(s.start.x, s.end.x) + margin[i]),
-                clampRow(std::min(s.start.y, s.end.y) - margin[i]), clampRow(std::max(s.start.y, s.end.y) + margin[i])};
-    }
     cell_begin_.assign(ncells + 1, 0);
-    for (const auto& b : box)
-      for (int y = b[2]; y <= b[3]; ++y)
-        for (int x = b[0]; x <= b[1]; ++x) ++cell_begin_[static_cast<std::size_t>(y) * cols_ + x + 1];
+    for (const auto& st : stretch) forCellsAlong(st.first, st.second, eps, [&](std::size_t c) { ++cell_begin_[c + 1]; });
     for (std::size_t c = 0; c < ncells; ++c) cell_begin_[c + 1] += cell_begin_[c];
     entries_.resize(cell_begin_[ncells]);
     std::vector<uint32_t> fill(cell_begin_.begin(), cell_begin_.end() - 1);
-    for (std::size_t i = 0; i < segs.size(); ++i) {
-      const auto& b = box[i];
-      for (int y = b[2]; y <= b[3]; ++y)
-        for (int x = b[0]; x <= b[1]; ++x) entries_[fill[static_cast<std::size_t>(y) * cols_ + x]++] = static_cast<int>(i);
-    }
+    for (std::size_t i = 0; i < segs.size(); ++i)
+      forCellsAlong(stretch[i].first, stretch[i].second, eps,
+                    [&](std::size_t c) { entries_[fill[c]++] = static_cast<int>(i); });
   }
   // Which segments a query has visited (a segment spans several cells): one per thread that
   // queries, so that queries from several threads share the grid.
@@ -154,16 +161,32 @@ class SegmentGrid {
     uint32_t query = 0;
   };
   // Calls f(j) once for each segment stored in the cells that pass within `eps` of the line
-  // segment p0 -> p1 (row by row, each row's cells left to right).
+  // segment p0 -> p1.
   template <typename F>
   void forAlong(const Point2d& p0, const Point2d& p1, double eps, Visits* visits, F f) const {
     const uint32_t q = ++visits->query;
     uint32_t* stamp = visits->stamp.data();
+    forCellsAlong(p0, p1, eps, [&](std::size_t c) {
+      for (uint32_t e = cell_begin_[c]; e < cell_begin_[c + 1]; ++e) {
+        const int j = entries_[e];
+        if (stamp[j] == q) continue;
+        stamp[j] = q;
+        f(j);
+      }
+    });
+  }
+
+ private:
+  // g(cell) for every cell that passes within `eps` of the line segment p0 -> p1, row by row,
+  // each row's cells left to right, each once; the cell of every point of the segment is one of
+  // them (points outside the grid fall into its edge cells).
+  template <typename G>
+  void forCellsAlong(const Point2d& p0, const Point2d& p1, double eps, G g) const {
     const int r0 = clampRow(std::min(p0.y, p1.y) - eps), r1 = clampRow(std::max(p0.y, p1.y) + eps);
     const double dx = p1.x - p0.x, dy = p1.y - p0.y;
     for (int r = r0; r <= r1; ++r) {
       // The part of the segment with y in this row's band, grown by eps; the first and last rows
-      // take all below / above them (points outside the grid fall into its edge rows).
+      // take all below / above them.
       double t0 = 0, t1 = 1;
       if (std::fabs(dy) > 1e-9) {
         const double b0 = r == r0 ? -1e300 : r * cell_ - eps, b1 = r == r1 ? 1e300 : (r + 1) * cell_ + eps;
@@ -174,18 +197,9 @@ class SegmentGrid {
       }
       const double xa = p0.x + t0 * dx, xb = p0.x + t1 * dx;
       const int c0 = clampCol(std::min(xa, xb) - eps), c1 = clampCol(std::max(xa, xb) + eps);
-      for (int x = c0; x <= c1; ++x) {
-        const std::size_t c = static_cast<std::size_t>(r) * cols_ + x;
-        for (uint32_t e = cell_begin_[c]; e < cell_begin_[c + 1]; ++e) {
-          const int j = entries_[e];
-          if (stamp[j] == q) continue;
-          stamp[j] = q;
-          f(j);
-        }
-      }
+      for (int x = c0; x <= c1; ++x) g(static_cast<std::size_t>(r) * cols_ + x);
     }
   }
-
  private:
   int clampCol(double x) const { return std::min(cols_ - 1, std::max(0, static_cast<int>(x / cell_))); }
   int clampRow(double y) const { return std::min(rows_ - 1, std::max(0, static_cast<int>(y / cell_))); }
@@ -803,12 +817,12 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     lines[i] = lineOf(segs[i]);
   }
   // Children: segments turning left by min_turn_deg .. 180 - min_turn_deg degrees whose line meets this one's near its end
-  // and near their own start (cornerFits), found through a grid of segment bounding boxes.
-  // The corner lies within gap <= max(min_gap, fraction * len_b) of b's span: b is stored with
-  // that margin, and a queries the cells along the stretch of its line where the corner may lie.
+  // and near their own start (cornerFits), found through a grid of the stretches where such a
+  // corner may lie (SegmentGrid). The gap is at most max(min_gap, fraction * len) of either
+  // segment: each is stored with that margin before its start, and queries with it past its end.
   std::vector<double> margin(n);
   for (std::size_t i = 0; i < n; ++i) margin[i] = std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
-  const SegmentGrid grid(16.0, segs, margin);
+  const SegmentGrid grid(16.0, kGridEps, segs, len, margin, o.max_overshoot_fraction);
   // The searches below are independent per segment: bands of segments (four per thread, drawn
   // as threads come free: their costs differ) on o.threads threads, each band's results in its
   // own lists, joined in band order (the same lists as one thread).
@@ -841,7 +855,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
         const double to = len[i] + std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
         const Point2d p0{segs[i].start.x + from * u.x, segs[i].start.y + from * u.y};
         const Point2d p1{segs[i].start.x + to * u.x, segs[i].start.y + to * u.y};
-        grid.forAlong(p0, p1, 1.0, &visits, [&](int j) {
+        grid.forAlong(p0, p1, kGridEps, &visits, [&](int j) {
           if (j == i) return;
           if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
           const double gap = std::max(o.min_gap_px, o.max_gap_fraction * std::min(len[i], len[j]));
