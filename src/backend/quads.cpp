@@ -144,14 +144,19 @@ class SegmentGrid {
     cols_ = static_cast<int>(max_x / cell_) + 2;
     rows_ = static_cast<int>(max_y / cell_) + 2;
     const std::size_t ncells = static_cast<std::size_t>(cols_) * rows_;
-    cell_begin_.assign(ncells + 1, 0);
-    for (const auto& st : stretch) forCellsAlong(st.first, st.second, eps, [&](std::size_t c) { ++cell_begin_[c + 1]; });
-    for (std::size_t c = 0; c < ncells; ++c) cell_begin_[c + 1] += cell_begin_[c];
-    entries_.resize(cell_begin_[ncells]);
-    std::vector<uint32_t> fill(cell_begin_.begin(), cell_begin_.end() - 1);
+    // (cell, segment) pairs in segment order, then a counting sort by cell (stable: a cell's
+    // segments in index order).
+    std::vector<std::pair<uint32_t, int>> pairs;
+    pairs.reserve(8 * segs.size());
     for (std::size_t i = 0; i < segs.size(); ++i)
       forCellsAlong(stretch[i].first, stretch[i].second, eps,
-                    [&](std::size_t c) { entries_[fill[c]++] = static_cast<int>(i); });
+                    [&](std::size_t c) { pairs.emplace_back(static_cast<uint32_t>(c), static_cast<int>(i)); });
+    cell_begin_.assign(ncells + 1, 0);
+    for (const auto& pc : pairs) ++cell_begin_[pc.first + 1];
+    for (std::size_t c = 0; c < ncells; ++c) cell_begin_[c + 1] += cell_begin_[c];
+    entries_.resize(pairs.size());
+    std::vector<uint32_t> fill(cell_begin_.begin(), cell_begin_.end() - 1);
+    for (const auto& pc : pairs) entries_[fill[pc.first]++] = pc.second;
   }
   // Which segments a query has visited (a segment spans several cells): one per thread that
   // queries, so that queries from several threads share the grid.
