@@ -121,8 +121,8 @@ constexpr double kGridEps = 1.0;
 // stretch of the querying segment's line where a corner with a segment after it may lie. A corner
 // is the two lines' intersection, on both stretches, so its cell is one that both cover: every
 // pair cornerFits accepts is visited. Storing the stretch instead of the bounding box grown by
-// the margin (as before) puts a segment in about a third as many cells, and a query meets as
-// many fewer entries (the same children, found faster).
+// the margin (as before) puts a segment in fewer cells, and a query meets fewer entries: the
+// same children, found faster.
 class SegmentGrid {
  public:
   // Each segment in the cells along its stretch (within `eps`); in a cell, in index order.
@@ -205,7 +205,6 @@ class SegmentGrid {
       for (int x = c0; x <= c1; ++x) g(static_cast<std::size_t>(r) * cols_ + x);
     }
   }
- private:
   int clampCol(double x) const { return std::min(cols_ - 1, std::max(0, static_cast<int>(x / cell_))); }
   int clampRow(double y) const { return std::min(rows_ - 1, std::max(0, static_cast<int>(y / cell_))); }
   double cell_;
