@@ -518,8 +518,8 @@ std::vector<std::pair<Point2d, Point2d>> contrastRuns(const ImageView<const uint
 
 // The segments of one direction's list (and the legs of its L-shaped blobs), oriented and
 // filtered, appended to *raw in list order.
-void orientList(const SegmentList& list, ImageView<const uint8_t> gray, const QuadOptions& o,
-                std::vector<OrientedSegment>* out) {
+void orientList(const SegmentList& list, std::size_t first, std::size_t end, ImageView<const uint8_t> gray,
+                const QuadOptions& o, std::vector<OrientedSegment>* out) {
   const double min_align = std::cos(o.max_theta_misalignment_deg * kDegToRad);
   std::vector<OrientedSegment>& raw = *out;
   // Orients the line a -> b (by the gray image, else by theta) and keeps it when it passes.
@@ -557,7 +557,7 @@ void orientList(const SegmentList& list, ImageView<const uint8_t> gray, const Qu
   auto point = [](const FeaturePoint& p) { return Point2d{static_cast<double>(p.x), static_cast<double>(p.y)}; };
   {
     const bool have_features = list.features.size() == list.segments.size();
-    for (std::size_t i = 0; i < list.segments.size(); ++i) {
+    for (std::size_t i = first; i < end; ++i) {
       const LineSegment& s = list.segments[i];
       const Point2d a{static_cast<double>(s.x0), static_cast<double>(s.y0)};
       const Point2d b{static_cast<double>(s.x1), static_cast<double>(s.y1)};
@@ -594,19 +594,26 @@ void orientList(const SegmentList& list, ImageView<const uint8_t> gray, const Qu
 void orientSegments(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
                     const QuadOptions& o, std::vector<OrientedSegment>* out, QuadCounters* counters) {
   out->clear();
-  // The lists are independent: one band of directions per thread, joined in direction order.
-  std::array<std::vector<OrientedSegment>, kNumDirections> per_list;
-  forChunks(kNumDirections, o.threads, kNumDirections, [&](int begin, int end) {
-    for (int d = begin; d < end; ++d) orientList(segments[d], gray, o, &per_list[d]);
+  // Each segment is oriented on its own: pieces of each direction's list (four per list with
+  // several threads: the lists differ in length and cost, and four lists on two threads left
+  // one idle), drawn as threads come free, joined in direction and list order (one thread's
+  // output). Heavy flight frames, 2 threads: 0.177 ms for whole lists, one thread 0.213.
+  const int pieces = o.threads > 1 ? 4 : 1;
+  std::vector<std::vector<OrientedSegment>> per_piece(static_cast<std::size_t>(kNumDirections * pieces));
+  forChunks(kNumDirections * pieces, o.threads, kNumDirections * pieces, [&](int begin, int end) {
+    for (int c = begin; c < end; ++c) {
+      const SegmentList& list = segments[c / pieces];
+      const std::size_t n = list.segments.size(), k = static_cast<std::size_t>(c % pieces);
+      orientList(list, n * k / pieces, n * (k + 1) / pieces, gray, o, &per_piece[static_cast<std::size_t>(c)]);
+    }
   });
   std::vector<OrientedSegment> raw;
   std::size_t total = 0;
-  for (const auto& l : per_list) total += l.size();
+  for (const auto& l : per_piece) total += l.size();
   raw.reserve(total);
-  for (int d = 0; d < kNumDirections; ++d) {
-    if (counters) counters->segments_in += static_cast<uint32_t>(segments[d].segments.size());
-    raw.insert(raw.end(), per_list[d].begin(), per_list[d].end());
-  }
+  for (const auto& l : per_piece) raw.insert(raw.end(), l.begin(), l.end());
+  if (counters)
+    for (int d = 0; d < kNumDirections; ++d) counters->segments_in += static_cast<uint32_t>(segments[d].segments.size());
   if (counters) counters->segments_used += static_cast<uint32_t>(raw.size());
 
   // Collinear merge: link each segment's end to the nearest start of a nearly parallel,
@@ -617,9 +624,13 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
   const double cos_merge = std::cos(o.merge_angle_deg * kDegToRad);
   // Each segment's nearest successor (independent queries, in bands), then the links in order:
   // a successor already claimed by an earlier segment stays with it.
+  // The unit vector of each theta too, for the chains' mean direction below (the same values
+  // as computed there, off the serial part).
   std::vector<int> successor(raw.size(), -1);
+  std::vector<Point2d> theta_unit(raw.size());
   forChunks(static_cast<int>(raw.size()), o.threads, 4 * o.threads, [&](int begin, int end) {
     for (int i = begin; i < end; ++i) {
+      theta_unit[i] = {std::cos(raw[i].theta), std::sin(raw[i].theta)};
       const Line la = lineOf(raw[i]);
       int best = -1;
       double best_d = o.merge_gap_px;
@@ -649,12 +660,12 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
   for (std::size_t i = 0; i < raw.size(); ++i) {
     if (done[i] || prev[i] >= 0) continue;  // chain heads only (cycles are handled below)
     OrientedSegment m = raw[i];
-    double sc = std::cos(m.theta), ss = std::sin(m.theta);
+    double sc = theta_unit[i].x, ss = theta_unit[i].y;
     done[i] = 1;
     for (int j = next[i]; j >= 0 && !done[j]; j = next[j]) {
       done[j] = 1;
       m.end = raw[j].end;
-      sc += std::cos(raw[j].theta), ss += std::sin(raw[j].theta);
+      sc += theta_unit[j].x, ss += theta_unit[j].y;
     }
     m.theta = std::atan2(ss, sc);
     out->push_back(m);
