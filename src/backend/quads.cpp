@@ -111,6 +111,12 @@ class PointGrid {
   std::vector<int> start_, items_;
 };
 
+// The point t px along a line (p, u) from p.
+inline Point2d pointAt(const Line& l, double t) { return {l.p.x + t * l.u.x, l.p.y + t * l.u.y}; }
+// A segment's line for the connection grid's stretches: lineOf's, with no direction for a
+// segment of no length (whose stretch is then its start).
+inline Line stretchLine(const Line& l, double len) { return len > 1e-9 ? l : Line{l.p, {0, 0}}; }
+
 // How far (px) off a stretch the connection search's cells reach: a corner computed as the two
 // lines' intersection lies on both up to rounding.
 constexpr double kGridEps = 1.0;
@@ -127,17 +133,15 @@ class SegmentGrid {
  public:
   // Each segment in the cells along its stretch (within `eps`); in a cell, in index order.
   // Stored flat (cell_begin_ / entries_: one allocation each, not one per cell).
-  SegmentGrid(double cell, double eps, const std::vector<OrientedSegment>& segs, const std::vector<double>& len,
+  // lines[i]: segment i's line from its start (lineOf), len[i] its length.
+  SegmentGrid(double cell, double eps, const std::vector<Line>& lines, const std::vector<double>& len,
               const std::vector<double>& margin, double overshoot)
       : cell_(cell) {
-    std::vector<std::pair<Point2d, Point2d>> stretch(segs.size());
+    std::vector<std::pair<Point2d, Point2d>> stretch(lines.size());
     double max_x = 1, max_y = 1;
-    for (std::size_t i = 0; i < segs.size(); ++i) {
-      const auto& s = segs[i];
-      const double l = len[i] > 1e-9 ? len[i] : 1.0;  // (a point: its stretch is its start)
-      const Point2d u{(s.end.x - s.start.x) / l, (s.end.y - s.start.y) / l};
-      stretch[i] = {{s.start.x - margin[i] * u.x, s.start.y - margin[i] * u.y},
-                    {s.start.x + overshoot * len[i] * u.x, s.start.y + overshoot * len[i] * u.y}};
+    for (std::size_t i = 0; i < lines.size(); ++i) {
+      const Line l = stretchLine(lines[i], len[i]);
+      stretch[i] = {pointAt(l, -margin[i]), pointAt(l, overshoot * len[i])};
       max_x = std::max({max_x, stretch[i].first.x + eps, stretch[i].second.x + eps});
       max_y = std::max({max_y, stretch[i].first.y + eps, stretch[i].second.y + eps});
     }
@@ -147,8 +151,8 @@ class SegmentGrid {
     // (cell, segment) pairs in segment order, then a counting sort by cell (stable: a cell's
     // segments in index order).
     std::vector<std::pair<uint32_t, int>> pairs;
-    pairs.reserve(8 * segs.size());
-    for (std::size_t i = 0; i < segs.size(); ++i)
+    pairs.reserve(8 * lines.size());
+    for (std::size_t i = 0; i < lines.size(); ++i)
       forCellsAlong(stretch[i].first, stretch[i].second, eps,
                     [&](std::size_t c) { pairs.emplace_back(static_cast<uint32_t>(c), static_cast<int>(i)); });
     cell_begin_.assign(ncells + 1, 0);
@@ -837,7 +841,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   // segment: each is stored with that margin before its start, and queries with it past its end.
   std::vector<double> margin(n);
   for (std::size_t i = 0; i < n; ++i) margin[i] = std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
-  const SegmentGrid grid(16.0, kGridEps, segs, len, margin, o.max_overshoot_fraction);
+  const SegmentGrid grid(16.0, kGridEps, lines, len, margin, o.max_overshoot_fraction);
   // The searches below are independent per segment: bands of segments (four per thread, drawn
   // as threads come free: their costs differ) on o.threads threads, each band's results in its
   // own lists, joined in band order (the same lists as one thread).
@@ -865,11 +869,9 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
         // Where a child's corner may lie (cornerFits): on this segment's line from (1 - overshoot)
         // of its length to its end plus the largest gap; every child is stored (with its margin)
         // in the cell that holds the corner, so only the cells along that stretch are visited.
-        const Point2d u{(segs[i].end.x - segs[i].start.x) / len[i], (segs[i].end.y - segs[i].start.y) / len[i]};
-        const double from = (1 - o.max_overshoot_fraction) * len[i];
-        const double to = len[i] + std::max(o.min_gap_px, o.max_gap_fraction * len[i]);
-        const Point2d p0{segs[i].start.x + from * u.x, segs[i].start.y + from * u.y};
-        const Point2d p1{segs[i].start.x + to * u.x, segs[i].start.y + to * u.y};
+        const Line l = stretchLine(lines[i], len[i]);
+        const Point2d p0 = pointAt(l, (1 - o.max_overshoot_fraction) * len[i]);
+        const Point2d p1 = pointAt(l, len[i] + margin[i]);
         grid.forAlong(p0, p1, kGridEps, &visits, [&](int j) {
           if (j == i) return;
           if (cross(lines[i].u, lines[j].u) > -min_sin) return;  // must turn left on the screen
