@@ -100,6 +100,15 @@ inline int firstNonzeroByte(uint64_t word) {
 #endif
 }
 
+// A hint to fetch the cache line holding *p (no effect on results).
+inline void prefetch(const void* p) {
+#if defined(__GNUC__)
+  __builtin_prefetch(p);
+#else
+  (void)p;
+#endif
+}
+
 template <typename T>
 Status checkView(const ImageView<T>& v, const char* name) {
   if (v.empty()) {
@@ -160,9 +169,9 @@ LineSegment segmentFromFeatures(const BlobFeatures& f, Direction d) {
 int32_t Segmenter::findRoot(int32_t label) {
   // Path halving. Chains are short: every non-root label is freed at the end of the row in which
   // it was merged, so a chain only holds merges of the current row.
-  while (labels_[label].parent != label) {
-    const int32_t grand = labels_[labels_[label].parent].parent;
-    labels_[label].parent = grand;
+  while (parent_[label] != label) {
+    const int32_t grand = parent_[parent_[label]];
+    parent_[label] = grand;
     label = grand;
   }
   return label;
@@ -171,16 +180,141 @@ int32_t Segmenter::findRoot(int32_t label) {
 int32_t Segmenter::unite(int32_t a, int32_t b) {
   // The older label survives, so a root always holds the blob's first pixel in raster order and
   // open_ (kept in creation order) stays sorted by first pixel.
-  if (labels_[b].order < labels_[a].order) std::swap(a, b);
-  mergeFeatures(&labels_[a].features, labels_[b].features);
-  labels_[b].parent = a;
-  labels_[a].seen = 1;
+  if (order_[b] < order_[a]) std::swap(a, b);
+  mergeFeatures(&features_[a], features_[b]);
+  parent_[b] = a;
+  seen_[a] = 1;
   return a;
+}
+
+int32_t Segmenter::newLabel(int x, int y, int16_t theta, uint32_t* next_order) {
+  const int32_t label = free_.back();
+  free_.pop_back();
+  BlobFeatures& f = features_[label];
+  const FeaturePoint p = makePoint(x, y, theta);
+  f.min_x = f.max_x = f.min_y = f.max_y = p;
+  f.min_sum = f.max_sum = f.min_diff = f.max_diff = p;
+  f.pixel_count = 1;
+  parent_[label] = label;
+  order_[label] = (*next_order)++;
+  open_.push_back(label);
+  return label;
+}
+
+// Features of a run: a blob's registers are extrema over its pixels under strict total orders,
+// so of a horizontal stretch only its first pixel (min x, x + y, x - y; min and max y, which tie
+// to the smaller x) and its last (max x, x + y, x - y) can hold one. The stretch is the run from
+// its first labelled pixel on (a pixel is refused only while the run has no label yet, so only
+// before that). Its first pixel is added as it comes, the last one and the count of those between
+// at the end of the run: the same registers and count as pixel by pixel.
+
+bool Segmenter::labelRowByPixels(int y, const uint8_t* bw_row, const uint8_t* bw_above, const int16_t* theta_row,
+                                 uint32_t* next_order, bool* merged, SegmentList* out) {
+  const int32_t* above = row_labels_.data();
+  int32_t* cur = cur_labels_.data();
+  bool dropped = false;
+  for (const Run& run : cur_runs_) {
+    // `left` is the (root) label of the pixel to the left, -1 at the start of the run or after a
+    // refused pixel. `last_up` is the last above label already merged into `left`, so a run
+    // lying under one blob looks it up once.
+    int32_t left = -1;
+    int32_t last_up = -1;
+    int stretch_start = -1;
+    for (int x = run.begin; x < run.end; ++x) {
+      int32_t label = left;
+      if (bw_above != nullptr && bw_above[x] == run.value) {
+        const int32_t up = above[x];
+        if (up >= 0 && up != last_up) {
+          last_up = up;
+          const int32_t up_root = findRoot(up);
+          if (label < 0) {
+            label = up_root;
+          } else if (up_root != label) {
+            label = unite(label, up_root);
+            *merged = true;
+          }
+        }
+      }
+      if (label < 0) {
+        if (free_.empty()) {  // no free label: the pixel is treated as background
+          ++out->dropped_pixels;
+          dropped = true;
+          cur[x] = -1;
+          left = -1;
+          last_up = -1;
+          continue;
+        }
+        label = newLabel(x, y, theta_row[x], next_order);
+        stretch_start = x;
+      } else if (stretch_start < 0) {
+        addPixel(&features_[label], x, y, theta_row[x]);
+        stretch_start = x;
+      }
+      seen_[label] = 1;
+      cur[x] = label;
+      left = label;
+    }
+    if (stretch_start >= 0 && run.end - 1 > stretch_start) {
+      // `left` is the stretch's root: every merge in the run kept the survivor in it.
+      BlobFeatures& f = features_[left];
+      addPixel(&f, run.end - 1, y, theta_row[run.end - 1]);
+      f.pixel_count += static_cast<uint32_t>(run.end - 2 - stretch_start);
+    }
+  }
+  // Merges of this row may have left aliases in the row buffer; rewrite it to roots so that no
+  // pixel refers to a non-root label and all of those can be freed at the end of the row.
+  if (*merged) {
+    for (const Run& run : cur_runs_)
+      for (int i = run.begin; i < run.end; ++i)
+        if (cur[i] >= 0) cur[i] = findRoot(cur[i]);
+  }
+  return dropped;
+}
+
+void Segmenter::labelRowByRuns(int y, const int16_t* theta_row, uint32_t* next_order, bool* merged) {
+  // A run touches the runs of the row above that overlap it in x and have its value (4-connected),
+  // met in x order as the pixel-by-pixel pass meets them: the first pixel takes the label of the
+  // run above it, or a new one, and every other run above is merged in. Every pixel of a run of
+  // the row above holds that run's root (no pixel of it was refused).
+  const Run* prev = prev_runs_.data();
+  const std::size_t np = prev_runs_.size();
+  std::size_t j = 0;
+  for (Run& run : cur_runs_) {
+    while (j < np && prev[j].end <= run.begin) ++j;
+    int32_t label = -1, last_up = -1;
+    for (std::size_t k = j; k < np && prev[k].begin < run.end; ++k) {
+      if (prev[k].value != run.value || prev[k].label == last_up) continue;
+      if (label < 0 && prev[k].begin > run.begin)  // the first pixel has nothing above it
+        label = newLabel(run.begin, y, theta_row[run.begin], next_order);
+      last_up = prev[k].label;
+      const int32_t up_root = findRoot(last_up);
+      if (label < 0) {
+        label = up_root;
+        addPixel(&features_[label], run.begin, y, theta_row[run.begin]);
+      } else if (up_root != label) {
+        label = unite(label, up_root);
+        *merged = true;
+      }
+    }
+    if (label < 0) label = newLabel(run.begin, y, theta_row[run.begin], next_order);
+    if (run.end - 1 > run.begin) {
+      BlobFeatures& f = features_[label];
+      addPixel(&f, run.end - 1, y, theta_row[run.end - 1]);
+      f.pixel_count += static_cast<uint32_t>(run.end - 2 - run.begin);
+    }
+    seen_[label] = 1;
+    run.label = label;
+  }
+  if (*merged)
+    for (Run& run : cur_runs_) run.label = findRoot(run.label);
+  int32_t* cur = cur_labels_.data();
+  for (const Run& run : cur_runs_)
+    for (int i = run.begin; i < run.end; ++i) cur[i] = run.label;
 }
 
 void Segmenter::finishBlob(int32_t root, Direction direction, const SegmenterOptions& options,
                            SegmentList* out) {
-  const BlobFeatures& f = labels_[root].features;
+  const BlobFeatures& f = features_[root];
   if (f.pixel_count < static_cast<uint32_t>(options.min_pixels)) return;
   if (out->segments.size() >= static_cast<std::size_t>(options.segment_capacity)) {
     ++out->segment_overflow;
@@ -213,8 +347,13 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
   // resize() keeps the allocations of earlier calls; nothing below allocates per pixel.
   row_labels_.resize(width);
   cur_labels_.resize(width);
-  runs_.reserve(static_cast<std::size_t>(width) + 1);
-  labels_.resize(capacity);
+  prev_runs_.reserve(static_cast<std::size_t>(width) / 2 + 1);
+  cur_runs_.reserve(static_cast<std::size_t>(width) / 2 + 1);
+  prev_runs_.clear();
+  features_.resize(capacity);
+  parent_.resize(capacity);
+  order_.resize(capacity);
+  seen_.assign(capacity, 0);
   open_.reserve(capacity);
   open_.clear();
   free_.resize(capacity);
@@ -225,15 +364,16 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
   out->features.reserve(reserve);
 
   uint32_t next_order = 0;
+  bool above_dropped = false;  // a pixel of the previous row found no free label
   for (int y = 0; y < height; ++y) {
     const uint8_t* bw_row = bw.row(y);
     const uint8_t* bw_above = y > 0 ? bw.row(y - 1) : nullptr;
     const int16_t* theta_row = theta_q13.row(y);
-    const int32_t* above = row_labels_.data();
-    int32_t* cur = cur_labels_.data();
-    bool merged = false;
-    runs_.clear();
+    const int16_t* theta_next = y + 1 < height ? theta_q13.row(y + 1) : nullptr;
 
+    // The row's foreground runs: stretches of one nonzero value (pixels connect only when their
+    // values are equal: 1 and 2 are the two polarities of an edge when binarize splits them).
+    cur_runs_.clear();
     int x = 0;
     while (x < width) {
       // Skip background 32, then 8 pixels at a time. A background pixel does nothing: its label is
@@ -255,83 +395,44 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
       }
       while (x < width && bw_row[x] == 0) ++x;
       if (x >= width) break;
-
-      // One foreground run. `left` is the (root) label of the pixel to the left, -1 at the start
-      // of the run or after a dropped pixel. `last_up` is the last above label already merged
-      // into `left`, so a run lying under one blob looks it up once.
-      // A run is a stretch of one nonzero value: pixels connect only when their values are equal
-      // (1 and 2 are the two polarities of an edge when binarize splits them).
-      // Features: a blob's registers are extrema over its pixels under strict total orders, so
-      // of a horizontal stretch only its first pixel (min x, x + y, x - y; min and max y, which
-      // tie to the smaller x) and its last (max x, x + y, x - y) can hold one. The stretch is
-      // the run from its first labelled pixel on (a pixel is dropped only while `left` < 0, so
-      // only before that). Its first pixel is added as it comes, the last one and the count of
-      // those between at the end of the run: the same registers and count as pixel by pixel.
-      runs_.push_back(x);
-      int32_t left = -1;
-      int32_t last_up = -1;
-      int stretch_start = -1;
-      const uint8_t value = bw_row[x];
-      for (; x < width && bw_row[x] == value; ++x) {
-        int32_t label = left;
-        if (bw_above != nullptr && bw_above[x] == value) {
-          const int32_t up = above[x];
-          if (up >= 0 && up != last_up) {
-            last_up = up;
-            const int32_t up_root = findRoot(up);
-            if (label < 0) {
-              label = up_root;
-            } else if (up_root != label) {
-              label = unite(label, up_root);
-              merged = true;
-            }
-          }
+      // The run's end: the first byte that differs from its value, 8 at a time, then one by one.
+      Run run;
+      run.begin = x;
+      run.value = bw_row[x];
+      const uint64_t pattern = 0x0101010101010101ull * run.value;
+      ++x;
+      while (x + 8 <= width) {
+        uint64_t word;
+        std::memcpy(&word, bw_row + x, sizeof(word));
+        word ^= pattern;
+        if (word != 0) {
+          x += firstNonzeroByte(word);
+          break;
         }
-        if (label < 0) {
-          if (free_.empty()) {  // no free label: the pixel is treated as background
-            ++out->dropped_pixels;
-            cur[x] = -1;
-            left = -1;
-            last_up = -1;
-            continue;
-          }
-          label = free_.back();
-          free_.pop_back();
-          LabelEntry& e = labels_[label];
-          const FeaturePoint p = makePoint(x, y, theta_row[x]);
-          e.features.min_x = e.features.max_x = e.features.min_y = e.features.max_y = p;
-          e.features.min_sum = e.features.max_sum = e.features.min_diff = e.features.max_diff = p;
-          e.features.pixel_count = 1;
-          e.parent = label;
-          e.order = next_order++;
-          open_.push_back(label);
-          stretch_start = x;
-        } else if (stretch_start < 0) {
-          addPixel(&labels_[label].features, x, y, theta_row[x]);
-          stretch_start = x;
-        }
-        labels_[label].seen = 1;
-        cur[x] = label;
-        left = label;
+        x += 8;
       }
-      if (stretch_start >= 0 && x - 1 > stretch_start) {
-        // `left` is the stretch's root: every merge in the run kept the survivor in it.
-        BlobFeatures& f = labels_[left].features;
-        addPixel(&f, x - 1, y, theta_row[x - 1]);
-        f.pixel_count += static_cast<uint32_t>(x - 2 - stretch_start);
-      }
-      runs_.push_back(x);
+      while (x < width && bw_row[x] == run.value) ++x;
+      run.end = x;
+      cur_runs_.push_back(run);
+      // theta is read at the ends of each run, and its plane has left the cache by now (it
+      // comes from the gradient stage, three planes of writes ago): ask for the line of this
+      // row, where the run is labelled below, and of the next one, where an edge goes on.
+      prefetch(theta_row + run.begin);
+      if (theta_next != nullptr) prefetch(theta_next + run.begin);
     }
 
-    // Merges of this row may have left aliases in the row buffer; rewrite it to roots so that no
-    // pixel refers to a non-root label and all of those can be freed below.
-    if (merged) {
-      for (std::size_t r = 0; r < runs_.size(); r += 2) {
-        for (int i = runs_[r]; i < runs_[r + 1]; ++i) {
-          if (cur[i] >= 0) cur[i] = findRoot(cur[i]);
-        }
-      }
+    // By runs when no pixel can be refused (a free label for every run, none refused above),
+    // else pixel by pixel: the same labels, merges and registers either way.
+    bool merged = false;
+    bool dropped = false;
+    if (!above_dropped && free_.size() >= cur_runs_.size()) {
+      labelRowByRuns(y, theta_row, &next_order, &merged);
+    } else {
+      dropped = labelRowByPixels(y, bw_row, bw_above, theta_row, &next_order, &merged, out);
+      if (!dropped)
+        for (Run& run : cur_runs_) run.label = cur_labels_[static_cast<std::size_t>(run.begin)];
     }
+    above_dropped = dropped;
 
     // End of row: free merged aliases, emit and free roots without a pixel in this row. open_ is
     // in creation order, which for roots is the order of their first pixels, so the blobs that
@@ -339,11 +440,10 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
     std::size_t kept = 0;
     for (std::size_t i = 0; i < open_.size(); ++i) {
       const int32_t label = open_[i];
-      LabelEntry& e = labels_[label];
-      if (e.parent != label) {
+      if (parent_[label] != label) {
         free_.push_back(label);
-      } else if (e.seen) {
-        e.seen = 0;
+      } else if (seen_[label]) {
+        seen_[label] = 0;
         open_[kept++] = label;
       } else {
         finishBlob(label, direction, options, out);
@@ -352,6 +452,7 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
     }
     open_.resize(kept);
     row_labels_.swap(cur_labels_);
+    prev_runs_.swap(cur_runs_);
   }
 
   // End of frame: every open root finishes on the last row, in first-pixel order.

@@ -112,24 +112,37 @@ class Segmenter {
              const SegmenterOptions& options, SegmentList* out);
 
  private:
-  // One open label: its feature registers and its merger-table entry.
-  struct LabelEntry {
-    BlobFeatures features;
-    int32_t parent = 0;  // merger table (union-find); a root is its own parent
-    uint32_t order = 0;  // creation sequence number; the root of a merge is the older label
-    uint8_t seen = 0;    // root only: the blob has a pixel in the current row
+  // One foreground run of a row: [begin, end) of one value, and (once the row is done) the root
+  // label of its pixels.
+  struct Run {
+    int32_t begin = 0, end = 0;
+    int32_t label = -1;
+    uint8_t value = 0;
   };
 
   int32_t findRoot(int32_t label);
   int32_t unite(int32_t a, int32_t b);  // a, b distinct roots; returns the surviving root
+  int32_t newLabel(int x, int y, int16_t theta, uint32_t* next_order);  // free_ not empty
+  // The row's runs (cur_runs_) pixel by pixel through the labels of the row above; the only
+  // way when a pixel may find no free label. Returns whether one did not.
+  bool labelRowByPixels(int y, const uint8_t* bw_row, const uint8_t* bw_above, const int16_t* theta_row,
+                        uint32_t* next_order, bool* merged, SegmentList* out);
+  // The same through the runs of the row above (prev_runs_); needs a free label for every run
+  // and no refused pixel in the row above.
+  void labelRowByRuns(int y, const int16_t* theta_row, uint32_t* next_order, bool* merged);
   void finishBlob(int32_t root, Direction direction, const SegmenterOptions& options,
                   SegmentList* out);
 
   // Labels of the previous and the current row, -1 = none; valid only where bw != 0.
   std::vector<int32_t> row_labels_;
   std::vector<int32_t> cur_labels_;
-  std::vector<int32_t> runs_;       // [begin, end) of each foreground run of the current row
-  std::vector<LabelEntry> labels_;  // label_capacity entries
+  std::vector<Run> prev_runs_, cur_runs_;  // the runs of the previous and the current row
+  // The merger table and feature registers, label_capacity entries each (apart: the end of each
+  // row walks every open label's parent and seen flag, not its registers).
+  std::vector<BlobFeatures> features_;
+  std::vector<int32_t> parent_;  // union-find; a root is its own parent
+  std::vector<uint32_t> order_;  // creation sequence number; the root of a merge is the older label
+  std::vector<uint8_t> seen_;    // root only: the blob has a pixel in the current row
   std::vector<int32_t> free_;       // free label stack
   std::vector<int32_t> open_;       // allocated labels, in creation order
 };
