@@ -1065,26 +1065,43 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     c.flat_interior = flat;
     // Groups: a grid of corner centroids (cells of 8 px; a match within 8 px of every corner has
     // its centroid in this cell or a neighbour; larger tolerances group less, never wrongly).
-    // A cell's leaders in the order they came: first_leader / last_leader per cell (a map),
-    // next_leader per candidate (a list threaded through the candidates, no vector per cell).
+    // A cell's leaders in the order they came: first_leader / last_leader per cell, next_leader
+    // per candidate (a list threaded through the candidates, no vector per cell). The cells over
+    // the image and a margin of 8 cells are an array; a centroid beyond it (a quad mostly off the
+    // image) has its cell in a map: the same cells either way (the map for all of them cost a
+    // tenth of this stage on frames of 30 tags).
     std::vector<int> group(quads.size(), -1), next_leader(quads.size(), -1);
     int groups = 0;
-    std::unordered_map<uint64_t, std::pair<int, int>> cells;  // first, last leader
-    cells.reserve(static_cast<std::size_t>(nq));
     auto cellKey = [](long cx, long cy) {
       return (static_cast<uint64_t>(static_cast<uint32_t>(cx)) << 32) | static_cast<uint32_t>(cy);
+    };
+    constexpr long kGroupCell = 8, kGroupMargin = 8;
+    const long grid_w = (gray.width + kGroupCell - 1) / kGroupCell + 2 * kGroupMargin;
+    const long grid_h = (gray.height + kGroupCell - 1) / kGroupCell + 2 * kGroupMargin;
+    std::vector<std::pair<int, int>> dense_cells(static_cast<std::size_t>(grid_w * grid_h), {-1, -1});
+    std::unordered_map<uint64_t, std::pair<int, int>> far_cells;
+    // Cell (cx, cy)'s (first, last) leader; nullptr when it has none, unless `create`.
+    auto cellAt = [&](long cx, long cy, bool create) -> std::pair<int, int>* {
+      const long ix = cx + kGroupMargin, iy = cy + kGroupMargin;
+      if (ix >= 0 && ix < grid_w && iy >= 0 && iy < grid_h) {
+        std::pair<int, int>* e = &dense_cells[static_cast<std::size_t>(iy * grid_w + ix)];
+        return create || e->first >= 0 ? e : nullptr;
+      }
+      if (create) return &far_cells.emplace(cellKey(cx, cy), std::make_pair(-1, -1)).first->second;
+      const auto it = far_cells.find(cellKey(cx, cy));
+      return it == far_cells.end() ? nullptr : &it->second;
     };
     for (int qi = 0; qi < nq; ++qi) {
       if (state[qi] == kCut) continue;
       const Quad& q = quads[qi];
       const double mx = 0.25 * (q.p[0].x + q.p[1].x + q.p[2].x + q.p[3].x);
       const double my = 0.25 * (q.p[0].y + q.p[1].y + q.p[2].y + q.p[3].y);
-      const long cx = static_cast<long>(std::floor(mx / 8)), cy = static_cast<long>(std::floor(my / 8));
+      const long cx = static_cast<long>(std::floor(mx / kGroupCell)), cy = static_cast<long>(std::floor(my / kGroupCell));
       for (long dx = -1; dx <= 1 && group[qi] < 0; ++dx) {
         for (long dy = -1; dy <= 1 && group[qi] < 0; ++dy) {
-          const auto it = cells.find(cellKey(cx + dx, cy + dy));
-          if (it == cells.end()) continue;
-          for (int leader = it->second.first; leader >= 0; leader = next_leader[leader]) {
+          const std::pair<int, int>* e = cellAt(cx + dx, cy + dy, false);
+          if (e == nullptr) continue;
+          for (int leader = e->first; leader >= 0; leader = next_leader[leader]) {
             if (sameQuad(quads[leader], q, groupTolerance(quads[leader]))) {
               group[qi] = group[leader];
               break;
@@ -1094,8 +1111,13 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
       }
       if (group[qi] < 0) {
         group[qi] = groups++;
-        const auto ins = cells.emplace(cellKey(cx, cy), std::make_pair(qi, qi));
-        if (!ins.second) next_leader[ins.first->second.second] = qi, ins.first->second.second = qi;
+        std::pair<int, int>* e = cellAt(cx, cy, true);
+        if (e->first < 0) {
+          *e = {qi, qi};
+        } else {
+          next_leader[e->second] = qi;
+          e->second = qi;
+        }
       }
     }
     // Each group's members in candidate order, flat (member_begin / member_list).
