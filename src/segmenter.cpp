@@ -82,6 +82,18 @@ inline void mergeFeatures(BlobFeatures* into, const BlobFeatures& from) {
   into->pixel_count += from.pixel_count;
 }
 
+// Features of a run: a blob's registers are extrema over its pixels under strict total orders,
+// so of a horizontal stretch only its first pixel (min x, x + y, x - y; min and max y, which tie
+// to the smaller x) and its last (max x, x + y, x - y) can hold one. The stretch is the run from
+// its first labelled pixel on (a pixel is refused only while the run has no label yet, so only
+// before that). Its first pixel is added as it comes; this adds the last one, `end` - 1, and the
+// count of those between: the same registers and count as pixel by pixel.
+inline void closeStretch(BlobFeatures* f, int first, int end, int y, const int16_t* theta_row) {
+  if (end - 1 <= first) return;
+  addPixel(f, end - 1, y, theta_row[end - 1]);
+  f->pixel_count += static_cast<uint32_t>(end - 2 - first);
+}
+
 inline int manhattan(const FeaturePoint& a, const FeaturePoint& b) {
   return std::abs(static_cast<int>(a.x) - static_cast<int>(b.x)) +
          std::abs(static_cast<int>(a.y) - static_cast<int>(b.y));
@@ -107,6 +119,23 @@ inline void prefetch(const void* p) {
 #else
   (void)p;
 #endif
+}
+
+// The first x' >= x (or width) whose byte differs from `value`: 8 bytes at a time, then one by one.
+inline int endOfValue(const uint8_t* row, int x, int width, uint8_t value) {
+  const uint64_t pattern = 0x0101010101010101ull * value;
+  while (x + 8 <= width) {
+    uint64_t word;
+    std::memcpy(&word, row + x, sizeof(word));
+    word ^= pattern;
+    if (word != 0) {
+      x += firstNonzeroByte(word);
+      break;
+    }
+    x += 8;
+  }
+  while (x < width && row[x] == value) ++x;
+  return x;
 }
 
 template <typename T>
@@ -201,13 +230,6 @@ int32_t Segmenter::newLabel(int x, int y, int16_t theta, uint32_t* next_order) {
   return label;
 }
 
-// Features of a run: a blob's registers are extrema over its pixels under strict total orders,
-// so of a horizontal stretch only its first pixel (min x, x + y, x - y; min and max y, which tie
-// to the smaller x) and its last (max x, x + y, x - y) can hold one. The stretch is the run from
-// its first labelled pixel on (a pixel is refused only while the run has no label yet, so only
-// before that). Its first pixel is added as it comes, the last one and the count of those between
-// at the end of the run: the same registers and count as pixel by pixel.
-
 bool Segmenter::labelRowByPixels(int y, const uint8_t* bw_row, const uint8_t* bw_above, const int16_t* theta_row,
                                  uint32_t* next_order, bool* merged, SegmentList* out) {
   const int32_t* above = row_labels_.data();
@@ -254,12 +276,8 @@ bool Segmenter::labelRowByPixels(int y, const uint8_t* bw_row, const uint8_t* bw
       cur[x] = label;
       left = label;
     }
-    if (stretch_start >= 0 && run.end - 1 > stretch_start) {
-      // `left` is the stretch's root: every merge in the run kept the survivor in it.
-      BlobFeatures& f = features_[left];
-      addPixel(&f, run.end - 1, y, theta_row[run.end - 1]);
-      f.pixel_count += static_cast<uint32_t>(run.end - 2 - stretch_start);
-    }
+    // `left` is the stretch's root: every merge in the run kept the survivor in it.
+    if (stretch_start >= 0) closeStretch(&features_[left], stretch_start, run.end, y, theta_row);
   }
   // Merges of this row may have left aliases in the row buffer; rewrite it to roots so that no
   // pixel refers to a non-root label and all of those can be freed at the end of the row.
@@ -297,11 +315,7 @@ void Segmenter::labelRowByRuns(int y, const int16_t* theta_row, uint32_t* next_o
       }
     }
     if (label < 0) label = newLabel(run.begin, y, theta_row[run.begin], next_order);
-    if (run.end - 1 > run.begin) {
-      BlobFeatures& f = features_[label];
-      addPixel(&f, run.end - 1, y, theta_row[run.end - 1]);
-      f.pixel_count += static_cast<uint32_t>(run.end - 2 - run.begin);
-    }
+    closeStretch(&features_[label], run.begin, run.end, y, theta_row);
     seen_[label] = 1;
     run.label = label;
   }
@@ -384,35 +398,12 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
         if ((w4[0] | w4[1] | w4[2] | w4[3]) != 0) break;
         x += 32;
       }
-      while (x + 8 <= width) {
-        uint64_t word;
-        std::memcpy(&word, bw_row + x, sizeof(word));
-        if (word != 0) {
-          x += firstNonzeroByte(word);
-          break;
-        }
-        x += 8;
-      }
-      while (x < width && bw_row[x] == 0) ++x;
+      x = endOfValue(bw_row, x, width, 0);
       if (x >= width) break;
-      // The run's end: the first byte that differs from its value, 8 at a time, then one by one.
       Run run;
       run.begin = x;
       run.value = bw_row[x];
-      const uint64_t pattern = 0x0101010101010101ull * run.value;
-      ++x;
-      while (x + 8 <= width) {
-        uint64_t word;
-        std::memcpy(&word, bw_row + x, sizeof(word));
-        word ^= pattern;
-        if (word != 0) {
-          x += firstNonzeroByte(word);
-          break;
-        }
-        x += 8;
-      }
-      while (x < width && bw_row[x] == run.value) ++x;
-      run.end = x;
+      x = run.end = endOfValue(bw_row, x + 1, width, run.value);
       cur_runs_.push_back(run);
       // theta is read at the ends of each run, and its plane has left the cache by now (it
       // comes from the gradient stage, three planes of writes ago): ask for the line of this
