@@ -95,13 +95,14 @@ class KirschBinarizeNodelet : public StageNodelet {
       kirsch[d] = kirsch_[d].view();
       kirsch_const[d] = kirsch_[d].cview();
     }
-    st = computeKirsch(gray, kirsch, threads(), kirschFromConfig(config));
+    KirschSums sums;
+    st = computeKirsch(gray, kirsch, threads(), kirschFromConfig(config), &sums);
     if (!st.ok()) return dropFrame("kirsch: " + st.message);
     clock.stamp(kStageKirsch);
 
     // The same order as FrontEnd::process: this frame's statistics are computed first and become
     // the "previous" ones of the next frame whichever mode thresholds this one.
-    const FrameStatistics stats = computeStatistics(kirsch_const, threads(), gray);
+    const FrameStatistics stats = statisticsFromSums(sums, gray.width, gray.height, gray);
     const FrameStatistics thresholds_from =
         options.statistics_mode == StatisticsMode::kCurrentFrame ? stats : previous_;
     previous_ = stats;

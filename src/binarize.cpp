@@ -81,41 +81,6 @@ void thresholdRow(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, co
     thresholdPixels<0>(k0, k1, k2, k3, m, n, t, t_mag, o0, o1, o2, o3, any);
 }
 
-// Adds the sum and the sum of squares of one row. Kirsch responses are <= kKirschMax < 4096, so
-// blocks of 128 fit 32 bits (128 * 4095^2 < 2^31) and the squares are 16 x 16 -> 32-bit products
-// (pmaddwd on x86: 16 lanes instead of 32-bit squares widened to 64). One pass: the row's maximum is taken on the way
-// and a row with larger values (only from direct callers) is redone with the 64-bit loop (the
-// 32-bit sums, unsigned so that they may wrap, are then dropped). Both are exact integer sums.
-RAVVEN_SIMD_CLONES
-void rowSums(const uint16_t* __restrict r, int n, uint64_t* sum, uint64_t* sumsq) {
-  constexpr int kBlock = 128;
-  uint64_t s1 = 0, s2 = 0;
-  uint16_t max_v = 0;
-  for (int x0 = 0; x0 < n; x0 += kBlock) {
-    const int x1 = std::min(n, x0 + kBlock);
-    uint32_t b1 = 0, b2 = 0;
-    for (int x = x0; x < x1; ++x) {
-      const uint16_t v = r[x];
-      max_v = v > max_v ? v : max_v;
-      const int16_t sv = static_cast<int16_t>(v);
-      b1 += v;
-      b2 += static_cast<uint32_t>(static_cast<int32_t>(sv) * sv);
-    }
-    s1 += b1;
-    s2 += b2;
-  }
-  if (max_v >= 4096) {
-    s1 = s2 = 0;
-    for (int x = 0; x < n; ++x) {
-      const uint32_t v = r[x];
-      s1 += v;
-      s2 += static_cast<uint64_t>(v * v);
-    }
-  }
-  *sum += s1;
-  *sumsq += s2;
-}
-
 // Running maximum of one row into acc (vertical max over a band of rows; vectorizes).
 RAVVEN_SIMD_CLONES
 void rowMaxMin(const uint8_t* __restrict r, int n, uint8_t* __restrict acc, uint8_t* __restrict low) {
@@ -239,21 +204,12 @@ uint32_t shadowScaleQ8(const FrameStatistics& stats, int tile_x, int tile_y, uin
   return std::max<uint32_t>(floor_q8, std::min<uint32_t>(256u, s));
 }
 
-FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
-                                  int threads, ImageView<const uint8_t> gray) {
+FrameStatistics statisticsFromSums(const KirschSums& sums, int w, int h, ImageView<const uint8_t> gray) {
   FrameStatistics stats;
-  const int w = kirsch[0].width;
-  const int h = kirsch[0].height;
-  if (kirsch[0].empty() || w < 3 || h < 3) return stats;
-  for (const auto& k : kirsch)
-    if (k.empty() || k.width != w || k.height != h) return FrameStatistics();
+  if (w < 3 || h < 3) return stats;
   const uint64_t n = static_cast<uint64_t>(w - 2) * static_cast<uint64_t>(h - 2);
-  // One direction per band (the sums are exact integers, so the split changes nothing).
-  forBands(kNumDirections, threads, [&](int d_begin, int d_end) {
-  for (int d = d_begin; d < d_end; ++d) {
-    const auto& k = kirsch[d];
-    uint64_t sum = 0, sumsq = 0;
-    for (int y = 1; y < h - 1; ++y) rowSums(k.row(y) + 1, w - 2, &sum, &sumsq);
+  for (int d = 0; d < kNumDirections; ++d) {
+    const uint64_t sum = sums.sum[d], sumsq = sums.sumsq[d];
     DirectionStatistics& s = stats.direction[d];
     s.mean_q4 = static_cast<uint32_t>((sum * 16 + n / 2) / n);
     // 256 var = 256 (n sumsq - sum^2) / n^2, exact in 128-bit arithmetic.
@@ -262,10 +218,25 @@ FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kN
     const unsigned __int128 var_q8 = (num * 256) / (static_cast<unsigned __int128>(n) * n);
     s.sigma_q4 = static_cast<uint32_t>(isqrt64(static_cast<uint64_t>(var_q8)));
   }
-  });
   stats.valid = true;
   if (!gray.empty() && gray.width == w && gray.height == h) tileWhites(gray, &stats);
   return stats;
+}
+
+FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
+                                  int threads, ImageView<const uint8_t> gray) {
+  const int w = kirsch[0].width;
+  const int h = kirsch[0].height;
+  if (kirsch[0].empty() || w < 3 || h < 3) return FrameStatistics();
+  for (const auto& k : kirsch)
+    if (k.empty() || k.width != w || k.height != h) return FrameStatistics();
+  KirschSums sums;
+  // One direction per band (the sums are exact integers, so the split changes nothing).
+  forBands(kNumDirections, threads, [&](int d_begin, int d_end) {
+    for (int d = d_begin; d < d_end; ++d)
+      for (int y = 1; y < h - 1; ++y) kirschRowSums(kirsch[d].row(y) + 1, w - 2, &sums.sum[d], &sums.sumsq[d]);
+  });
+  return statisticsFromSums(sums, w, h, gray);
 }
 
 Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,

@@ -69,12 +69,13 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
   if (!st.ok()) return st;
   clock.stamp(kStageGradient);
 
-  st = computeKirsch(f->gray.cview(), views(f->kirsch), threads, options_.kirsch);
+  KirschSums sums;
+  st = computeKirsch(f->gray.cview(), views(f->kirsch), threads, options_.kirsch, &sums);
   if (!st.ok()) return st;
   clock.stamp(kStageKirsch);
 
   const auto kirsch = constViews(f->kirsch);
-  f->statistics = computeStatistics(kirsch, threads, f->gray.cview());
+  f->statistics = statisticsFromSums(sums, w, h, f->gray.cview());
   f->thresholds_from = options_.binarize.statistics_mode == StatisticsMode::kCurrentFrame ? f->statistics : previous_;
   previous_ = f->statistics;
   st = binarize(kirsch, f->magnitude_q13.cview(), f->theta_q13.cview(), f->thresholds_from, options_.binarize,

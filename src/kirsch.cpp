@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstdlib>
 #include <cstring>
+#include <mutex>
 
 #include "ravven_tag/simd.h"
 
@@ -90,8 +91,43 @@ void kirschRowSymmetric(const uint8_t* __restrict a, const uint8_t* __restrict b
 
 }  // namespace
 
+// Kirsch responses are <= kKirschMax < 4096, so
+// blocks of 128 fit 32 bits (128 * 4095^2 < 2^31) and the squares are 16 x 16 -> 32-bit products
+// (pmaddwd on x86: 16 lanes instead of 32-bit squares widened to 64). One pass: the row's maximum is taken on the way
+// and a row with larger values (only from direct callers) is redone with the 64-bit loop (the
+// 32-bit sums, unsigned so that they may wrap, are then dropped). Both are exact integer sums.
+RAVVEN_SIMD_CLONES
+void kirschRowSums(const uint16_t* __restrict r, int n, uint64_t* sum, uint64_t* sumsq) {
+  constexpr int kBlock = 128;
+  uint64_t s1 = 0, s2 = 0;
+  uint16_t max_v = 0;
+  for (int x0 = 0; x0 < n; x0 += kBlock) {
+    const int x1 = std::min(n, x0 + kBlock);
+    uint32_t b1 = 0, b2 = 0;
+    for (int x = x0; x < x1; ++x) {
+      const uint16_t v = r[x];
+      max_v = v > max_v ? v : max_v;
+      const int16_t sv = static_cast<int16_t>(v);
+      b1 += v;
+      b2 += static_cast<uint32_t>(static_cast<int32_t>(sv) * sv);
+    }
+    s1 += b1;
+    s2 += b2;
+  }
+  if (max_v >= 4096) {
+    s1 = s2 = 0;
+    for (int x = 0; x < n; ++x) {
+      const uint32_t v = r[x];
+      s1 += v;
+      s2 += static_cast<uint64_t>(v * v);
+    }
+  }
+  *sum += s1;
+  *sumsq += s2;
+}
+
 Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint16_t>, kNumDirections>& out,
-                     int threads, const KirschOptions& options) {
+                     int threads, const KirschOptions& options, KirschSums* sums) {
   if (g.empty() || g.stride < g.width) return Status::Error(StatusCode::kInvalidArgument, "computeKirsch: empty input");
   const int w = g.width;
   const int h = g.height;
@@ -100,7 +136,10 @@ Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint
       return Status::Error(StatusCode::kInvalidArgument, "computeKirsch: output size mismatch");
     }
   }
+  if (sums != nullptr) *sums = KirschSums();
+  std::mutex sums_mutex;
   forBands(h, threads, [&](int y_begin, int y_end) {
+  KirschSums band;  // this band's, added to *sums at its end (integer sums: any order, same total)
   for (int y = y_begin; y < y_end; ++y) {
     if (y == 0 || y == h - 1 || w < 3) {
       for (const auto& o : out) std::memset(o.row(y), 0, sizeof(uint16_t) * static_cast<std::size_t>(w));
@@ -120,6 +159,14 @@ Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint
     } else {
       kirschRow(a, b, c, w - 2, on, onw, ow, osw);
     }
+    if (sums != nullptr) {
+      uint16_t* const rows[kNumDirections] = {on, onw, ow, osw};
+      for (int d = 0; d < kNumDirections; ++d) kirschRowSums(rows[d] + 1, w - 2, &band.sum[d], &band.sumsq[d]);
+    }
+  }
+  if (sums != nullptr) {
+    const std::lock_guard<std::mutex> lock(sums_mutex);
+    for (int d = 0; d < kNumDirections; ++d) sums->sum[d] += band.sum[d], sums->sumsq[d] += band.sumsq[d];
   }
   });
   return Status::Ok();

@@ -69,6 +69,40 @@ TEST(Binarize, StatisticsMatchDoublePrecision) {
   }
 }
 
+// computeKirsch's sums, taken on the way over any number of threads, give computeStatistics'
+// figures on its planes exactly (gray images of many sizes, the two Kirsch variants, with and
+// without the gray image's tiles).
+TEST(Binarize, StatisticsFromKirschSumsEqualASecondPass) {
+  std::mt19937 rng(11);
+  for (int trial = 0; trial < 24; ++trial) {
+    const int w = 1 + static_cast<int>(rng() % 200), h = 1 + static_cast<int>(rng() % 120);
+    Image<uint8_t> gray(w, h);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) gray.at(x, y) = static_cast<uint8_t>(rng() % 7 == 0 ? rng() % 256 : (x / 9 + y / 5) % 2 * 200);
+    KirschOptions ko;
+    ko.symmetric = trial % 2 == 1;
+    Planes p(w, h);
+    std::array<ImageView<uint16_t>, kNumDirections> kv;
+    for (int d = 0; d < kNumDirections; ++d) kv[d] = p.k[d].view();
+    for (int threads : {1, 2, 3, 7}) {
+      KirschSums sums;
+      ASSERT_TRUE(computeKirsch(gray.cview(), kv, threads, ko, &sums).ok());
+      for (bool tiles : {false, true}) {
+        const ImageView<const uint8_t> g = tiles ? gray.cview() : ImageView<const uint8_t>();
+        const FrameStatistics a = statisticsFromSums(sums, w, h, g), b = computeStatistics(p.kv(), 1, g);
+        ASSERT_EQ(a.valid, b.valid) << w << "x" << h;
+        for (int d = 0; d < kNumDirections; ++d) {
+          EXPECT_EQ(a.direction[d].mean_q4, b.direction[d].mean_q4) << w << "x" << h << " threads " << threads;
+          EXPECT_EQ(a.direction[d].sigma_q4, b.direction[d].sigma_q4) << w << "x" << h << " threads " << threads;
+        }
+        EXPECT_EQ(a.tile_white, b.tile_white);
+        EXPECT_EQ(a.gray_max, b.gray_max);
+        EXPECT_EQ(a.gray_min, b.gray_min);
+      }
+    }
+  }
+}
+
 TEST(Binarize, HysteresisRulePerPixel) {
   std::mt19937 rng(5);
   Planes p(97, 61);

@@ -121,6 +121,10 @@ struct FrameStatistics {
 FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
                                   int threads = 1, ImageView<const uint8_t> gray = ImageView<const uint8_t>());
 
+// The same from the planes' KirschSums (computeKirsch takes them on the way): w x h planes.
+FrameStatistics statisticsFromSums(const KirschSums& sums, int width, int height,
+                                   ImageView<const uint8_t> gray = ImageView<const uint8_t>());
+
 // The shadow compensation's scale of one tile's low threshold, Q8 (256 = unchanged):
 // floor(65536 tile_white / (gray_max kShadowKneeQ8)) clamped to [floor_q8, 256]; 256 when the
 // statistics have no tiles or floor_q8 >= 256.

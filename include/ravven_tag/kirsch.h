@@ -34,11 +34,22 @@ struct KirschOptions {
   bool symmetric = false;
 };
 
+// Per direction, the sum and the sum of squares of the responses over the interior (border
+// pixels excluded): what the binarize stage's statistics are made of (binarize.h).
+struct KirschSums {
+  std::array<uint64_t, kNumDirections> sum{}, sumsq{};
+};
+
+// Adds the sum and the sum of squares of n responses (exact integer sums).
+void kirschRowSums(const uint16_t* row, int n, uint64_t* sum, uint64_t* sumsq);
+
 // out[d](x,y) = |mask_d (*) gray| (symmetric: the larger of it and the opposite mask's) in
 // 0 .. kKirschMax, on the 8-bit gray image (before normalization, as the thesis). Border pixels
-// are 0. `threads` > 1: row bands (parallel.h), same output.
+// are 0. `threads` > 1: row bands (parallel.h), same output. `sums` (optional): the planes'
+// KirschSums, taken on the way while each row is in the cache (the planes are 2.9 MB at 752x480;
+// a second pass read them back from memory).
 Status computeKirsch(ImageView<const uint8_t> gray,
                      const std::array<ImageView<uint16_t>, kNumDirections>& out, int threads = 1,
-                     const KirschOptions& options = KirschOptions());
+                     const KirschOptions& options = KirschOptions(), KirschSums* sums = nullptr);
 
 }  // namespace ravven_tag
