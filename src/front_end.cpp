@@ -45,8 +45,6 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
   const int h = in.height;
   f->gray.resize(w, h);
   f->smoothed_q13.resize(w, h);
-  f->ix_q13.resize(w, h);
-  f->iy_q13.resize(w, h);
   f->magnitude_q13.resize(w, h);
   f->theta_q13.resize(w, h);
   for (int d = 0; d < kNumDirections; ++d) {
@@ -64,8 +62,8 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
   if (!st.ok()) return st;
   clock.stamp(kStagePreprocess);
 
-  st = computeGradient(f->smoothed_q13.cview(), f->ix_q13.view(), f->iy_q13.view(),
-                       f->magnitude_q13.view(), f->theta_q13.view(), threads);
+  st = computeGradient(f->smoothed_q13.cview(), ImageView<int16_t>(), ImageView<int16_t>(), f->magnitude_q13.view(),
+                       f->theta_q13.view(), threads);
   if (!st.ok()) return st;
   clock.stamp(kStageGradient);
 

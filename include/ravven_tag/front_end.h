@@ -36,7 +36,8 @@ Status checkFrontEndOptions(const FrontEndOptions& options);
 struct FrontEndFrame {
   Image<uint8_t> gray;
   Image<int16_t> smoothed_q13;
-  Image<int16_t> ix_q13, iy_q13;
+  // (Not Ix and Iy: nothing downstream reads them, and writing the two planes cost 1.4 MB of
+  // memory traffic a 752x480 frame; computeGradient gives them to a caller that asks.)
   Image<int16_t> magnitude_q13, theta_q13;
   std::array<Image<uint16_t>, kNumDirections> kirsch;
   std::array<Image<uint8_t>, kNumDirections> binary;

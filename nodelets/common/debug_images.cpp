@@ -19,8 +19,6 @@ const char* debugTopic(DebugPicture p) {
 void resetFrame(int w, int h, FrontEndFrame* f) {
   f->gray.resize(w, h, 0);
   f->smoothed_q13.resize(w, h, 0);
-  f->ix_q13.resize(w, h, 0);
-  f->iy_q13.resize(w, h, 0);
   f->magnitude_q13.resize(w, h, 0);
   f->theta_q13.resize(w, h, 0);
   for (int d = 0; d < kNumDirections; ++d) {
