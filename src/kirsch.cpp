@@ -91,11 +91,11 @@ void kirschRowSymmetric(const uint8_t* __restrict a, const uint8_t* __restrict b
 
 }  // namespace
 
-// Kirsch responses are <= kKirschMax < 4096, so
-// blocks of 128 fit 32 bits (128 * 4095^2 < 2^31) and the squares are 16 x 16 -> 32-bit products
-// (pmaddwd on x86: 16 lanes instead of 32-bit squares widened to 64). One pass: the row's maximum is taken on the way
-// and a row with larger values (only from direct callers) is redone with the 64-bit loop (the
-// 32-bit sums, unsigned so that they may wrap, are then dropped). Both are exact integer sums.
+// Kirsch responses are <= kKirschMax < 4096, so blocks of 128 fit 32 bits (128 * 4095^2 < 2^31)
+// and the squares are 16 x 16 -> 32-bit products (pmaddwd on x86: 16 lanes instead of 32-bit
+// squares widened to 64). One pass: the row's maximum is taken on the way and a row with larger
+// values (only from direct callers) is redone with the 64-bit loop (the 32-bit sums, unsigned so
+// that they may wrap, are then dropped). Both are exact integer sums.
 RAVVEN_SIMD_CLONES
 void kirschRowSums(const uint16_t* __restrict r, int n, uint64_t* sum, uint64_t* sumsq) {
   constexpr int kBlock = 128;
