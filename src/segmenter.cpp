@@ -231,7 +231,12 @@ int32_t Segmenter::newLabel(int x, int y, int16_t theta, uint32_t* next_order) {
 }
 
 bool Segmenter::labelRowByPixels(int y, const uint8_t* bw_row, const uint8_t* bw_above, const int16_t* theta_row,
-                                 uint32_t* next_order, bool* merged, SegmentList* out) {
+                                 bool above_dropped, uint32_t* next_order, bool* merged, SegmentList* out) {
+  // The row above's labels pixel by pixel: from its runs, unless a pixel of it was refused (then
+  // it was labelled pixel by pixel too, and row_labels_ holds them).
+  if (!above_dropped)
+    for (const Run& run : prev_runs_)
+      for (int i = run.begin; i < run.end; ++i) row_labels_[static_cast<std::size_t>(i)] = run.label;
   const int32_t* above = row_labels_.data();
   int32_t* cur = cur_labels_.data();
   bool dropped = false;
@@ -321,9 +326,6 @@ void Segmenter::labelRowByRuns(int y, const int16_t* theta_row, uint32_t* next_o
   }
   if (*merged)
     for (Run& run : cur_runs_) run.label = findRoot(run.label);
-  int32_t* cur = cur_labels_.data();
-  for (const Run& run : cur_runs_)
-    for (int i = run.begin; i < run.end; ++i) cur[i] = run.label;
 }
 
 void Segmenter::finishBlob(int32_t root, Direction direction, const SegmenterOptions& options,
@@ -419,7 +421,7 @@ Status Segmenter::run(ImageView<const uint8_t> bw, ImageView<const int16_t> thet
     if (!above_dropped && free_.size() >= cur_runs_.size()) {
       labelRowByRuns(y, theta_row, &next_order, &merged);
     } else {
-      dropped = labelRowByPixels(y, bw_row, bw_above, theta_row, &next_order, &merged, out);
+      dropped = labelRowByPixels(y, bw_row, bw_above, theta_row, above_dropped, &next_order, &merged, out);
       if (!dropped)
         for (Run& run : cur_runs_) run.label = cur_labels_[static_cast<std::size_t>(run.begin)];
     }

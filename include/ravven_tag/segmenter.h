@@ -126,14 +126,15 @@ class Segmenter {
   // The row's runs (cur_runs_) pixel by pixel through the labels of the row above; the only
   // way when a pixel may find no free label. Returns whether one did not.
   bool labelRowByPixels(int y, const uint8_t* bw_row, const uint8_t* bw_above, const int16_t* theta_row,
-                        uint32_t* next_order, bool* merged, SegmentList* out);
+                        bool above_dropped, uint32_t* next_order, bool* merged, SegmentList* out);
   // The same through the runs of the row above (prev_runs_); needs a free label for every run
   // and no refused pixel in the row above.
   void labelRowByRuns(int y, const int16_t* theta_row, uint32_t* next_order, bool* merged);
   void finishBlob(int32_t root, Direction direction, const SegmenterOptions& options,
                   SegmentList* out);
 
-  // Labels of the previous and the current row, -1 = none; valid only where bw != 0.
+  // Labels of the previous and the current row, -1 = none, for the pixel-by-pixel labelling;
+  // valid only where bw != 0 (a row labelled by runs keeps them in its runs).
   std::vector<int32_t> row_labels_;
   std::vector<int32_t> cur_labels_;
   std::vector<Run> prev_runs_, cur_runs_;  // the runs of the previous and the current row
