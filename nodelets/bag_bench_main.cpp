@@ -58,6 +58,9 @@ constexpr int kBisections = 4;
 constexpr double kNearM = 3.0;             // pose error statistics over tags nearer than this
 constexpr int kFpgaBuffers = 4;            // the emulated device's ring (fpga_emulator's default)
 constexpr double kProbeMs = 4.0;           // the host-jitter probe's loop (about the detector's median frame here)
+constexpr double kStallPeriodMs = 2.0;     // the host-stall monitor's wake-ups (--realtime)
+constexpr double kStallMs = 1.0;           // a wake-up later than this is a stall
+constexpr double kLongStallMs = 5.0;       // the latency target of a frame: a stall this long spoils one alone
 
 // A fixed CPU loop timed at the camera rate, the machine's own jitter (--probe-frames).
 struct HostProbe {
@@ -79,6 +82,7 @@ struct Options {
   bool inline_chain = true;   // ~inline_input of the chain's stages 2..5 (pipeline.launch inline_chain)
   int rounds = 1;             // the backends run this many times, in turn (--rounds)
   int probe_frames = 300;       // --probe-frames N: the host-jitter probe's runs (0: none)
+  bool stall_monitor = true;    // --no-stall-monitor: no HostStallMonitor during the main passes
   HostProbe probe;              // its result
   bool inline_camera = false;   // --inline-camera: ~inline_camera (pipeline.launch inline_camera:=true)
   bool queued_monitor = false;  // --queued-monitor: outputs reach the monitor through a spinner thread
@@ -99,6 +103,13 @@ struct PassResult {
   double feed_rate_x = 0.0;   // the playback factor the feed achieved (fpga: the model in the loop)
   std::map<std::string, std::vector<double>> stage_ms;
   std::vector<FrameOutput> outputs;
+  // The host-stall monitor during this pass (main passes under --realtime): stalls over kStallMs
+  // and kLongStallMs, the longest, the frames whose latency interval met one, and the latencies
+  // of the other frames.
+  bool stalls_measured = false;
+  int stalls = 0, long_stalls = 0, frames_hit = 0;
+  double longest_stall_ms = 0.0;
+  std::vector<double> det_latency_unhit_ms;
   double dropFraction() const { return published > 0 ? static_cast<double>(dropped) / published : 1.0; }
 };
 
@@ -340,7 +351,35 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
   // program, the fused nodelet one: about a tenth of the chain's CPU on this machine). The
   // per-stage table comes from a pass of its own that listens to them too.
   mon.listenToStageTimings(false);
+  // Under SCHED_FIFO, the host-stall monitor one priority above the pipeline runs beside the main
+  // pass, so that its latency tail can be told apart from the machine's own (HostStallMonitor).
+  HostStallMonitor stall_monitor;
+  std::string stall_error;
+  const bool stalls_on = opt.stall_monitor && opt.realtime > 0 && opt.realtime < 99 && opt.realtime_error.empty() &&
+                         stall_monitor.start(opt.realtime + 1, kStallPeriodMs, kStallMs, &stall_error);
+  if (!stall_error.empty()) std::fprintf(stderr, "[bag_bench] no host-stall monitor: %s\n", stall_error.c_str());
   res.main = runPass(bag, &feed, &mon, 0, count, opt.rate, false);
+  if (stalls_on) {
+    const std::vector<HostStallMonitor::Stall> stalls = stall_monitor.stop();
+    PassResult& m = res.main;
+    m.cpu_s = std::max(0.0, m.cpu_s - stall_monitor.cpuSeconds());  // the monitor is not the pipeline
+    m.stalls_measured = true;
+    for (const HostStallMonitor::Stall& st : stalls) {
+      ++m.stalls;
+      if (st.ms() > kLongStallMs) ++m.long_stalls;
+      m.longest_stall_ms = std::max(m.longest_stall_ms, st.ms());
+    }
+    const std::vector<bool> hit = framesHitByStalls(m.outputs, stalls);
+    for (std::size_t k = 0; k < m.outputs.size(); ++k) {
+      const FrameOutput& o = m.outputs[k];
+      if (!o.published || !o.detected) continue;
+      if (hit[k]) {
+        ++m.frames_hit;
+      } else {
+        m.det_latency_unhit_ms.push_back(1e3 * o.detection_latency_s);
+      }
+    }
+  }
   poseStats(bag, res.main, &res.pose);
   if (opt.stage_frames != 0) {
     mon.listenToStageTimings(true);
@@ -492,6 +531,21 @@ void printReport(const Options& opt, const FlightBag& bag, const std::vector<Bac
       std::printf("note: %s's feed played only %.2fx of the %.2gx asked: its latency and drops are those of the "
                   "slower rate\n", r.backend.c_str(), r.main.feed_rate_x, opt.rate);
   }
+  bool any_stalls = false;
+  for (const BackendResult& r : rs) any_stalls = any_stalls || (r.ok && r.main.stalls_measured);
+  if (any_stalls) {
+    std::printf("host stalls during each main pass (a SCHED_FIFO thread per CPU at priority %d, above the pipeline, "
+                "woken every %.0f ms; a stall: woken over %.0f ms late, the kernel's or the hypervisor's doing):\n",
+                opt.realtime + 1, kStallPeriodMs, kStallMs);
+    std::printf("%-10s %8s %9s %9s %11s %15s\n", "backend", "stalls", "over 5ms", "longest", "frames hit",
+                "det_p99 others");
+    for (const BackendResult& r : rs) {
+      if (!r.ok || !r.main.stalls_measured) continue;
+      const PassResult& m = r.main;
+      std::printf("%-10s %8d %9d %7.2fms %11d %13.2fms\n", r.backend.c_str(), m.stalls, m.long_stalls,
+                  m.longest_stall_ms, m.frames_hit, percentile(m.det_latency_unhit_ms, 99));
+    }
+  }
   if (opt.probe.frames > 0) {
     const HostProbe& h = opt.probe;
     std::printf("host jitter (same scheduling, before the backends): a fixed loop over 12 MB of %.2f ms (its fastest run) at "
@@ -626,7 +680,13 @@ bool writeJson(const Options& opt, const FlightBag& bag, const std::vector<Backe
                    mean(kv.second), percentile(kv.second, 99));
       fs = false;
     }
-    std::fprintf(f, "},\n      \"detection_latency_ms_all\": %s}", jsonList(m.det_latency_ms).c_str());
+    std::fprintf(f, "},\n");
+    if (m.stalls_measured)
+      std::fprintf(f,
+                   "      \"host_stalls\": {\"stalls\": %d, \"over_5ms\": %d, \"longest_ms\": %.3f, \"frames_hit\": %d, "
+                   "\"det_p99_ms_others\": %.4f},\n",
+                   m.stalls, m.long_stalls, m.longest_stall_ms, m.frames_hit, percentile(m.det_latency_unhit_ms, 99));
+    std::fprintf(f, "      \"detection_latency_ms_all\": %s}", jsonList(m.det_latency_ms).c_str());
   }
   std::fprintf(f, "\n  }\n}\n");
   return std::fclose(f) == 0;
@@ -793,6 +853,7 @@ int runMonitor(const Options& opt, const FlightBag& bag) {
 // steadier than any one figure, and the median over rounds steadier still.
 struct RoundFigures {
   std::vector<double> cpu_ms, det_p99_ms;
+  std::vector<double> long_stalls, det_p99_others_ms;  // NaN where no stall monitor ran
 };
 
 // Of the finite values (a failed round is NaN); 0 when there are none.
@@ -836,6 +897,27 @@ void printRounds(const Options& opt, const std::vector<std::string>& order,
     std::printf("%-10s cpu%s  median %6.2f | det_p99%s  median %6.2f | vs chain %s\n", b.c_str(), cpu.c_str(),
                 median(r.cpu_ms), p99.c_str(), median(r.det_p99_ms), vs.empty() ? "-" : vs.c_str());
   }
+  bool any_stalls = false;
+  for (const auto& kv : rounds)
+    for (double x : kv.second.long_stalls) any_stalls = any_stalls || std::isfinite(x);
+  if (any_stalls) {
+    std::printf("host stalls over %.0f ms per round, and det_p99 of the frames no stall met (host-stall monitor):\n",
+                kLongStallMs);
+    for (const std::string& b : order) {
+      const auto it = rounds.find(b);
+      if (it == rounds.end()) continue;
+      std::string n, p;
+      char buf[32];
+      for (std::size_t i = 0; i < it->second.long_stalls.size(); ++i) {
+        std::snprintf(buf, sizeof(buf), " %4.0f", it->second.long_stalls[i]);
+        n += buf;
+        std::snprintf(buf, sizeof(buf), " %6.2f", it->second.det_p99_others_ms[i]);
+        p += buf;
+      }
+      std::printf("%-10s stalls%s | det_p99 others%s  median %6.2f\n", b.c_str(), n.c_str(), p.c_str(),
+                  median(it->second.det_p99_others_ms));
+    }
+  }
   const auto fused = rounds.find("fused");
   if (chain != rounds.end() && fused != rounds.end()) {
     const std::vector<double> q = roundRatios(chain->second.cpu_ms, fused->second.cpu_ms);
@@ -854,8 +936,12 @@ void printRounds(const Options& opt, const std::vector<std::string>& order,
     for (const std::string& b : order) {
       const auto it = rounds.find(b);
       if (it == rounds.end()) continue;
-      std::fprintf(f, "%s\n    \"%s\": {\"cpu_ms_per_frame\": %s, \"det_p99_ms\": %s}", first ? "" : ",", b.c_str(),
-                   jsonList(it->second.cpu_ms).c_str(), jsonList(it->second.det_p99_ms).c_str());
+      std::fprintf(f,
+                   "%s\n    \"%s\": {\"cpu_ms_per_frame\": %s, \"det_p99_ms\": %s, \"host_stalls_over_5ms\": %s, "
+                   "\"det_p99_ms_others\": %s}",
+                   first ? "" : ",", b.c_str(), jsonList(it->second.cpu_ms).c_str(),
+                   jsonList(it->second.det_p99_ms).c_str(), jsonList(it->second.long_stalls).c_str(),
+                   jsonList(it->second.det_p99_others_ms).c_str());
       first = false;
     }
     std::fprintf(f, "\n  }\n}\n");
@@ -870,7 +956,7 @@ void usage(FILE* f) {
                "                                   [--out DIR] [--frames N] [--search-frames N] [--no-search]\n"
                "                                   [--threads N] [--workers N] [--queue-size N] [--queued-chain] [--tag-size M]\n"
                "                                   [--families F] [--rounds N] [--stage-frames N] [--realtime P]\n"
-               "                                   [--queued-monitor] [--inline-camera] [--probe-frames N]\n"
+               "                                   [--queued-monitor] [--inline-camera] [--probe-frames N] [--no-stall-monitor]\n"
                "       rosrun ravven_tag bag_bench BAG --monitor NS [--out DIR]\n"
                "Needs a running ROS master (roscore); run it with rosrun.\n"
                "Plays BAG (e.g. from make_flight_bag) through the real nodelets of each backend (all four by\n"
@@ -901,7 +987,11 @@ void usage(FILE* f) {
                "manager (pipeline.launch inline_camera:=true): no hand-over through the manager's threads.\n"
                "--realtime P: run every thread of this program (the nodelets' included) under SCHED_FIFO at\n"
                "priority P (1..99), as pipeline.launch realtime_priority:=P runs the manager; needs root or\n"
-               "CAP_SYS_NICE (otherwise a warning, and the run goes on with normal scheduling).\n"
+               "CAP_SYS_NICE (otherwise a warning, and the run goes on with normal scheduling). With P < 99 a\n"
+               "host-stall monitor runs beside each main pass: one thread per CPU at priority P + 1, woken every\n"
+               "2 ms; a wake-up over 1 ms late is a stall of the machine itself (kernel, hypervisor), which no\n"
+               "thread of this program can cause. Reported: stalls, those over 5 ms, the longest, the frames\n"
+               "whose latency met one, and the det_p99 of the others (--no-stall-monitor: none).\n"
                "--rounds N: run the backends N times in turn (the rate search in the first round only); the tables\n"
                "are the first round's, then CPU and det_p99 per round with medians and, per round, each backend's\n"
                "CPU against the chain's of the same round (steadier than one run on a shared machine).\n"
@@ -1046,6 +1136,8 @@ int main(int argc, char** argv) {
       value(1, 99, &v);  // applied above, before ros::init
     } else if (a == "--probe-frames") {
       value(0, 1e6, &v), opt.probe_frames = static_cast<int>(v);
+    } else if (a == "--no-stall-monitor") {
+      opt.stall_monitor = false;
     } else if (a == "--inline-camera") {
       opt.inline_camera = true;
     } else if (a == "--queued-monitor") {
@@ -1119,6 +1211,9 @@ int main(int argc, char** argv) {
         const double nan = std::numeric_limits<double>::quiet_NaN();
         rounds[b].cpu_ms.push_back(r.ok ? 1e3 * r.main.cpu_s / std::max(1, r.main.published) : nan);
         rounds[b].det_p99_ms.push_back(r.ok ? percentile(r.main.det_latency_ms, 99) : nan);
+        const bool st = r.ok && r.main.stalls_measured;
+        rounds[b].long_stalls.push_back(st ? r.main.long_stalls : nan);
+        rounds[b].det_p99_others_ms.push_back(st ? percentile(r.main.det_latency_unhit_ms, 99) : nan);
         if (round == 0) results.push_back(std::move(r));
       }
     }

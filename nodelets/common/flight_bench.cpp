@@ -2,8 +2,13 @@
 #include "common/flight_bench.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstring>
 #include <ctime>
+
+#include <pthread.h>
+#include <sched.h>
 
 #include <boost/make_shared.hpp>
 
@@ -195,6 +200,119 @@ double mean(const std::vector<double>& v) {
   double s = 0.0;
   for (double x : v) s += x;
   return s / v.size();
+}
+
+struct HostStallMonitor::Shared {
+  std::atomic<bool> stop{false};
+  std::mutex mutex;
+  std::vector<Stall> stalls;
+  std::vector<double> cpu_s;      // per thread, written as it leaves
+  std::atomic<long> wakeups{0};
+  std::vector<std::atomic<bool>> started;
+  std::vector<int> start_error;   // per thread: 0, or the errno of pthread_setschedparam
+  explicit Shared(std::size_t n) : cpu_s(n, 0.0), started(n), start_error(n, 0) {}
+};
+
+bool HostStallMonitor::start(int priority, double period_ms, double threshold_ms, std::string* error) {
+  stop();
+  cpu_set_t allowed;
+  CPU_ZERO(&allowed);
+  std::vector<int> cpus;
+  if (sched_getaffinity(0, sizeof(allowed), &allowed) == 0) {
+    for (int c = 0; c < CPU_SETSIZE; ++c)
+      if (CPU_ISSET(c, &allowed)) cpus.push_back(c);
+  }
+  if (cpus.empty()) cpus.push_back(-1);  // no affinity known: one unpinned thread
+  shared_ = std::make_shared<Shared>(cpus.size());
+  const long period_ns = std::max(100000L, static_cast<long>(period_ms * 1e6));
+  const double threshold_s = threshold_ms * 1e-3;
+  for (std::size_t i = 0; i < cpus.size(); ++i) {
+    threads_.emplace_back([shared = shared_, i, cpu = cpus[i], priority, period_ns, threshold_s] {
+      if (cpu >= 0) {
+        cpu_set_t one;
+        CPU_ZERO(&one);
+        CPU_SET(cpu, &one);
+        pthread_setaffinity_np(pthread_self(), sizeof(one), &one);
+      }
+      sched_param sp{};
+      sp.sched_priority = priority;
+      shared->start_error[i] = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
+      shared->started[i].store(true);
+      if (shared->start_error[i] != 0) return;
+      const double cpu0 = threadCpuSeconds();
+      timespec due{};
+      clock_gettime(CLOCK_MONOTONIC, &due);
+      std::vector<Stall> mine;
+      while (!shared->stop.load(std::memory_order_relaxed)) {
+        due.tv_nsec += period_ns;
+        while (due.tv_nsec >= 1000000000L) due.tv_nsec -= 1000000000L, ++due.tv_sec;
+        clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &due, nullptr);
+        timespec now{};
+        clock_gettime(CLOCK_MONOTONIC, &now);
+        const ros::WallTime wall_now = ros::WallTime::now();
+        shared->wakeups.fetch_add(1, std::memory_order_relaxed);
+        const double late_s = (now.tv_sec - due.tv_sec) + 1e-9 * (now.tv_nsec - due.tv_nsec);
+        if (late_s > threshold_s) {
+          mine.push_back({wall_now - ros::WallDuration(late_s), wall_now});
+          due = now;  // the next deadline a period after this wake-up, not a burst of missed ones
+        }
+      }
+      std::lock_guard<std::mutex> lock(shared->mutex);
+      shared->stalls.insert(shared->stalls.end(), mine.begin(), mine.end());
+      shared->cpu_s[i] = threadCpuSeconds() - cpu0;
+    });
+  }
+  for (std::size_t i = 0; i < cpus.size(); ++i)
+    while (!shared_->started[i].load()) std::this_thread::yield();
+  for (std::size_t i = 0; i < cpus.size(); ++i) {
+    if (shared_->start_error[i] != 0) {
+      if (error) *error = "SCHED_FIFO priority " + std::to_string(priority) + " refused (" +
+                          std::strerror(shared_->start_error[i]) + ")";
+      stop();
+      return false;
+    }
+  }
+  return true;
+}
+
+std::vector<HostStallMonitor::Stall> HostStallMonitor::stop() {
+  if (!shared_) return {};
+  shared_->stop.store(true);
+  for (std::thread& t : threads_) t.join();
+  threads_.clear();
+  std::lock_guard<std::mutex> lock(shared_->mutex);
+  std::vector<Stall> stalls = shared_->stalls;
+  std::sort(stalls.begin(), stalls.end(), [](const Stall& a, const Stall& b) { return a.from < b.from; });
+  return stalls;
+}
+
+double HostStallMonitor::cpuSeconds() const {
+  if (!shared_) return 0.0;
+  std::lock_guard<std::mutex> lock(shared_->mutex);
+  double s = 0.0;
+  for (double c : shared_->cpu_s) s += c;
+  return s;
+}
+
+long HostStallMonitor::wakeups() const { return shared_ ? shared_->wakeups.load() : 0; }
+
+std::vector<bool> framesHitByStalls(const std::vector<FrameOutput>& outputs,
+                                    const std::vector<HostStallMonitor::Stall>& stalls) {
+  std::vector<bool> hit(outputs.size(), false);
+  for (std::size_t k = 0; k < outputs.size(); ++k) {
+    const FrameOutput& o = outputs[k];
+    if (!o.published || !o.detected) continue;
+    const ros::WallTime a(o.sent.toSec()), b(o.sent.toSec() + o.detection_latency_s);
+    // Stalls are sorted by start: those starting before b, ending after a.
+    for (const HostStallMonitor::Stall& s : stalls) {
+      if (s.from > b) break;
+      if (s.to > a) {
+        hit[k] = true;
+        break;
+      }
+    }
+  }
+  return hit;
 }
 
 std::vector<NodeletSpec> backendNodelets(const std::string& backend) {

@@ -15,6 +15,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 #include <unordered_map>
 #include <vector>
 
@@ -120,6 +121,41 @@ class OutputMonitor {
   int expected_ = 0, arrived_ = 0;
   ros::WallTime last_arrival_;
 };
+
+// Stalls of the machine itself while a pass runs, as cyclictest measures them: one thread per CPU
+// of this process, pinned there under SCHED_FIFO at a priority above the pipeline's, sleeps to
+// absolute deadlines every period_ms and notes each wake-up later than threshold_ms. Nothing of
+// this program can hold such a thread off its CPU (it outranks every other thread here), so a late
+// wake-up is the kernel's or the hypervisor's doing: a vCPU taken away for milliseconds, which
+// stops whatever frame was running on it. With SCHED_FIFO refused, start() fails and nothing runs.
+// Its threads' CPU time is counted apart (cpuSeconds) so a pass can leave it out of its own.
+class HostStallMonitor {
+ public:
+  struct Stall {
+    ros::WallTime from, to;  // the deadline that was missed, the wake-up
+    double ms() const { return (to - from).toSec() * 1e3; }
+  };
+  ~HostStallMonitor() { stop(); }
+  // false (and *error) when a thread could not be given SCHED_FIFO at `priority` (1..99).
+  bool start(int priority, double period_ms, double threshold_ms, std::string* error);
+  // Joins the threads; the stalls since start(), in time order.
+  std::vector<Stall> stop();
+  bool running() const { return !threads_.empty(); }
+  // CPU seconds of the monitor's threads since start() (up to stop()).
+  double cpuSeconds() const;
+  // Wake-ups so far (each thread's, summed).
+  long wakeups() const;
+
+ private:
+  struct Shared;
+  std::shared_ptr<Shared> shared_;
+  std::vector<std::thread> threads_;
+};
+
+// Frame k's interval [sent_k, sent_k + latency_k] overlaps a stall: hit[k] true. Frames that did
+// not arrive are not hit (false).
+std::vector<bool> framesHitByStalls(const std::vector<FrameOutput>& outputs,
+                                    const std::vector<HostStallMonitor::Stall>& stalls);
 
 // Percentile (0..100) of `v` by nearest rank; 0 for an empty vector.
 double percentile(std::vector<double> v, double p);

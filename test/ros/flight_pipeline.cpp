@@ -160,6 +160,54 @@ TEST(FlightPipeline, ChainEqualsFusedAndTfMatchesTruth) {
   spinner.stop();
 }
 
+// bag_bench's host-stall figures: a frame is hit when its latency interval [sent, sent + latency]
+// meets a stall's [from, to]; frames that never arrived are not.
+TEST(HostStalls, FramesHitByOverlap) {
+  std::vector<FrameOutput> out(5);
+  const double t0 = 1000.0;
+  for (int k = 0; k < 5; ++k) {
+    out[k].published = true;
+    out[k].detected = k != 3;
+    out[k].sent = ros::Time(t0 + 0.1 * k);
+    out[k].detection_latency_s = 0.004;
+  }
+  using Stall = HostStallMonitor::Stall;
+  const std::vector<Stall> stalls = {
+      {ros::WallTime(t0 + 0.002), ros::WallTime(t0 + 0.003)},  // inside frame 0
+      {ros::WallTime(t0 + 0.095), ros::WallTime(t0 + 0.101)},  // over frame 1's start
+      {ros::WallTime(t0 + 0.205), ros::WallTime(t0 + 0.206)},  // after frame 2 ended
+      {ros::WallTime(t0 + 0.301), ros::WallTime(t0 + 0.302)},  // frame 3 never arrived
+  };
+  const std::vector<bool> hit = framesHitByStalls(out, stalls);
+  ASSERT_EQ(hit.size(), 5u);
+  EXPECT_TRUE(hit[0]);
+  EXPECT_TRUE(hit[1]);
+  EXPECT_FALSE(hit[2]);
+  EXPECT_FALSE(hit[3]);
+  EXPECT_FALSE(hit[4]);
+  EXPECT_NEAR(stalls[1].ms(), 6.0, 1e-6);
+}
+
+// The monitor wakes on every CPU and stops cleanly; without SCHED_FIFO (no root, no CAP_SYS_NICE)
+// start() fails with a reason and runs nothing.
+TEST(HostStalls, MonitorStartsAndStops) {
+  HostStallMonitor m;
+  std::string error;
+  if (!m.start(1, 1.0, 1.0, &error)) {
+    EXPECT_FALSE(error.empty());
+    EXPECT_FALSE(m.running());
+    GTEST_SKIP() << "SCHED_FIFO refused here: " << error;
+  }
+  EXPECT_TRUE(m.running());
+  usleep(100000);
+  const std::vector<HostStallMonitor::Stall> stalls = m.stop();
+  EXPECT_FALSE(m.running());
+  EXPECT_GT(m.wakeups(), 20);  // 100 ms at 1 ms on each CPU, however late
+  EXPECT_GE(m.cpuSeconds(), 0.0);
+  for (std::size_t i = 1; i < stalls.size(); ++i) EXPECT_LE(stalls[i - 1].from, stalls[i].from);
+  for (const HostStallMonitor::Stall& st : stalls) EXPECT_GT(st.ms(), 1.0);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
