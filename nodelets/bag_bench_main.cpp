@@ -154,6 +154,28 @@ void summarize(const std::vector<FrameOutput>& outputs, PassResult* r) {
   }
 }
 
+// The host-stall monitor's findings over a pass (summarized already) into r; its threads' CPU
+// is taken out of the pass's (the monitor is not the pipeline).
+void addStalls(const std::vector<HostStallMonitor::Stall>& stalls, double monitor_cpu_s, PassResult* r) {
+  r->cpu_s = std::max(0.0, r->cpu_s - monitor_cpu_s);
+  r->stalls_measured = true;
+  for (const HostStallMonitor::Stall& st : stalls) {
+    ++r->stalls;
+    if (st.ms() > kLongStallMs) ++r->long_stalls;
+    r->longest_stall_ms = std::max(r->longest_stall_ms, st.ms());
+  }
+  const std::vector<bool> hit = framesHitByStalls(r->outputs, stalls);
+  for (std::size_t k = 0; k < r->outputs.size(); ++k) {
+    const FrameOutput& o = r->outputs[k];
+    if (!o.published || !o.detected) continue;
+    if (hit[k]) {
+      ++r->frames_hit;
+    } else {
+      r->det_latency_unhit_ms.push_back(1e3 * o.detection_latency_s);
+    }
+  }
+}
+
 // What feeds a backend: the image topic, or (fpga) the emulated device written with the model.
 struct Feed {
   FramePublisher* pub = nullptr;
@@ -361,24 +383,7 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
   res.main = runPass(bag, &feed, &mon, 0, count, opt.rate, false);
   if (stalls_on) {
     const std::vector<HostStallMonitor::Stall> stalls = stall_monitor.stop();
-    PassResult& m = res.main;
-    m.cpu_s = std::max(0.0, m.cpu_s - stall_monitor.cpuSeconds());  // the monitor is not the pipeline
-    m.stalls_measured = true;
-    for (const HostStallMonitor::Stall& st : stalls) {
-      ++m.stalls;
-      if (st.ms() > kLongStallMs) ++m.long_stalls;
-      m.longest_stall_ms = std::max(m.longest_stall_ms, st.ms());
-    }
-    const std::vector<bool> hit = framesHitByStalls(m.outputs, stalls);
-    for (std::size_t k = 0; k < m.outputs.size(); ++k) {
-      const FrameOutput& o = m.outputs[k];
-      if (!o.published || !o.detected) continue;
-      if (hit[k]) {
-        ++m.frames_hit;
-      } else {
-        m.det_latency_unhit_ms.push_back(1e3 * o.detection_latency_s);
-      }
-    }
+    addStalls(stalls, stall_monitor.cpuSeconds(), &res.main);
   }
   poseStats(bag, res.main, &res.pose);
   if (opt.stage_frames != 0) {

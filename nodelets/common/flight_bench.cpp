@@ -249,10 +249,10 @@ bool HostStallMonitor::start(int priority, double period_ms, double threshold_ms
         clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &due, nullptr);
         timespec now{};
         clock_gettime(CLOCK_MONOTONIC, &now);
-        const ros::WallTime wall_now = ros::WallTime::now();
         shared->wakeups.fetch_add(1, std::memory_order_relaxed);
         const double late_s = (now.tv_sec - due.tv_sec) + 1e-9 * (now.tv_nsec - due.tv_nsec);
         if (late_s > threshold_s) {
+          const ros::WallTime wall_now = ros::WallTime::now();  // the frames' clock, only when needed
           mine.push_back({wall_now - ros::WallDuration(late_s), wall_now});
           due = now;  // the next deadline a period after this wake-up, not a burst of missed ones
         }
