@@ -4,6 +4,7 @@
 #include <geometry_msgs/TransformStamped.h>
 #include <sensor_msgs/image_encodings.h>
 #include <tf2/LinearMath/Transform.h>
+#include <tf2_msgs/TFMessage.h>
 #include <tf2_geometry_msgs/tf2_geometry_msgs.h>
 
 #include <opencv2/imgproc.hpp>
@@ -106,7 +107,8 @@ void DetectionOutput::init(StageNodelet* owner, const TagParams& params) {
   params_ = params;
   detections_pub_ = owner->advertiseLazy<TagDetectionArray>("tag_detections", 10);
   image_pub_ = owner->advertiseLazy<sensor_msgs::Image>("tag_detections_image", 2);
-  tf_.reset(new tf2_ros::TransformBroadcaster());
+  ros::NodeHandle nh;
+  tf_pub_ = nh.advertise<tf2_msgs::TFMessage>("/tf", 100);
 }
 
 const CameraIntrinsics* DetectionOutput::camera(const CameraInfoCache& cache, int width, int height,
@@ -143,9 +145,9 @@ void DetectionOutput::publish(const DetectionResult& result, const std_msgs::Hea
   owner_->setWarning("tag size",
                      unknown.empty() ? "" : "unknown size of tag(s) " + text + ": no pose, no tf");
 
+  owner_->publishShared(detections_pub_, msg);
   if (params_.publish_tf) publishTf(*msg);
   if (wantsImage()) publishImage(*msg, gray);
-  owner_->publishShared(detections_pub_, msg);
 }
 
 void DetectionOutput::publishTf(const TagDetectionArray& msg) {
@@ -156,7 +158,8 @@ void DetectionOutput::publishTf(const TagDetectionArray& msg) {
     return;
   }
   owner_->setWarning("frame_id", "");
-  std::vector<geometry_msgs::TransformStamped> transforms;
+  tf2_msgs::TFMessage::Ptr out = boost::make_shared<tf2_msgs::TFMessage>();
+  std::vector<geometry_msgs::TransformStamped>& transforms = out->transforms;
   std::set<std::string> seen;
   for (const auto& d : msg.detections) {
     if (!d.pose_valid || d.id.empty()) continue;
@@ -176,9 +179,9 @@ void DetectionOutput::publishTf(const TagDetectionArray& msg) {
       t.child_frame_id = child;
       t.transform = tf2::toMsg(camera_from_tag);
     }
-    transforms.push_back(t);
+    transforms.push_back(std::move(t));
   }
-  if (!transforms.empty()) tf_->sendTransform(transforms);
+  if (!transforms.empty()) tf_pub_.publish(out);
 }
 
 void DetectionOutput::publishImage(const TagDetectionArray& msg, ImageView<const uint8_t> gray) {

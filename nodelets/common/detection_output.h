@@ -16,7 +16,6 @@
 #pragma once
 
 #include <sensor_msgs/CameraInfo.h>
-#include <tf2_ros/transform_broadcaster.h>
 
 #include <map>
 #include <memory>
@@ -62,8 +61,9 @@ class CameraInfoCache {
 
 class DetectionOutput {
  public:
-  // Advertises tag_detections, tag_detections_image (lazy) through `owner`, creates the tf
-  // broadcaster. `params` are the owner's (read once in onInit).
+  // Advertises tag_detections, tag_detections_image (lazy) through `owner`, and /tf (as
+  // tf2_ros::TransformBroadcaster does: tf2_msgs/TFMessage, queue 100). `params` are the owner's
+  // (read once in onInit).
   void init(StageNodelet* owner, const TagParams& params);
 
   // Intrinsics for an image of width x height from the cache: null with a WARN when none was
@@ -71,8 +71,11 @@ class DetectionOutput {
   const CameraIntrinsics* camera(const CameraInfoCache& cache, int width, int height,
                                  CameraIntrinsics* storage);
 
-  // Publishes the detections (header = the image's), tf for every valid pose, and the annotated
-  // image when it has subscribers (drawn on `gray`).
+  // Publishes the detections (header = the image's), then tf for every valid pose, then the
+  // annotated image when it has subscribers (drawn on `gray`). tf goes out as a shared message,
+  // not through tf2_ros::TransformBroadcaster::sendTransform, which publishes by reference: roscpp
+  // then serializes it even for a subscriber in the same process and that subscriber deserializes
+  // it (40-60 us a frame here, on the publishing thread, before the detections went out).
   void publish(const DetectionResult& result, const std_msgs::Header& header,
                ImageView<const uint8_t> gray);
 
@@ -85,7 +88,7 @@ class DetectionOutput {
   StageNodelet* owner_ = nullptr;
   TagParams params_;
   ros::Publisher detections_pub_, image_pub_;
-  std::unique_ptr<tf2_ros::TransformBroadcaster> tf_;
+  ros::Publisher tf_pub_;
 };
 
 }  // namespace ravven_tag
