@@ -131,10 +131,18 @@ struct OrientedSegment {
 void orientSegments(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
                     const QuadOptions& options, std::vector<OrientedSegment>* out, QuadCounters* counters);
 
-// Called by findQuads for every quad it outputs, in output order, on the calling thread (the
-// detector decodes there). Returns true when the quad holds a tag whose interior cannot hold
-// another (the classic layouts: tag36h11, tag25h9, tag16h5).
-using QuadVisitor = std::function<bool(const Quad&)>;
+// What findQuads hands its output to as it goes (the detector decodes there), a batch at a time
+// (the quads one wave of refinement output, see findQuads).
+// `prepare` (may be empty): called with each batch, in output order, before any of it is
+// visited, so that the visitor's work on the batch can be done at once on the stage's threads.
+// `visit`: called for every quad of the batch in turn, with its index in it. Returns true when
+// the quad holds a tag whose interior cannot hold another (the classic layouts: tag36h11,
+// tag25h9, tag16h5).
+// Both are called on findQuads' calling thread.
+struct QuadVisitor {
+  std::function<void(const std::vector<Quad>& batch)> prepare;
+  std::function<bool(const Quad& quad, int index)> visit;
+};
 
 // Reentrant: all scratch memory is local or in `out`.
 // With a visitor (and refine_edges), candidates run in two waves: first the groups that lie

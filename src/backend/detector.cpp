@@ -143,31 +143,48 @@ Status Detector::backEnd(const std::array<SegmentList, kNumDirections>& segments
   QuadOptions quad_options = options_.quads;
   if (!classic_layout_) quad_options.min_interior_range_fraction = 0;
   // Each quad is decoded as findQuads outputs it, so that it can skip the pieces of a tag it has
-  // read (classic layouts only: other layouts may hold a tag inside a tag). The decodes' time
-  // is moved from the quads stage to the decode stage.
+  // read (classic layouts only: other layouts may hold a tag inside a tag). Each batch it is
+  // about to output is read at once on the back end's threads (prepare: a quad's reading is a
+  // pure function of the quad and the image), then handed out in order (visit). The decodes'
+  // time is moved from the quads stage to the decode stage.
   Status decoded = Status::Ok();
   double decode_ms = 0;
-  const QuadVisitor visit = [&](const Quad& q) {
-    if (!decoded.ok()) return false;
+  std::vector<std::vector<Detection>> read;
+  std::vector<Status> read_status;
+  QuadVisitor visitor;
+  visitor.prepare = [&](const std::vector<Quad>& batch) {
     const auto t0 = std::chrono::steady_clock::now();
-    const std::size_t before = out->detections.size();
-    if (factor == 1) {
-      decoded = decoder_.decode(gray, q, &out->detections);
-    } else {
-      // Decimated pixel i covers full pixels factor i .. factor i + factor - 1: its centre is at
-      // factor i + (factor - 1) / 2. Refined again on the full image (kept unrefined if that
-      // fails: it was refined on the decimated one).
-      Quad full;
-      const double f = factor, shift = 0.5 * (f - 1);
-      for (int k = 0; k < 4; ++k) full.p[k] = {f * q.p[k].x + shift, f * q.p[k].y + shift};
-      Quad refined = full;
-      if (quad_options.refine_edges && refineQuad(full_gray, quad_options.refine_search_px, &refined)) full = refined;
-      decoded = decoder_.decode(full_gray, full, &out->detections);
-    }
+    const int n = static_cast<int>(batch.size());
+    read.resize(batch.size());
+    read_status.assign(batch.size(), Status::Ok());
+    forChunks(n, quad_options.threads, 8 * quad_options.threads, [&](int begin, int end) {
+      for (int i = begin; i < end; ++i) {
+        read[i].clear();
+        if (factor == 1) {
+          read_status[i] = decoder_.decode(gray, batch[i], &read[i]);
+          continue;
+        }
+        // Decimated pixel i covers full pixels factor i .. factor i + factor - 1: its centre is
+        // at factor i + (factor - 1) / 2. Refined again on the full image (kept unrefined if
+        // that fails: it was refined on the decimated one).
+        Quad full;
+        const double f = factor, shift = 0.5 * (f - 1);
+        for (int k = 0; k < 4; ++k) full.p[k] = {f * batch[i].p[k].x + shift, f * batch[i].p[k].y + shift};
+        Quad refined = full;
+        if (quad_options.refine_edges && refineQuad(full_gray, quad_options.refine_search_px, &refined)) full = refined;
+        read_status[i] = decoder_.decode(full_gray, full, &read[i]);
+      }
+    });
     decode_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    return decoded.ok() && classic_layout_ && out->detections.size() > before;
   };
-  Status st = findQuads(segments, gray, quad_options, &quads_, &out->counters.quads, &visit);
+  visitor.visit = [&](const Quad&, int index) {
+    if (!decoded.ok() || index < 0 || index >= static_cast<int>(read.size())) return false;
+    decoded = read_status[static_cast<std::size_t>(index)];
+    const std::vector<Detection>& found = read[static_cast<std::size_t>(index)];
+    out->detections.insert(out->detections.end(), found.begin(), found.end());
+    return decoded.ok() && classic_layout_ && !found.empty();
+  };
+  Status st = findQuads(segments, gray, quad_options, &quads_, &out->counters.quads, &visitor);
   if (!st.ok()) return st;
   if (!decoded.ok()) return decoded;
   clock.stamp(kStageQuads);

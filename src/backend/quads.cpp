@@ -11,6 +11,10 @@
 #include <unordered_map>
 #include <vector>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "ravven_tag/fixed_point.h"
 #include "ravven_tag/parallel.h"
 
@@ -248,6 +252,67 @@ inline bool sampleGray(const ImageView<const uint8_t>& g, double x, double y, do
   return true;
 }
 
+#if defined(__SSE2__)
+// sampleGrayInside at the two points (x[0], y[0]) and (x[1], y[1]), both inside: the same
+// operations in the same order, two lanes at a time (SSE2 has no fused multiply-add), so the bits
+// are the scalar ones.
+inline __m128d sampleGrayInside2(const ImageView<const uint8_t>& g, __m128d x, __m128d y) {
+  const __m128i ix = _mm_cvttpd_epi32(x), iy = _mm_cvttpd_epi32(y);
+  const __m128d fx = _mm_sub_pd(x, _mm_cvtepi32_pd(ix)), fy = _mm_sub_pd(y, _mm_cvtepi32_pd(iy));
+  const int x0 = _mm_cvtsi128_si32(ix), x1 = _mm_cvtsi128_si32(_mm_shuffle_epi32(ix, 1));
+  const int y0 = _mm_cvtsi128_si32(iy), y1 = _mm_cvtsi128_si32(_mm_shuffle_epi32(iy, 1));
+  const uint8_t* a0 = g.row(y0) + x0;
+  const uint8_t* b0 = g.row(y0 + 1) + x0;
+  const uint8_t* a1 = g.row(y1) + x1;
+  const uint8_t* b1 = g.row(y1 + 1) + x1;
+  const __m128d v00 = _mm_cvtepi32_pd(_mm_set_epi32(0, 0, a1[0], a0[0]));
+  const __m128d v01 = _mm_cvtepi32_pd(_mm_set_epi32(0, 0, a1[1], a0[1]));
+  const __m128d v10 = _mm_cvtepi32_pd(_mm_set_epi32(0, 0, b1[0], b0[0]));
+  const __m128d v11 = _mm_cvtepi32_pd(_mm_set_epi32(0, 0, b1[1], b0[1]));
+  const __m128d one = _mm_set1_pd(1.0);
+  const __m128d gx = _mm_sub_pd(one, fx), gy = _mm_sub_pd(one, fy);
+  const __m128d top = _mm_add_pd(_mm_mul_pd(gx, v00), _mm_mul_pd(fx, v01));
+  const __m128d bottom = _mm_add_pd(_mm_mul_pd(gx, v10), _mm_mul_pd(fx, v11));
+  return _mm_add_pd(_mm_mul_pd(gy, top), _mm_mul_pd(fy, bottom));
+}
+#endif
+
+// sampleGray at (x0, y0) and (x1, y1): false (and nothing written) unless both are inside.
+inline bool sampleGrayPair(const ImageView<const uint8_t>& g, double x0, double y0, double x1, double y1, double* v0,
+                           double* v1) {
+  if (!insideForSampling(g, x0, y0) || !insideForSampling(g, x1, y1)) return false;
+#if defined(__SSE2__)
+  double v[2];
+  _mm_storeu_pd(v, sampleGrayInside2(g, _mm_set_pd(x1, x0), _mm_set_pd(y1, y0)));
+  *v0 = v[0];
+  *v1 = v[1];
+#else
+  *v0 = sampleGrayInside(g, x0, y0);
+  *v1 = sampleGrayInside(g, x1, y1);
+#endif
+  return true;
+}
+
+// out[i] = sampleGrayInside(g, p + ((i - origin) * step) n) for i in [first, last], every point
+// inside (insideForSampling), two points at a time where SSE2 is there (x86-64: always), with
+// the scalar bits. Refinement samples its edge profiles so, most of its time.
+inline void sampleLineInside(const ImageView<const uint8_t>& g, const Point2d& p, const Point2d& n, int origin,
+                             double step, int first, int last, double* out) {
+  int i = first;
+#if defined(__SSE2__)
+  const __m128d px = _mm_set1_pd(p.x), py = _mm_set1_pd(p.y), nx = _mm_set1_pd(n.x), ny = _mm_set1_pd(n.y);
+  const __m128d st = _mm_set1_pd(step);
+  for (; i < last; i += 2) {
+    const __m128d s = _mm_mul_pd(_mm_cvtepi32_pd(_mm_set_epi32(0, 0, i + 1 - origin, i - origin)), st);
+    _mm_storeu_pd(out + i, sampleGrayInside2(g, _mm_add_pd(px, _mm_mul_pd(s, nx)), _mm_add_pd(py, _mm_mul_pd(s, ny))));
+  }
+#endif
+  for (; i <= last; ++i) {
+    const double s = (i - origin) * step;
+    out[i] = sampleGrayInside(g, p.x + s * n.x, p.y + s * n.y);
+  }
+}
+
 // Locates one edge of the quad (from a to b, dark inside on the left) to sub-pixel precision.
 bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double search,
                 double extent, Line* out) {
@@ -296,10 +361,7 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
     // sampling each point and stopping at the first outside would do).
     const Point2d e0 = posAt(s_lo), e1 = posAt(s_hi);
     if (!insideForSampling(g, e0.x, e0.y) || !insideForSampling(g, e1.x, e1.y)) continue;
-    for (int i = s_lo; i <= s_hi; ++i) {
-      const Point2d q = posAt(i);
-      profile[i] = sampleGrayInside(g, q.x, q.y);
-    }
+    sampleLineInside(g, p, n_out, wide + 1, kStep, s_lo, s_hi, profile.data());
     for (int i = s_lo + 1; i < s_hi; ++i) rise[i] = profile[i + 1] - profile[i - 1];
     // The strongest rise from dark to bright within the search range.
     int best = -1;
@@ -453,8 +515,8 @@ double sideContrastAt(const ImageView<const uint8_t>& g, const Point2d& a, const
   for (double t : {0.25, 0.5, 0.75}) {
     const Point2d p{a.x + t * d.x, a.y + t * d.y};
     double l = 0, r = 0;
-    if (!sampleGray(g, p.x + offset * left.x, p.y + offset * left.y, &l) ||
-        !sampleGray(g, p.x - offset * left.x, p.y - offset * left.y, &r))
+    if (!sampleGrayPair(g, p.x + offset * left.x, p.y + offset * left.y, p.x - offset * left.x, p.y - offset * left.y,
+                        &l, &r))
       return 0;
     const double c = r - l;
     if (std::fabs(c) < min_contrast) return 0;
@@ -488,8 +550,7 @@ std::vector<std::pair<Point2d, Point2d>> contrastRuns(const ImageView<const uint
     const Point2d p{a.x + t * u.x, a.y + t * u.y};
     for (double off : {2.0, 1.25}) {
       double l = 0, r = 0;
-      if (!sampleGray(g, p.x + off * left.x, p.y + off * left.y, &l) ||
-          !sampleGray(g, p.x - off * left.x, p.y - off * left.y, &r))
+      if (!sampleGrayPair(g, p.x + off * left.x, p.y + off * left.y, p.x - off * left.x, p.y - off * left.y, &l, &r))
         return 0;
       if (std::fabs(r - l) >= min_contrast) return r > l ? 1 : -1;
     }
@@ -739,7 +800,11 @@ bool interiorHasTwoTones(const ImageView<const uint8_t>& g, const Quad& q, doubl
                                {-0.0625, t, 0.0625, t}};
     for (const auto& r : ring) {
       double o = 0, i = 0;
-      if (!at(r[0], r[1], &o) || !at(r[2], r[3], &i)) return true;
+      const double wo = h[6] * r[0] + h[7] * r[1] + h[8], wi = h[6] * r[2] + h[7] * r[3] + h[8];
+      if (!(wo > 0) || !(wi > 0) ||
+          !sampleGrayPair(g, (h[0] * r[0] + h[1] * r[1] + h[2]) / wo, (h[3] * r[0] + h[4] * r[1] + h[5]) / wo,
+                          (h[0] * r[2] + h[1] * r[3] + h[2]) / wi, (h[3] * r[2] + h[4] * r[3] + h[5]) / wi, &o, &i))
+        return true;
       out_sum += o, in_sum += i, ++n;
     }
   }
@@ -1018,19 +1083,30 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   // (hamming, then margin), i.e. the better-placed quad: on a small tag whose edge runs beside
   // a bright one (the lit edge of its box) one loop's line can start on the bright edge and
   // refine there, while another's starts on the tag's edge. At 2 px the first in order was kept.
-  auto emit = [&](const Quad& q) {
-    bool dup = false;
-    for (const Quad& e : *out) dup = dup || sameQuad(e, q, 0.5);
-    if (dup) {
-      ++c.rejected;
-      return false;
+  // quads[list[0]], quads[list[1]] .. are output in turn; those kept then go to the visitor as
+  // one batch (its prepare, then a visit each, in order); `tags` (unless null) gets those it
+  // read as tags. Whether a quad is kept depends only on the quads output before it, so the
+  // visits need not come between the outputs.
+  std::vector<Quad> batch;
+  auto emitAll = [&](const std::vector<Quad>& quads, const std::vector<int>& list, std::vector<QuadShape>* tags) {
+    batch.clear();
+    for (int qi : list) {
+      const Quad& q = quads[static_cast<std::size_t>(qi)];
+      bool dup = false;
+      for (const Quad& e : *out) dup = dup || sameQuad(e, q, 0.5);
+      if (dup) {
+        ++c.rejected;
+      } else if (static_cast<int>(out->size()) >= o.max_quads) {
+        ++c.dropped;
+      } else {
+        out->push_back(q);
+        batch.push_back(q);
+      }
     }
-    if (static_cast<int>(out->size()) >= o.max_quads) {
-      ++c.dropped;
-      return false;
-    }
-    out->push_back(q);
-    return visit != nullptr && (*visit)(q);
+    if (visit == nullptr || !visit->visit || batch.empty()) return;
+    if (visit->prepare) visit->prepare(batch);
+    for (std::size_t k = 0; k < batch.size(); ++k)
+      if (visit->visit(batch[k], static_cast<int>(k)) && tags != nullptr) tags->emplace_back(batch[k]);
   };
   if (o.refine_edges) {
     std::atomic<uint32_t> no_contrast{0}, flat{0};
@@ -1195,9 +1271,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
       return kept;
     };
     std::vector<QuadShape> tags;  // the first wave's quads the visitor read as tags
-    for (int qi : refineGroups(wave1)) {
-      if (emit(refined[qi])) tags.emplace_back(refined[qi]);
-    }
+    emitAll(refined, refineGroups(wave1), &tags);
     if (!wave2.empty()) {
       std::vector<int> rest;
       for (int gi : wave2) {
@@ -1209,11 +1283,13 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
           rest.push_back(gi);
         }
       }
-      for (int qi : refineGroups(rest)) emit(refined[qi]);
+      emitAll(refined, refineGroups(rest), nullptr);
     }
   } else {
+    std::vector<int> kept;
     for (int qi = 0; qi < nq; ++qi)
-      if (state[qi] != kCut) emit(quads[qi]);
+      if (state[qi] != kCut) kept.push_back(qi);
+    emitAll(quads, kept, nullptr);
   }
   c.quads = static_cast<uint32_t>(out->size());
   return Status::Ok();
