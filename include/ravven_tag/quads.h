@@ -113,7 +113,7 @@ struct QuadCounters {
   uint32_t flat_interior = 0;   // dropped before refinement: one tone inside (min_interior_range_fraction)
   uint32_t duplicates = 0;      // candidates with another's corners (groupTolerance), refined only if it failed
   uint32_t dropped = 0;         // beyond max_quads
-  uint32_t inside_tag = 0;      // candidate groups not refined: inside a quad the visitor read as a tag
+  uint32_t inside_tag = 0;      // candidate groups not refined: inside (or, completions, covered by) a quad the visitor read as a tag
 };
 
 // Ok when every option is inside its range (lengths, gaps, areas >= 0, search > 0, overshoot in
@@ -148,9 +148,12 @@ struct QuadVisitor {
 // With a visitor (and refine_edges), candidates run in two waves: first the groups that lie
 // inside no larger candidate, then the rest, less those inside a quad the visitor read as a tag
 // (its data cells and the inner edge of its border make many smaller loops: on the flight bag's
-// floor of tags, skipping them saves 37% of the refinement instructions). Tags of a classic layout do not nest and are a
-// margin apart, so what is skipped could only have been a piece of that tag. Without a visitor
-// every group is refined, as before.
+// floor of tags, skipping them saves 37% of the refinement instructions). The first wave's
+// loops go before its three-side completions, and a completion that a tag read from a loop
+// covers is not refined either (the tag again, with a corner elsewhere: a third of a busy
+// frame's refinements, all dropped as near-copies before). Tags of a classic layout do not
+// nest and are a margin apart, so what is skipped could only have been that tag or a piece of
+// it. Without a visitor every group is refined, as before.
 Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
                  const QuadOptions& options, std::vector<Quad>* out, QuadCounters* counters,
                  const QuadVisitor* visit = nullptr);

@@ -470,8 +470,10 @@ struct QuadShape {
   // True when `l` is a piece of this quad: under kPieceArea of its area (two loops of one tag's
   // outline are not), every corner inside it grown by a tenth of its side (a border cell is an
   // eighth of a tag; the next tag is at least two cells away).
-  bool holds(const QuadShape& l) const {
-    if (!(l.area < kPieceArea * area)) return false;
+  bool holds(const QuadShape& l) const { return l.area < kPieceArea * area && covers(l); }
+  // True when every corner of `l` lies inside this quad grown by a tenth of its side: `l` is
+  // this quad again or a piece of it, whatever its area.
+  bool covers(const QuadShape& l) const {
     const double grow = 0.1 * std::sqrt(area);
     if (l.x0 < x0 - grow || l.x1 > x1 + grow || l.y0 < y0 - grow || l.y1 > y1 + grow) return false;
     for (int k = 0; k < 4; ++k) {
@@ -1271,7 +1273,35 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
       return kept;
     };
     std::vector<QuadShape> tags;  // the first wave's quads the visitor read as tags
-    emitAll(refined, refineGroups(wave1), &tags);
+    // The first wave in two steps. Loops come before completions in candidate order (and so in
+    // the output), and a group led by a loop lists its loops first: the groups led by loops are
+    // refined first and their winners that are loops output. Then the completions: the winners
+    // of those groups that are completions, and the groups led by completions less those that a
+    // tag read from a loop covers (QuadShape::covers). On a floor of tags most completions are
+    // the tag its loop has read with a corner or two elsewhere (an open end), refined to its
+    // corners and dropped as near-copies (emitAll): a third of a busy frame's refinements.
+    // What is skipped can only be that tag or a piece of it (classic layouts: tags are a margin
+    // apart), as in the second wave.
+    std::vector<int> loop_led, completion_led;
+    for (int gi : wave1)
+      (*members(gi).begin() < static_cast<int>(complete_quads) ? loop_led : completion_led).push_back(gi);
+    std::vector<int> loop_winners, completion_winners;
+    for (int qi : refineGroups(loop_led))
+      (qi < static_cast<int>(complete_quads) ? loop_winners : completion_winners).push_back(qi);
+    emitAll(refined, loop_winners, &tags);
+    std::vector<int> completions;
+    for (int gi : completion_led) {
+      bool covered = false;
+      for (const QuadShape& t : tags) covered = covered || t.covers(shape[gi]);
+      if (covered) {
+        ++c.inside_tag;
+      } else {
+        completions.push_back(gi);
+      }
+    }
+    for (int qi : refineGroups(completions)) completion_winners.push_back(qi);
+    std::sort(completion_winners.begin(), completion_winners.end());
+    emitAll(refined, completion_winners, &tags);
     if (!wave2.empty()) {
       std::vector<int> rest;
       for (int gi : wave2) {
