@@ -790,9 +790,17 @@ double groupTolerance(const Quad& q) {
 bool interiorHasTwoTones(const ImageView<const uint8_t>& g, const Quad& q, double fraction, double min_contrast) {
   std::array<double, 9> h;
   if (!squareToQuad(q, &h)) return true;
-  auto at = [&](double u, double v, double* out) {
+  // The image point of the tag-square point (u, v); false behind the camera (w <= 0).
+  auto toImage = [&](double u, double v, double* x, double* y) {
     const double w = h[6] * u + h[7] * v + h[8];
-    return w > 0 && sampleGray(g, (h[0] * u + h[1] * v + h[2]) / w, (h[3] * u + h[4] * v + h[5]) / w, out);
+    if (!(w > 0)) return false;
+    *x = (h[0] * u + h[1] * v + h[2]) / w;
+    *y = (h[3] * u + h[4] * v + h[5]) / w;
+    return true;
+  };
+  auto at = [&](double u, double v, double* out) {
+    double x = 0, y = 0;
+    return toImage(u, v, &x, &y) && sampleGray(g, x, y, out);
   };
   // Contrast across the edges: a ring a sixteenth of the side outside against one inside.
   double out_sum = 0, in_sum = 0;
@@ -801,11 +809,9 @@ bool interiorHasTwoTones(const ImageView<const uint8_t>& g, const Quad& q, doubl
     const double ring[4][4] = {{t, -0.0625, t, 0.0625}, {1.0625, t, 0.9375, t}, {t, 1.0625, t, 0.9375},
                                {-0.0625, t, 0.0625, t}};
     for (const auto& r : ring) {
-      double o = 0, i = 0;
-      const double wo = h[6] * r[0] + h[7] * r[1] + h[8], wi = h[6] * r[2] + h[7] * r[3] + h[8];
-      if (!(wo > 0) || !(wi > 0) ||
-          !sampleGrayPair(g, (h[0] * r[0] + h[1] * r[1] + h[2]) / wo, (h[3] * r[0] + h[4] * r[1] + h[5]) / wo,
-                          (h[0] * r[2] + h[1] * r[3] + h[2]) / wi, (h[3] * r[2] + h[4] * r[3] + h[5]) / wi, &o, &i))
+      double o = 0, i = 0, xo = 0, yo = 0, xi = 0, yi = 0;
+      if (!toImage(r[0], r[1], &xo, &yo) || !toImage(r[2], r[3], &xi, &yi) ||
+          !sampleGrayPair(g, xo, yo, xi, yi, &o, &i))
         return true;
       out_sum += o, in_sum += i, ++n;
     }
