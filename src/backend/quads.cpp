@@ -1288,6 +1288,21 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     // corners and dropped as near-copies (emitAll): a third of a busy frame's refinements.
     // What is skipped can only be that tag or a piece of it (classic layouts: tags are a margin
     // apart), as in the second wave.
+    // The groups of `list` that no tag read so far covers (`whole`: QuadShape::covers) or holds
+    // as a piece (QuadShape::holds); the others are counted in inside_tag.
+    auto awayFromTags = [&](const std::vector<int>& list, bool whole) {
+      std::vector<int> away;
+      for (int gi : list) {
+        bool on_tag = false;
+        for (const QuadShape& t : tags) on_tag = on_tag || (whole ? t.covers(shape[gi]) : t.holds(shape[gi]));
+        if (on_tag) {
+          ++c.inside_tag;
+        } else {
+          away.push_back(gi);
+        }
+      }
+      return away;
+    };
     std::vector<int> loop_led, completion_led;
     for (int gi : wave1)
       (*members(gi).begin() < static_cast<int>(complete_quads) ? loop_led : completion_led).push_back(gi);
@@ -1295,32 +1310,10 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     for (int qi : refineGroups(loop_led))
       (qi < static_cast<int>(complete_quads) ? loop_winners : completion_winners).push_back(qi);
     emitAll(refined, loop_winners, &tags);
-    std::vector<int> completions;
-    for (int gi : completion_led) {
-      bool covered = false;
-      for (const QuadShape& t : tags) covered = covered || t.covers(shape[gi]);
-      if (covered) {
-        ++c.inside_tag;
-      } else {
-        completions.push_back(gi);
-      }
-    }
-    for (int qi : refineGroups(completions)) completion_winners.push_back(qi);
+    for (int qi : refineGroups(awayFromTags(completion_led, true))) completion_winners.push_back(qi);
     std::sort(completion_winners.begin(), completion_winners.end());
     emitAll(refined, completion_winners, &tags);
-    if (!wave2.empty()) {
-      std::vector<int> rest;
-      for (int gi : wave2) {
-        bool inside = false;
-        for (const QuadShape& t : tags) inside = inside || t.holds(shape[gi]);
-        if (inside) {
-          ++c.inside_tag;
-        } else {
-          rest.push_back(gi);
-        }
-      }
-      emitAll(refined, refineGroups(rest), nullptr);
-    }
+    if (!wave2.empty()) emitAll(refined, refineGroups(awayFromTags(wave2, false)), nullptr);
   } else {
     std::vector<int> kept;
     for (int qi = 0; qi < nq; ++qi)
