@@ -25,6 +25,9 @@
   <class name="ravven_tag/AprilTag3Detector" type="ravven_tag::AprilTag3DetectorNodelet" base_class_type="nodelet::Nodelet">
     <description>The reference: libapriltag's AprilTag 3 detector with the same outputs.</description>
   </class>
+  <class name="ravven_tag/CpuHold" type="ravven_tag::CpuHoldNodelet" base_class_type="nodelet::Nodelet">
+    <description>No topics: keeps the manager's CPUs from going idle while loaded (SCHED_IDLE spinners, PM QoS 0 us), for hosts whose idle CPUs wake late (VMs, deep C-states); pipeline.launch hold_cpus:=true.</description>
+  </class>
   <class name="ravven_tag/Localizer" type="ravven_tag::LocalizerNodelet" base_class_type="nodelet::Nodelet">
     <description>Stage 9: camera and base_link pose in the map from the tag_detections of any backend and a tag map (tf map -> base_link or map -> odom, ~pose, ~odometry, ~markers).</description>
   </class>

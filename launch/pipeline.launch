@@ -28,6 +28,8 @@
        doc="chain: stages 2..5 run inside their upstream's publish call (no hand-over to the manager's threads; common/stage_nodelet.h); false: through the manager's queues"/>
   <arg name="inline_camera" default="false"
        doc="true: the first nodelet takes image and camera_info inside the camera driver's publish call (only for a driver nodelet in this manager; common/stage_nodelet.h cameraNodeHandle); false: through the manager's queues"/>
+  <arg name="hold_cpus" default="false"
+       doc="true: load ravven_tag/CpuHold into the manager, which keeps every CPU from going idle (a SCHED_IDLE spinner per CPU, a 0 us PM QoS request): for a VM or a deep-sleeping x86, whose idle CPUs wake late; costs the idle time as CPU (power)"/>
   <arg name="fpga_source" default="file" doc="fpga backend: uio | devmem | file"/>
   <arg name="device" default="/tmp/ravven_fpga" doc="fpga backend: /dev/uioN, /dev/mem or the emulated device file"/>
   <arg name="fpga_emulator" default="true" doc="fpga backend: start fpga_emulator on the image topic"/>
@@ -41,6 +43,9 @@
         output="$(arg output)" launch-prefix="$(find ravven_tag)/scripts/realtime_exec $(arg realtime_priority)">
     <param name="num_worker_threads" value="$(arg num_worker_threads)"/>
   </node>
+
+  <node if="$(arg hold_cpus)" pkg="nodelet" type="nodelet" name="cpu_hold" args="load ravven_tag/CpuHold $(arg manager)"
+        output="$(arg output)"/>
 
   <group if="$(eval backend == 'chain')">
     <node pkg="nodelet" type="nodelet" name="preprocess" args="load ravven_tag/Preprocess $(arg manager)"

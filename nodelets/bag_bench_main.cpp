@@ -44,6 +44,7 @@
 #include "common/flight_bench.h"
 #include "common/flight_plot.h"
 #include "common/ros_conversions.h"
+#include "ravven_tag/cpu_hold.h"
 #include "ravven_tag/fpga/emulated_device.h"
 
 using namespace ravven_tag;
@@ -85,6 +86,8 @@ struct Options {
   bool stall_monitor = true;    // --no-stall-monitor: no HostStallMonitor during the main passes
   HostProbe probe;              // its result
   bool inline_camera = false;   // --inline-camera: ~inline_camera (pipeline.launch inline_camera:=true)
+  bool hold_cpus = false;       // --hold-cpus: a CpuHold over the whole run (pipeline.launch hold_cpus:=true)
+  std::string hold_text;        // what the hold held, for the report ("" when not asked)
   bool queued_monitor = false;  // --queued-monitor: outputs reach the monitor through a spinner thread
   int realtime = 0;           // SCHED_FIFO priority of every thread of this program (--realtime; 0: normal)
   std::string realtime_error; // why --realtime could not be applied ("" when it was, or not asked)
@@ -128,6 +131,9 @@ struct BackendResult {
   bool max_rate_capped = false;
   PoseStats pose;
 };
+
+// --hold-cpus: held from before the probe to the end of the run (cpu_hold.h).
+CpuHold g_cpu_hold;
 
 // CPU seconds of the whole process (a thread's own: flight::threadCpuSeconds).
 double processCpuSeconds() {
@@ -213,6 +219,7 @@ PassResult runPass(const FlightBag& bag, Feed* feed, OutputMonitor* mon, int fir
   const double period = 1.0 / (bag.rate_hz * rate_x);
   const double cpu0 = processCpuSeconds(), pub_cpu0 = threadCpuSeconds();
   const double in_publish0 = feed->pub->publishCpuSeconds();
+  const double hold0 = g_cpu_hold.cpuSeconds();
   const ros::WallTime start = ros::WallTime::now();
   for (int k = 0; k < count && ros::ok(); ++k) {
     const int f = first + k;
@@ -245,8 +252,9 @@ PassResult runPass(const FlightBag& bag, Feed* feed, OutputMonitor* mon, int fir
   const ros::WallTime end = std::max(mon->lastArrival(), start);
   // The publishing thread's own CPU (copying frames out of the bag) is not the pipeline's.
   // What runs inside its publish calls is the pipeline's (all of it with --inline-camera).
+  // Nor is the CPU hold's spinning (--hold-cpus): it is the CPUs' idle time.
   r.cpu_s = (processCpuSeconds() - cpu0) - (threadCpuSeconds() - pub_cpu0) +
-            (feed->pub->publishCpuSeconds() - in_publish0);
+            (feed->pub->publishCpuSeconds() - in_publish0) - (g_cpu_hold.cpuSeconds() - hold0);
   r.wall_s = std::max(1e-6, (end - start).toSec());
   r.stage_ms = mon->stageMs();
   summarize(mon->outputs(), &r);
@@ -499,11 +507,16 @@ std::string schedulingText(const Options& opt) {
   return "SCHED_FIFO priority " + std::to_string(opt.realtime);
 }
 
+// The report header's scheduling, with the CPU hold when asked.
+std::string schedulingAndHoldText(const Options& opt) {
+  return opt.hold_text.empty() ? schedulingText(opt) : schedulingText(opt) + ", " + opt.hold_text;
+}
+
 void printReport(const Options& opt, const FlightBag& bag, const std::vector<BackendResult>& rs) {
   std::printf("\nbag_bench: %s, %zu frames at %.0f Hz, playback %.2gx, ~threads %d, %d worker threads, "
               "chain inputs %s, camera %s, %s; latency = image stamp -> %s\n",
               opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate, opt.threads, opt.workers,
-              opt.inline_chain ? "inline" : "queued", opt.inline_camera ? "inline" : "queued", schedulingText(opt).c_str(),
+              opt.inline_chain ? "inline" : "queued", opt.inline_camera ? "inline" : "queued", schedulingAndHoldText(opt).c_str(),
               opt.queued_monitor ? "arrival at a spinner thread (--queued-monitor)" : "publish");
   std::printf("%-10s %7s %7s %6s %9s %9s %9s %9s %9s %7s %11s %8s %8s %8s\n", "backend", "frames", "dropped",
               "dets", "det_mean", "det_p99", "tf_mean", "tf_p99", "cpu_ms/f", "%core", "max_rate", "pos_cm",
@@ -646,6 +659,7 @@ bool writeJson(const Options& opt, const FlightBag& bag, const std::vector<Backe
   std::fprintf(f, "  \"realtime_priority\": %d,\n", opt.realtime_error.empty() ? opt.realtime : 0);
   std::fprintf(f, "  \"latency_to\": \"%s\",\n", opt.queued_monitor ? "arrival" : "publish");
   std::fprintf(f, "  \"inline_camera\": %s,\n", opt.inline_camera ? "true" : "false");
+  std::fprintf(f, "  \"hold_cpus\": %s,\n", opt.hold_cpus && g_cpu_hold.spinners() > 0 ? "true" : "false");
   std::fprintf(f, "  \"host_probe_ms\": {\"runs\": %d, \"min\": %.4f, \"p50\": %.4f, \"p99\": %.4f, \"max\": %.4f},\n",
                opt.probe.frames, opt.probe.min_ms, opt.probe.p50_ms, opt.probe.p99_ms, opt.probe.max_ms);
   std::fprintf(f, "  \"max_drop_fraction\": %.3f,\n  \"near_m\": %.2f,\n  \"backends\": {", kMaxDropFraction, kNearM);
@@ -962,6 +976,7 @@ void usage(FILE* f) {
                "                                   [--threads N] [--workers N] [--queue-size N] [--queued-chain] [--tag-size M]\n"
                "                                   [--families F] [--rounds N] [--stage-frames N] [--realtime P]\n"
                "                                   [--queued-monitor] [--inline-camera] [--probe-frames N] [--no-stall-monitor]\n"
+               "                                   [--hold-cpus]\n"
                "       rosrun ravven_tag bag_bench BAG --monitor NS [--out DIR]\n"
                "Needs a running ROS master (roscore); run it with rosrun.\n"
                "Plays BAG (e.g. from make_flight_bag) through the real nodelets of each backend (all four by\n"
@@ -990,6 +1005,11 @@ void usage(FILE* f) {
                "--inline-camera: the first nodelet (Preprocess, Detector, AprilTag3Detector) takes the image and\n"
                "camera_info inside this program's publish call, as from a camera driver nodelet in the same\n"
                "manager (pipeline.launch inline_camera:=true): no hand-over through the manager's threads.\n"
+               "--hold-cpus: keep every CPU from going idle for the whole run (pipeline.launch hold_cpus:=true, the\n"
+               "ravven_tag/CpuHold nodelet): one SCHED_IDLE spinner per CPU, which any other thread preempts, and a\n"
+               "0 us PM QoS request where /dev/cpu_dma_latency may be written. For a VM, whose idle virtual CPUs the\n"
+               "host takes back (waking them again took milliseconds on the development VM), or an x86 with deep\n"
+               "C-states. The spinners' CPU (the idle time) is not counted as the pipeline's.\n"
                "--realtime P: run every thread of this program (the nodelets' included) under SCHED_FIFO at\n"
                "priority P (1..99), as pipeline.launch realtime_priority:=P runs the manager; needs root or\n"
                "CAP_SYS_NICE (otherwise a warning, and the run goes on with normal scheduling). With P < 99 a\n"
@@ -1145,6 +1165,8 @@ int main(int argc, char** argv) {
       opt.stall_monitor = false;
     } else if (a == "--inline-camera") {
       opt.inline_camera = true;
+    } else if (a == "--hold-cpus") {
+      opt.hold_cpus = true;
     } else if (a == "--queued-monitor") {
       opt.queued_monitor = true;
     } else if (a == "--queued-chain") {
@@ -1194,6 +1216,15 @@ int main(int argc, char** argv) {
   spinner.start();
   if (!opt.monitor_ns.empty()) return runMonitor(opt, bag);
 
+  if (opt.hold_cpus) {
+    const Status hs = g_cpu_hold.start();
+    if (hs.ok()) {
+      opt.hold_text = "CPUs held (" + std::to_string(g_cpu_hold.spinners()) + " SCHED_IDLE spinners" +
+                      (g_cpu_hold.latencyRequestHeld() ? ", PM QoS 0 us)" : ")");
+    } else {
+      std::fprintf(stderr, "[bag_bench] warning: --hold-cpus: %s; the CPUs are not held\n", hs.message.c_str());
+    }
+  }
   if (opt.probe_frames > 0) {
     std::fprintf(stderr, "[bag_bench] host-jitter probe: %d runs of a fixed loop at %.0f Hz\n", opt.probe_frames,
                  bag.rate_hz);
@@ -1227,6 +1258,7 @@ int main(int argc, char** argv) {
   writeOutputs(opt, bag, results);
   if (opt.rounds > 1) printRounds(opt, opt.backends, rounds);
   spinner.stop();
+  g_cpu_hold.stop();
   for (const BackendResult& r : results) {
     if (!r.ok) return 1;
   }

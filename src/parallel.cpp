@@ -35,9 +35,6 @@
 #include <thread>
 #include <vector>
 
-#if defined(__x86_64__) || defined(__i386__)
-#include <immintrin.h>
-#endif
 #if defined(__linux__)
 #include <sched.h>
 #endif
@@ -55,15 +52,6 @@ constexpr std::chrono::microseconds kCallerSpin{100};
 // How often a helper spinning in a WarmHelpers scope yields the CPU.
 constexpr std::chrono::microseconds kWarmYield{10};
 
-inline void cpuRelax() {
-#if defined(__x86_64__) || defined(__i386__)
-  _mm_pause();
-#elif defined(__aarch64__) || (defined(__arm__) && __ARM_ARCH >= 7)
-  __asm__ __volatile__("yield" ::: "memory");
-#else
-  std::atomic_signal_fence(std::memory_order_seq_cst);
-#endif
-}
 
 // The CPU the calling thread runs on, -1 where unknown.
 inline int currentCpu() {

@@ -15,6 +15,7 @@
 #pragma once
 
 #include <algorithm>
+#include <atomic>
 
 namespace ravven_tag {
 
@@ -24,6 +25,18 @@ constexpr int kMaxThreads = 8;
 constexpr int kMaxChunks = 64;
 
 namespace detail {
+// One spin-wait step: the CPU's pause hint (x86 `pause`, ARM `yield`), which frees the core's
+// shared resources to its sibling and saves power while a thread polls a flag.
+inline void cpuRelax() {
+#if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__))
+  __builtin_ia32_pause();
+#elif defined(__aarch64__) || (defined(__arm__) && __ARM_ARCH >= 7)
+  __asm__ __volatile__("yield" ::: "memory");
+#else
+  std::atomic_signal_fence(std::memory_order_seq_cst);
+#endif
+}
+
 using BandFunction = void (*)(const void* context, int begin, int end);
 void openWarmScope();
 void closeWarmScope();
