@@ -87,6 +87,14 @@ class DetectorNodelet : public StageNodelet {
     if (!st.ok()) return dropFrame("image: " + st.message);
     CameraIntrinsics storage;
     const CameraIntrinsics* camera = output_.camera(camera_info_, in.width, in.height, &storage);
+    // The Kirsch planes only while a debug topic shows them (FrontEndOptions::keep_kirsch).
+    const bool keep_kirsch = debug_.anyWanted();
+    if (detector_->options().front_end.keep_kirsch != keep_kirsch) {
+      FrontEndOptions fe = detector_->options().front_end;
+      fe.keep_kirsch = keep_kirsch;
+      st = detector_->setFrontEndOptions(fe);
+      if (!st.ok()) return dropFrame("detector: " + st.message);
+    }
     st = detector_->detect(in, format, camera, &result_);
     if (!st.ok()) return dropFrame("detector: " + st.message);
     uint64_t overflow = 0, dropped = 0;

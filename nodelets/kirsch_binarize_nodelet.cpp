@@ -88,15 +88,23 @@ class KirschBinarizeNodelet : public StageNodelet {
 
     std::vector<StageTiming> timings;
     StageClock clock(&timings);
-    std::array<ImageView<uint16_t>, kNumDirections> kirsch;
+    // The Kirsch planes are kept only while a debug topic shows them; otherwise only their sums
+    // are taken here and binarize computes each row again as it needs it (kirschBinarize: the
+    // same planes, without writing and reading back 2.9 MB a 752x480 frame), as FrontEnd::process.
+    const bool keep_kirsch = debug_.anyWanted();
     std::array<ImageView<const uint16_t>, kNumDirections> kirsch_const;
-    for (int d = 0; d < kNumDirections; ++d) {
-      kirsch_[d].resize(gray.width, gray.height);
-      kirsch[d] = kirsch_[d].view();
-      kirsch_const[d] = kirsch_[d].cview();
-    }
     KirschSums sums;
-    st = computeKirsch(gray, kirsch, threads(), kirschFromConfig(config), &sums);
+    if (keep_kirsch) {
+      std::array<ImageView<uint16_t>, kNumDirections> kirsch;
+      for (int d = 0; d < kNumDirections; ++d) {
+        kirsch_[d].resize(gray.width, gray.height);
+        kirsch[d] = kirsch_[d].view();
+        kirsch_const[d] = kirsch_[d].cview();
+      }
+      st = computeKirsch(gray, kirsch, threads(), kirschFromConfig(config), &sums);
+    } else {
+      st = kirschSums(gray, threads(), kirschFromConfig(config), &sums);
+    }
     if (!st.ok()) return dropFrame("kirsch: " + st.message);
     clock.stamp(kStageKirsch);
 
@@ -113,14 +121,16 @@ class KirschBinarizeNodelet : public StageNodelet {
     for (int d = 0; d < kNumDirections && st.ok(); ++d)
       st = planeView(*out, kNumDirections, d, &bw[d]);
     if (st.ok())
-      st = binarize(kirsch_const, magnitude, theta, thresholds_from, options, bw,
-                    &orientation_codes_, threads());
+      st = keep_kirsch ? binarize(kirsch_const, magnitude, theta, thresholds_from, options, bw, &orientation_codes_,
+                                  threads())
+                       : kirschBinarize(gray, kirschFromConfig(config), magnitude, theta, thresholds_from, options,
+                                        bw, &orientation_codes_, threads());
     if (!st.ok()) return dropFrame("binarize: " + st.message);
     clock.stamp(kStageBinarize);
 
     publishShared(planes_pub_, out);
     publishTimings(timings, gray_msg->header);
-    if (debug_.anyWanted()) {
+    if (keep_kirsch) {
       resetFrame(gray.width, gray.height, &debug_frame_);
       copyPlane(gray, &debug_frame_.gray);
       copyPlane(magnitude, &debug_frame_.magnitude_q13);

@@ -239,19 +239,18 @@ FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kN
   return statisticsFromSums(sums, w, h, gray);
 }
 
-Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
-                ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
-                const FrameStatistics& stats, const BinarizeOptions& options,
-                const std::array<ImageView<uint8_t>, kNumDirections>& bw, OrientationCodes* codes,
-                int threads) {
-  const int w = magnitude_q13.width;
-  const int h = magnitude_q13.height;
-  if (magnitude_q13.empty()) return Status::Error(StatusCode::kInvalidArgument, "binarize: empty magnitude");
+namespace {
+
+// binarize and kirschBinarize: the thresholds and the band loop, with the Kirsch rows from
+// `rows_of(y, buffer)` (planes, or computed into the band's row buffer).
+template <typename RowsOf>
+Status binarizeRows(int w, int h, ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
+                    const FrameStatistics& stats, const BinarizeOptions& options,
+                    const std::array<ImageView<uint8_t>, kNumDirections>& bw, OrientationCodes* codes, int threads,
+                    bool row_buffers, const RowsOf& rows_of) {
   for (int d = 0; d < kNumDirections; ++d) {
-    if (kirsch[d].empty() || kirsch[d].width != w || kirsch[d].height != h || bw[d].empty() ||
-        bw[d].width != w || bw[d].height != h) {
+    if (bw[d].empty() || bw[d].width != w || bw[d].height != h)
       return Status::Error(StatusCode::kInvalidArgument, "binarize: plane size mismatch");
-    }
   }
   const bool split = options.split_polarity;
   const int32_t gate = options.orientation_gate_q13;
@@ -297,6 +296,7 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
     std::vector<uint8_t> any(static_cast<std::size_t>(w));
     std::vector<uint32_t> scales(static_cast<std::size_t>(tiles_x));
     std::vector<uint16_t> per_pixel;
+    KirschRowBuffer buffer(row_buffers ? w : 0);
     RowThresholds tile_t = frame_t;
     bool scaled = false;
     int tiles_row = -1;
@@ -320,12 +320,52 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
       }
       uint8_t* rows[kNumDirections];
       for (int d = 0; d < kNumDirections; ++d) rows[d] = bw[d].row(y);
-      thresholdRow(kirsch[0].row(y), kirsch[1].row(y), kirsch[2].row(y), kirsch[3].row(y), magnitude_q13.row(y), w,
-                   scaled ? tile_t : frame_t, scaled, t_mag, rows[0], rows[1], rows[2], rows[3], any.data());
+      const std::array<const uint16_t*, kNumDirections> k = rows_of(y, &buffer);
+      thresholdRow(k[0], k[1], k[2], k[3], magnitude_q13.row(y), w, scaled ? tile_t : frame_t, scaled, t_mag, rows[0],
+                   rows[1], rows[2], rows[3], any.data());
       if (use_theta) applyCodesRow(*codes, theta_q13.row(y), any.data(), w, rows);
     }
   });
   return Status::Ok();
+}
+
+}  // namespace
+
+Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
+                ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
+                const FrameStatistics& stats, const BinarizeOptions& options,
+                const std::array<ImageView<uint8_t>, kNumDirections>& bw, OrientationCodes* codes,
+                int threads) {
+  const int w = magnitude_q13.width;
+  const int h = magnitude_q13.height;
+  if (magnitude_q13.empty()) return Status::Error(StatusCode::kInvalidArgument, "binarize: empty magnitude");
+  for (int d = 0; d < kNumDirections; ++d) {
+    if (kirsch[d].empty() || kirsch[d].width != w || kirsch[d].height != h)
+      return Status::Error(StatusCode::kInvalidArgument, "binarize: plane size mismatch");
+  }
+  return binarizeRows(w, h, magnitude_q13, theta_q13, stats, options, bw, codes, threads, false,
+                      [&](int y, KirschRowBuffer*) {
+                        return std::array<const uint16_t*, kNumDirections>{kirsch[0].row(y), kirsch[1].row(y),
+                                                                           kirsch[2].row(y), kirsch[3].row(y)};
+                      });
+}
+
+Status kirschBinarize(ImageView<const uint8_t> gray, const KirschOptions& kirsch_options,
+                      ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
+                      const FrameStatistics& stats, const BinarizeOptions& options,
+                      const std::array<ImageView<uint8_t>, kNumDirections>& bw, OrientationCodes* codes,
+                      int threads) {
+  const int w = magnitude_q13.width;
+  const int h = magnitude_q13.height;
+  if (magnitude_q13.empty()) return Status::Error(StatusCode::kInvalidArgument, "binarize: empty magnitude");
+  if (gray.empty() || gray.width != w || gray.height != h || gray.stride < gray.width)
+    return Status::Error(StatusCode::kInvalidArgument, "kirschBinarize: gray and magnitude differ in size");
+  return binarizeRows(w, h, magnitude_q13, theta_q13, stats, options, bw, codes, threads, true,
+                      [&](int y, KirschRowBuffer* buffer) {
+                        kirschRows(gray, y, kirsch_options, buffer->rows);
+                        return std::array<const uint16_t*, kNumDirections>{buffer->rows[0], buffer->rows[1],
+                                                                           buffer->rows[2], buffer->rows[3]};
+                      });
 }
 
 }  // namespace ravven_tag

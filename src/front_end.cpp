@@ -47,8 +47,9 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
   f->smoothed_q13.resize(w, h);
   f->magnitude_q13.resize(w, h);
   f->theta_q13.resize(w, h);
+  const bool keep_kirsch = options_.keep_kirsch;
   for (int d = 0; d < kNumDirections; ++d) {
-    f->kirsch[d].resize(w, h);
+    f->kirsch[d].resize(keep_kirsch ? w : 0, keep_kirsch ? h : 0);
     f->binary[d].resize(w, h);
   }
 
@@ -67,17 +68,22 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
   if (!st.ok()) return st;
   clock.stamp(kStageGradient);
 
+  // The Kirsch planes, or (not kept) only their sums for the statistics: binarize then computes
+  // the rows again as it goes, which costs less than the planes' memory traffic.
   KirschSums sums;
-  st = computeKirsch(f->gray.cview(), views(f->kirsch), threads, options_.kirsch, &sums);
+  st = keep_kirsch ? computeKirsch(f->gray.cview(), views(f->kirsch), threads, options_.kirsch, &sums)
+                   : kirschSums(f->gray.cview(), threads, options_.kirsch, &sums);
   if (!st.ok()) return st;
   clock.stamp(kStageKirsch);
 
-  const auto kirsch = constViews(f->kirsch);
   f->statistics = statisticsFromSums(sums, w, h, f->gray.cview());
   f->thresholds_from = options_.binarize.statistics_mode == StatisticsMode::kCurrentFrame ? f->statistics : previous_;
   previous_ = f->statistics;
-  st = binarize(kirsch, f->magnitude_q13.cview(), f->theta_q13.cview(), f->thresholds_from, options_.binarize,
-                views(f->binary), &orientation_codes_, threads);
+  st = keep_kirsch ? binarize(constViews(f->kirsch), f->magnitude_q13.cview(), f->theta_q13.cview(),
+                             f->thresholds_from, options_.binarize, views(f->binary), &orientation_codes_, threads)
+                   : kirschBinarize(f->gray.cview(), options_.kirsch, f->magnitude_q13.cview(), f->theta_q13.cview(),
+                                    f->thresholds_from, options_.binarize, views(f->binary), &orientation_codes_,
+                                    threads);
   if (!st.ok()) return st;
   clock.stamp(kStageBinarize);
 

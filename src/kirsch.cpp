@@ -126,6 +126,34 @@ void kirschRowSums(const uint16_t* __restrict r, int n, uint64_t* sum, uint64_t*
   *sumsq += s2;
 }
 
+void kirschRows(ImageView<const uint8_t> g, int y, const KirschOptions& options, uint16_t* const* rows) {
+  const int w = g.width;
+  const int h = g.height;
+  if (y == 0 || y == h - 1 || w < 3) {
+    for (int d = 0; d < kNumDirections; ++d) std::memset(rows[d], 0, sizeof(uint16_t) * static_cast<std::size_t>(w));
+    return;
+  }
+  const uint8_t* a = g.row(y - 1);
+  const uint8_t* b = g.row(y);
+  const uint8_t* c = g.row(y + 1);
+  for (int d = 0; d < kNumDirections; ++d) rows[d][0] = rows[d][w - 1] = 0;
+  if (options.symmetric) {
+    kirschRowSymmetric(a, b, c, w - 2, rows[0], rows[1], rows[2], rows[3]);
+  } else {
+    kirschRow(a, b, c, w - 2, rows[0], rows[1], rows[2], rows[3]);
+  }
+}
+
+namespace {
+
+// The interior rows' sums of one computed row (border rows add nothing).
+void addRowSums(int y, int w, int h, uint16_t* const* rows, KirschSums* band) {
+  if (y == 0 || y == h - 1 || w < 3) return;
+  for (int d = 0; d < kNumDirections; ++d) kirschRowSums(rows[d] + 1, w - 2, &band->sum[d], &band->sumsq[d]);
+}
+
+}  // namespace
+
 Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint16_t>, kNumDirections>& out,
                      int threads, const KirschOptions& options, KirschSums* sums) {
   if (g.empty() || g.stride < g.width) return Status::Error(StatusCode::kInvalidArgument, "computeKirsch: empty input");
@@ -139,35 +167,36 @@ Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint
   if (sums != nullptr) *sums = KirschSums();
   std::mutex sums_mutex;
   forBands(h, threads, [&](int y_begin, int y_end) {
-  KirschSums band;  // this band's, added to *sums at its end (integer sums: any order, same total)
-  for (int y = y_begin; y < y_end; ++y) {
-    if (y == 0 || y == h - 1 || w < 3) {
-      for (const auto& o : out) std::memset(o.row(y), 0, sizeof(uint16_t) * static_cast<std::size_t>(w));
-      continue;
-    }
-    const uint8_t* a = g.row(y - 1);
-    const uint8_t* b = g.row(y);
-    const uint8_t* c = g.row(y + 1);
-    uint16_t* on = out[0].row(y);
-    uint16_t* onw = out[1].row(y);
-    uint16_t* ow = out[2].row(y);
-    uint16_t* osw = out[3].row(y);
-    on[0] = onw[0] = ow[0] = osw[0] = 0;
-    on[w - 1] = onw[w - 1] = ow[w - 1] = osw[w - 1] = 0;
-    if (options.symmetric) {
-      kirschRowSymmetric(a, b, c, w - 2, on, onw, ow, osw);
-    } else {
-      kirschRow(a, b, c, w - 2, on, onw, ow, osw);
+    KirschSums band;  // this band's, added to *sums at its end (integer sums: any order, same total)
+    for (int y = y_begin; y < y_end; ++y) {
+      uint16_t* const rows[kNumDirections] = {out[0].row(y), out[1].row(y), out[2].row(y), out[3].row(y)};
+      kirschRows(g, y, options, rows);
+      if (sums != nullptr) addRowSums(y, w, h, rows, &band);
     }
     if (sums != nullptr) {
-      uint16_t* const rows[kNumDirections] = {on, onw, ow, osw};
-      for (int d = 0; d < kNumDirections; ++d) kirschRowSums(rows[d] + 1, w - 2, &band.sum[d], &band.sumsq[d]);
+      const std::lock_guard<std::mutex> lock(sums_mutex);
+      for (int d = 0; d < kNumDirections; ++d) sums->sum[d] += band.sum[d], sums->sumsq[d] += band.sumsq[d];
     }
-  }
-  if (sums != nullptr) {
+  });
+  return Status::Ok();
+}
+
+Status kirschSums(ImageView<const uint8_t> g, int threads, const KirschOptions& options, KirschSums* sums) {
+  if (g.empty() || g.stride < g.width) return Status::Error(StatusCode::kInvalidArgument, "kirschSums: empty input");
+  if (sums == nullptr) return Status::Error(StatusCode::kInvalidArgument, "kirschSums: null sums");
+  const int w = g.width;
+  const int h = g.height;
+  *sums = KirschSums();
+  std::mutex sums_mutex;
+  forBands(h, threads, [&](int y_begin, int y_end) {
+    KirschRowBuffer buffer(w);
+    KirschSums band;
+    for (int y = y_begin; y < y_end; ++y) {
+      kirschRows(g, y, options, buffer.rows);
+      addRowSums(y, w, h, buffer.rows, &band);
+    }
     const std::lock_guard<std::mutex> lock(sums_mutex);
     for (int d = 0; d < kNumDirections; ++d) sums->sum[d] += band.sum[d], sums->sumsq[d] += band.sumsq[d];
-  }
   });
   return Status::Ok();
 }

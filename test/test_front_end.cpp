@@ -2,6 +2,7 @@
 // previous-frame statistics lag, per-stage timing names, and that the core stays ROS-free.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <dirent.h>
 #include <fstream>
@@ -131,6 +132,56 @@ TEST(FrontEnd, ThreadsGiveTheSameOutput) {
   FrontEndFrame f;
   auto img = syntheticFrame(64, 64, 1, 1);
   EXPECT_FALSE(none.process(ImageView<const uint8_t>(img.data(), 64, 64, 64), PixelFormat::kMono8, &f).ok());
+}
+
+// keep_kirsch = false (kirschSums, then kirschBinarize on rows computed as needed) gives the
+// statistics, binary planes and segments of the kept-planes path bit for bit: the defaults
+// (polarity split, orientation gate, shadow compensation), symmetric masks, all three off, a
+// narrower gate with a lower shadow floor in the previous-frame mode (two frames), odd sizes and
+// several thread counts; the planes stay empty.
+TEST(FrontEnd, StreamedKirschRowsGiveTheKeptPlanesOutput) {
+  for (const auto& size : std::vector<std::pair<int, int>>{{752, 480}, {333, 97}, {8, 8}, {9, 13}}) {
+    for (int variant = 0; variant < 4; ++variant) {
+      FrontEndOptions kept;
+      kept.kirsch.symmetric = variant == 1 || variant == 3;
+      if (variant == 2) {  // no polarity split, no orientation gate, no shadow compensation
+        kept.binarize.split_polarity = false;
+        kept.binarize.orientation_gate_q13 = 0;
+        kept.binarize.shadow_floor_q8 = 256;
+      }
+      if (variant == 3) {
+        kept.binarize.orientation_gate_q13 = kQ13HalfPi / 3;
+        kept.binarize.shadow_floor_q8 = 96;
+        kept.binarize.statistics_mode = StatisticsMode::kPreviousFrame;
+      }
+      for (int threads : {1, 2, 3}) {
+        kept.threads = threads;
+        FrontEndOptions streamed = kept;
+        streamed.keep_kirsch = false;
+        FrontEnd a(kept), b(streamed);
+        for (uint32_t seed : {3u, 4u}) {  // two frames: the previous-frame mode uses the first's statistics
+          auto img = syntheticFrame(size.first, size.second, 1, seed);
+          const ImageView<const uint8_t> view(img.data(), size.first, size.second, size.first);
+          FrontEndFrame fa, fb;
+          ASSERT_TRUE(a.process(view, PixelFormat::kMono8, &fa).ok());
+          ASSERT_TRUE(b.process(view, PixelFormat::kMono8, &fb).ok());
+          const std::string at = std::to_string(size.first) + "x" + std::to_string(size.second) + ", variant " +
+                                 std::to_string(variant) + ", " + std::to_string(threads) + " threads, seed " +
+                                 std::to_string(seed);
+          for (int d = 0; d < kNumDirections; ++d) {
+            EXPECT_EQ(fb.kirsch[d].width(), 0) << at;
+            EXPECT_TRUE(std::equal(fa.binary[d].data(), fa.binary[d].data() + fa.binary[d].width() * fa.binary[d].height(),
+                                   fb.binary[d].data()))
+                << at << ", direction " << d;
+            EXPECT_EQ(fa.segments[d].segments, fb.segments[d].segments) << at;
+            EXPECT_EQ(fa.statistics.direction[d].mean_q4, fb.statistics.direction[d].mean_q4) << at;
+            EXPECT_EQ(fa.statistics.direction[d].sigma_q4, fb.statistics.direction[d].sigma_q4) << at;
+            EXPECT_EQ(fa.thresholds_from.direction[d].sigma_q4, fb.thresholds_from.direction[d].sigma_q4) << at;
+          }
+        }
+      }
+    }
+  }
 }
 
 TEST(FrontEnd, PreviousFrameStatisticsLagOneFrame) {

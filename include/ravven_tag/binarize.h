@@ -176,4 +176,14 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
                 const std::array<ImageView<uint8_t>, kNumDirections>& bw,
                 OrientationCodes* codes = nullptr, int threads = 1);
 
+// binarize on Kirsch rows computed as they are needed (kirschRows into a row buffer per band)
+// instead of kept planes: the same planes bit for bit as computeKirsch then binarize, without
+// writing the four Kirsch planes and reading them back (2.9 MB each way at 752x480). The
+// statistics come from kirschSums (or computeKirsch's sums) of the same gray image.
+Status kirschBinarize(ImageView<const uint8_t> gray, const KirschOptions& kirsch_options,
+                      ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
+                      const FrameStatistics& stats, const BinarizeOptions& options,
+                      const std::array<ImageView<uint8_t>, kNumDirections>& bw,
+                      OrientationCodes* codes = nullptr, int threads = 1);
+
 }  // namespace ravven_tag

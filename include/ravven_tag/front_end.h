@@ -26,6 +26,12 @@ struct FrontEndOptions {
   // directions per thread for the segmenter. The output does not depend on it (tested). Default 1;
   // 2 on a dual-core target halves the latency of a frame when nothing else needs the cores.
   int threads = 1;
+  // Keep the four Kirsch planes in FrontEndFrame::kirsch (the FPGA stream encoder, the stage
+  // pictures and the debug topics read them). false: the binarize stage computes each Kirsch row
+  // as it needs it (kirschSums, then kirschBinarize) and FrontEndFrame::kirsch is left empty (0 x
+  // 0); the binary planes, statistics and segments are the same bit for bit, and a 752x480 frame
+  // neither writes the 2.9 MB of planes nor reads them back.
+  bool keep_kirsch = true;
 };
 
 // Ok when every option is inside its documented range.
@@ -39,7 +45,7 @@ struct FrontEndFrame {
   // (Not Ix and Iy: nothing downstream reads them, and writing the two planes cost 1.4 MB of
   // memory traffic a 752x480 frame; computeGradient gives them to a caller that asks.)
   Image<int16_t> magnitude_q13, theta_q13;
-  std::array<Image<uint16_t>, kNumDirections> kirsch;
+  std::array<Image<uint16_t>, kNumDirections> kirsch;  // empty unless FrontEndOptions::keep_kirsch
   std::array<Image<uint8_t>, kNumDirections> binary;
   FrameStatistics statistics;       // this frame's own Kirsch statistics
   FrameStatistics thresholds_from;  // the statistics the planes were thresholded with

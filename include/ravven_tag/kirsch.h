@@ -2,6 +2,7 @@
 #pragma once
 
 #include <array>
+#include <vector>
 #include <cstdint>
 
 #include "ravven_tag/image.h"
@@ -51,5 +52,28 @@ void kirschRowSums(const uint16_t* row, int n, uint64_t* sum, uint64_t* sumsq);
 Status computeKirsch(ImageView<const uint8_t> gray,
                      const std::array<ImageView<uint16_t>, kNumDirections>& out, int threads = 1,
                      const KirschOptions& options = KirschOptions(), KirschSums* sums = nullptr);
+
+// One row y of the four planes computeKirsch writes (border rows and columns 0), into rows[d]
+// (w values each): what computeKirsch does per row, for callers that stream rows instead of
+// keeping planes (kirschSums, kirschBinarize).
+void kirschRows(ImageView<const uint8_t> gray, int y, const KirschOptions& options, uint16_t* const* rows);
+
+// A row of each of the four planes, for kirschRows: 4 x w values (6 KB at 752 wide, in L1).
+// Not copyable (rows point into values).
+struct KirschRowBuffer {
+  explicit KirschRowBuffer(int w)
+      : values(static_cast<std::size_t>(kNumDirections) * static_cast<std::size_t>(w > 0 ? w : 0)) {
+    for (int d = 0; d < kNumDirections; ++d) rows[d] = values.data() + static_cast<std::size_t>(d) * (w > 0 ? w : 0);
+  }
+  KirschRowBuffer(const KirschRowBuffer&) = delete;
+  KirschRowBuffer& operator=(const KirschRowBuffer&) = delete;
+  std::vector<uint16_t> values;
+  uint16_t* rows[kNumDirections];
+};
+
+// computeKirsch's sums without the planes: each row is computed into a row buffer and summed
+// (the same sums, bit for bit). With kirschBinarize (binarize.h) the front end never writes the
+// 2.9 MB of planes of a 752x480 frame nor reads them back, when nothing wants them.
+Status kirschSums(ImageView<const uint8_t> gray, int threads, const KirschOptions& options, KirschSums* sums);
 
 }  // namespace ravven_tag
