@@ -121,10 +121,9 @@ class KirschBinarizeNodelet : public StageNodelet {
     for (int d = 0; d < kNumDirections && st.ok(); ++d)
       st = planeView(*out, kNumDirections, d, &bw[d]);
     if (st.ok())
-      st = keep_kirsch ? binarize(kirsch_const, magnitude, theta, thresholds_from, options, bw, &orientation_codes_,
-                                  threads())
+      st = keep_kirsch ? binarize(kirsch_const, magnitude, theta, thresholds_from, options, bw, threads())
                        : kirschBinarize(gray, kirschFromConfig(config), magnitude, theta, thresholds_from, options,
-                                        bw, &orientation_codes_, threads());
+                                        bw, threads());
     if (!st.ok()) return dropFrame("binarize: " + st.message);
     clock.stamp(kStageBinarize);
 
@@ -159,7 +158,6 @@ class KirschBinarizeNodelet : public StageNodelet {
 
   std::array<Image<uint16_t>, kNumDirections> kirsch_;
   FrameStatistics previous_;
-  OrientationCodes orientation_codes_;
 };
 
 }  // namespace ravven_tag

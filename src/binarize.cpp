@@ -38,47 +38,87 @@ struct RowThresholds {
   uint16_t hi[kNumDirections];
 };
 
-// The threshold of one row in all four directions, 0/1, and the OR of the four (`any`, for
-// applyCodesRow). Branch-free (bitwise instead of logical operators) so that the compiler
-// vectorizes it; the magnitude gate and the row of m are shared by the four planes. Why 16-bit
-// compares: (K << 4) > t  <=>  K > floor(t / 16) for integers K, t >= 0, so the Q4 thresholds
-// become uint16 ones (clamped at 65535, which no K exceeds: then nothing passes) and every lane
-// is 16 bits wide. kStride 0: one low threshold per direction for the row; 1: one per pixel.
-template <int kStride>
+// The orientation gate and polarity of one plane at one pixel (OrientationCodes' rule, computed
+// instead of looked up: a branch-free 16-bit form that vectorizes): 0 outside the gate, 1 towards
+// the mask's 5-side, 2 away from it (1 without the split). Why it is the rule: with t and s in
+// [-pi, pi], u = |t - s| <= 2 pi fits 16 bits unsigned, the wrapped difference's magnitude is
+// a = min(u, 2 pi - u) (both branches of the wrap), and the folded error is min(a, pi - a).
+struct CodeParams {
+  int16_t side[kNumDirections];  // kKirschSideThetaQ13
+  uint16_t gate;                 // the gate, or pi/2 (everything passes) when it is off
+  uint16_t split;                // 1: polarity split
+};
+__attribute__((always_inline)) inline uint8_t planeCode(int16_t t, int16_t s, uint16_t gate, uint16_t split) {
+  const uint16_t u = static_cast<uint16_t>(static_cast<uint16_t>(t > s ? t : s) - static_cast<uint16_t>(t > s ? s : t));
+  const uint16_t wrapped = static_cast<uint16_t>(2 * kQ13Pi - u);
+  const uint16_t a = u < wrapped ? u : wrapped;
+  const uint16_t folded = static_cast<uint16_t>(kQ13Pi - a);
+  const uint16_t error = a < folded ? a : folded;
+  const uint16_t pass = error <= gate;
+  const uint16_t away = static_cast<uint16_t>((a > kQ13HalfPi) & split);
+  return static_cast<uint8_t>(pass << away);
+}
+
+// The threshold of one row in all four directions, 0/1, times each plane's code when kCodes
+// (split polarity or the orientation gate on; theta clamped to [-pi, pi] as OrientationCodes).
+// Branch-free (bitwise instead of logical operators) so that the compiler vectorizes it; the
+// magnitude gate and the rows of m and theta are shared by the four planes. Why 16-bit compares:
+// (K << 4) > t  <=>  K > floor(t / 16) for integers K, t >= 0, so the Q4 thresholds become uint16
+// ones (clamped at 65535, which no K exceeds: then nothing passes) and every lane is 16 bits
+// wide. kStride 0: one low threshold per direction for the row; 1: one per pixel.
+template <int kStride, bool kCodes>
 __attribute__((always_inline)) inline void thresholdPixels(const uint16_t* __restrict k0, const uint16_t* __restrict k1,
                                                            const uint16_t* __restrict k2, const uint16_t* __restrict k3,
-                                                           const int16_t* __restrict m, int n, const RowThresholds& t,
-                                                           int16_t t_mag, uint8_t* __restrict o0,
+                                                           const int16_t* __restrict m, const int16_t* __restrict th,
+                                                           int n, const RowThresholds& t, int16_t t_mag,
+                                                           const CodeParams& p, uint8_t* __restrict o0,
                                                            uint8_t* __restrict o1, uint8_t* __restrict o2,
-                                                           uint8_t* __restrict o3, uint8_t* __restrict any) {
+                                                           uint8_t* __restrict o3) {
   const uint16_t* __restrict lo0 = t.lo[0];
   const uint16_t* __restrict lo1 = t.lo[1];
   const uint16_t* __restrict lo2 = t.lo[2];
   const uint16_t* __restrict lo3 = t.lo[3];
   const uint16_t hi0 = t.hi[0], hi1 = t.hi[1], hi2 = t.hi[2], hi3 = t.hi[3];
+  const int16_t s0 = p.side[0], s1 = p.side[1], s2 = p.side[2], s3 = p.side[3];
+  const uint16_t gate_theta = p.gate, split = p.split;
   for (int x = 0; x < n; ++x) {
     const int i = x * kStride;
     const int gate = m[x] > t_mag;
-    const uint8_t b0 = static_cast<uint8_t>((k0[x] > hi0) | ((k0[x] > lo0[i]) & gate));
-    const uint8_t b1 = static_cast<uint8_t>((k1[x] > hi1) | ((k1[x] > lo1[i]) & gate));
-    const uint8_t b2 = static_cast<uint8_t>((k2[x] > hi2) | ((k2[x] > lo2[i]) & gate));
-    const uint8_t b3 = static_cast<uint8_t>((k3[x] > hi3) | ((k3[x] > lo3[i]) & gate));
+    uint8_t b0 = static_cast<uint8_t>((k0[x] > hi0) | ((k0[x] > lo0[i]) & gate));
+    uint8_t b1 = static_cast<uint8_t>((k1[x] > hi1) | ((k1[x] > lo1[i]) & gate));
+    uint8_t b2 = static_cast<uint8_t>((k2[x] > hi2) | ((k2[x] > lo2[i]) & gate));
+    uint8_t b3 = static_cast<uint8_t>((k3[x] > hi3) | ((k3[x] > lo3[i]) & gate));
+    if (kCodes) {
+      const int16_t raw = th[x];
+      const int16_t tc = raw < -kQ13Pi ? static_cast<int16_t>(-kQ13Pi) : (raw > kQ13Pi ? static_cast<int16_t>(kQ13Pi) : raw);
+      b0 = static_cast<uint8_t>(b0 * planeCode(tc, s0, gate_theta, split));
+      b1 = static_cast<uint8_t>(b1 * planeCode(tc, s1, gate_theta, split));
+      b2 = static_cast<uint8_t>(b2 * planeCode(tc, s2, gate_theta, split));
+      b3 = static_cast<uint8_t>(b3 * planeCode(tc, s3, gate_theta, split));
+    }
     o0[x] = b0;
     o1[x] = b1;
     o2[x] = b2;
     o3[x] = b3;
-    any[x] = static_cast<uint8_t>(b0 | b1 | b2 | b3);
   }
 }
 
 RAVVEN_SIMD_CLONES
 void thresholdRow(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, const uint16_t* k3, const int16_t* m,
-                  int n, const RowThresholds& t, bool per_pixel, int16_t t_mag, uint8_t* o0, uint8_t* o1, uint8_t* o2,
-                  uint8_t* o3, uint8_t* any) {
-  if (per_pixel)
-    thresholdPixels<1>(k0, k1, k2, k3, m, n, t, t_mag, o0, o1, o2, o3, any);
-  else
-    thresholdPixels<0>(k0, k1, k2, k3, m, n, t, t_mag, o0, o1, o2, o3, any);
+                  const int16_t* th, int n, const RowThresholds& t, bool per_pixel, int16_t t_mag, const CodeParams* codes,
+                  uint8_t* o0, uint8_t* o1, uint8_t* o2, uint8_t* o3) {
+  static const CodeParams none{};
+  const CodeParams& p = codes ? *codes : none;
+  if (codes != nullptr) {
+    if (per_pixel)
+      thresholdPixels<1, true>(k0, k1, k2, k3, m, th, n, t, t_mag, p, o0, o1, o2, o3);
+    else
+      thresholdPixels<0, true>(k0, k1, k2, k3, m, th, n, t, t_mag, p, o0, o1, o2, o3);
+  } else if (per_pixel) {
+    thresholdPixels<1, false>(k0, k1, k2, k3, m, th, n, t, t_mag, p, o0, o1, o2, o3);
+  } else {
+    thresholdPixels<0, false>(k0, k1, k2, k3, m, th, n, t, t_mag, p, o0, o1, o2, o3);
+  }
 }
 
 // Running maximum of one row into acc (vertical max over a band of rows; vectorizes).
@@ -116,38 +156,6 @@ void tileWhites(ImageView<const uint8_t> gray, FrameStatistics* stats) {
   stats->tiles_y = ty;
   stats->gray_max = gray_max;
   stats->gray_min = *std::min_element(low.begin(), low.end());
-}
-
-// Polarity and orientation gate: a set pixel (1) of plane d becomes (code >> 2d) & 3. Why only
-// where some plane is set: the table lookup is a scalar gather, and the foreground is a few
-// percent of the frame, so whole words of background are skipped. Exact: a pixel that fails the
-// threshold is 0 whatever its code.
-inline void applyCode(const OrientationCodes& codes, const int16_t* th, uint8_t* const* bw, int x) {
-  const uint8_t code = codes.code(th[x]);
-  for (int d = 0; d < kNumDirections; ++d) bw[d][x] = static_cast<uint8_t>(bw[d][x] * ((code >> (2 * d)) & 3));
-}
-
-void applyCodesRow(const OrientationCodes& codes, const int16_t* th, const uint8_t* any_row, int n,
-                   uint8_t* const* bw) {
-  int x = 0;
-  for (; x + 8 <= n; x += 8) {
-    uint64_t any;
-    std::memcpy(&any, any_row + x, sizeof(any));
-#if defined(__GNUC__) && defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
-    // Visit the set bytes only (lowest address first).
-    while (any != 0) {
-      const int i = __builtin_ctzll(any) >> 3;
-      applyCode(codes, th, bw, x + i);
-      any &= ~(uint64_t{0xFF} << (8 * i));
-    }
-#else
-    if (any == 0) continue;
-    for (int i = x; i < x + 8; ++i)
-      if (any_row[i] != 0) applyCode(codes, th, bw, i);
-#endif
-  }
-  for (; x < n; ++x)
-    if (any_row[x] != 0) applyCode(codes, th, bw, x);
 }
 
 }  // namespace
@@ -246,8 +254,7 @@ namespace {
 template <typename RowsOf>
 Status binarizeRows(int w, int h, ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                     const FrameStatistics& stats, const BinarizeOptions& options,
-                    const std::array<ImageView<uint8_t>, kNumDirections>& bw, OrientationCodes* codes, int threads,
-                    bool row_buffers, const RowsOf& rows_of) {
+                    const std::array<ImageView<uint8_t>, kNumDirections>& bw, int threads, bool row_buffers, const RowsOf& rows_of) {
   for (int d = 0; d < kNumDirections; ++d) {
     if (bw[d].empty() || bw[d].width != w || bw[d].height != h)
       return Status::Error(StatusCode::kInvalidArgument, "binarize: plane size mismatch");
@@ -264,11 +271,10 @@ Status binarizeRows(int w, int h, ImageView<const int16_t> magnitude_q13, ImageV
   // The magnitude gate scaled with the statistics' frame contrast (contrast_floor_q8).
   const int16_t t_mag = static_cast<int16_t>(
       (static_cast<int32_t>(options.t_mag_q13) * static_cast<int32_t>(contrastScaleQ8(stats, options.contrast_floor_q8))) >> 8);
-  OrientationCodes local;
-  if (use_theta) {
-    if (codes == nullptr) codes = &local;
-    if (!codes->builtFor(options)) *codes = OrientationCodes(gate, split);
-  }
+  CodeParams codes{};
+  for (int d = 0; d < kNumDirections; ++d) codes.side[d] = static_cast<int16_t>(kKirschSideThetaQ13[d]);
+  codes.gate = static_cast<uint16_t>(gate == 0 ? kQ13HalfPi : gate);
+  codes.split = split ? 1 : 0;
   std::array<uint64_t, kNumDirections> t_lo, t_hi;
   for (int d = 0; d < kNumDirections; ++d) {
     t_lo[d] = t_hi[d] = 0xFFFFFFFFu;  // invalid statistics: nothing passes (clamped to 65535 below)
@@ -293,7 +299,6 @@ Status binarizeRows(int w, int h, ImageView<const int16_t> magnitude_q13, ImageV
   const bool shadow = stats.valid && options.shadow_floor_q8 < 256 && stats.width == w && stats.height == h;
   const int tiles_x = (w + kShadowTile - 1) >> kShadowTileShift;
   forBands(h, threads, [&](int y_begin, int y_end) {
-    std::vector<uint8_t> any(static_cast<std::size_t>(w));
     std::vector<uint32_t> scales(static_cast<std::size_t>(tiles_x));
     std::vector<uint16_t> per_pixel;
     KirschRowBuffer buffer(row_buffers ? w : 0);
@@ -321,9 +326,9 @@ Status binarizeRows(int w, int h, ImageView<const int16_t> magnitude_q13, ImageV
       uint8_t* rows[kNumDirections];
       for (int d = 0; d < kNumDirections; ++d) rows[d] = bw[d].row(y);
       const std::array<const uint16_t*, kNumDirections> k = rows_of(y, &buffer);
-      thresholdRow(k[0], k[1], k[2], k[3], magnitude_q13.row(y), w, scaled ? tile_t : frame_t, scaled, t_mag, rows[0],
-                   rows[1], rows[2], rows[3], any.data());
-      if (use_theta) applyCodesRow(*codes, theta_q13.row(y), any.data(), w, rows);
+      thresholdRow(k[0], k[1], k[2], k[3], magnitude_q13.row(y), use_theta ? theta_q13.row(y) : nullptr, w,
+                   scaled ? tile_t : frame_t, scaled, t_mag, use_theta ? &codes : nullptr, rows[0], rows[1], rows[2],
+                   rows[3]);
     }
   });
   return Status::Ok();
@@ -334,8 +339,7 @@ Status binarizeRows(int w, int h, ImageView<const int16_t> magnitude_q13, ImageV
 Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
                 ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                 const FrameStatistics& stats, const BinarizeOptions& options,
-                const std::array<ImageView<uint8_t>, kNumDirections>& bw, OrientationCodes* codes,
-                int threads) {
+                const std::array<ImageView<uint8_t>, kNumDirections>& bw, int threads) {
   const int w = magnitude_q13.width;
   const int h = magnitude_q13.height;
   if (magnitude_q13.empty()) return Status::Error(StatusCode::kInvalidArgument, "binarize: empty magnitude");
@@ -343,7 +347,7 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
     if (kirsch[d].empty() || kirsch[d].width != w || kirsch[d].height != h)
       return Status::Error(StatusCode::kInvalidArgument, "binarize: plane size mismatch");
   }
-  return binarizeRows(w, h, magnitude_q13, theta_q13, stats, options, bw, codes, threads, false,
+  return binarizeRows(w, h, magnitude_q13, theta_q13, stats, options, bw, threads, false,
                       [&](int y, KirschRowBuffer*) {
                         return std::array<const uint16_t*, kNumDirections>{kirsch[0].row(y), kirsch[1].row(y),
                                                                            kirsch[2].row(y), kirsch[3].row(y)};
@@ -353,14 +357,13 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
 Status kirschBinarize(ImageView<const uint8_t> gray, const KirschOptions& kirsch_options,
                       ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                       const FrameStatistics& stats, const BinarizeOptions& options,
-                      const std::array<ImageView<uint8_t>, kNumDirections>& bw, OrientationCodes* codes,
-                      int threads) {
+                      const std::array<ImageView<uint8_t>, kNumDirections>& bw, int threads) {
   const int w = magnitude_q13.width;
   const int h = magnitude_q13.height;
   if (magnitude_q13.empty()) return Status::Error(StatusCode::kInvalidArgument, "binarize: empty magnitude");
   if (gray.empty() || gray.width != w || gray.height != h || gray.stride < gray.width)
     return Status::Error(StatusCode::kInvalidArgument, "kirschBinarize: gray and magnitude differ in size");
-  return binarizeRows(w, h, magnitude_q13, theta_q13, stats, options, bw, codes, threads, true,
+  return binarizeRows(w, h, magnitude_q13, theta_q13, stats, options, bw, threads, true,
                       [&](int y, KirschRowBuffer* buffer) {
                         kirschRows(gray, y, kirsch_options, buffer->rows);
                         return std::array<const uint16_t*, kNumDirections>{buffer->rows[0], buffer->rows[1],

@@ -80,10 +80,9 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
   f->thresholds_from = options_.binarize.statistics_mode == StatisticsMode::kCurrentFrame ? f->statistics : previous_;
   previous_ = f->statistics;
   st = keep_kirsch ? binarize(constViews(f->kirsch), f->magnitude_q13.cview(), f->theta_q13.cview(),
-                             f->thresholds_from, options_.binarize, views(f->binary), &orientation_codes_, threads)
+                             f->thresholds_from, options_.binarize, views(f->binary), threads)
                    : kirschBinarize(f->gray.cview(), options_.kirsch, f->magnitude_q13.cview(), f->theta_q13.cview(),
-                                    f->thresholds_from, options_.binarize, views(f->binary), &orientation_codes_,
-                                    threads);
+                                    f->thresholds_from, options_.binarize, views(f->binary), threads);
   if (!st.ok()) return st;
   clock.stamp(kStageBinarize);
 

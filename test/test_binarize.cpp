@@ -182,6 +182,42 @@ TEST(Binarize, PolaritySplitAndOrientationGate) {
   EXPECT_FALSE(binarize(p.kv(), p.mag.cview(), {}, s, split, p.bwv()).ok());
 }
 
+// The per-pixel codes binarize computes are OrientationCodes' table (the rule written out) at
+// every theta in [-pi, pi] and beyond it (clamped), for gates from off to pi/2, with and without
+// the polarity split, through the row kernel's vectorized body and its tail.
+TEST(Binarize, PerPixelCodesEqualTheTable) {
+  const int span = 2 * kQ13Pi + 1 + 2 * 40;  // every theta, and 40 values past each end
+  const int w = 1031, h = (span + w - 1) / w + 2;
+  Planes p(w, h);
+  Image<int16_t> th(w, h, 0);
+  // Every pixel passes the high threshold in every plane (K above it, magnitude irrelevant).
+  for (int d = 0; d < kNumDirections; ++d)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) p.k[d].at(x, y) = 4000;
+  for (int i = 0; i < span; ++i) th.at(i % w, 1 + i / w) = static_cast<int16_t>(-kQ13Pi - 40 + i);
+  FrameStatistics s;
+  s.valid = true;
+  for (auto& d : s.direction) d.mean_q4 = 16, d.sigma_q4 = 16;  // thresholds far below 4000
+  for (int32_t gate : {0, 1, 4289, 9000, kQ13HalfPi})
+    for (bool split : {false, true}) {
+      BinarizeOptions o;
+      o.orientation_gate_q13 = static_cast<int16_t>(gate);
+      o.split_polarity = split;
+      o.shadow_floor_q8 = 256;
+      o.contrast_floor_q8 = 256;
+      for (int d = 0; d < kNumDirections; ++d) p.bw[d].resize(w, h, 0);
+      ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), th.cview(), s, o, p.bwv(), 2).ok());
+      const OrientationCodes table(gate, split);
+      for (int i = 0; i < span; ++i) {
+        const int x = i % w, y = 1 + i / w;
+        const uint8_t code = table.code(th.at(x, y));
+        for (int d = 0; d < kNumDirections; ++d)
+          ASSERT_EQ(p.bw[d].at(x, y), (code >> (2 * d)) & 3)
+              << "theta " << th.at(x, y) << " gate " << gate << " split " << split << " plane " << d;
+      }
+    }
+}
+
 TEST(Binarize, InvalidStatisticsGiveEmptyPlanes) {
   std::mt19937 rng(9);
   Planes p(20, 20);
@@ -249,7 +285,7 @@ TEST(Binarize, ShadowCompensationRulePerPixel) {
     Planes q(w, h), off(w, h), none(w, h);
     for (int d = 0; d < kNumDirections; ++d) q.k[d] = p.k[d], off.k[d] = p.k[d], none.k[d] = p.k[d];
     q.mag = off.mag = none.mag = p.mag;
-    ASSERT_TRUE(binarize(q.kv(), q.mag.cview(), {}, s, o, q.bwv(), nullptr, 3).ok());
+    ASSERT_TRUE(binarize(q.kv(), q.mag.cview(), {}, s, o, q.bwv(), 3).ok());
     BinarizeOptions o_off = o;
     o_off.shadow_floor_q8 = 256;
     ASSERT_TRUE(binarize(off.kv(), off.mag.cview(), {}, s, o_off, off.bwv()).ok());
@@ -312,7 +348,7 @@ TEST(Binarize, ContrastCompensationRulePerPixel) {
     Planes q(w, h), off(w, h);
     for (int d = 0; d < kNumDirections; ++d) q.k[d] = p.k[d], off.k[d] = p.k[d];
     q.mag = off.mag = p.mag;
-    ASSERT_TRUE(binarize(q.kv(), q.mag.cview(), {}, s, o, q.bwv(), nullptr, 3).ok());
+    ASSERT_TRUE(binarize(q.kv(), q.mag.cview(), {}, s, o, q.bwv(), 3).ok());
     BinarizeOptions o_off = o;
     o_off.contrast_floor_q8 = 256;
     ASSERT_TRUE(binarize(off.kv(), off.mag.cview(), {}, s, o_off, off.bwv()).ok());

@@ -143,8 +143,8 @@ inline uint32_t thresholdQ4(const DirectionStatistics& s, uint16_t k_q8) {
 // The orientation gate and polarity of a pixel for all four planes depend on its theta only: a
 // table over theta with 2 bits per direction d (bits 2d+1..2d): 0 = outside the gate, 1 = towards
 // the mask's 5-side, 2 = away from it (1 without the polarity split). Built from the integer rule,
-// so it is the rule, not an approximation of it; build it once per option set (FrontEnd keeps
-// one), not per frame.
+// so it is the rule, not an approximation of it. binarize computes the same codes per pixel
+// (vectorized, no table); this table is the rule written out, the tests' reference.
 class OrientationCodes {
  public:
   OrientationCodes() = default;
@@ -167,14 +167,13 @@ class OrientationCodes {
 // Writes 0/1 planes (0/1/2 with split_polarity). theta_q13 (the gradient stage's angle) is needed
 // for split_polarity and the orientation gate; it may be an empty view when both are off. `stats`
 // are the statistics to threshold with (the caller picks the previous or the current frame's per
-// the mode, see FrontEnd). Invalid stats give all-zero planes. `codes`, when given, is the
-// caller's table, rebuilt here only when the options changed; else a table is built per call.
+// the mode, see FrontEnd). Invalid stats give all-zero planes. A set pixel of plane d becomes its
+// OrientationCodes code for d (computed per pixel by the same rule, in the threshold's loop).
 // `threads` > 1: row bands (parallel.h), same output.
 Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kirsch,
                 ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                 const FrameStatistics& stats, const BinarizeOptions& options,
-                const std::array<ImageView<uint8_t>, kNumDirections>& bw,
-                OrientationCodes* codes = nullptr, int threads = 1);
+                const std::array<ImageView<uint8_t>, kNumDirections>& bw, int threads = 1);
 
 // binarize on Kirsch rows computed as they are needed (kirschRows into a row buffer per band)
 // instead of kept planes: the same planes bit for bit as computeKirsch then binarize, without
@@ -183,7 +182,6 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
 Status kirschBinarize(ImageView<const uint8_t> gray, const KirschOptions& kirsch_options,
                       ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                       const FrameStatistics& stats, const BinarizeOptions& options,
-                      const std::array<ImageView<uint8_t>, kNumDirections>& bw,
-                      OrientationCodes* codes = nullptr, int threads = 1);
+                      const std::array<ImageView<uint8_t>, kNumDirections>& bw, int threads = 1);
 
 }  // namespace ravven_tag

@@ -73,7 +73,6 @@ class FrontEnd {
  private:
   FrontEndOptions options_;
   FrameStatistics previous_;
-  OrientationCodes orientation_codes_;  // the binarize table for options_, built on first use
   // One per direction, so that directions can be segmented on different threads.
   std::array<Segmenter, kNumDirections> segmenters_;
 };
