@@ -5,18 +5,15 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
-#include <fstream>
 #include <set>
-#include <sstream>
-#include <string>
 #include <thread>
 #include <vector>
 
-#include <dirent.h>
 #include <sched.h>
 
 #include "ravven_tag/cpu_hold.h"
 #include "ravven_tag/parallel.h"
+#include "support/thread_policy.h"
 
 using namespace ravven_tag;
 
@@ -29,34 +26,7 @@ int allowedCpus() {
   return CPU_COUNT(&s);
 }
 
-// Threads of this process whose scheduling policy (field 41 of /proc/self/task/T/stat) is
-// SCHED_IDLE.
-int idlePolicyThreads() {
-  int n = 0;
-  DIR* dir = opendir("/proc/self/task");
-  if (dir == nullptr) return -1;
-  while (dirent* e = readdir(dir)) {
-    if (e->d_name[0] == '.') continue;
-    std::ifstream f(std::string("/proc/self/task/") + e->d_name + "/stat");
-    std::string line;
-    if (!std::getline(f, line)) continue;
-    // The command name is in parentheses and may hold spaces: count fields after the last ')'.
-    const std::size_t close = line.rfind(')');
-    if (close == std::string::npos) continue;
-    std::istringstream rest(line.substr(close + 2));
-    std::string field;
-    int index = 3;  // the field after ") " is field 3 (state)
-    while (rest >> field) {
-      if (index == 41) {
-        if (std::stoi(field) == SCHED_IDLE) ++n;
-        break;
-      }
-      ++index;
-    }
-  }
-  closedir(dir);
-  return n;
-}
+int idlePolicyThreads() { return testing_support::threadsWithPolicy(SCHED_IDLE); }
 
 }  // namespace
 

@@ -13,6 +13,9 @@
 //    position mean 0.8 mm, p95 2.6 mm, max 6.6 mm; rotation mean 0.23, p95 0.78, max 3.5 degrees.
 //    Everything here is deterministic (seeded rendering, lockstep playback), so the figures
 //    repeat run to run; the margins are for changes of the pipeline, not for noise.
+// And two pieces of bag_bench and pipeline.launch: the host-stall monitor, and the CpuHold
+// nodelet's spinners while it is loaded.
+#include <sched.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -21,10 +24,12 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <nodelet/loader.h>
 #include <ros/ros.h>
 
 #include "common/flight_bag.h"
 #include "common/flight_bench.h"
+#include "support/thread_policy.h"
 
 namespace {
 
@@ -115,8 +120,9 @@ TEST(FlightPipeline, ChainEqualsFusedAndTfMatchesTruth) {
     }
     // The tf of both against the ground truth.
     for (const FrameOutput* o : {&co[f], &fo[f]}) {
-      if (f >= (o == &co[f] ? first_tf_chain : first_tf_fused))
+      if (f >= (o == &co[f] ? first_tf_chain : first_tf_fused)) {
         EXPECT_EQ(o->tf_camera_from_tag.size(), o->detections->detections.size()) << "frame " << f;
+      }
       for (const auto& kv : o->tf_camera_from_tag) {
         PoseError e;
         ASSERT_TRUE(poseError(bag, f, kv.first, kv.second, &e)) << "frame " << f << " tag " << kv.first;
@@ -206,6 +212,23 @@ TEST(HostStalls, MonitorStartsAndStops) {
   EXPECT_GE(m.cpuSeconds(), 0.0);
   for (std::size_t i = 1; i < stalls.size(); ++i) EXPECT_LE(stalls[i - 1].from, stalls[i].from);
   for (const HostStallMonitor::Stall& st : stalls) EXPECT_GT(st.ms(), 1.0);
+}
+
+// The ravven_tag/CpuHold nodelet, loaded as pipeline.launch hold_cpus:=true loads it, puts one
+// SCHED_IDLE spinner on each CPU of the process while it is loaded and takes them away on unload.
+TEST(CpuHoldNodelet, HoldsEveryCpuWhileLoaded) {
+  cpu_set_t allowed;
+  CPU_ZERO(&allowed);
+  ASSERT_EQ(sched_getaffinity(0, sizeof(allowed), &allowed), 0);
+  const int cpus = CPU_COUNT(&allowed);
+  const int before = testing_support::threadsWithPolicy(SCHED_IDLE);
+  ASSERT_GE(before, 0);
+  nodelet::Loader loader(false);
+  ros::NodeHandle("~cpu_hold_test").setParam("pm_qos", false);
+  ASSERT_TRUE(loader.load(ros::this_node::getName() + "/cpu_hold_test", "ravven_tag/CpuHold", {}, {}));
+  EXPECT_EQ(testing_support::threadsWithPolicy(SCHED_IDLE) - before, cpus);
+  ASSERT_TRUE(loader.unload(ros::this_node::getName() + "/cpu_hold_test"));
+  EXPECT_EQ(testing_support::threadsWithPolicy(SCHED_IDLE), before);
 }
 
 }  // namespace
