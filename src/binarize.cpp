@@ -103,13 +103,12 @@ __attribute__((always_inline)) inline void thresholdPixels(const uint16_t* __res
   }
 }
 
+// with_codes: the codes of `p` applied (theta's row `th` read); otherwise th may be null.
 RAVVEN_SIMD_CLONES
 void thresholdRow(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, const uint16_t* k3, const int16_t* m,
-                  const int16_t* th, int n, const RowThresholds& t, bool per_pixel, int16_t t_mag, const CodeParams* codes,
-                  uint8_t* o0, uint8_t* o1, uint8_t* o2, uint8_t* o3) {
-  static const CodeParams none{};
-  const CodeParams& p = codes ? *codes : none;
-  if (codes != nullptr) {
+                  const int16_t* th, int n, const RowThresholds& t, bool per_pixel, int16_t t_mag, const CodeParams& p,
+                  bool with_codes, uint8_t* o0, uint8_t* o1, uint8_t* o2, uint8_t* o3) {
+  if (with_codes) {
     if (per_pixel)
       thresholdPixels<1, true>(k0, k1, k2, k3, m, th, n, t, t_mag, p, o0, o1, o2, o3);
     else
@@ -249,12 +248,19 @@ FrameStatistics computeStatistics(const std::array<ImageView<const uint16_t>, kN
 
 namespace {
 
-// binarize and kirschBinarize: the thresholds and the band loop, with the Kirsch rows from
-// `rows_of(y, buffer)` (planes, or computed into the band's row buffer).
-template <typename RowsOf>
-Status binarizeRows(int w, int h, ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
+// binarize and kirschBinarize: the checks, the thresholds and the band loop, with the Kirsch rows
+// from `rows_of(y, buffer)` (planes, or computed into the band's row buffer); `source_ok(w, h)`
+// checks where the rows come from against the frame's size (an error, or Ok).
+template <typename SourceOk, typename RowsOf>
+Status binarizeRows(ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                     const FrameStatistics& stats, const BinarizeOptions& options,
-                    const std::array<ImageView<uint8_t>, kNumDirections>& bw, int threads, bool row_buffers, const RowsOf& rows_of) {
+                    const std::array<ImageView<uint8_t>, kNumDirections>& bw, int threads, bool row_buffers,
+                    const SourceOk& source_ok, const RowsOf& rows_of) {
+  const int w = magnitude_q13.width;
+  const int h = magnitude_q13.height;
+  if (magnitude_q13.empty()) return Status::Error(StatusCode::kInvalidArgument, "binarize: empty magnitude");
+  const Status source = source_ok(w, h);
+  if (!source.ok()) return source;
   for (int d = 0; d < kNumDirections; ++d) {
     if (bw[d].empty() || bw[d].width != w || bw[d].height != h)
       return Status::Error(StatusCode::kInvalidArgument, "binarize: plane size mismatch");
@@ -327,8 +333,7 @@ Status binarizeRows(int w, int h, ImageView<const int16_t> magnitude_q13, ImageV
       for (int d = 0; d < kNumDirections; ++d) rows[d] = bw[d].row(y);
       const std::array<const uint16_t*, kNumDirections> k = rows_of(y, &buffer);
       thresholdRow(k[0], k[1], k[2], k[3], magnitude_q13.row(y), use_theta ? theta_q13.row(y) : nullptr, w,
-                   scaled ? tile_t : frame_t, scaled, t_mag, use_theta ? &codes : nullptr, rows[0], rows[1], rows[2],
-                   rows[3]);
+                   scaled ? tile_t : frame_t, scaled, t_mag, codes, use_theta, rows[0], rows[1], rows[2], rows[3]);
     }
   });
   return Status::Ok();
@@ -340,35 +345,36 @@ Status binarize(const std::array<ImageView<const uint16_t>, kNumDirections>& kir
                 ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                 const FrameStatistics& stats, const BinarizeOptions& options,
                 const std::array<ImageView<uint8_t>, kNumDirections>& bw, int threads) {
-  const int w = magnitude_q13.width;
-  const int h = magnitude_q13.height;
-  if (magnitude_q13.empty()) return Status::Error(StatusCode::kInvalidArgument, "binarize: empty magnitude");
-  for (int d = 0; d < kNumDirections; ++d) {
-    if (kirsch[d].empty() || kirsch[d].width != w || kirsch[d].height != h)
-      return Status::Error(StatusCode::kInvalidArgument, "binarize: plane size mismatch");
-  }
-  return binarizeRows(w, h, magnitude_q13, theta_q13, stats, options, bw, threads, false,
-                      [&](int y, KirschRowBuffer*) {
-                        return std::array<const uint16_t*, kNumDirections>{kirsch[0].row(y), kirsch[1].row(y),
-                                                                           kirsch[2].row(y), kirsch[3].row(y)};
-                      });
+  return binarizeRows(
+      magnitude_q13, theta_q13, stats, options, bw, threads, false,
+      [&](int w, int h) {
+        for (int d = 0; d < kNumDirections; ++d)
+          if (kirsch[d].empty() || kirsch[d].width != w || kirsch[d].height != h)
+            return Status::Error(StatusCode::kInvalidArgument, "binarize: plane size mismatch");
+        return Status::Ok();
+      },
+      [&](int y, KirschRowBuffer*) {
+        return std::array<const uint16_t*, kNumDirections>{kirsch[0].row(y), kirsch[1].row(y), kirsch[2].row(y),
+                                                           kirsch[3].row(y)};
+      });
 }
 
 Status kirschBinarize(ImageView<const uint8_t> gray, const KirschOptions& kirsch_options,
                       ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
                       const FrameStatistics& stats, const BinarizeOptions& options,
                       const std::array<ImageView<uint8_t>, kNumDirections>& bw, int threads) {
-  const int w = magnitude_q13.width;
-  const int h = magnitude_q13.height;
-  if (magnitude_q13.empty()) return Status::Error(StatusCode::kInvalidArgument, "binarize: empty magnitude");
-  if (gray.empty() || gray.width != w || gray.height != h || gray.stride < gray.width)
-    return Status::Error(StatusCode::kInvalidArgument, "kirschBinarize: gray and magnitude differ in size");
-  return binarizeRows(w, h, magnitude_q13, theta_q13, stats, options, bw, threads, true,
-                      [&](int y, KirschRowBuffer* buffer) {
-                        kirschRows(gray, y, kirsch_options, buffer->rows);
-                        return std::array<const uint16_t*, kNumDirections>{buffer->rows[0], buffer->rows[1],
-                                                                           buffer->rows[2], buffer->rows[3]};
-                      });
+  return binarizeRows(
+      magnitude_q13, theta_q13, stats, options, bw, threads, true,
+      [&](int w, int h) {
+        if (gray.empty() || gray.width != w || gray.height != h || gray.stride < gray.width)
+          return Status::Error(StatusCode::kInvalidArgument, "kirschBinarize: gray and magnitude differ in size");
+        return Status::Ok();
+      },
+      [&](int y, KirschRowBuffer* buffer) {
+        kirschRows(gray, y, kirsch_options, buffer->rows);
+        return std::array<const uint16_t*, kNumDirections>{buffer->rows[0], buffer->rows[1], buffer->rows[2],
+                                                           buffer->rows[3]};
+      });
 }
 
 }  // namespace ravven_tag
