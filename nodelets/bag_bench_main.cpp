@@ -500,23 +500,24 @@ void sameDetections(const BackendResult& a, const BackendResult& b, int* both, i
   }
 }
 
-// The scheduling every thread of this program ran under, for the report's header.
+// The scheduling every thread of this program ran under, and the CPU hold when asked, for the
+// report's header.
 std::string schedulingText(const Options& opt) {
-  if (opt.realtime == 0) return "normal scheduling";
-  if (!opt.realtime_error.empty()) return "normal scheduling (--realtime " + std::to_string(opt.realtime) + " refused: " + opt.realtime_error + ")";
-  return "SCHED_FIFO priority " + std::to_string(opt.realtime);
-}
-
-// The report header's scheduling, with the CPU hold when asked.
-std::string schedulingAndHoldText(const Options& opt) {
-  return opt.hold_text.empty() ? schedulingText(opt) : schedulingText(opt) + ", " + opt.hold_text;
+  std::string text;
+  if (opt.realtime == 0)
+    text = "normal scheduling";
+  else if (!opt.realtime_error.empty())
+    text = "normal scheduling (--realtime " + std::to_string(opt.realtime) + " refused: " + opt.realtime_error + ")";
+  else
+    text = "SCHED_FIFO priority " + std::to_string(opt.realtime);
+  return opt.hold_text.empty() ? text : text + ", " + opt.hold_text;
 }
 
 void printReport(const Options& opt, const FlightBag& bag, const std::vector<BackendResult>& rs) {
   std::printf("\nbag_bench: %s, %zu frames at %.0f Hz, playback %.2gx, ~threads %d, %d worker threads, "
               "chain inputs %s, camera %s, %s; latency = image stamp -> %s\n",
               opt.bag.c_str(), bag.images.size(), bag.rate_hz, opt.rate, opt.threads, opt.workers,
-              opt.inline_chain ? "inline" : "queued", opt.inline_camera ? "inline" : "queued", schedulingAndHoldText(opt).c_str(),
+              opt.inline_chain ? "inline" : "queued", opt.inline_camera ? "inline" : "queued", schedulingText(opt).c_str(),
               opt.queued_monitor ? "arrival at a spinner thread (--queued-monitor)" : "publish");
   std::printf("%-10s %7s %7s %6s %9s %9s %9s %9s %9s %7s %11s %8s %8s %8s\n", "backend", "frames", "dropped",
               "dets", "det_mean", "det_p99", "tf_mean", "tf_p99", "cpu_ms/f", "%core", "max_rate", "pos_cm",

@@ -6,7 +6,6 @@
 #include <cerrno>
 #include <cstdint>
 #include <cstring>
-#include <mutex>
 #include <string>
 #include <system_error>
 
@@ -24,15 +23,12 @@ namespace ravven_tag {
 
 struct CpuHold::Shared {
   std::atomic<bool> stop{false};
-  std::mutex mutex;
   std::vector<int> start_error;      // per spinner: 0, or the errno of its set-up
   std::vector<std::atomic<bool>> started;
 #if defined(__linux__)
   std::vector<clockid_t> clocks;     // per spinner, valid while it runs
 #endif
-  std::vector<double> final_cpu_s;   // per spinner, written as it leaves
-  std::vector<bool> done;
-  explicit Shared(std::size_t n) : start_error(n, 0), started(n), final_cpu_s(n, 0.0), done(n, false) {
+  explicit Shared(std::size_t n) : start_error(n, 0), started(n) {
 #if defined(__linux__)
     clocks.resize(n);
 #endif
@@ -69,6 +65,7 @@ void spin(const std::atomic<bool>& stop) {
 
 Status CpuHold::start(const CpuHoldOptions& options) {
   stop();
+  stopped_cpu_s_ = 0.0;
   if (options.pm_qos) {
     // The request holds while the file is open; 0: no wake-up latency accepted.
     const int fd = ::open("/dev/cpu_dma_latency", O_WRONLY | O_CLOEXEC);
@@ -107,15 +104,14 @@ Status CpuHold::start(const CpuHoldOptions& options) {
         if (err == 0) err = pthread_getcpuclockid(pthread_self(), &shared->clocks[i]);
         shared->start_error[i] = err;
         shared->started[i].store(true);
-        if (err != 0) return;
-        spin(shared->stop);
-        std::lock_guard<std::mutex> lock(shared->mutex);
-        shared->final_cpu_s[i] = clockSeconds(shared->clocks[i]);
-        shared->done[i] = true;
+        if (err == 0) spin(shared->stop);
       });
     } catch (const std::system_error& e) {
-      shared_->start_error[i] = e.code().value() != 0 ? e.code().value() : EAGAIN;
-      shared_->started[i].store(true);
+      // No thread for this CPU nor for those after it: each counts as a failed start.
+      for (std::size_t j = i; j < cpus_.size(); ++j) {
+        shared_->start_error[j] = e.code().value() != 0 ? e.code().value() : EAGAIN;
+        shared_->started[j].store(true);
+      }
       break;
     }
   }
@@ -134,27 +130,25 @@ Status CpuHold::start(const CpuHoldOptions& options) {
 }
 
 void CpuHold::stop() {
-  if (shared_) {
+  if (!threads_.empty()) {
+    // The spinners' CPU time, read while their clocks are still valid (what they spin between
+    // this and their exit is a few microseconds).
+    stopped_cpu_s_ = cpuSeconds();
     shared_->stop.store(true);
     for (std::thread& t : threads_) t.join();
   }
   threads_.clear();
   cpus_.clear();
+  shared_.reset();
   if (pm_qos_fd_ >= 0) ::close(pm_qos_fd_);
   pm_qos_fd_ = -1;
-  // shared_ stays: cpuSeconds() reports the last hold until the next start().
 }
 
 double CpuHold::cpuSeconds() const {
-  if (!shared_) return 0.0;
-  std::lock_guard<std::mutex> lock(shared_->mutex);
+  if (threads_.empty()) return stopped_cpu_s_;  // the last hold's, until the next start()
   double s = 0.0;
-  for (std::size_t i = 0; i < shared_->done.size(); ++i) {
-    if (shared_->done[i])
-      s += shared_->final_cpu_s[i];
-    else if (shared_->started[i].load() && shared_->start_error[i] == 0 && !threads_.empty())
-      s += clockSeconds(shared_->clocks[i]);
-  }
+  for (std::size_t i = 0; i < threads_.size(); ++i)
+    if (shared_->start_error[i] == 0) s += clockSeconds(shared_->clocks[i]);
   return s;
 }
 

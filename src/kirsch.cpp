@@ -146,10 +146,30 @@ void kirschRows(ImageView<const uint8_t> g, int y, const KirschOptions& options,
 
 namespace {
 
-// The interior rows' sums of one computed row (border rows add nothing).
-void addRowSums(int y, int w, int h, uint16_t* const* rows, KirschSums* band) {
-  if (y == 0 || y == h - 1 || w < 3) return;
-  for (int d = 0; d < kNumDirections; ++d) kirschRowSums(rows[d] + 1, w - 2, &band->sum[d], &band->sumsq[d]);
+// computeKirsch and kirschSums: rows in bands, each row into `rows_of(y, buffer)` (the planes'
+// rows, or the band's row buffer) and, when sums is given, its interior summed; each band's sums
+// are added to *sums at its end (integer sums: any order, same total).
+template <typename RowsOf>
+void kirschBands(ImageView<const uint8_t> g, int threads, const KirschOptions& options, bool row_buffers,
+                 KirschSums* sums, const RowsOf& rows_of) {
+  const int w = g.width;
+  const int h = g.height;
+  if (sums != nullptr) *sums = KirschSums();
+  std::mutex sums_mutex;
+  forBands(h, threads, [&](int y_begin, int y_end) {
+    KirschRowBuffer buffer(row_buffers ? w : 0);
+    KirschSums band;
+    for (int y = y_begin; y < y_end; ++y) {
+      const std::array<uint16_t*, kNumDirections> rows = rows_of(y, &buffer);
+      kirschRows(g, y, options, rows.data());
+      if (sums == nullptr || y == 0 || y == h - 1 || w < 3) continue;  // border rows add nothing
+      for (int d = 0; d < kNumDirections; ++d) kirschRowSums(rows[d] + 1, w - 2, &band.sum[d], &band.sumsq[d]);
+    }
+    if (sums != nullptr) {
+      const std::lock_guard<std::mutex> lock(sums_mutex);
+      for (int d = 0; d < kNumDirections; ++d) sums->sum[d] += band.sum[d], sums->sumsq[d] += band.sumsq[d];
+    }
+  });
 }
 
 }  // namespace
@@ -157,26 +177,13 @@ void addRowSums(int y, int w, int h, uint16_t* const* rows, KirschSums* band) {
 Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint16_t>, kNumDirections>& out,
                      int threads, const KirschOptions& options, KirschSums* sums) {
   if (g.empty() || g.stride < g.width) return Status::Error(StatusCode::kInvalidArgument, "computeKirsch: empty input");
-  const int w = g.width;
-  const int h = g.height;
   for (const auto& o : out) {
-    if (o.empty() || o.width != w || o.height != h || o.stride < o.width) {
+    if (o.empty() || o.width != g.width || o.height != g.height || o.stride < o.width) {
       return Status::Error(StatusCode::kInvalidArgument, "computeKirsch: output size mismatch");
     }
   }
-  if (sums != nullptr) *sums = KirschSums();
-  std::mutex sums_mutex;
-  forBands(h, threads, [&](int y_begin, int y_end) {
-    KirschSums band;  // this band's, added to *sums at its end (integer sums: any order, same total)
-    for (int y = y_begin; y < y_end; ++y) {
-      uint16_t* const rows[kNumDirections] = {out[0].row(y), out[1].row(y), out[2].row(y), out[3].row(y)};
-      kirschRows(g, y, options, rows);
-      if (sums != nullptr) addRowSums(y, w, h, rows, &band);
-    }
-    if (sums != nullptr) {
-      const std::lock_guard<std::mutex> lock(sums_mutex);
-      for (int d = 0; d < kNumDirections; ++d) sums->sum[d] += band.sum[d], sums->sumsq[d] += band.sumsq[d];
-    }
+  kirschBands(g, threads, options, false, sums, [&](int y, KirschRowBuffer*) {
+    return std::array<uint16_t*, kNumDirections>{out[0].row(y), out[1].row(y), out[2].row(y), out[3].row(y)};
   });
   return Status::Ok();
 }
@@ -184,19 +191,8 @@ Status computeKirsch(ImageView<const uint8_t> g, const std::array<ImageView<uint
 Status kirschSums(ImageView<const uint8_t> g, int threads, const KirschOptions& options, KirschSums* sums) {
   if (g.empty() || g.stride < g.width) return Status::Error(StatusCode::kInvalidArgument, "kirschSums: empty input");
   if (sums == nullptr) return Status::Error(StatusCode::kInvalidArgument, "kirschSums: null sums");
-  const int w = g.width;
-  const int h = g.height;
-  *sums = KirschSums();
-  std::mutex sums_mutex;
-  forBands(h, threads, [&](int y_begin, int y_end) {
-    KirschRowBuffer buffer(w);
-    KirschSums band;
-    for (int y = y_begin; y < y_end; ++y) {
-      kirschRows(g, y, options, buffer.rows);
-      addRowSums(y, w, h, buffer.rows, &band);
-    }
-    const std::lock_guard<std::mutex> lock(sums_mutex);
-    for (int d = 0; d < kNumDirections; ++d) sums->sum[d] += band.sum[d], sums->sumsq[d] += band.sumsq[d];
+  kirschBands(g, threads, options, true, sums, [](int, KirschRowBuffer* buffer) {
+    return std::array<uint16_t*, kNumDirections>{buffer->rows[0], buffer->rows[1], buffer->rows[2], buffer->rows[3]};
   });
   return Status::Ok();
 }

@@ -52,7 +52,6 @@ constexpr std::chrono::microseconds kCallerSpin{100};
 // How often a helper spinning in a WarmHelpers scope yields the CPU.
 constexpr std::chrono::microseconds kWarmYield{10};
 
-
 // The CPU the calling thread runs on, -1 where unknown.
 inline int currentCpu() {
 #if defined(__linux__)

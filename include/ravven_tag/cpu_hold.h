@@ -24,6 +24,7 @@
 // x86. pipeline.launch hold_cpus:=true (the ravven_tag/CpuHold nodelet), bag_bench --hold-cpus.
 //
 // Linux only; elsewhere start() returns an error. Not copyable; stop() (or the destructor) joins.
+// One owner calls it (start, stop and cpuSeconds are not meant to race with each other).
 #pragma once
 
 #include <memory>
@@ -67,6 +68,7 @@ class CpuHold {
   std::vector<std::thread> threads_;
   std::vector<int> cpus_;
   int pm_qos_fd_ = -1;
+  double stopped_cpu_s_ = 0.0;  // cpuSeconds() of the last hold, taken by stop()
 };
 
 }  // namespace ravven_tag
