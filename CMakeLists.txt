@@ -133,8 +133,9 @@ if(NOT RAVVEN_CORE_ONLY)
 endif()
 
 # ---- tests -------------------------------------------------------------------------------------
-# Every test/test_*.cpp is one gtest binary. They find the peer data through RAVVEN_SHARED_DIR
-# (../shared beside the repository) and skip with a message when it is absent.
+# Every test/test_*.cpp is one gtest binary. They read the test data of the repository through
+# RAVVEN_SOURCE_DIR (test/data/), and the optional GPL-2 ViSP photo through RAVVEN_SHARED_DIR
+# (../shared/peer-data beside the repository), skipping with a message when it is absent.
 # (catkin sees the package through links in .ws/src/ravven_tag: resolve one to find ../shared)
 get_filename_component(RAVVEN_REAL_CMAKELISTS ${PROJECT_SOURCE_DIR}/CMakeLists.txt REALPATH)
 get_filename_component(RAVVEN_REAL_SOURCE_DIR ${RAVVEN_REAL_CMAKELISTS} DIRECTORY)

@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
 # The demo: renders the built-in synthetic scene (six tag36h11 tags, 752x480), runs the front end
 # on it and writes a picture of every stage output (thesis Figs. 5.28-5.52), then does the same for
-# the peer photos in ../shared/peer-data/*/ when they are there.
+# AprilTag 3's regression photos (test/data/apriltag-test) and, when it is beside the checkout,
+# ViSP's photo (../shared/peer-data/visp-apriltag; GPL-2, not in the repository).
 # Usage: scripts/demo.sh OUTDIR   (`make demo` calls it after sourcing .ws/devel/setup.bash)
 set -uo pipefail
 shopt -s nullglob
 
 out=${1:?usage: scripts/demo.sh OUTDIR}
 root=$(cd "$(dirname "$0")/.." && pwd)
-peer=$(cd "$root/../shared/peer-data" 2>/dev/null && pwd) || peer=""
+data="$root/test/data/apriltag-test"
+visp=$(cd "$root/../shared/peer-data/visp-apriltag" 2>/dev/null && pwd) || visp=""
 
 # A tool: rosrun when ROS knows the package, else on PATH, else the catkin devel build.
 tool() {
@@ -32,21 +34,19 @@ echo "== synthetic scene -> $out/demo_scene"
 "${stages[@]}" --demo --out "$out" || status=1
 
 peer_outputs=()
-if [ -n "$peer" ] && [ -d "$peer" ]; then
-  for dir in "$peer"/*/; do
-    name=$(basename "$dir")
-    images=("$dir"*.jpg "$dir"*.png)
-    [ ${#images[@]} -gt 0 ] || continue
-    echo "== peer data $name (${#images[@]} images) -> $out/peer-data/$name"
-    "${stages[@]}" "${images[@]}" --out "$out/peer-data/$name" || status=1
-    for img in "${images[@]}"; do
-      stem=$(basename "${img%.*}")
-      peer_outputs+=("$out/peer-data/$name/$stem/segments_all.png")
-    done
+photo_dirs=("$data/")
+if [ -n "$visp" ]; then photo_dirs+=("$visp/"); else echo "(optional ViSP photo not found beside the checkout: left out)"; fi
+for dir in "${photo_dirs[@]}"; do
+  name=$(basename "$dir")
+  images=("$dir"*.jpg "$dir"*.png)
+  [ ${#images[@]} -gt 0 ] || continue
+  echo "== photos $name (${#images[@]} images) -> $out/photos/$name"
+  "${stages[@]}" "${images[@]}" --out "$out/photos/$name" || status=1
+  for img in "${images[@]}"; do
+    stem=$(basename "${img%.*}")
+    peer_outputs+=("$out/photos/$name/$stem/segments_all.png")
   done
-else
-  echo "peer data not found, skipped"
-fi
+done
 
 # Detection on the same frames, ravven (fused, stages 1-8) beside AprilTag 3, 20 runs each.
 echo
@@ -57,16 +57,16 @@ for backend in ravven apriltag3; do
   "${detect[@]}" --backend "$backend" --camera 600,600,376,240 --tag-size 0.16 --repeat 20 \
     --annotate "$out/detections/$backend" "$out/demo_scene/input.png" || status=1
 done
-if [ -n "$peer" ] && [ -f "$peer/visp-apriltag/AprilTag.png" ]; then
+if [ -n "$visp" ] && [ -f "$visp/AprilTag.png" ]; then
   echo "== detect: ViSP photo (12 tags of 0.053 m), ravven then AprilTag 3"
   for backend in ravven apriltag3; do
     echo "-- backend $backend"
     "${detect[@]}" --backend "$backend" --camera 615.1675,615.1675,312.1890,243.4374 --tag-size 0.053 \
-      --repeat 20 --annotate "$out/detections/$backend" "$peer/visp-apriltag/AprilTag.png" || status=1
+      --repeat 20 --annotate "$out/detections/$backend" "$visp/AprilTag.png" || status=1
   done
 fi
-if [ -n "$peer" ] && [ -d "$peer/apriltag-test" ]; then
-  at=("$peer"/apriltag-test/*.jpg)
+if [ -d "$data" ]; then
+  at=("$data"/*.jpg)
   echo "== detect: AprilTag 3's regression photos (${#at[@]}), detections per backend"
   for backend in ravven apriltag3; do
     echo "-- backend $backend: $("${detect[@]}" --backend "$backend" --repeat 5 --annotate "$out/detections/$backend" "${at[@]}" | tail -1)"

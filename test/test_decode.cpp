@@ -701,18 +701,19 @@ TEST(Decode, AgreesWithLibapriltagOnItsOwnQuads) {
       compared, ratio_sum / compared, ratio_min, ratio_max);
 }
 
-// Real photos: AprilTag 3's own regression images and ViSP's, with their published corners.
+// Real photos: AprilTag 3's own regression images (test/data/apriltag-test) and ViSP's (GPL-2,
+// not in the repository: ../shared/peer-data/visp-apriltag when present), with their published
+// corners.
 TEST(Decode, PeerPhotosDecodeFromTheirPublishedCorners) {
-  const std::string root = std::string(RAVVEN_SHARED_DIR) + "/peer-data";
+  const std::string data = std::string(RAVVEN_SOURCE_DIR) + "/test/data/apriltag-test";
+  const std::string visp_dir = std::string(RAVVEN_SHARED_DIR) + "/peer-data/visp-apriltag";
   Decoder dec = makeDecoder({"tag36h11"});
   int total = 0, decoded = 0, canonical = 0;
-  bool any = false;
   for (const char* stem :
        {"33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c", "34139872896_defdb2f8d9_c"}) {
-    const cv::Mat img = cv::imread(root + "/apriltag-test/" + stem + ".jpg", cv::IMREAD_GRAYSCALE);
-    std::ifstream txt(root + "/apriltag-test/" + stem + ".txt");
-    if (img.empty() || !txt) continue;
-    any = true;
+    const cv::Mat img = cv::imread(data + "/" + stem + ".jpg", cv::IMREAD_GRAYSCALE);
+    std::ifstream txt(data + "/" + stem + ".txt");
+    ASSERT_TRUE(!img.empty() && txt) << "test data missing from the checkout: " << data << "/" << stem;
     std::string line;
     while (std::getline(txt, line)) {
       for (char& ch : line) {
@@ -740,11 +741,13 @@ TEST(Decode, PeerPhotosDecodeFromTheirPublishedCorners) {
     }
   }
   // ViSP: `v u` rows (OpenCV pixel convention assumed, as ViSP's), one label line per tag.
-  const cv::Mat visp = cv::imread(root + "/visp-apriltag/AprilTag.png", cv::IMREAD_GRAYSCALE);
-  std::ifstream gt(root + "/visp-apriltag/ground_truth_detection.txt");
+  const cv::Mat visp = cv::imread(visp_dir + "/AprilTag.png", cv::IMREAD_GRAYSCALE);
+  std::ifstream gt(visp_dir + "/ground_truth_detection.txt");
   int visp_total = 0, visp_decoded = 0;
-  if (!visp.empty() && gt) {
-    any = true;
+  if (visp.empty() || !gt) {
+    std::printf("[ peer     ] optional ViSP photo (GPL-2, not in the repository) not found at %s: left out\n",
+                visp_dir.c_str());
+  } else {
     std::string label;
     while (gt >> label) {
       const int id = std::atoi(label.substr(label.rfind('_') + 1).c_str());
@@ -756,7 +759,6 @@ TEST(Decode, PeerPhotosDecodeFromTheirPublishedCorners) {
       visp_decoded += out.size() == 1 && out[0].id == id;
     }
   }
-  if (!any) GTEST_SKIP() << "peer data not found at " << root << ": skipped";
   std::printf(
       "[ peer     ] apriltag-test: %d / %d decoded (%d with libapriltag's corner order "
       "unchanged); visp: %d / %d\n",

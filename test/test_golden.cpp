@@ -1,6 +1,9 @@
-// Golden tests on real photos (../shared/peer-data; skipped with a message when absent).
-//  * apriltag-test/: AprilTag 3's own regression photos and its expected corners.
-//  * visp-apriltag/: ViSP's photo of 12 tags with ground-truth corners and poses.
+// Golden tests on real photos (see test/data/README.md).
+//  * test/data/apriltag-test/: AprilTag 3's own regression photos and its expected corners (in
+//    the repository: these tests always run).
+//  * visp-apriltag/: ViSP's photo of 12 tags with ground-truth corners and poses (GPL-2, not in
+//    the repository: read from ../shared/peer-data/visp-apriltag when present, skipped with a
+//    message when absent).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -25,7 +28,8 @@ using namespace ravven_tag;
 
 namespace {
 
-const std::string kPeer = std::string(RAVVEN_SHARED_DIR) + "/peer-data";
+const std::string kAprilTagTest = std::string(RAVVEN_SOURCE_DIR) + "/test/data/apriltag-test";
+const std::string kVisp = std::string(RAVVEN_SHARED_DIR) + "/peer-data/visp-apriltag";
 
 bool exists(const std::string& p) { return std::ifstream(p).good(); }
 
@@ -75,8 +79,8 @@ ImageView<const uint8_t> viewOf(const cv::Mat& m) { return ImageView<const uint8
 // (319, 390)) is 1.22 px from the file, see below. The test holds what is reached as a floor, so
 // that it can only go up.
 TEST(Golden, AprilTagRegressionPhotos) {
-  const std::string dir = kPeer + "/apriltag-test";
-  if (!exists(dir + "/" + kRegressionPhotos[0] + ".txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  const std::string dir = kAprilTagTest;
+  ASSERT_TRUE(exists(dir + "/" + kRegressionPhotos[0] + ".txt")) << "test data missing from the checkout: " << dir;
   std::unique_ptr<Detector> det;
   ASSERT_TRUE(Detector::create(DetectorOptions(), &det).ok());
   std::unique_ptr<AprilTag3Detector> ref;
@@ -211,9 +215,9 @@ std::array<Point2d, 4> halfLevelCorners(const cv::Mat& g, const std::array<Point
 // the tag's top edge; the file's top edge sits a pixel up, in the margin. The test pins that
 // explanation: if the file or ravven's corner moves, it says so.
 TEST(Golden, TheOneCornerBeyondOnePixelIsTheFilesError) {
-  const std::string dir = kPeer + "/apriltag-test";
+  const std::string dir = kAprilTagTest;
   const std::string stem = "34085369442_304b6bafd9_c";
-  if (!exists(dir + "/" + stem + ".txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  ASSERT_TRUE(exists(dir + "/" + stem + ".txt")) << "test data missing from the checkout: " << dir;
   const auto expected = readAprilTagExpected(dir + "/" + stem + ".txt");
   const cv::Mat gray = readGray(dir + "/" + stem + ".jpg");
   ASSERT_FALSE(gray.empty());
@@ -265,8 +269,8 @@ TEST(Golden, TheOneCornerBeyondOnePixelIsTheFilesError) {
 // within 1.0 px of the file's in the photo's own pixels for tags of 24 px and more (1.5 px for
 // the 13-20 px ones, where AprilTag 3 is up to 1.5 px off too).
 TEST(Golden, AprilTagRegressionPhotosUpscaled) {
-  const std::string dir = kPeer + "/apriltag-test";
-  if (!exists(dir + "/" + kRegressionPhotos[0] + ".txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  const std::string dir = kAprilTagTest;
+  ASSERT_TRUE(exists(dir + "/" + kRegressionPhotos[0] + ".txt")) << "test data missing from the checkout: " << dir;
   std::unique_ptr<Detector> det;
   ASSERT_TRUE(Detector::create(DetectorOptions(), &det).ok());
   std::unique_ptr<AprilTag3Detector> ref;
@@ -314,8 +318,8 @@ TEST(Golden, AprilTagRegressionPhotosUpscaled) {
 // within one tag of AprilTag 3 (the one left in the low-contrast photos is the 41 px tag on the
 // shadowed side of a box in 34139872896) and more than without the compensation.
 TEST(Golden, AprilTagRegressionPhotosDarkAndLowContrast) {
-  const std::string dir = kPeer + "/apriltag-test";
-  if (!exists(dir + "/" + kRegressionPhotos[0] + ".txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  const std::string dir = kAprilTagTest;
+  ASSERT_TRUE(exists(dir + "/" + kRegressionPhotos[0] + ".txt")) << "test data missing from the checkout: " << dir;
   DetectorOptions off;
   off.front_end.binarize.contrast_floor_q8 = 256;
   std::unique_ptr<Detector> det, det_off;
@@ -361,8 +365,8 @@ TEST(Golden, AprilTagRegressionPhotosDarkAndLowContrast) {
 // the four orientations as the one-sided ones, and their counts differ by at most one tag
 // between orientations.
 TEST(Golden, AprilTagRegressionPhotosInFourOrientations) {
-  const std::string dir = kPeer + "/apriltag-test";
-  if (!exists(dir + "/" + kRegressionPhotos[0] + ".txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  const std::string dir = kAprilTagTest;
+  ASSERT_TRUE(exists(dir + "/" + kRegressionPhotos[0] + ".txt")) << "test data missing from the checkout: " << dir;
   std::unique_ptr<AprilTag3Detector> ref;
   ASSERT_TRUE(AprilTag3Detector::create(AprilTag3Options(), &ref).ok());
   std::map<bool, std::vector<int>> counts;
@@ -423,8 +427,10 @@ TEST(Golden, AprilTagRegressionPhotosInFourOrientations) {
 }
 
 TEST(Golden, VispPhotoCornersAndPoses) {
-  const std::string dir = kPeer + "/visp-apriltag";
-  if (!exists(dir + "/ground_truth_pose.txt")) GTEST_SKIP() << "peer data not found at " << dir << ": skipped";
+  const std::string dir = kVisp;
+  if (!exists(dir + "/ground_truth_pose.txt"))
+    GTEST_SKIP() << "optional ViSP photo (GPL-2, not in the repository) not found at " << dir
+                 << ": skipped (see test/data/README.md)";
   // Corners: per tag a label "36h11_id:_<n>", then 4 lines "v u" (row first) in AprilTag 3's
   // order and pixel convention (+0.5). Poses: label, then "tx ty tz θux θuy θuz" of the
   // apriltag_ros tag frame (ours turned 180 degrees about x; see pose.h).

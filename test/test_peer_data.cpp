@@ -1,9 +1,12 @@
-// The front end on real photos (../shared/peer-data, skipped with a message when absent): the
+// The front end on real photos (test/data/apriltag-test, and ViSP's when present): the
 // streaming segmenter equals the two-pass oracle on every binary plane of every photo, in both
 // statistics modes, and each frame's Table 7.1 stream decodes to what was encoded.
 #include <gtest/gtest.h>
 
 #include <dirent.h>
+
+#include <algorithm>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -17,26 +20,31 @@ using namespace ravven_tag;
 
 namespace {
 
-std::vector<std::string> peerImages() {
+// The photos of one folder (.jpg, .png, .jpeg), sorted; none when the folder is absent.
+std::vector<std::string> imagesIn(const std::string& dir) {
   std::vector<std::string> out;
-  const std::string root = std::string(RAVVEN_SHARED_DIR) + "/peer-data";
-  DIR* top = opendir(root.c_str());
-  if (!top) return out;
-  while (dirent* e = readdir(top)) {
-    const std::string sub = e->d_name;
-    if (sub == "." || sub == "..") continue;
-    DIR* d = opendir((root + "/" + sub).c_str());
-    if (!d) continue;
-    while (dirent* f = readdir(d)) {
-      const std::string name = f->d_name;
-      const auto dot = name.rfind('.');
-      const std::string ext = dot == std::string::npos ? "" : name.substr(dot);
-      if (ext == ".jpg" || ext == ".png" || ext == ".jpeg") out.push_back(root + "/" + sub + "/" + name);
-    }
-    closedir(d);
+  DIR* d = opendir(dir.c_str());
+  if (!d) return out;
+  while (dirent* f = readdir(d)) {
+    const std::string name = f->d_name;
+    const auto dot = name.rfind('.');
+    const std::string ext = dot == std::string::npos ? "" : name.substr(dot);
+    if (ext == ".jpg" || ext == ".png" || ext == ".jpeg") out.push_back(dir + "/" + name);
   }
-  closedir(top);
+  closedir(d);
   std::sort(out.begin(), out.end());
+  return out;
+}
+
+// AprilTag 3's regression photos (in the repository, test/data/apriltag-test), then ViSP's photo
+// when it is beside the checkout (GPL-2, not in the repository; left out with a message).
+std::vector<std::string> peerImages() {
+  std::vector<std::string> out = imagesIn(std::string(RAVVEN_SOURCE_DIR) + "/test/data/apriltag-test");
+  const std::string visp = std::string(RAVVEN_SHARED_DIR) + "/peer-data/visp-apriltag";
+  const std::vector<std::string> more = imagesIn(visp);
+  if (more.empty())
+    std::printf("[peer] optional ViSP photo (GPL-2, not in the repository) not found at %s: left out\n", visp.c_str());
+  out.insert(out.end(), more.begin(), more.end());
   return out;
 }
 
@@ -44,7 +52,7 @@ std::vector<std::string> peerImages() {
 
 TEST(PeerData, SegmenterEqualsTwoPassOracleOnEveryPlane) {
   const auto images = peerImages();
-  if (images.empty()) GTEST_SKIP() << "peer data not found at " RAVVEN_SHARED_DIR "/peer-data: skipped";
+  ASSERT_FALSE(images.empty()) << "test data missing from the checkout: " RAVVEN_SOURCE_DIR "/test/data/apriltag-test";
   int planes = 0;
   size_t segments = 0;
   for (const auto& path : images) {
@@ -80,7 +88,7 @@ TEST(PeerData, SegmenterEqualsTwoPassOracleOnEveryPlane) {
 
 TEST(PeerData, StreamRoundTripOnEveryPhoto) {
   const auto images = peerImages();
-  if (images.empty()) GTEST_SKIP() << "peer data not found at " RAVVEN_SHARED_DIR "/peer-data: skipped";
+  ASSERT_FALSE(images.empty()) << "test data missing from the checkout: " RAVVEN_SOURCE_DIR "/test/data/apriltag-test";
   for (const auto& path : images) {
     const cv::Mat gray = cv::imread(path, cv::IMREAD_GRAYSCALE);
     ASSERT_FALSE(gray.empty()) << path;

@@ -500,7 +500,8 @@ TEST(Pose, VispPhotoGroundTruth) {
   const std::string dir = std::string(RAVVEN_SHARED_DIR) + "/peer-data/visp-apriltag";
   const std::map<int, VispTag> tags = readVisp(dir);
   if (tags.empty()) {
-    GTEST_SKIP() << "ViSP peer data not found at " << dir << ": skipped";
+    GTEST_SKIP() << "optional ViSP photo (GPL-2, not in the repository) not found at " << dir
+                 << ": skipped (see test/data/README.md)";
   }
   ASSERT_EQ(tags.size(), 12u);
   for (const auto& kv : tags) ASSERT_TRUE(kv.second.has_pose) << "id " << kv.first;
