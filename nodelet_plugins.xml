@@ -1,4 +1,4 @@
-<!-- The nodelets of ravven_tag: one per pipeline stage (DESIGN.md, one stage name everywhere),
+<!-- The nodelets of ravven_tag: one per pipeline stage (docs/design.md "Pipeline": one stage name everywhere),
      the fused detector, and AprilTag 3 (libapriltag) as the reference. -->
 <library path="lib/libravven_tag_nodelets">
   <class name="ravven_tag/Preprocess" type="ravven_tag::PreprocessNodelet" base_class_type="nodelet::Nodelet">

@@ -1,4 +1,4 @@
-// ravven_tag/AprilTag3Detector: the reference (DESIGN.md "Measuring"), libapriltag's AprilTag 3
+// ravven_tag/AprilTag3Detector: the reference (docs/design.md "Measuring"), libapriltag's AprilTag 3
 // detector (apriltag3_reference.h) behind the same outputs as ours, with our pose stage
 // (estimateTagPose) on its corners, so that only the detector differs in a comparison.
 //   image, camera_info (latest) -> tag_detections, tf, tag_detections_image, stage_timings

@@ -1,4 +1,4 @@
-// bag_bench: plays a flight bag through the REAL nodelets (DESIGN.md "Measuring": rosbags through
+// bag_bench: plays a flight bag through the REAL nodelets (docs/design.md "Measuring": rosbags through
 // the real chain; thesis 5.5, Tables 5.19-5.22 for the per-stage table) and reports, per backend:
 // end-to-end latency image stamp -> tag_detections and -> tf, frames dropped, CPU use, the
 // per-stage times, the highest playback rate with < 5% of frames dropped, detections, and the

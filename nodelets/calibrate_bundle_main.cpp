@@ -1,4 +1,4 @@
-// calibrate_bundle: stage 9 `localize`, offline (DESIGN.md "Localize"): a tag bundle's layout from
+// calibrate_bundle: stage 9 `localize`, offline (docs/design.md "Localize"): a tag bundle's layout from
 // a rosbag in which its tags are seen together, written as apriltag_ros's tag_bundles YAML
 // (include/ravven_tag/bundle_calibration.h does the work; this program only reads the bag).
 //

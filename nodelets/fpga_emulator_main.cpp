@@ -1,4 +1,4 @@
-// fpga_emulator: the FPGA front end without the FPGA (DESIGN.md "FPGA backend"; thesis 4.3,
+// fpga_emulator: the FPGA front end without the FPGA (docs/design.md "FPGA backend"; thesis 4.3,
 // Table 7.1). Runs the bit-exact model of stages 1-5 through EmulatedDevice
 // (include/ravven_tag/fpga/emulated_device.h) on camera images and writes each frame into the
 // emulated device file (register page + ring of N buffers), which ravven_tag/FpgaFrontend reads

@@ -1,4 +1,4 @@
-// ravven_tag/FpgaFrontend: stages 1-5 on the FPGA (DESIGN.md "FPGA backend"; thesis 4.3,
+// ravven_tag/FpgaFrontend: stages 1-5 on the FPGA (docs/design.md "FPGA backend"; thesis 4.3,
 // Table 7.1). Replaces Preprocess .. Segmenter: it reads the device's frames (FrameSource: a UIO
 // device, a /dev/mem window or the emulator's file, include/ravven_tag/fpga/frame_source.h),
 // decodes them (FpgaFrameDecoder) and publishes what the CPU chain publishes, so QuadDecodePose

@@ -1,4 +1,4 @@
-// localize_bench: stage 9 `localize` on a flight bag (DESIGN.md "Localize", "Measuring"; thesis
+// localize_bench: stage 9 `localize` on a flight bag (docs/design.md "Localize", "Measuring"; thesis
 // ch. 1): plays the bag through each backend's real nodelets and the ravven_tag/Localizer nodelet
 // (one process, nodelet::Loader, as bag_bench), and reports the map pose against the bag's ground
 // truth: position / yaw / roll-pitch RMS, flips on the face-on start, NEES of the published

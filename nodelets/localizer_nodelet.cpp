@@ -1,4 +1,4 @@
-// ravven_tag/Localizer: stage 9 `localize` (DESIGN.md "Localize"; the thesis's ch. 1 goal,
+// ravven_tag/Localizer: stage 9 `localize` (docs/design.md "Localize"; the thesis's ch. 1 goal,
 // absolute positioning of the UAV from fiducials). One instance per camera: the core Localizer
 // (include/ravven_tag/localizer.h) on the tag_detections of any backend, then the camera pose is
 // carried to base_link through the tf extrinsic and published for a flight controller.

@@ -1,6 +1,6 @@
 // make_flight_bag: renders the synthetic flight (common/flight_scenario.h) into a rosbag with its
 // ground truth tf (common/flight_bag.h, docs/flight_bag.md), or, with --live, publishes it as a
-// camera driver would (the flight rostests' 60 Hz source). DESIGN.md "Measuring": rosbags through
+// camera driver would (the flight rostests' 60 Hz source). docs/design.md "Measuring": rosbags through
 // the real chain.
 #include <cstdio>
 #include <cstring>

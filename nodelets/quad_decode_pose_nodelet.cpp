@@ -1,4 +1,4 @@
-// ravven_tag/QuadDecodePose: stages 6-8 `quads`, `decode`, `pose` (DESIGN.md "Back end") on the
+// ravven_tag/QuadDecodePose: stages 6-8 `quads`, `decode`, `pose` (docs/design.md "Back end") on the
 // chain's segments and gray image: Detector::detectFromSegments, the same code the fused
 // Detector runs after its front end.
 //   preprocess/gray + segmenter/segments (exact time), camera_info (latest) -> tag_detections,

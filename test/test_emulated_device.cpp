@@ -1,4 +1,4 @@
-// Emulated FPGA device + FpgaFrameDecoder, end to end through a FileFrameSource (DESIGN.md "FPGA
+// Emulated FPGA device + FpgaFrameDecoder, end to end through a FileFrameSource (docs/design.md "FPGA
 // backend"; thesis Table 7.1): on synthetic tag scenes the decoded gray equals the input and the
 // decoded segment lists equal the CPU front end's lists of the previous frame (endpoints and
 // direction exact, theta at 11-bit resolution); every injected fault is detected (bit flips: the

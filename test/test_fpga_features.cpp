@@ -1,4 +1,4 @@
-// The FPGA backend's segment stream carries what stages 6-8 need (DESIGN.md "FPGA backend";
+// The FPGA backend's segment stream carries what stages 6-8 need (docs/design.md "FPGA backend";
 // stream_format.h extended records; thesis Table 7.1): on synthetic frames
 // (sim/dataset.h makeSyntheticSet / renderFrame), the back end run on the lists decoded from the
 // extended stream gives exactly the detections it gives on the CPU segmenter's lists, although

@@ -1,4 +1,4 @@
-// Tests of the FrameSource implementations (frame_source.h; DESIGN.md "FPGA backend") without
+// Tests of the FrameSource implementations (frame_source.h; docs/design.md "FPGA backend") without
 // hardware: the emulated device's file stands in for /dev/mem (its offsets are the "physical"
 // addresses), for a UIO device (with a fake sysfs tree; its layout is map0 + map1 at page
 // offsets) and for itself (FileFrameSource). The interrupt side of UIO is one end of a socketpair.

@@ -246,7 +246,7 @@ TEST(FrontEnd, ShadowCompensationKeepsShadowedEdges) {
   for (int d = 0; d < kNumDirections; ++d) EXPECT_GT(f_on.segments[d].segments.size(), f_off.segments[d].segments.size());
 }
 
-// DESIGN.md: the core (include/ravven_tag, src) never includes a ROS header.
+// docs/design.md "ROS layer": the core (include/ravven_tag, src) never includes a ROS header.
 TEST(FrontEnd, CoreIncludesNoRosHeader) {
   const std::regex ros_include("#\\s*include\\s*[<\"](ros/|sensor_msgs/|std_msgs/|cv_bridge/|nodelet/|tf2_ros/|tf2/|image_transport/|dynamic_reconfigure/|pluginlib/|rosbag/)");
   int files = 0;

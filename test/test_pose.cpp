@@ -1,4 +1,4 @@
-// Tests of stage 8 `pose` (include/ravven_tag/pose.h, DESIGN.md "Pose"): exact poses from
+// Tests of stage 8 `pose` (include/ravven_tag/pose.h, docs/design.md "Pose"): exact poses from
 // noise-free projections (with and without strong distortion), covariance consistency (NEES)
 // under corner noise, rendered scenes, the ViSP photo's published poses, the ambiguity, the
 // helpers and bad input.

@@ -1,4 +1,4 @@
-// Tests of the FPGA output format (thesis Table 7.1; DESIGN.md "FPGA backend"): the pixel word,
+// Tests of the FPGA output format (thesis Table 7.1; docs/design.md "FPGA backend"): the pixel word,
 // the segment sub-stream (round trips, every single-bit error, truncation, swaps, garbage,
 // capacity) and whole frames. Every input is built here; no other stage is run.
 #include "ravven_tag/fpga/stream_format.h"

@@ -1,5 +1,5 @@
 // Stage 4 `binarize`: adaptive hysteresis binarization of each Kirsch direction (thesis 4.3.4.2,
-// 5.4.2; DESIGN.md "Binarize").
+// 5.4.2; docs/design.md "Binarize").
 //
 // The thesis writes BW = (BW1 AND BW2) OR BW3 with BW1 the high and BW3 the low threshold, which
 // read literally is BW3 (the low-threshold set contains the high one). We implement the intent:

@@ -1,5 +1,5 @@
 // Stage 9 `localize`, offline: calibration of a tag bundle's layout from images in which its tags
-// are seen together (DESIGN.md "Localize"; the layout apriltag_ros's `tag_bundles` takes, and
+// are seen together (docs/design.md "Localize"; the layout apriltag_ros's `tag_bundles` takes, and
 // the map's bundles in tag_map.h).
 //
 // Each tag's pose is estimated relative to a master tag (frames as tag_map.h: apriltag_ros's tag

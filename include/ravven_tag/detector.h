@@ -1,5 +1,5 @@
 // The fused detector: stages 1-8 (`preprocess` .. `pose`) on one frame in one call, with
-// per-stage timing and counters (DESIGN.md; the thesis's pipeline with the back end in software).
+// per-stage timing and counters (docs/design.md "Pipeline"; the thesis's pipeline with the back end in software).
 //
 // Reentrant: a Detector holds only its configuration, the decoder's immutable code-book tables
 // and per-instance scratch (the front end's previous-frame statistics and buffers). Use one

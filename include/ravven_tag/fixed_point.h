@@ -1,7 +1,7 @@
 // Every fixed-point format of the integer front end (stages 1-5), in one place.
 //
 // The front end is specified as integer arithmetic so that the CPU model, the FPGA and any RTL
-// agree bit for bit (DESIGN.md "Front end, stage by stage"). Names carry their format:
+// agree bit for bit (docs/design.md "Front end"). Names carry their format:
 // `_q13` is signed Q16.13 (16-bit word, 13 fractional bits, range [-4, 4)), `_q8` an unsigned
 // value with 8 fractional bits, `_q4` 4 fractional bits.
 #pragma once

@@ -1,4 +1,4 @@
-// Stage 9 `localize`: the camera's pose in `map` from every visible map tag at once (DESIGN.md
+// Stage 9 `localize`: the camera's pose in `map` from every visible map tag at once (docs/design.md
 // "Localize"; the thesis's ch. 1 goal: absolute positioning of the UAV from fiducials).
 //
 // Frames (tag_map.h): `map` the world; tags in apriltag_ros's frame; camera optical frame x right,

@@ -1,4 +1,4 @@
-// Stage 8 `pose`: the pose of one tag from its four corners (DESIGN.md "Pose").
+// Stage 8 `pose`: the pose of one tag from its four corners (docs/design.md "Pose").
 //
 // The corners are undistorted with the intrinsics (cv::undistortPoints to a tight tolerance,
 // polished by Newton steps on OpenCV's forward model, then back to pixels with P = K), solved by

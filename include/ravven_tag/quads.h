@@ -1,6 +1,6 @@
 // Stage 6 `quads`: segment orientation (the thesis's winding rule), segment connection and loop
 // search (Olson 2011), corners from line intersections, then sub-pixel refinement of every edge
-// on the gray image (DESIGN.md "Back end").
+// on the gray image (docs/design.md "Back end").
 //
 // Input is what the front end (CPU model or FPGA) hands over: per Kirsch direction a list of
 // segments with the theta at the blob's max-x point, and the gray image. Steps:

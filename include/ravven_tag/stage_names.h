@@ -1,4 +1,4 @@
-// One name per pipeline stage (DESIGN.md): used for timer labels, parameter namespaces, topics
+// One name per pipeline stage (docs/design.md "Pipeline"): used for timer labels, parameter namespaces, topics
 // and file names alike, so a stage is called the same thing everywhere.
 #pragma once
 

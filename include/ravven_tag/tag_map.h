@@ -1,5 +1,5 @@
 // Stage 9 `localize`: the tag map, i.e. which tags exist, how big they are and where they are in
-// the `map` frame (DESIGN.md "Localize"; the thesis's ch. 1 goal of absolute positioning).
+// the `map` frame (docs/design.md "Localize"; the thesis's ch. 1 goal of absolute positioning).
 //
 // Frames (REP-103):
 //  * `map`: the world, z up (any right-handed frame works; the Localizer returns poses in it).

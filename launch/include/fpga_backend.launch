@@ -1,4 +1,4 @@
-<!-- The fpga backend of pipeline.launch (DESIGN.md "FPGA backend"): ravven_tag/FpgaFrontend (stages
+<!-- The fpga backend of pipeline.launch (docs/design.md "FPGA backend"): ravven_tag/FpgaFrontend (stages
      1-5 from the FPGA's frame buffers: preprocess/gray + segmenter/segments, the chain's topics)
      followed by the chain's ravven_tag/QuadDecodePose (stages 6-8, unchanged). Loads into the
      manager $(arg manager), which the including file starts. Included by pipeline.launch as

@@ -1,5 +1,5 @@
 // The outputs shared by the three detecting nodelets (QuadDecodePose, Detector,
-// AprilTag3Detector), stage 8 `pose` and after (DESIGN.md "ROS layer"): tag sizes and frame names
+// AprilTag3Detector), stage 8 `pose` and after (docs/design.md "ROS layer"): tag sizes and frame names
 // from parameters, the camera_info cache, and publishing of `tag_detections`, tf and the lazy
 // `tag_detections_image`. One code path, so the backends are interchangeable.
 //

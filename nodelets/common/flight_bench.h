@@ -1,5 +1,5 @@
 // Playing a flight bag (flight_bag.h) through running detector nodelets and collecting what comes
-// out: the pieces of bag_bench, demo_flight.sh's monitor and the flight rostests (DESIGN.md
+// out: the pieces of bag_bench, demo_flight.sh's monitor and the flight rostests (docs/design.md
 // "Measuring": end-to-end latency image stamp -> tag_detections and -> tf, frames dropped,
 // per-stage timings, pose error against the ground truth).
 //

@@ -2,7 +2,7 @@
 // tag36h11 tags, with exact ground truth. Used by make_flight_bag (writes it as a rosbag),
 // bag_bench (ground truth for the pose error) and the flight rostests. Frames are rendered by the
 // sim library (sim/scene.h, renderScene); this file only decides where the camera is, how the
-// light changes and how much the motion smears each exposure (DESIGN.md "Measuring": rosbags
+// light changes and how much the motion smears each exposure (docs/design.md "Measuring": rosbags
 // through the real chain).
 //
 // Frames (all right-handed):

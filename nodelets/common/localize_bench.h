@@ -1,4 +1,4 @@
-// Stage 9 `localize` measured on the flight bag (DESIGN.md "Localize" and "Measuring"; thesis ch. 1,
+// Stage 9 `localize` measured on the flight bag (docs/design.md "Localize" and "Measuring"; thesis ch. 1,
 // absolute positioning): the bag's frames played through a backend's real nodelets and the
 // ravven_tag/Localizer nodelet, the published ~pose compared with the bag's ground truth. Used by
 // localize_bench (nodelets/localize_bench_main.cpp) and the rostest localize_flight.

@@ -1,4 +1,4 @@
-// Stage 9 `localize`, ROS side (DESIGN.md "Localize"): the frame algebra between the core
+// Stage 9 `localize`, ROS side (docs/design.md "Localize"): the frame algebra between the core
 // Localizer's camera pose and what a flight controller wants (base_link in map, REP-103/105), and
 // the map's RViz markers. Used by the Localizer nodelet (nodelets/localizer_nodelet.cpp); no
 // algorithm here beyond composing transforms and moving a covariance between frames.

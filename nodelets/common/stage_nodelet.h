@@ -1,4 +1,4 @@
-// The base of every ravven_tag nodelet (DESIGN.md "ROS layer"): lazy subscription, the
+// The base of every ravven_tag nodelet (docs/design.md "ROS layer"): lazy subscription, the
 // diagnostics every nodelet reports, and error handling that drops a frame and keeps running.
 //
 // Lazy subscription (image_pipeline's pattern): every output is advertised with a connect

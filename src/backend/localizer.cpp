@@ -1,5 +1,5 @@
 // Stage 9 `localize`: joint PnP over every visible map tag, outlier rejection, covariance and the
-// single-tag ambiguity (include/ravven_tag/localizer.h has the method; DESIGN.md "Localize").
+// single-tag ambiguity (include/ravven_tag/localizer.h has the method; docs/design.md "Localize").
 #include "rotation_math.h"
 #include "ravven_tag/localizer.h"
 

@@ -1,5 +1,5 @@
 // Stage 8 `pose`: IPPE-square pose of one tag from its corners, both solutions, ambiguity and
-// covariance (DESIGN.md "Pose"; conventions in include/ravven_tag/pose.h).
+// covariance (docs/design.md "Pose"; conventions in include/ravven_tag/pose.h).
 #include "ravven_tag/pose.h"
 
 #include <algorithm>

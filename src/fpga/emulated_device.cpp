@@ -1,5 +1,5 @@
 // The emulated FPGA front end: bit-exact model (FrontEnd) + Table 7.1 encoder into a
-// memory-mapped register page and frame-buffer ring (emulated_device.h; DESIGN.md "FPGA backend").
+// memory-mapped register page and frame-buffer ring (emulated_device.h; docs/design.md "FPGA backend").
 #include "ravven_tag/fpga/emulated_device.h"
 
 #include <fcntl.h>

@@ -1,4 +1,4 @@
-// FrameSource and its three sources (frame_source.h; DESIGN.md "FPGA backend"). POSIX only:
+// FrameSource and its three sources (frame_source.h; docs/design.md "FPGA backend"). POSIX only:
 // open / mmap / poll / read; no ROS, no OpenCV, no logging.
 #include "ravven_tag/fpga/frame_source.h"
 

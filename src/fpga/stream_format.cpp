@@ -1,4 +1,4 @@
-// FPGA output format (thesis Table 7.1; DESIGN.md "FPGA backend"): encoder and decoder of the
+// FPGA output format (thesis Table 7.1; docs/design.md "FPGA backend"): encoder and decoder of the
 // pixel word and of the segment sub-stream. The specification is in
 // include/ravven_tag/fpga/stream_format.h and docs/stream_format.md.
 #include "ravven_tag/fpga/stream_format.h"

@@ -1,4 +1,4 @@
-// rostest localize_flight (localize_flight.test): stage 9 `localize` (DESIGN.md "Localize") on the
+// rostest localize_flight (localize_flight.test): stage 9 `localize` (docs/design.md "Localize") on the
 // synthetic flight (common/flight_scenario.h; the test file asks for all 15 s: the 3 s face-on
 // hover at 1.2 m, the climb and the smeared pass), rendered into /tmp at test time with its tag
 // map (flight_bag.h writeFlightMap), played through each backend's nodelets and the

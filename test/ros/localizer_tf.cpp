@@ -1,5 +1,5 @@
 // rostest localizer_tf (localizer_tf.test): the ravven_tag/Localizer nodelet, stage 9 `localize`
-// (DESIGN.md "Localize"). A known drone pose, a known camera mount (static tf base_link ->
+// (docs/design.md "Localize"). A known drone pose, a known camera mount (static tf base_link ->
 // camera_optical) and a map of tags in front of the camera; the map corners are projected with
 // distortion and 0.3 px Gaussian noise into TagDetectionArray messages. Checked:
 //  * the tf map -> base_link and ~pose match the truth within 1 cm / 0.5 degrees;

@@ -1,4 +1,4 @@
-// The emulated FPGA front end (DESIGN.md "FPGA backend"; thesis 4.3, Table 7.1): a memory-mapped
+// The emulated FPGA front end (docs/design.md "FPGA backend"; thesis 4.3, Table 7.1): a memory-mapped
 // file with the register page of register_map.h and a ring of frame buffers, written frame by
 // frame by the bit-exact CPU model of stages 1-5 (FrontEnd) and the Table 7.1 encoder
 // (stream_format.h), so that FileFrameSource + FpgaFrameDecoder run, in CI, the same path as on

@@ -1,4 +1,4 @@
-// FpgaFrameDecoder: the CPU side of the FPGA front end (DESIGN.md "FPGA backend"; thesis
+// FpgaFrameDecoder: the CPU side of the FPGA front end (docs/design.md "FPGA backend"; thesis
 // Table 7.1): takes the frames of a FrameSource, unpacks the Table 7.1 words (stream_format.h
 // decodeFrame) into the gray image and the segment lists of the previous frame, and turns every
 // way a stream can go wrong into a status value and a counter, never into a wrong frame:

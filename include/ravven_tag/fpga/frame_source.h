@@ -1,6 +1,6 @@
-// FrameSource: where the FPGA front end's frames come from (DESIGN.md "FPGA backend"; thesis 4.3,
+// FrameSource: where the FPGA front end's frames come from (docs/design.md "FPGA backend"; thesis 4.3,
 // Table 7.1). One interface over the live device and its emulation, as the velodyne driver's
-// `Input` over a socket and a pcap file (STYLE.md), so CI runs the same decoding path:
+// `Input` over a socket and a pcap file, so CI runs the same decoding path:
 //   UioFrameSource     the bitstream through a UIO device (/dev/uioN): map0 = register page,
 //                      map1 = frame-buffer ring, sizes from /sys/class/uio/uioN/maps/mapM; waits
 //                      on the frame-done interrupt (blocking read() on the device after poll()).

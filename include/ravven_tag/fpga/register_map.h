@@ -1,4 +1,4 @@
-// Register page of the FPGA front end (DESIGN.md "FPGA backend"; thesis 4.3, Table 7.1): the
+// Register page of the FPGA front end (docs/design.md "FPGA backend"; thesis 4.3, Table 7.1): the
 // status the CPU reads after each frame and the control registers that reconfigure stages 1-5 at
 // run time. docs/register_map.md has the same map as a table. One map for the Zynq bitstream
 // (AXI-Lite slave, UIO map0), its /dev/mem window and the emulated device (the first page of the

@@ -1,5 +1,5 @@
 // FPGA output format: the 64-bit pixel word of thesis Table 7.1 and the segment sub-stream that
-// rides in its 16-bit segment field (DESIGN.md "FPGA backend"; thesis 4.3.4.3, 5.4.3, Table 7.1).
+// rides in its 16-bit segment field (docs/design.md "FPGA backend"; thesis 4.3.4.3, 5.4.3, Table 7.1).
 // docs/stream_format.md has the same specification as tables. The CPU model emits it
 // (encodeFrame) and the FPGA front end decodes it (decodeFrame), so both sides share one grammar.
 //

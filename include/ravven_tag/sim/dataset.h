@@ -1,4 +1,4 @@
-// A seeded synthetic benchmark set with exact ground truth (DESIGN.md "Measuring"): tag frames
+// A seeded synthetic benchmark set with exact ground truth (docs/design.md "Measuring"): tag frames
 // swept over distance and viewing angle with random in-plane rotation, blur, noise, lighting,
 // partial occlusion and tags clipped by the image border, plus distractor frames that hold no
 // tag36h11 tag at all (checkerboards, line grids, text, noise, blobs, tag25h9 tags).

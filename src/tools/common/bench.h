@@ -1,5 +1,5 @@
 // The `bench` tool: the fused ravven Detector against AprilTag 3 (libapriltag, decimate 1 and 2,
-// one thread, refine_edges on) on the same frames in one run (DESIGN.md "Measuring"):
+// one thread, refine_edges on) on the same frames in one run (docs/design.md "Measuring"):
 //  * the seeded synthetic set of sim/dataset.h with exact ground truth: per-stage time table
 //    (as thesis Table 5.22), mean and p99 frame time, recall per distance and viewing-angle bin,
 //    false positives, corner RMS, pose error, and the ratios ravven / AprilTag 3;
