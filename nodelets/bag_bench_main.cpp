@@ -9,7 +9,7 @@
 // this program publishes the bag's frames into it restamped with ros::Time::now(), so messages
 // travel as shared pointers exactly as inside a nodelet manager.
 //
-// The fpga backend (issue 5): FpgaFrontend + QuadDecodePose as launch/include/fpga_backend.launch
+// The fpga backend: FpgaFrontend + QuadDecodePose as launch/include/fpga_backend.launch
 // loads them, reading an emulated device file that this program writes with the bit-exact model
 // (fpga::EmulatedDevice, as fpga_emulator does) in place of publishing the image. On the Zynq that
 // model's work is the FPGA's, so it runs on the publishing thread, whose CPU is excluded from the
@@ -378,7 +378,7 @@ BackendResult benchBackend(const Options& opt, const FlightBag& bag, nodelet::Lo
                opt.rate, bag.rate_hz * opt.rate);
   // The main pass measures what a deployment costs: tag_detections and tf listened to, the
   // stages' lazy stage_timings not (the chain would otherwise pay five messages a frame to this
-  // program, the fused nodelet one: about a tenth of the chain's CPU on this machine). The
+  // program, the fused nodelet one: about a tenth of the chain's CPU, measured). The
   // per-stage table comes from a pass of its own that listens to them too.
   mon.listenToStageTimings(false);
   // Under SCHED_FIFO, the host-stall monitor one priority above the pipeline runs beside the main
@@ -986,7 +986,7 @@ void usage(FILE* f) {
                "tag_detections and -> tf (mean, p99), frames dropped, CPU (ms per frame, %% of one core, this\n"
                "program's publishing excluded), per-stage times, the highest rate with < 5%% dropped (doubling from\n"
                "1x, then bisection, over --search-frames frames; a rate the feed could not play does not count:\n"
-               "for fpga the feed runs the device model, so its rate is this machine's with the model), detections,\n"
+               "for fpga the feed runs the device model, so its rate is the host's with the model), detections,\n"
                "and the tag-relative pose error\n"
                "against the bag's ground truth tf. Ratios against apriltag3. Writes DIR/bag_bench.json and\n"
                "DIR/flight_track.png (default DIR: bag_bench_out).\n"

@@ -173,7 +173,7 @@ int main(int argc, char** argv) {
   std::printf("(band95 indep: 6 +- 1.96 sqrt(12 / N), as if the frames were independent; band95 batch: from the "
               "spread of 30-frame batch means,\n which takes the correlation of consecutive frames in: the test of "
               "the mean NEES)\n");
-  std::printf("\nthresholds (issue 6): position rms <= 1%% of the distance, yaw rms <= 1 deg, no flip on the "
+  std::printf("\nthresholds: position rms <= 1%% of the distance, yaw rms <= 1 deg, no flip on the "
               "face-on segment, NEES mean ~6\n");
   for (const LocalizeMetrics& m : metrics) {
     const bool errors_ok = m.position_rms_pct <= 1.0 && m.yaw_rms_deg <= 1.0 && m.face_on_flips == 0;
