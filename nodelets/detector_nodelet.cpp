@@ -3,14 +3,13 @@
 // topics of the chain come from Detector::lastFrame().
 //   image, camera_info (latest) -> tag_detections, tf, tag_detections_image, stage_timings,
 //   preprocess/debug .. segmenter/debug
-#include <dynamic_reconfigure/server.h>
 
 #include <boost/make_shared.hpp>
 #include <pluginlib/class_list_macros.hpp>
 
-#include "common/config_options.h"
 #include "common/debug_images.h"
 #include "common/detection_output.h"
+#include "common/reconfigurable_detector.h"
 #include "common/ros_conversions.h"
 #include "common/stage_nodelet.h"
 #include "ravven_tag/DetectorConfig.h"
@@ -23,11 +22,7 @@ class DetectorNodelet : public StageNodelet {
     initStage("detector");
     const Status st = readTagParams(getPrivateNodeHandle(), &tag_params_);
     if (!st.ok()) setConfigError("parameters: " + st.message);
-    reconfigure_.reset(new ReconfigureServer(config_mutex_, getPrivateNodeHandle()));
-    reconfigure_->setCallback([this](DetectorConfig& c, uint32_t) {
-      config_ = c;
-      ++config_generation_;
-    });
+    detector_.init(getPrivateNodeHandle(), &tag_params_);
     output_.init(this, tag_params_);
     debug_.init(this, {DebugPicture::kPreprocess, DebugPicture::kGradient, DebugPicture::kKirsch,
                        DebugPicture::kBinarize, DebugPicture::kSegmenter});
@@ -46,36 +41,9 @@ class DetectorNodelet : public StageNodelet {
     info_sub_.shutdown();
   }
 
-  // As QuadDecodePose: front-end and quad options in place, decode / pose through a new Detector.
+  // Applies a changed configuration (common/reconfigurable_detector.h).
   bool updateDetector() {
-    DetectorConfig config;
-    uint64_t generation;
-    {
-      std::lock_guard<boost::recursive_mutex> lock(config_mutex_);
-      config = config_;
-      generation = config_generation_;
-    }
-    if (detector_ && generation == applied_generation_) return true;
-    DetectorOptions o;
-    o.families = tag_params_.families;
-    o.default_tag_size_m = tag_params_.default_size_m;
-    o.tag_sizes_m = tag_params_.sizes_m;
-    o.front_end.preprocess = preprocessFromConfig(config);
-    o.front_end.kirsch = kirschFromConfig(config);
-    o.front_end.binarize = binarizeFromConfig(config);
-    o.front_end.segmenter = segmenterFromConfig(config);
-    o.quads = quadsFromConfig(config);
-    o.front_end.threads = o.quads.threads = threads();
-    o.decode = decodeFromConfig(config);
-    o.pose = poseFromConfig(config);
-    const Status st = applyDetectorOptions(o, true, &detector_);
-    applied_generation_ = generation;
-    if (!st.ok()) {
-      setConfigError("detector options: " + st.message);
-      return detector_ != nullptr;
-    }
-    setConfigError("");
-    return true;
+    return detector_.update(threads(), [this](const std::string& e) { setConfigError(e); });
   }
 
   void imageCb(const sensor_msgs::ImageConstPtr& msg) {
@@ -110,18 +78,13 @@ class DetectorNodelet : public StageNodelet {
     frameDone(msg->header);
   }
 
-  using ReconfigureServer = dynamic_reconfigure::Server<DetectorConfig>;
-  boost::recursive_mutex config_mutex_;
-  DetectorConfig config_ = DetectorConfig::__getDefault__();
-  uint64_t config_generation_ = 0, applied_generation_ = 0;
-  std::unique_ptr<ReconfigureServer> reconfigure_;
   ros::Subscriber image_sub_, info_sub_;
   CameraInfoCache camera_info_;
   TagParams tag_params_;
   DetectionOutput output_;
   DebugOutputs debug_;
 
-  std::unique_ptr<Detector> detector_;
+  ReconfigurableDetector<DetectorConfig, true> detector_;
   DetectionResult result_;
 };
 

@@ -3,7 +3,6 @@
 // Detector runs after its front end.
 //   preprocess/gray + segmenter/segments (exact time), camera_info (latest) -> tag_detections,
 //   tf, tag_detections_image (common/detection_output.h)
-#include <dynamic_reconfigure/server.h>
 #include <message_filters/subscriber.h>
 #include <message_filters/sync_policies/exact_time.h>
 #include <message_filters/synchronizer.h>
@@ -12,8 +11,8 @@
 #include <boost/make_shared.hpp>
 #include <pluginlib/class_list_macros.hpp>
 
-#include "common/config_options.h"
 #include "common/detection_output.h"
+#include "common/reconfigurable_detector.h"
 #include "common/ros_conversions.h"
 #include "common/stage_nodelet.h"
 #include "ravven_tag/QuadDecodePoseConfig.h"
@@ -28,11 +27,7 @@ class QuadDecodePoseNodelet : public StageNodelet {
     initStage("quad_decode_pose");
     const Status st = readTagParams(getPrivateNodeHandle(), &tag_params_);
     if (!st.ok()) setConfigError("parameters: " + st.message);
-    reconfigure_.reset(new ReconfigureServer(config_mutex_, getPrivateNodeHandle()));
-    reconfigure_->setCallback([this](QuadDecodePoseConfig& c, uint32_t) {
-      config_ = c;
-      ++config_generation_;
-    });
+    detector_.init(getPrivateNodeHandle(), &tag_params_);
     output_.init(this, tag_params_);
     sync_.reset(
         new message_filters::Synchronizer<Policy>(Policy(queueSize()), gray_sub_, segments_sub_));
@@ -59,33 +54,9 @@ class QuadDecodePoseNodelet : public StageNodelet {
     info_sub_.shutdown();
   }
 
-  // (Re)builds the detector when the configuration changed: the front-end-free options in place,
-  // decode / pose options through a new Detector.
+  // Applies a changed configuration (common/reconfigurable_detector.h).
   bool updateDetector() {
-    QuadDecodePoseConfig config;
-    uint64_t generation;
-    {
-      std::lock_guard<boost::recursive_mutex> lock(config_mutex_);
-      config = config_;
-      generation = config_generation_;
-    }
-    if (detector_ && generation == applied_generation_) return true;
-    DetectorOptions o;
-    o.families = tag_params_.families;
-    o.default_tag_size_m = tag_params_.default_size_m;
-    o.tag_sizes_m = tag_params_.sizes_m;
-    o.quads = quadsFromConfig(config);
-    o.quads.threads = threads();
-    o.decode = decodeFromConfig(config);
-    o.pose = poseFromConfig(config);
-    const Status st = applyDetectorOptions(o, false, &detector_);
-    applied_generation_ = generation;
-    if (!st.ok()) {
-      setConfigError("detector options: " + st.message);
-      return detector_ != nullptr;
-    }
-    setConfigError("");
-    return true;
+    return detector_.update(threads(), [this](const std::string& e) { setConfigError(e); });
   }
 
   void framesCb(const sensor_msgs::ImageConstPtr& gray_msg,
@@ -123,11 +94,6 @@ class QuadDecodePoseNodelet : public StageNodelet {
     frameDone(gray_msg->header);
   }
 
-  using ReconfigureServer = dynamic_reconfigure::Server<QuadDecodePoseConfig>;
-  boost::recursive_mutex config_mutex_;
-  QuadDecodePoseConfig config_ = QuadDecodePoseConfig::__getDefault__();
-  uint64_t config_generation_ = 0, applied_generation_ = 0;
-  std::unique_ptr<ReconfigureServer> reconfigure_;
   message_filters::Subscriber<sensor_msgs::Image> gray_sub_;
   message_filters::Subscriber<SegmentArray> segments_sub_;
   std::unique_ptr<message_filters::Synchronizer<Policy>> sync_;
@@ -136,7 +102,7 @@ class QuadDecodePoseNodelet : public StageNodelet {
   TagParams tag_params_;
   DetectionOutput output_;
 
-  std::unique_ptr<Detector> detector_;
+  ReconfigurableDetector<QuadDecodePoseConfig, false> detector_;
   std::array<SegmentList, kNumDirections> lists_;
   DetectionResult result_;
 };
