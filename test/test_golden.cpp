@@ -75,7 +75,7 @@ ImageView<const uint8_t> viewOf(const cv::Mat& m) { return ImageView<const uint8
 // right id and corners within 1.0 px of AprilTag 3's expected file. All 45 are found. The 41 px
 // tag on the shadowed side of a box in 34139872896 (centre near (422, 305)) needs the shadow
 // compensation (BinarizeOptions::shadow_floor_q8): its left and right edges are too faint for
-// the frame's thresholds. Not there yet (issue 3): one 18 px tag in 34085369442 (corner at
+// the frame's thresholds. Not there yet: one 18 px tag in 34085369442 (corner at
 // (319, 390)) is 1.22 px from the file, see below. The test holds what is reached as a floor, so
 // that it can only go up.
 TEST(Golden, AprilTagRegressionPhotos) {
@@ -208,7 +208,7 @@ std::array<Point2d, 4> halfLevelCorners(const cv::Mat& g, const std::array<Point
 }  // namespace
 
 // The one corner of the regression photos that ravven places more than 1.0 px from AprilTag 3's
-// expected file: corner 0 of the 18 px tag at (309, 400) in 34085369442 (issue 3). The file is
+// expected file: corner 0 of the 18 px tag at (309, 400) in 34085369442. The file is
 // the reference there, not the photo: by the half-level oracle above the corner of the black
 // border lies 1.16 px from the file's and 0.16 px from ravven's, while over the 68 corners of the
 // tags of 24 px and more the oracle agrees with the file to 0.27 px (median; p90 0.52 px). The box's lit top face (255) runs 5 px above
