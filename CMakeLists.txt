@@ -25,6 +25,8 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
 find_package(apriltag REQUIRED)
 find_package(Eigen3 REQUIRED)
 find_package(yaml-cpp REQUIRED)
+# Google Highway (libhwy-dev): the explicit SIMD of the front end's row kernels (simd.h).
+find_package(hwy REQUIRED)
 
 set(RAVVEN_CATKIN_COMPONENTS roscpp nodelet pluginlib sensor_msgs geometry_msgs std_msgs
     image_transport cv_bridge tf2 tf2_ros tf2_eigen tf2_geometry_msgs dynamic_reconfigure
@@ -52,6 +54,9 @@ file(GLOB RAVVEN_CORE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp
      ${PROJECT_SOURCE_DIR}/src/fpga/*.cpp)
 add_library(ravven_tag_core ${RAVVEN_CORE_SOURCES})
 target_include_directories(ravven_tag_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
+# The kernel files re-include themselves once per SIMD target (HWY_TARGET_INCLUDE "src/...").
+target_include_directories(ravven_tag_core PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(ravven_tag_core PUBLIC hwy::hwy)
 set_target_properties(ravven_tag_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 if(NOT RAVVEN_SANITIZE)
   target_compile_options(ravven_tag_core PRIVATE -O3)

@@ -19,7 +19,7 @@ DEB_PACKAGES := build-essential cmake libgtest-dev ros-core-dev catkin \
   librosbag-dev python3-rosbag python3-rostest librostest-dev \
   libdynamic-reconfigure-config-init-mutex-dev python3-dynamic-reconfigure \
   libdiagnostic-updater-dev libmessage-filters-dev libvisualization-msgs-dev libnav-msgs-dev \
-  libapriltag-dev libopencv-dev libeigen3-dev libyaml-cpp-dev rosbash valgrind
+  libapriltag-dev libopencv-dev libeigen3-dev libyaml-cpp-dev libhwy-dev rosbash valgrind
 
 .PHONY: deps build test unit sanitize demo callgrind clean
 

@@ -1,34 +1,23 @@
 // Stage 4 `binarize`: frame statistics of the Kirsch responses and the hysteresis threshold
 // (thesis 4.3.4.2, 5.4.2, eq. 4.4 as intended; see binarize.h).
-#include "ravven_tag/parallel.h"
-#include "ravven_tag/binarize.h"
+// The row kernels are compiled once per SIMD target (simd.h): this file includes itself through
+// Highway's foreach_target.h, and everything but the kernels is compiled once (HWY_ONCE).
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "src/binarize.cpp"
+#include <hwy/foreach_target.h>  // IWYU pragma: keep
+#include <hwy/highway.h>
 
 #include <algorithm>
 #include <cstring>
 
+#include "ravven_tag/binarize.h"
 #include "ravven_tag/fixed_point.h"
-#include "ravven_tag/simd.h"
+#include "ravven_tag/parallel.h"
 
+#ifndef RAVVEN_BINARIZE_ROW_TYPES_
+#define RAVVEN_BINARIZE_ROW_TYPES_
 namespace ravven_tag {
-
-namespace {
-
-uint64_t isqrt64(uint64_t v) {
-  // Bitwise square root (restoring), as a shift-and-add hardware block would do it.
-  uint64_t res = 0;
-  uint64_t bit = uint64_t{1} << 62;
-  while (bit > v) bit >>= 2;
-  while (bit != 0) {
-    if (v >= res + bit) {
-      v -= res + bit;
-      res = (res >> 1) + bit;
-    } else {
-      res >>= 1;
-    }
-    bit >>= 2;
-  }
-  return res;
-}
+namespace binarize_detail {
 
 // Thresholds of one row, uint16 (see thresholdPixels), per direction: `hi[d]` one value for the
 // whole row, `lo[d]` points to one value (stride 0) or to one per pixel (stride 1, the shadow
@@ -48,7 +37,7 @@ struct CodeParams {
   uint16_t gate;                 // the gate, or pi/2 (everything passes) when it is off
   uint16_t split;                // 1: polarity split
 };
-__attribute__((always_inline)) inline uint8_t planeCode(int16_t t, int16_t s, uint16_t gate, uint16_t split) {
+inline uint8_t planeCode(int16_t t, int16_t s, uint16_t gate, uint16_t split) {
   const uint16_t u = static_cast<uint16_t>(static_cast<uint16_t>(t > s ? t : s) - static_cast<uint16_t>(t > s ? s : t));
   const uint16_t wrapped = static_cast<uint16_t>(2 * kQ13Pi - u);
   const uint16_t a = u < wrapped ? u : wrapped;
@@ -59,6 +48,8 @@ __attribute__((always_inline)) inline uint8_t planeCode(int16_t t, int16_t s, ui
   return static_cast<uint8_t>(pass << away);
 }
 
+// The scalar form of thresholdRow, the specification of the SIMD one below (and the kernel of the
+// baseline target HWY_SCALAR, where GCC vectorizes it as far as SSE2 allows).
 // The threshold of one row in all four directions, 0/1, times each plane's code when kCodes
 // (split polarity or the orientation gate on; theta clamped to [-pi, pi] as OrientationCodes).
 // Branch-free (bitwise instead of logical operators) so that the compiler vectorizes it; the
@@ -67,7 +58,7 @@ __attribute__((always_inline)) inline uint8_t planeCode(int16_t t, int16_t s, ui
 // ones (clamped at 65535, which no K exceeds: then nothing passes) and every lane is 16 bits
 // wide. kStride 0: one low threshold per direction for the row; 1: one per pixel.
 template <int kStride, bool kCodes>
-__attribute__((always_inline)) inline void thresholdPixels(const uint16_t* __restrict k0, const uint16_t* __restrict k1,
+inline void thresholdPixels(const uint16_t* __restrict k0, const uint16_t* __restrict k1,
                                                            const uint16_t* __restrict k2, const uint16_t* __restrict k3,
                                                            const int16_t* __restrict m, const int16_t* __restrict th,
                                                            int n, const RowThresholds& t, int16_t t_mag,
@@ -103,11 +94,109 @@ __attribute__((always_inline)) inline void thresholdPixels(const uint16_t* __res
   }
 }
 
+}  // namespace binarize_detail
+}  // namespace ravven_tag
+#endif  // RAVVEN_BINARIZE_ROW_TYPES_
+
+HWY_BEFORE_NAMESPACE();
+namespace ravven_tag {
+namespace HWY_NAMESPACE {
+namespace hn = hwy::HWY_NAMESPACE;
+using binarize_detail::CodeParams;
+using binarize_detail::RowThresholds;
+
+#if HWY_TARGET != HWY_SCALAR
+// thresholdPixels on uint16 lanes, one vector of pixels from the given pointers (lo: one per
+// pixel with kStride 1, else lo_v). The same operations as planeCode and thresholdPixels, lane
+// for lane: compares give masks, the codes 1 / 2 come from the masks.
+template <int kStride, bool kCodes, class DU>
+HWY_INLINE void thresholdVector(DU du, const uint16_t* const* k, const int16_t* m, const int16_t* th,
+                                const uint16_t* const* lo, const hn::Vec<DU>* lo_v, const hn::Vec<DU>* hi_v,
+                                int16_t t_mag, const CodeParams& p, uint8_t* const* o) {
+  const hn::RebindToSigned<DU> di;
+  const hn::Rebind<uint8_t, DU> d8;
+  using VU = hn::Vec<DU>;
+  const auto gate = hn::RebindMask(du, hn::Gt(hn::LoadU(di, m), hn::Set(di, t_mag)));
+  VU tc_u = hn::Zero(du);
+  hn::Vec<decltype(di)> tc = hn::Zero(di);
+  if (kCodes) tc = hn::Min(hn::Max(hn::LoadU(di, th), hn::Set(di, -kQ13Pi)), hn::Set(di, kQ13Pi));
+  (void)tc_u;
+  for (int d = 0; d < kNumDirections; ++d) {
+    const VU kv = hn::LoadU(du, k[d]);
+    const VU lov = kStride ? hn::LoadU(du, lo[d]) : lo_v[d];
+    const auto set = hn::Or(hn::Gt(kv, hi_v[d]), hn::And(hn::Gt(kv, lov), gate));
+    VU value = hn::Set(du, 1);
+    if (kCodes) {
+      const auto s = hn::Set(di, p.side[d]);
+      const VU u = hn::BitCast(du, hn::Sub(hn::Max(tc, s), hn::Min(tc, s)));
+      const VU wrapped = hn::Sub(hn::Set(du, static_cast<uint16_t>(2 * kQ13Pi)), u);
+      const VU a = hn::Min(u, wrapped);
+      const VU folded = hn::Sub(hn::Set(du, static_cast<uint16_t>(kQ13Pi)), a);
+      const VU error = hn::Min(a, folded);
+      const VU away = hn::And(hn::VecFromMask(du, hn::Gt(a, hn::Set(du, static_cast<uint16_t>(kQ13HalfPi)))),
+                              hn::Set(du, p.split));
+      value = hn::IfThenZeroElse(hn::Gt(error, hn::Set(du, p.gate)), hn::Add(value, away));
+    }
+    const VU out = hn::IfThenElseZero(set, value);
+    hn::StoreU(hn::DemoteTo(d8, hn::BitCast(di, out)), d8, o[d]);
+  }
+}
+
+template <int kStride, bool kCodes>
+HWY_INLINE void thresholdLanes(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, const uint16_t* k3,
+                               const int16_t* m, const int16_t* th, int n, const RowThresholds& t, int16_t t_mag,
+                               const CodeParams& p, uint8_t* o0, uint8_t* o1, uint8_t* o2, uint8_t* o3) {
+  const hn::ScalableTag<uint16_t> du;
+  using VU = hn::Vec<decltype(du)>;
+  const int lanes = static_cast<int>(hn::Lanes(du));
+  VU lo_v[kNumDirections], hi_v[kNumDirections];
+  for (int d = 0; d < kNumDirections; ++d) {
+    lo_v[d] = hn::Set(du, t.lo[d][0]);
+    hi_v[d] = hn::Set(du, t.hi[d]);
+  }
+  int x = 0;
+  for (; x + lanes <= n; x += lanes) {
+    const uint16_t* k[kNumDirections] = {k0 + x, k1 + x, k2 + x, k3 + x};
+    const uint16_t* lo[kNumDirections] = {t.lo[0] + x * kStride, t.lo[1] + x * kStride, t.lo[2] + x * kStride,
+                                          t.lo[3] + x * kStride};
+    uint8_t* o[kNumDirections] = {o0 + x, o1 + x, o2 + x, o3 + x};
+    thresholdVector<kStride, kCodes>(du, k, m + x, kCodes ? th + x : nullptr, lo, lo_v, hi_v, t_mag, p, o);
+  }
+  if (x == n) return;
+  // The last partial vector through zero-padded buffers (64 lanes: the widest target's).
+  const int rest = n - x;
+  HWY_ALIGN uint16_t bk[kNumDirections][64] = {}, blo[kNumDirections][64] = {};
+  HWY_ALIGN int16_t bm[64] = {}, bth[64] = {};
+  HWY_ALIGN uint8_t bo[kNumDirections][64];
+  const uint16_t* src[kNumDirections] = {k0, k1, k2, k3};
+  uint8_t* dst[kNumDirections] = {o0, o1, o2, o3};
+  for (int i = 0; i < rest; ++i) {
+    for (int d = 0; d < kNumDirections; ++d) {
+      bk[d][i] = src[d][x + i];
+      if (kStride) blo[d][i] = t.lo[d][x + i];
+    }
+    bm[i] = m[x + i];
+    if (kCodes) bth[i] = th[x + i];
+  }
+  const uint16_t* k[kNumDirections] = {bk[0], bk[1], bk[2], bk[3]};
+  const uint16_t* lo[kNumDirections] = {blo[0], blo[1], blo[2], blo[3]};
+  uint8_t* o[kNumDirections] = {bo[0], bo[1], bo[2], bo[3]};
+  thresholdVector<kStride, kCodes>(du, k, bm, bth, lo, lo_v, hi_v, t_mag, p, o);
+  for (int d = 0; d < kNumDirections; ++d)
+    for (int i = 0; i < rest; ++i) dst[d][x + i] = bo[d][i];
+}
+#endif  // HWY_TARGET != HWY_SCALAR
+
 // with_codes: the codes of `p` applied (theta's row `th` read); otherwise th may be null.
-RAVVEN_SIMD_CLONES
-void thresholdRow(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, const uint16_t* k3, const int16_t* m,
-                  const int16_t* th, int n, const RowThresholds& t, bool per_pixel, int16_t t_mag, const CodeParams& p,
-                  bool with_codes, uint8_t* o0, uint8_t* o1, uint8_t* o2, uint8_t* o3) {
+void thresholdRowImpl(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, const uint16_t* k3,
+                      const int16_t* m, const int16_t* th, int n, const RowThresholds& t, bool per_pixel,
+                      int16_t t_mag, const CodeParams& p, bool with_codes, uint8_t* o0, uint8_t* o1, uint8_t* o2,
+                      uint8_t* o3) {
+#if HWY_TARGET == HWY_SCALAR
+  using binarize_detail::thresholdPixels;
+#else
+#define thresholdPixels thresholdLanes
+#endif
   if (with_codes) {
     if (per_pixel)
       thresholdPixels<1, true>(k0, k1, k2, k3, m, th, n, t, t_mag, p, o0, o1, o2, o3);
@@ -118,16 +207,64 @@ void thresholdRow(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, co
   } else {
     thresholdPixels<0, false>(k0, k1, k2, k3, m, th, n, t, t_mag, p, o0, o1, o2, o3);
   }
+#undef thresholdPixels
 }
 
-// Running maximum of one row into acc (vertical max over a band of rows; vectorizes).
-RAVVEN_SIMD_CLONES
-void rowMaxMin(const uint8_t* __restrict r, int n, uint8_t* __restrict acc, uint8_t* __restrict low) {
-  for (int x = 0; x < n; ++x) {
+// Running maximum and minimum of one row into acc and low (over a band of rows).
+void rowMaxMinImpl(const uint8_t* HWY_RESTRICT r, int n, uint8_t* HWY_RESTRICT acc, uint8_t* HWY_RESTRICT low) {
+  const hn::ScalableTag<uint8_t> d;
+  const int lanes = static_cast<int>(hn::Lanes(d));
+  int x = 0;
+  for (; x + lanes <= n; x += lanes) {
+    const auto v = hn::LoadU(d, r + x);
+    hn::StoreU(hn::Max(v, hn::LoadU(d, acc + x)), d, acc + x);
+    hn::StoreU(hn::Min(v, hn::LoadU(d, low + x)), d, low + x);
+  }
+  for (; x < n; ++x) {
     acc[x] = r[x] > acc[x] ? r[x] : acc[x];
     low[x] = r[x] < low[x] ? r[x] : low[x];
   }
 }
+
+}  // namespace HWY_NAMESPACE
+}  // namespace ravven_tag
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+namespace ravven_tag {
+
+HWY_EXPORT(thresholdRowImpl);
+HWY_EXPORT(rowMaxMinImpl);
+
+namespace {
+
+using binarize_detail::CodeParams;
+using binarize_detail::RowThresholds;
+
+uint64_t isqrt64(uint64_t v) {
+  // Bitwise square root (restoring), as a shift-and-add hardware block would do it.
+  uint64_t res = 0;
+  uint64_t bit = uint64_t{1} << 62;
+  while (bit > v) bit >>= 2;
+  while (bit != 0) {
+    if (v >= res + bit) {
+      v -= res + bit;
+      res = (res >> 1) + bit;
+    } else {
+      res >>= 1;
+    }
+    bit >>= 2;
+  }
+  return res;
+}
+
+void thresholdRow(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, const uint16_t* k3, const int16_t* m,
+                  const int16_t* th, int n, const RowThresholds& t, bool per_pixel, int16_t t_mag, const CodeParams& p,
+                  bool with_codes, uint8_t* o0, uint8_t* o1, uint8_t* o2, uint8_t* o3) {
+  HWY_DYNAMIC_DISPATCH(thresholdRowImpl)(k0, k1, k2, k3, m, th, n, t, per_pixel, t_mag, p, with_codes, o0, o1, o2, o3);
+}
+
+void rowMaxMin(const uint8_t* r, int n, uint8_t* acc, uint8_t* low) { HWY_DYNAMIC_DISPATCH(rowMaxMinImpl)(r, n, acc, low); }
 
 // The shadow compensation's tiles: the brightest gray per tile (a vertical running max over the
 // tile's rows, then across each tile's columns).
@@ -378,3 +515,4 @@ Status kirschBinarize(ImageView<const uint8_t> gray, const KirschOptions& kirsch
 }
 
 }  // namespace ravven_tag
+#endif  // HWY_ONCE

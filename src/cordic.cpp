@@ -1,12 +1,119 @@
 // Stage 2 `gradient`: the fixed-point CORDIC atan2 of thesis Figs. 5.12-5.16 (see cordic.h for
 // the one change, the normalizing shift, and why).
+// The row kernel is compiled once per SIMD target (simd.h): this file includes itself through
+// Highway's foreach_target.h, and everything but the kernel is compiled once (HWY_ONCE).
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "src/cordic.cpp"
+#include <hwy/foreach_target.h>  // IWYU pragma: keep
+#include <hwy/highway.h>
+
 #include "ravven_tag/cordic.h"
-
 #include "ravven_tag/fixed_point.h"
-#include "ravven_tag/simd.h"
 
-#include <cstring>
+#ifndef RAVVEN_CORDIC_CONSTANTS_
+#define RAVVEN_CORDIC_CONSTANTS_
+namespace ravven_tag {
+namespace cordic_detail {
+// Sum of the LUT steps of the setup and the 10 iterations (for the z update of the row kernel).
+constexpr int32_t lutSum() {
+  int32_t sum = 0;
+  for (int it = 2; it < 3 + kCordicIterations; ++it) sum += kCordicLutQ13[it];
+  return sum;
+}
+}  // namespace cordic_detail
+}  // namespace ravven_tag
+#endif
 
+HWY_BEFORE_NAMESPACE();
+namespace ravven_tag {
+namespace HWY_NAMESPACE {
+namespace hn = hwy::HWY_NAMESPACE;
+
+// Why this shape: cordicAtan2 is the readable specification; this is the same arithmetic without
+// branches, on int32 lanes. Identities used, each exact:
+//  * the normalizing shift s = 15 - floor(log2 m), m = max(|x|, |y|) <= 16384, read from the
+//    exponent of float(m) (exact below 2^24); m = 0 is given s = 15 (its output is forced to 0);
+//  * x + negIf(y >> k, sign y) = x + |y >> k| (an arithmetic shift keeps the sign);
+//  * z - negIf(L, sign y) = z - L + (y < 0 ? 2L : 0), with the sum of the L folded into z's start;
+//  * the K multiply (up to 35 bits) is split into two 32-bit products,
+//    floor((256A + B) / 2^17) = floor((A + floor(B / 256)) / 2^9), exact because x >= 0.
+// negIf(v, mask) = (v ^ mask) - mask for a mask of 0 or -1.
+template <class D, class V>
+HWY_INLINE void cordicLanes(D d, V x_in, V y_in, V* mag_out, V* angle_out) {
+  const hn::Rebind<float, D> df;
+  const V zero = hn::Zero(d);
+  const V m = hn::Max(hn::Abs(x_in), hn::Abs(y_in));
+  const V exponent = hn::ShiftRight<23>(hn::BitCast(d, hn::ConvertTo(df, hn::Or(m, hn::Set(d, 1)))));
+  // Only outside the row domain (m >= 2^16) would s go below 0: no negative shift counts.
+  const V s = hn::Max(hn::Sub(hn::Set(d, kCordicNormBits - 1 + 127), exponent), zero);
+  const V x = hn::Shl(x_in, s);
+  const V y = hn::Shl(y_in, s);
+  const V sy = hn::ShiftRight<31>(y);
+  V xo = hn::Abs(y);
+  V yo = hn::Sub(zero, hn::Sub(hn::Xor(x, sy), sy));
+  const V l1 = hn::Set(d, kCordicLutQ13[1]);
+  V z = hn::Sub(hn::Sub(zero, hn::Sub(hn::Xor(l1, sy), sy)), hn::Set(d, cordic_detail::lutSum()));
+  z = hn::Add(z, hn::And(hn::ShiftRight<31>(yo), hn::Set(d, 2 * kCordicLutQ13[2])));
+  for (int it = 3; it < 3 + kCordicIterations; ++it) {
+    const int sh = it - 3;
+    const V xn = hn::Add(xo, hn::Abs(hn::ShiftRightSame(yo, sh)));
+    const V so = hn::ShiftRight<31>(yo);
+    const V yn = hn::Sub(yo, hn::Sub(hn::Xor(hn::ShiftRightSame(xo, sh), so), so));
+    z = hn::Add(z, hn::And(hn::ShiftRight<31>(yn), hn::Set(d, 2 * kCordicLutQ13[it])));
+    xo = xn;
+    yo = yn;
+  }
+  const V angle = hn::Min(hn::Max(hn::Sub(zero, z), hn::Set(d, -kQ13Pi)), hn::Set(d, kQ13Pi));
+  const V gain = hn::Set(d, kCordicGainQ17);
+  const V a = hn::Mul(hn::ShiftRight<8>(xo), gain);
+  const V b = hn::Add(hn::Mul(hn::And(xo, hn::Set(d, 255)), gain), hn::Set(d, 1 << (kCordicGainFracBits - 1)));
+  const V mag_scaled = hn::ShiftRight<kCordicGainFracBits - 8>(hn::Add(a, hn::ShiftRight<8>(b)));
+  const V half = hn::ShiftRight<1>(hn::Shl(hn::Set(d, 1), s));
+  const V mag = hn::Shr(hn::Add(mag_scaled, half), s);
+  const auto is_zero = hn::Eq(m, zero);
+  *mag_out = hn::IfThenZeroElse(is_zero, mag);
+  *angle_out = hn::IfThenZeroElse(is_zero, angle);
+}
+
+// int32 lanes in, int16 out (both fit: |magnitude| < 2^15 in the row domain, |angle| <= pi).
+// The row's last partial vector goes through a zero-padded buffer, computed like the others.
+void cordicRowImpl(const int32_t* HWY_RESTRICT ix_q13, const int32_t* HWY_RESTRICT iy_q13, int n,
+                   int16_t* HWY_RESTRICT magnitude_q13, int16_t* HWY_RESTRICT theta_q13) {
+  const hn::ScalableTag<int32_t> d;
+  const hn::Rebind<int16_t, decltype(d)> d16;
+  const int lanes = static_cast<int>(hn::Lanes(d));
+  using V = hn::Vec<decltype(d)>;
+  int i = 0;
+  for (; i + lanes <= n; i += lanes) {
+    V mag, angle;
+    cordicLanes(d, hn::LoadU(d, ix_q13 + i), hn::LoadU(d, iy_q13 + i), &mag, &angle);
+    hn::StoreU(hn::DemoteTo(d16, mag), d16, magnitude_q13 + i);
+    hn::StoreU(hn::DemoteTo(d16, angle), d16, theta_q13 + i);
+  }
+  if (i < n) {
+    HWY_ALIGN int32_t bx[64] = {}, by[64] = {};
+    HWY_ALIGN int16_t bm[64], bt[64];
+    const int rest = n - i;
+    for (int k = 0; k < rest; ++k) {
+      bx[k] = ix_q13[i + k];
+      by[k] = iy_q13[i + k];
+    }
+    V mag, angle;
+    cordicLanes(d, hn::Load(d, bx), hn::Load(d, by), &mag, &angle);
+    hn::Store(hn::DemoteTo(d16, mag), d16, bm);
+    hn::Store(hn::DemoteTo(d16, angle), d16, bt);
+    for (int k = 0; k < rest; ++k) {
+      magnitude_q13[i + k] = bm[k];
+      theta_q13[i + k] = bt[k];
+    }
+  }
+}
+
+}  // namespace HWY_NAMESPACE
+}  // namespace ravven_tag
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
 namespace ravven_tag {
 
 namespace {
@@ -80,67 +187,10 @@ CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13) {
   return {magnitude, angle};
 }
 
-namespace {
-inline int32_t negIf(int32_t v, int32_t mask) { return (v ^ mask) - mask; }  // mask 0 or -1
-inline int32_t abs32(int32_t v) { return v < 0 ? -v : v; }
+HWY_EXPORT(cordicRowImpl);
 
-// Sum of the LUT steps of the setup and the 10 iterations (for the z update below).
-constexpr int32_t lutSum() {
-  int32_t sum = 0;
-  for (int it = 2; it < 3 + kCordicIterations; ++it) sum += kCordicLutQ13[it];
-  return sum;
-}
-}  // namespace
-
-// Why this shape: cordicAtan2 is the readable specification; this is the same arithmetic without
-// branches, in a form that vectorizes (AVX2 and NEON have per-lane variable shifts; the x86
-// baseline clone stays scalar, as it always was). Identities used, each exact:
-//  * the normalizing shift s = 15 - floor(log2 m), m = max(|x|, |y|) <= 16384, read from the
-//    exponent of float(m) (exact below 2^24); m = 0 is given s = 15 (its output is forced to 0);
-//  * x + negIf(y >> k, sign y) = x + |y >> k| (an arithmetic shift keeps the sign);
-//  * z - negIf(L, sign y) = z - L + (y < 0 ? 2L : 0), with the sum of the L folded into z's start;
-//  * the K multiply (up to 35 bits) is split into two 32-bit products,
-//    floor((256A + B) / 2^17) = floor((A + floor(B / 256)) / 2^9), exact because x >= 0.
-RAVVEN_SIMD_CLONES
-void cordicRow(const int32_t* __restrict ix_q13, const int32_t* __restrict iy_q13, int n,
-               int16_t* __restrict magnitude_q13, int16_t* __restrict theta_q13) {
-  for (int i = 0; i < n; ++i) {
-    const int32_t x_in = ix_q13[i];
-    const int32_t y_in = iy_q13[i];
-    const int32_t m = abs32(x_in) > abs32(y_in) ? abs32(x_in) : abs32(y_in);
-    const float mf = static_cast<float>(m | 1);
-    uint32_t bits;
-    std::memcpy(&bits, &mf, sizeof(bits));
-    int32_t s = (kCordicNormBits - 1 + 127) - static_cast<int32_t>(bits >> 23);
-    s = s < 0 ? 0 : s;  // only outside the row domain (m >= 2^16): no negative shift counts
-    const int32_t x = static_cast<int32_t>(static_cast<uint32_t>(x_in) << s);
-    const int32_t y = static_cast<int32_t>(static_cast<uint32_t>(y_in) << s);
-    const int32_t sy = y >> 31;
-    int32_t xo = abs32(y);
-    int32_t yo = -negIf(x, sy);
-    int32_t z = -negIf(kCordicLutQ13[1], sy) - lutSum();
-    z += (yo >> 31) & (2 * kCordicLutQ13[2]);
-#pragma GCC unroll 10
-    for (int it = 3; it < 3 + kCordicIterations; ++it) {
-      const int sh = it - 3;
-      const int32_t xn = xo + abs32(yo >> sh);
-      const int32_t so = yo >> 31;
-      const int32_t yn = yo - negIf(xo >> sh, so);
-      z += (yn >> 31) & (2 * kCordicLutQ13[it]);
-      xo = xn;
-      yo = yn;
-    }
-    int32_t angle = -z;
-    angle = angle > kQ13Pi ? kQ13Pi : angle;
-    angle = angle < -kQ13Pi ? -kQ13Pi : angle;
-    const int32_t a = (xo >> 8) * kCordicGainQ17;
-    const int32_t b = (xo & 255) * kCordicGainQ17 + (1 << (kCordicGainFracBits - 1));
-    const int32_t mag_scaled = (a + (b >> 8)) >> (kCordicGainFracBits - 8);
-    const int32_t mag = (mag_scaled + ((1 << s) >> 1)) >> s;
-    const bool zero = m == 0;
-    magnitude_q13[i] = static_cast<int16_t>(zero ? 0 : mag);
-    theta_q13[i] = static_cast<int16_t>(zero ? 0 : angle);
-  }
+void cordicRow(const int32_t* ix_q13, const int32_t* iy_q13, int n, int16_t* magnitude_q13, int16_t* theta_q13) {
+  HWY_DYNAMIC_DISPATCH(cordicRowImpl)(ix_q13, iy_q13, n, magnitude_q13, theta_q13);
 }
 
 CordicResult cordicAtan2Unnormalized(int32_t iy_q13, int32_t ix_q13) {
@@ -151,3 +201,4 @@ CordicResult cordicAtan2Unnormalized(int32_t iy_q13, int32_t ix_q13) {
 }
 
 }  // namespace ravven_tag
+#endif  // HWY_ONCE

@@ -9,8 +9,11 @@
 
 #include "ravven_tag/binarize.h"
 #include "ravven_tag/fixed_point.h"
+#include "support/simd_targets.h"
 
 using namespace ravven_tag;
+
+RAVVEN_TEST_EVERY_SIMD_TARGET();  // every test, once per compiled SIMD target
 
 namespace {
 

@@ -10,8 +10,11 @@
 
 #include "ravven_tag/cordic.h"
 #include "ravven_tag/fixed_point.h"
+#include "support/simd_targets.h"
 
 using namespace ravven_tag;
+
+RAVVEN_TEST_EVERY_SIMD_TARGET();  // every test, once per compiled SIMD target
 
 namespace {
 
@@ -121,6 +124,7 @@ TEST(Cordic, AxesAndQuadrants) {
 
 // The whole domain, exhaustively: the acceptance test of the issue.
 TEST(Cordic, ExhaustiveOverGradientDomain) {
+  RAVVEN_NOT_A_KERNEL_TEST();
   const ErrorStats s = sweep(cordicAtan2, kQ13One, kStep);
   const double rms = std::sqrt(s.sum_angle_sq / s.n);
   std::printf(
@@ -183,6 +187,7 @@ TEST(Cordic, RowKernelBitIdenticalOverGradientDomain) {
 
 // Why the normalizing shift exists: the thesis datapath fed the Q13 gradient in directly.
 TEST(Cordic, ThesisDatapathFailsOnSmallGradients) {
+  RAVVEN_NOT_A_KERNEL_TEST();
   const CordicResult faithful = cordicAtan2Unnormalized(1, -2);
   const double e_faithful = angleError(q13ToDouble(faithful.theta_q13), std::atan2(1.0, -2.0));
   const double e_ours = angleError(q13ToDouble(cordicAtan2(1, -2).theta_q13), std::atan2(1.0, -2.0));

@@ -13,8 +13,11 @@
 
 #include "ravven_tag/front_end.h"
 #include "ravven_tag/stage_names.h"
+#include "support/simd_targets.h"
 
 using namespace ravven_tag;
+
+RAVVEN_TEST_EVERY_SIMD_TARGET();  // every test, once per compiled SIMD target
 
 namespace {
 

@@ -7,8 +7,11 @@
 #include "ravven_tag/cordic.h"
 #include "ravven_tag/fixed_point.h"
 #include "ravven_tag/gradient.h"
+#include "support/simd_targets.h"
 
 using namespace ravven_tag;
+
+RAVVEN_TEST_EVERY_SIMD_TARGET();  // every test, once per compiled SIMD target
 
 TEST(Gradient, CentralDifferencesAndCordicPerPixel) {
   std::mt19937 rng(7);

@@ -9,8 +9,11 @@
 
 #include "ravven_tag/fixed_point.h"
 #include "ravven_tag/preprocess.h"
+#include "support/simd_targets.h"
 
 using namespace ravven_tag;
+
+RAVVEN_TEST_EVERY_SIMD_TARGET();  // every test, once per compiled SIMD target
 
 TEST(Preprocess, ShiftAddGrayIsEquation42ExhaustiveOverChannels) {
   // All 2^24 colours in one 4096x4096 sweep would be large; sweep R, G, B with a 1-pixel image row.

@@ -1,17 +1,45 @@
-// Function multi-versioning for the vectorized row kernels of the front end.
+// Explicit SIMD for the row kernels of the front end (stages 1-5), with Google Highway.
 //
-// RAVVEN_SIMD_CLONES before a function definition makes GCC/Clang emit an x86-64-v4 (AVX-512)
-// and an AVX2 clone next to the baseline (SSE2) one and pick between them at load time by the CPU
-// (an ifunc resolver). Measured on an AMD EPYC with AVX-512, one thread: the AVX-512 clones took the
-// front end from 2.2 to 1.45 ms per 752x480 frame over AVX2 alone (CORDIC 0.91 -> 0.56 ms). x86-64
-// only: on ARM (Zynq, Cortex-A9 NEON) and elsewhere it expands to nothing and the one baseline
-// build is used. Either way the arithmetic is the same integer code, so every clone gives the
-// same bits; only the speed differs.
+// Each kernel file (preprocess, gradient, cordic, kirsch, binarize) is compiled once per target
+// Highway attains with this compiler (x86-64: EMU128 as the baseline, SSSE3, SSE4, AVX2, AVX3;
+// ARMv7 / AArch64: NEON and the baseline) and the best target the CPU supports is picked at the
+// first call (runtime dispatch). `-DHWY_COMPILE_ONLY_STATIC` compiles only the target of the
+// compiler flags (-march=...): one build, no dispatch. The kernels use integer operations only,
+// so every target gives the same bits; the kernel tests run once per compiled target
+// (test/support/simd_targets.h). Why Highway and not hand-written intrinsics: one source per
+// kernel for SSE/AVX2/AVX-512/NEON, runtime dispatch included, and a test hook that forces each
+// target.
+//
+// Nothing here holds results; the forced target (forceSimdTarget) is process-wide, as the CPU
+// is, and meant for tests and benchmarks.
 #pragma once
 
-// -DRAVVEN_NO_SIMD_CLONES turns the clones off (one baseline build): for ThreadSanitizer, whose
-// test binaries crash with the ifunc-resolved clones here (test_front_end: SIGSEGV; without the
-// clones it runs clean).
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace ravven_tag {
+
+// One compiled target, e.g. {HWY_AVX2, "AVX2"}.
+struct SimdTarget {
+  int64_t bits = 0;
+  std::string name;
+};
+
+// The targets compiled into this build that the CPU supports, best first (ignores a forced one).
+std::vector<SimdTarget> simdTargets();
+// The target the row kernels use now (a forced one, else the best of simdTargets()).
+SimdTarget currentSimdTarget();
+// Makes the kernels use `name` (case-insensitive: "AVX2", "SSE4", "EMU128", "NEON", ...) until
+// the next call; "" or "best" goes back to the CPU's best. False (and no change) when the target
+// is not in simdTargets().
+bool forceSimdTarget(const std::string& name);
+// The names of simdTargets(), comma-separated (for the benches' reports and error messages).
+std::string simdTargetList();
+
+}  // namespace ravven_tag
+
+// (transitional) GCC target clones for the kernels not yet written with Highway.
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(RAVVEN_NO_SIMD_CLONES)
 #define RAVVEN_SIMD_CLONES __attribute__((target_clones("arch=x86-64-v4", "avx2", "default")))
 #else
