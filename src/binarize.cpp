@@ -13,6 +13,9 @@
 #include "ravven_tag/binarize.h"
 #include "ravven_tag/fixed_point.h"
 #include "ravven_tag/parallel.h"
+#if HWY_ARCH_X86_64
+#include "src/kernels_sse2.h"
+#endif
 
 #ifndef RAVVEN_BINARIZE_ROW_TYPES_
 #define RAVVEN_BINARIZE_ROW_TYPES_
@@ -185,6 +188,21 @@ HWY_INLINE void thresholdLanes(const uint16_t* k0, const uint16_t* k1, const uin
   for (int d = 0; d < kNumDirections; ++d)
     for (int i = 0; i < rest; ++i) dst[d][x + i] = bo[d][i];
 }
+#elif HWY_ARCH_X86_64
+// Highway's x86 baseline is one lane wide: the SSE2 kernel (kernels_sse2.h) does the groups of 8,
+// the plain form the rest.
+template <int kStride, bool kCodes>
+HWY_INLINE void thresholdLanes(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, const uint16_t* k3,
+                               const int16_t* m, const int16_t* th, int n, const RowThresholds& t, int16_t t_mag,
+                               const CodeParams& p, uint8_t* o0, uint8_t* o1, uint8_t* o2, uint8_t* o3) {
+  const uint16_t* k[kNumDirections] = {k0, k1, k2, k3};
+  uint8_t* o[kNumDirections] = {o0, o1, o2, o3};
+  const int x = sse2::thresholdRow<kStride, kCodes>(k, m, th, n, t.lo, t.hi, t_mag, p.side, p.gate, p.split, o);
+  RowThresholds rest = t;
+  for (int d = 0; d < kNumDirections; ++d) rest.lo[d] += x * kStride;
+  binarize_detail::thresholdPixels<kStride, kCodes>(k0 + x, k1 + x, k2 + x, k3 + x, m + x, kCodes ? th + x : th, n - x,
+                                                    rest, t_mag, p, o0 + x, o1 + x, o2 + x, o3 + x);
+}
 #endif  // HWY_TARGET != HWY_SCALAR
 
 // with_codes: the codes of `p` applied (theta's row `th` read); otherwise th may be null.
@@ -192,7 +210,7 @@ void thresholdRowImpl(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2
                       const int16_t* m, const int16_t* th, int n, const RowThresholds& t, bool per_pixel,
                       int16_t t_mag, const CodeParams& p, bool with_codes, uint8_t* o0, uint8_t* o1, uint8_t* o2,
                       uint8_t* o3) {
-#if HWY_TARGET == HWY_SCALAR
+#if HWY_TARGET == HWY_SCALAR && !HWY_ARCH_X86_64
   using binarize_detail::thresholdPixels;
 #else
 #define thresholdPixels thresholdLanes
@@ -240,6 +258,38 @@ namespace {
 
 using binarize_detail::CodeParams;
 using binarize_detail::RowThresholds;
+
+// Unsigned 128-bit arithmetic for the variance, as two 64-bit halves: 32-bit targets (ARMv7)
+// have no __int128. Exact, like the __int128 form it replaced (test_binarize compares it with a
+// double-precision variance; the front-end dumps are the same bit for bit).
+struct U128 {
+  uint64_t hi, lo;
+};
+U128 mul64(uint64_t a, uint64_t b) {
+  const uint64_t a0 = a & 0xFFFFFFFFu, a1 = a >> 32, b0 = b & 0xFFFFFFFFu, b1 = b >> 32;
+  const uint64_t p00 = a0 * b0, p01 = a0 * b1, p10 = a1 * b0, p11 = a1 * b1;
+  const uint64_t mid = (p00 >> 32) + (p01 & 0xFFFFFFFFu) + (p10 & 0xFFFFFFFFu);
+  return {p11 + (p01 >> 32) + (p10 >> 32) + (mid >> 32), (mid << 32) | (p00 & 0xFFFFFFFFu)};
+}
+U128 sub128(U128 a, U128 b) { return {a.hi - b.hi - (a.lo < b.lo ? 1 : 0), a.lo - b.lo}; }
+// floor(v / d) for d < 2^63 when the quotient fits 64 bits: restoring long division.
+uint64_t div128(U128 v, uint64_t d) {
+  uint64_t r = 0, q = 0;
+  for (int i = 127; i >= 0; --i) {
+    r = (r << 1) | (((i >= 64 ? v.hi >> (i - 64) : v.lo >> i)) & 1u);
+    if (r >= d) {
+      r -= d;
+      if (i < 64) q |= uint64_t{1} << i;
+    }
+  }
+  return q;
+}
+// 256 (n sumsq - sum^2) / n^2, floored (n sumsq >= sum^2 for real sums).
+uint64_t varianceQ8(uint64_t n, uint64_t sum, uint64_t sumsq) {
+  const U128 num = sub128(mul64(n, sumsq), mul64(sum, sum));
+  const U128 num256 = {(num.hi << 8) | (num.lo >> 56), num.lo << 8};
+  return div128(num256, n * n);
+}
 
 uint64_t isqrt64(uint64_t v) {
   // Bitwise square root (restoring), as a shift-and-add hardware block would do it.
@@ -357,10 +407,7 @@ FrameStatistics statisticsFromSums(const KirschSums& sums, int w, int h, ImageVi
     DirectionStatistics& s = stats.direction[d];
     s.mean_q4 = static_cast<uint32_t>((sum * 16 + n / 2) / n);
     // 256 var = 256 (n sumsq - sum^2) / n^2, exact in 128-bit arithmetic.
-    const unsigned __int128 num = static_cast<unsigned __int128>(n) * sumsq -
-                                  static_cast<unsigned __int128>(sum) * sum;
-    const unsigned __int128 var_q8 = (num * 256) / (static_cast<unsigned __int128>(n) * n);
-    s.sigma_q4 = static_cast<uint32_t>(isqrt64(static_cast<uint64_t>(var_q8)));
+    s.sigma_q4 = static_cast<uint32_t>(isqrt64(varianceQ8(n, sum, sumsq)));
   }
   stats.valid = true;
   if (!gray.empty() && gray.width == w && gray.height == h) tileWhites(gray, &stats);

@@ -9,6 +9,9 @@
 
 #include "ravven_tag/cordic.h"
 #include "ravven_tag/fixed_point.h"
+#if HWY_ARCH_X86_64
+#include "src/kernels_sse2.h"
+#endif
 
 #ifndef RAVVEN_CORDIC_CONSTANTS_
 #define RAVVEN_CORDIC_CONSTANTS_
@@ -84,6 +87,10 @@ void cordicRowImpl(const int32_t* HWY_RESTRICT ix_q13, const int32_t* HWY_RESTRI
   const int lanes = static_cast<int>(hn::Lanes(d));
   using V = hn::Vec<decltype(d)>;
   int i = 0;
+#if HWY_TARGET == HWY_SCALAR && HWY_ARCH_X86_64
+  // Highway's x86 baseline is one lane wide: the SSE2 kernel (kernels_sse2.h) does the groups of 4.
+  i = sse2::cordicRow(ix_q13, iy_q13, n, magnitude_q13, theta_q13, cordic_detail::lutSum());
+#endif
   for (; i + lanes <= n; i += lanes) {
     V mag, angle;
     cordicLanes(d, hn::LoadU(d, ix_q13 + i), hn::LoadU(d, iy_q13 + i), &mag, &angle);

@@ -29,6 +29,14 @@ std::string upper(std::string s) {
   for (char& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
   return s;
 }
+// Highway's names, but its x86-64 baseline (HWY_SCALAR) is named for what runs there: the SSE2
+// kernels of kernels_sse2.h and the plain loops, which GCC vectorizes for SSE2.
+std::string targetName(int64_t bit) {
+#if HWY_ARCH_X86_64
+  if (bit == HWY_SCALAR) return "SSE2";
+#endif
+  return hwy::TargetName(bit);
+}
 // The CPU's own targets. hwy::SupportedTargets() answers with the forced set while one is forced,
 // so this is read before the first force (simdTargets() is called by forceSimdTarget first).
 int64_t cpuTargets() {
@@ -43,14 +51,14 @@ std::vector<SimdTarget> simdTargets() {
   // bit is a better target.
   for (int64_t t = HWY_TARGETS & cpuTargets(); t != 0; t &= t - 1) {
     const int64_t bit = t & -t;
-    out.push_back({bit, hwy::TargetName(bit)});
+    out.push_back({bit, targetName(bit)});
   }
   return out;
 }
 
 SimdTarget currentSimdTarget() {
   const int64_t bit = HWY_DYNAMIC_DISPATCH(compiledTarget)();
-  return {bit, hwy::TargetName(bit)};
+  return {bit, targetName(bit)};
 }
 
 bool forceSimdTarget(const std::string& name) {
@@ -61,7 +69,7 @@ bool forceSimdTarget(const std::string& name) {
     return true;
   }
   for (const SimdTarget& t : targets) {
-    if (upper(t.name) == want) {
+    if (upper(t.name) == want || upper(hwy::TargetName(t.bits)) == want) {
       hwy::SetSupportedTargetsForTest(t.bits);
       return true;
     }

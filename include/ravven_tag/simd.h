@@ -1,9 +1,11 @@
 // Explicit SIMD for the row kernels of the front end (stages 1-5), with Google Highway.
 //
 // Each kernel file (preprocess, gradient, cordic, kirsch, binarize) is compiled once per target
-// Highway attains with this compiler (x86-64: EMU128 as the baseline, SSSE3, SSE4, AVX2, AVX3;
-// ARMv7 / AArch64: NEON and the baseline) and the best target the CPU supports is picked at the
-// first call (runtime dispatch). `-DHWY_COMPILE_ONLY_STATIC` compiles only the target of the
+// Highway attains with this compiler (x86-64: SSSE3, SSE4, AVX2, AVX3 and the baseline; ARMv7 /
+// AArch64: NEON and the baseline) and the best target the CPU supports is picked at the first
+// call (runtime dispatch). The baseline is Highway's HWY_SCALAR; on x86-64 it is reported as
+// "SSE2", because there the two heaviest kernels are hand-written SSE2 (src/kernels_sse2.h: Highway
+// 1.0.3 has no SSE2 target) and the plain loops vectorize for SSE2. `-DHWY_COMPILE_ONLY_STATIC` compiles only the target of the
 // compiler flags (-march=...): one build, no dispatch. The kernels use integer operations only,
 // so every target gives the same bits; the kernel tests run once per compiled target
 // (test/support/simd_targets.h). Why Highway and not hand-written intrinsics: one source per
@@ -30,7 +32,7 @@ struct SimdTarget {
 std::vector<SimdTarget> simdTargets();
 // The target the row kernels use now (a forced one, else the best of simdTargets()).
 SimdTarget currentSimdTarget();
-// Makes the kernels use `name` (case-insensitive: "AVX2", "SSE4", "EMU128", "NEON", ...) until
+// Makes the kernels use `name` (case-insensitive: "AVX2", "SSE4", "SSE2", "NEON", "SCALAR", ...) until
 // the next call; "" or "best" goes back to the CPU's best. False (and no change) when the target
 // is not in simdTargets().
 bool forceSimdTarget(const std::string& name);
