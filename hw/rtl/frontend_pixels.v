@@ -11,6 +11,8 @@
 module frontend_pixels (
   input  wire        clk,
   input  wire        rst,
+  input  wire        enable,        // 0: frames are taken and dropped (CONTROL bit 0)
+  input  wire        stats_reset,   // forget the statistics (before the frame's setup)
   // frame size and options, latched at the frame's start
   input  wire [11:0] cfg_width_m1,
   input  wire [11:0] cfg_height_m1,
@@ -24,7 +26,8 @@ module frontend_pixels (
   input  wire [8:0]  cfg_shadow_floor,
   input  wire [8:0]  cfg_contrast_floor,
   input  wire        cfg_symmetric,
-  output wire        frame_start,   // options latched (one clock)
+  output wire        frame_sof,     // a frame's tuser pixel is seen: options are latched next clock
+  output wire        frame_start,   // options latched, statistics engine started (one clock)
   output reg         frame_done,    // the frame's last word entered the output FIFO (one clock)
   output reg  [31:0] dropped_pixels,
   // video in
@@ -44,8 +47,8 @@ module frontend_pixels (
   output wire [15:0] m_axis_mag,
   input  wire [15:0] seg_field      // the segment field of the word written now
 );
-  localparam S_IDLE = 2'd0, S_SETUP = 2'd1, S_RUN = 2'd2, S_FLUSH = 2'd3;
-  reg [1:0] state;
+  localparam S_IDLE = 3'd0, S_SETUP = 3'd1, S_RUN = 3'd2, S_FLUSH = 3'd3, S_LATCH = 3'd4, S_DROP = 3'd5;
+  reg [2:0] state;
   reg [11:0] wm1, hm1;
   reg        rgb, bt601, symmetric;
   reg [15:0] k_lo, k_hi;
@@ -59,7 +62,8 @@ module frontend_pixels (
   wire       setup_done;
   wire       fifo_full;
 
-  assign s_axis_tready = (state == S_RUN) ? !fifo_full : (state == S_IDLE && !s_axis_tuser);
+  assign s_axis_tready = (state == S_RUN) ? !fifo_full : ((state == S_IDLE || state == S_DROP) && !s_axis_tuser);
+  assign frame_sof = state == S_IDLE && s_axis_tvalid && s_axis_tuser;
   wire take = (state == S_RUN) && s_axis_tvalid && !fifo_full;
   wire ce = take || (state == S_FLUSH && !fifo_full);
   wire in_first = take && first_pending;
@@ -76,7 +80,13 @@ module frontend_pixels (
       case (state)
         S_IDLE: begin
           if (s_axis_tvalid && !s_axis_tuser) dropped_pixels <= dropped_pixels + 32'd1;
-          if (s_axis_tvalid && s_axis_tuser) begin
+          if (s_axis_tvalid && s_axis_tuser) state <= S_LATCH;
+        end
+        S_LATCH: begin
+          // the register page latched its options on frame_sof; take them now
+          if (!enable) begin
+            state <= S_DROP;
+          end else begin
             wm1 <= cfg_width_m1; hm1 <= cfg_height_m1; rgb <= cfg_rgb; bt601 <= cfg_bt601;
             k_lo <= cfg_k_lo; k_hi <= cfg_k_hi; t_mag <= cfg_t_mag; split <= cfg_split;
             gate <= cfg_gate; sfloor <= cfg_shadow_floor; cfloor <= cfg_contrast_floor;
@@ -84,6 +94,10 @@ module frontend_pixels (
             setup_go <= 1'b1;
             state <= S_SETUP;
           end
+        end
+        S_DROP: begin
+          // a disabled device takes the frame's pixels and writes nothing, up to the next tuser
+          if (s_axis_tvalid && s_axis_tuser) state <= S_IDLE;
         end
         S_SETUP: begin
           cx <= 12'd0;
@@ -103,12 +117,13 @@ module frontend_pixels (
             end
           end
         end
-        default: begin
+        S_FLUSH: begin
           if (last_word) begin
             state <= S_IDLE;
             frame_done <= 1'b1;
           end
         end
+        default: state <= S_IDLE;
       endcase
     end
   end
@@ -150,7 +165,7 @@ module frontend_pixels (
   wire [47:0] b_kirsch;
   wire [15:0] b_theta, b_mag;
   binarize u_binarize (
-    .clk(clk), .rst(rst), .width_m1(wm1), .height_m1(hm1), .cfg_k_lo(k_lo), .cfg_k_hi(k_hi),
+    .clk(clk), .rst(rst || stats_reset), .width_m1(wm1), .height_m1(hm1), .cfg_k_lo(k_lo), .cfg_k_hi(k_hi),
     .cfg_t_mag(t_mag), .cfg_split(split), .cfg_gate(gate), .cfg_shadow_floor(sfloor),
     .cfg_contrast_floor(cfloor), .setup_go(setup_go), .setup_done(setup_done),
     .frame_end(frame_done), .ce(ce), .g_first(g_first), .g_pixel(g_pixel),

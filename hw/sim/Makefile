@@ -1,41 +1,58 @@
-# Verilator testbenches of hw/rtl against the C++ golden model (the core library of src/).
+# Verilator testbenches of hw/rtl against the C++ golden model (ravven_tag_core of this checkout,
+# built with CMake, -DRAVVEN_CORE_ONLY=ON).
 #   make -C hw/sim            build and run the CI slice
-#   make -C hw/sim FULL=1     the full frame set
-# BUILD: where objects go (default .ws/rtl of the checkout); CORE: the checkout whose src/ and
-# include/ give the golden model (default this one).
+#   make -C hw/sim FULL=1     the full frame set (the largest sizes too)
+# BUILD: where objects go (default .ws/rtl of the checkout); JUNIT: a JUnit XML to write.
 ROOT   := $(abspath $(dir $(lastword $(MAKEFILE_LIST)))/../..)
 BUILD  ?= $(ROOT)/.ws/rtl
-CORE   ?= $(ROOT)
 RTL    := $(wildcard $(ROOT)/hw/rtl/*.v)
-CXX    ?= g++
 JOBS   ?= 2
-CORE_SRCS := $(wildcard $(CORE)/src/*.cpp)
-CORE_OBJS := $(patsubst $(CORE)/src/%.cpp,$(BUILD)/core/%.o,$(CORE_SRCS))
+JUNIT  ?=
+CORE_LIB := $(BUILD)/core/libravven_tag_core.a
 OPENCV_CFLAGS := $(shell pkg-config --cflags opencv4 2>/dev/null)
-OPENCV_LIBS   := $(shell pkg-config --libs-only-L opencv4 2>/dev/null) $(if $(OPENCV_CFLAGS),-lopencv_imgcodecs -lopencv_imgproc -lopencv_core)
+OPENCV_LIBS   := $(if $(OPENCV_CFLAGS),$(shell pkg-config --libs-only-L opencv4) -lopencv_imgcodecs -lopencv_imgproc -lopencv_core)
 OPENCV_DEF    := $(if $(OPENCV_CFLAGS),-DRVT_WITH_OPENCV)
 PEER   ?= $(ROOT)/../shared/peer-data
-IMAGES := $(wildcard $(PEER)/apriltag-test/*.jpg $(PEER)/visp-apriltag/*.png)
-TB_ARGS ?= $(if $(FULL),--full) $(if $(IMAGES),--images $(IMAGES))
+IMAGES ?= $(wildcard $(PEER)/apriltag-test/*.jpg $(PEER)/visp-apriltag/*.png)
+TB_ARGS ?= $(if $(FULL),--full) $(if $(JUNIT),--junit $(JUNIT)) $(if $(strip $(IMAGES)),--images $(IMAGES))
+VFLAGS := --cc --exe --build -j $(JOBS) -O3 --x-assign fast --x-initial fast \
+  -Wno-WIDTH -Wno-UNUSED -Wno-DECLFILENAME
 
-.PHONY: all run clean
+.PHONY: all run core clean
 all: run
 
-$(BUILD)/core/%.o: $(CORE)/src/%.cpp
-	@mkdir -p $(dir $@)
-	$(CXX) -std=c++17 -O2 -I$(CORE)/include -c $< -o $@
+# The golden model: the core library as the package builds it (Highway kernels included).
+core:
+	@cmake -S $(ROOT) -B $(BUILD)/core -DRAVVEN_CORE_ONLY=ON -DCMAKE_BUILD_TYPE=Release > $(BUILD)/core.configure.log 2>&1 \
+	  || { cat $(BUILD)/core.configure.log; exit 1; }
+	@cmake --build $(BUILD)/core -j$(JOBS) --target ravven_tag_core > $(BUILD)/core.build.log 2>&1 \
+	  || { tail -40 $(BUILD)/core.build.log; exit 1; }
 
-$(BUILD)/libcore.a: $(CORE_OBJS)
-	ar rcs $@ $^
+$(BUILD)/tb_frontend_pixels/Vfrontend_pixels: $(RTL) tb_frontend_pixels.cpp core
+	@mkdir -p $(BUILD)
+	@verilator $(VFLAGS) --top-module frontend_pixels -Mdir $(BUILD)/tb_frontend_pixels \
+	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include $(OPENCV_CFLAGS) $(OPENCV_DEF)" \
+	  -LDFLAGS "$(CORE_LIB) -lhwy $(OPENCV_LIBS) -lpthread" \
+	  $(RTL) $(abspath tb_frontend_pixels.cpp) -o Vfrontend_pixels > $(BUILD)/tb_frontend_pixels.build.log 2>&1 \
+	  || { tail -40 $(BUILD)/tb_frontend_pixels.build.log; exit 1; }
 
-$(BUILD)/tb_frontend_pixels/Vfrontend_pixels: $(RTL) tb_frontend_pixels.cpp $(BUILD)/libcore.a
-	verilator --cc --exe --build -j $(JOBS) -O3 --x-assign fast --x-initial fast \
-	  -Wno-WIDTH -Wno-UNUSED -Wno-DECLFILENAME --top-module frontend_pixels \
-	  -Mdir $(BUILD)/tb_frontend_pixels -CFLAGS "-std=c++17 -O2 -I$(CORE)/include $(OPENCV_CFLAGS) $(OPENCV_DEF)" \
-	  -LDFLAGS "$(BUILD)/libcore.a $(OPENCV_LIBS) -lpthread" \
-	  $(RTL) $(abspath tb_frontend_pixels.cpp) -o Vfrontend_pixels
+# The top at one layout (64 x 48, 3 buffers): the register page and the words.
+TOP_W := 64
+TOP_H := 48
+TOP_N := 3
+$(BUILD)/tb_ravven_frontend/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp core
+	@mkdir -p $(BUILD)
+	@verilator $(VFLAGS) --top-module ravven_frontend -Mdir $(BUILD)/tb_ravven_frontend \
+	  -GWIDTH=$(TOP_W) -GHEIGHT=$(TOP_H) -GNUM_BUFFERS=$(TOP_N) -GSTRIDE_BYTES=$$(( $(TOP_W) * 8 )) \
+	  -GBUFFER_BYTES=$$(( $(TOP_W) * $(TOP_H) * 8 )) \
+	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include -DTB_WIDTH=$(TOP_W) -DTB_HEIGHT=$(TOP_H) -DTB_BUFFERS=$(TOP_N)" \
+	  -LDFLAGS "$(CORE_LIB) -lhwy -lpthread" \
+	  $(RTL) $(abspath tb_ravven_frontend.cpp) -o Vravven_frontend > $(BUILD)/tb_ravven_frontend.build.log 2>&1 \
+	  || { tail -40 $(BUILD)/tb_ravven_frontend.build.log; exit 1; }
 
-run: $(BUILD)/tb_frontend_pixels/Vfrontend_pixels
+# Both testbenches; the second one's JUnit beside the first's.
+run: $(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(BUILD)/tb_ravven_frontend/Vravven_frontend
+	$(BUILD)/tb_ravven_frontend/Vravven_frontend $(if $(JUNIT),--junit $(basename $(JUNIT))_top.xml)
 	$(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(TB_ARGS)
 
 clean:

@@ -163,6 +163,8 @@ struct Dut {
     top->cfg_contrast_floor = s.o.binarize.contrast_floor_q8;
     top->cfg_symmetric = s.o.kirsch.symmetric;
     top->seg_field = 0xFFFF;
+    top->enable = 1;
+    top->stats_reset = 0;
   }
 };
 
@@ -223,7 +225,11 @@ bool runFrame(Dut& dut, const Frame& f, double p_in, double p_out, std::mt19937&
   return true;
 }
 
+long long g_set_pixels = 0;  // set plane pixels seen (all planes), to show the codes are exercised
+
 int compareFrame(const Frame& f, const FrontEndFrame& m, const std::vector<Out>& out) {
+  for (const Out& o : out)
+    for (int d = 0; d < 4; ++d) g_set_pixels += ((o.codes >> (2 * d)) & 3) != 0;
   int bad = 0;
   if (std::getenv("RVT_DUMP")) {
     for (int y = 0; y < f.h; ++y) {
@@ -279,9 +285,11 @@ std::vector<OptionSet> optionSets() {
 int main(int argc, char** argv) {
   bool full = false;
   uint32_t seed = 1;
+  std::string junit;
   std::vector<std::string> images;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--full")) full = true;
+    else if (!std::strcmp(argv[i], "--junit") && i + 1 < argc) junit = argv[++i];
     else if (!std::strcmp(argv[i], "--seed") && i + 1 < argc) seed = static_cast<uint32_t>(std::atoi(argv[++i]));
     else if (!std::strcmp(argv[i], "--images")) { while (i + 1 < argc && argv[i + 1][0] != '-') images.push_back(argv[++i]); }
   }
@@ -289,6 +297,7 @@ int main(int argc, char** argv) {
   struct Seq { std::vector<Frame> frames; double p_in, p_out; };
   const std::vector<OptionSet> sets = optionSets();
   int frames_total = 0, frames_bad = 0;
+  std::string cases;
   long long words = 0;
   Dut dut;
   for (std::size_t si = 0; si < sets.size(); ++si) {
@@ -341,6 +350,7 @@ int main(int argc, char** argv) {
     }
 #endif
     int set_bad = 0, set_frames = 0;
+    g_set_pixels = 0;
     for (const Seq& q : seqs) {
       dut.reset();
       FrontEnd model(s.o);
@@ -359,11 +369,24 @@ int main(int argc, char** argv) {
         if (bad != 0) ++set_bad;
       }
     }
-    std::printf("option set %zu (%s): %d frames, %d with differences\n", si, s.name.c_str(), set_frames, set_bad);
+    std::printf("option set %zu (%s): %d frames, %d with differences (%lld set plane pixels)\n", si, s.name.c_str(),
+                set_frames, set_bad, g_set_pixels);
+    std::fflush(stdout);
+    cases += "  <testcase classname=\"rtl.frontend_pixels\" name=\"option_set_" + std::to_string(si) + "\">";
+    if (set_bad) cases += "<failure message=\"" + std::to_string(set_bad) + " frames differ\"/>";
+    cases += "</testcase>\n";
     frames_total += set_frames;
     frames_bad += set_bad;
   }
   std::printf("tb_frontend_pixels: %d frames x words compared (%lld words, %llu clocks), %d frames differ: %s\n",
               frames_total, words, static_cast<unsigned long long>(dut.cycles), frames_bad, frames_bad ? "FAIL" : "PASS");
+  if (!junit.empty()) {
+    FILE* j = std::fopen(junit.c_str(), "w");
+    if (j) {
+      std::fprintf(j, "<?xml version=\"1.0\"?>\n<testsuite name=\"rtl\" tests=\"%zu\">\n%s</testsuite>\n", sets.size(),
+                   cases.c_str());
+      std::fclose(j);
+    }
+  }
   return frames_bad ? 1 : 0;
 }

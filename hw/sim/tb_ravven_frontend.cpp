@@ -1,0 +1,293 @@
+// Verilator testbench of the top (hw/rtl/ravven_frontend.v): the register page through AXI4-Lite
+// as FpgaFrontend drives it (configure, CONFIG_COMMIT, enable, the publication protocol), with the
+// frames' words compared with the golden model (FrontEnd, previous-frame statistics) under random
+// input gaps and output back-pressure. Checks: ID / VERSION / CAPABILITIES / layout; options
+// latched at the frame start only when CONFIG_COMMIT changed; a refused set (k_hi < k_lo, a gate
+// above pi/2, current-frame statistics without the capability, a floor of 0) sets ERROR_FLAGS bit
+// 2 and keeps the old options; ERROR_CLEAR; CONTROL reset (statistics forgotten); a disabled
+// device publishes nothing; FRAME_COUNTER, LAST_INDEX, BUFFER_FRAME[i], the interrupt.
+// Built with -GWIDTH=... -GHEIGHT=... (hw/sim/Makefile).
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "Vravven_frontend.h"
+#include "verilated.h"
+
+#include "ravven_tag/fpga/register_map.h"
+#include "ravven_tag/front_end.h"
+
+using namespace ravven_tag;
+using namespace ravven_tag::fpga;
+
+#ifndef TB_WIDTH
+#define TB_WIDTH 64
+#endif
+#ifndef TB_HEIGHT
+#define TB_HEIGHT 48
+#endif
+#ifndef TB_BUFFERS
+#define TB_BUFFERS 3
+#endif
+
+namespace {
+
+int g_fail = 0;
+#define CHECK(cond, ...)                    \
+  do {                                      \
+    if (!(cond)) {                          \
+      std::printf("  FAIL %s: ", #cond);    \
+      std::printf(__VA_ARGS__);             \
+      std::printf("\n");                    \
+      ++g_fail;                             \
+    }                                       \
+  } while (0)
+
+struct Tb {
+  std::unique_ptr<VerilatedContext> ctx{new VerilatedContext};
+  std::unique_ptr<Vravven_frontend> t{new Vravven_frontend(ctx.get())};
+  std::mt19937 rng{7};
+  int irqs = 0;
+  void tick() {
+    t->aclk = 1;
+    t->eval();
+    if (t->irq) ++irqs;
+    t->aclk = 0;
+    t->eval();
+  }
+  void reset() {
+    t->aresetn = 0;
+    t->s_axis_video_tvalid = 0;
+    t->m_axis_tready = 1;
+    t->s_axil_awvalid = t->s_axil_wvalid = t->s_axil_arvalid = 0;
+    t->s_axil_bready = t->s_axil_rready = 1;
+    for (int i = 0; i < 5; ++i) tick();
+    t->aresetn = 1;
+    tick();
+  }
+  void write(uint32_t addr, uint32_t value) {
+    t->s_axil_awaddr = addr;
+    t->s_axil_wdata = value;
+    t->s_axil_wstrb = 0xF;
+    t->s_axil_awvalid = 1;
+    t->s_axil_wvalid = 1;
+    bool aw = false, w = false;
+    for (int i = 0; i < 100 && !(aw && w); ++i) {
+      t->eval();
+      const bool a = t->s_axil_awready, b = t->s_axil_wready;
+      tick();
+      if (a) { aw = true; t->s_axil_awvalid = 0; }
+      if (b) { w = true; t->s_axil_wvalid = 0; }
+    }
+    for (int i = 0; i < 100; ++i) {
+      t->eval();
+      const bool done = t->s_axil_bvalid;
+      tick();
+      if (done) break;
+    }
+  }
+  uint32_t read(uint32_t addr) {
+    t->s_axil_araddr = addr;
+    t->s_axil_arvalid = 1;
+    uint32_t v = 0xDEADBEEF;
+    for (int i = 0; i < 100; ++i) {
+      t->eval();
+      const bool a = t->s_axil_arready, r = t->s_axil_rvalid;
+      if (r) v = t->s_axil_rdata;
+      tick();
+      if (a) t->s_axil_arvalid = 0;
+      if (r) break;
+    }
+    return v;
+  }
+  // One frame through the video stream; returns the words.
+  bool frame(const std::vector<uint8_t>& img, double p_in, double p_out, std::vector<uint64_t>* words,
+             std::vector<uint8_t>* codes) {
+    const std::size_t n = img.size();
+    words->clear();
+    codes->clear();
+    std::uniform_real_distribution<double> u(0, 1);
+    std::size_t next = 0;
+    bool offering = false;
+    int idle = 0;
+    // a disabled device takes the pixels and writes nothing: stop when all were taken
+    while (words->size() < n) {
+      if (!offering && next < n && u(rng) < p_in) offering = true;
+      t->s_axis_video_tvalid = offering;
+      t->s_axis_video_tdata = offering ? img[next] : 0;
+      t->s_axis_video_tuser = next == 0;
+      t->s_axis_video_tlast = next % TB_WIDTH == TB_WIDTH - 1;
+      t->m_axis_tready = u(rng) < p_out;
+      t->eval();
+      const bool in = offering && t->s_axis_video_tready;
+      if (t->m_axis_tvalid && t->m_axis_tready) {
+        words->push_back(t->m_axis_tdata);
+        codes->push_back(t->dbg_codes);
+        idle = 0;
+      } else if (++idle > 20000) {
+        break;
+      }
+      tick();
+      if (in) { ++next; offering = false; }
+    }
+    t->s_axis_video_tvalid = 0;
+    // let the publication happen
+    for (int i = 0; i < 50; ++i) tick();
+    return words->size() == n;
+  }
+};
+
+std::vector<uint8_t> scene(std::mt19937& rng) {
+  std::vector<uint8_t> g(TB_WIDTH * TB_HEIGHT);
+  const int bx = static_cast<int>(rng() % (TB_WIDTH / 2)), by = static_cast<int>(rng() % (TB_HEIGHT / 2));
+  for (int y = 0; y < TB_HEIGHT; ++y)
+    for (int x = 0; x < TB_WIDTH; ++x) {
+      int v = 150 + static_cast<int>(rng() % 9);
+      if (x >= bx && x < bx + 20 && y >= by && y < by + 16) v = 30 + static_cast<int>(rng() % 9);
+      if (x >= bx + 6 && x < bx + 12 && y >= by + 5 && y < by + 10) v = 200;
+      g[y * TB_WIDTH + x] = static_cast<uint8_t>(v);
+    }
+  return g;
+}
+
+void writeOptions(Tb& tb, const FrontEndOptions& o) {
+  FrontEndRegisters r;
+  const Status st = frontEndRegistersFromOptions(o, &r);
+  if (!st.ok()) { std::printf("bad options: %s\n", st.toString().c_str()); std::exit(2); }
+  for (const FrontEndRegisterField& f : kFrontEndRegisterFields) tb.write(f.offset, r.*(f.field));
+}
+
+int compare(const std::vector<uint8_t>& img, FrontEnd& model, const std::vector<uint64_t>& words,
+            const std::vector<uint8_t>& codes) {
+  FrontEndFrame f;
+  model.process(ImageView<const uint8_t>(img.data(), TB_WIDTH, TB_HEIGHT, TB_WIDTH), PixelFormat::kMono8, &f);
+  int bad = 0;
+  for (int y = 0; y < TB_HEIGHT; ++y)
+    for (int x = 0; x < TB_WIDTH; ++x) {
+      uint64_t w = uint64_t{f.gray.at(x, y)} << 56 | uint64_t{0xFFFF} << 8;
+      for (int d = 0; d < 4; ++d) w |= uint64_t{static_cast<uint8_t>(std::min(255, f.kirsch[d].at(x, y) >> 4))} << (48 - 8 * d);
+      uint8_t c = 0;
+      for (int d = 0; d < 4; ++d) c |= static_cast<uint8_t>(f.binary[d].at(x, y) << (2 * d));
+      const std::size_t i = static_cast<std::size_t>(y) * TB_WIDTH + x;
+      if (i >= words.size() || words[i] != w || codes[i] != c) ++bad;
+    }
+  return bad;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string junit;
+  for (int i = 1; i < argc; ++i)
+    if (std::string(argv[i]) == "--junit" && i + 1 < argc) junit = argv[++i];
+  Tb tb;
+  tb.reset();
+  std::mt19937 rng(3);
+  CHECK(tb.read(kRegId) == kDeviceId, "ID %08x", tb.read(kRegId));
+  CHECK(versionMajor(tb.read(kRegVersion)) == kVersionMajor, "VERSION %08x", tb.read(kRegVersion));
+  CHECK(tb.read(kRegVersion) == kVersionWord, "VERSION minor");
+  CHECK(tb.read(kRegCapabilities) == (kCapBt601 | kCapInterrupt), "CAPABILITIES %08x", tb.read(kRegCapabilities));
+  CHECK(tb.read(kRegWidth) == TB_WIDTH && tb.read(kRegHeight) == TB_HEIGHT, "layout");
+  CHECK(tb.read(kRegNumBuffers) == TB_BUFFERS, "NUM_BUFFERS");
+  CHECK(tb.read(kRegFrameCounter) == 0 && tb.read(kRegLastIndex) == kNoBuffer, "before the first frame");
+  CHECK(tb.read(kRegLabelCapacity) == 2048 && tb.read(kRegSegmentCapacity) == 2048, "capacities");
+  CHECK(tb.read(0x0FC) == 0 && tb.read(0x400) == 0, "unlisted offsets read 0");
+
+  FrontEndOptions opts = deviceResetOptions();
+  opts.keep_kirsch = true;
+  FrontEnd model(opts);
+  std::vector<uint64_t> words;
+  std::vector<uint8_t> codes;
+  int frames = 0, frames_bad = 0;
+  uint32_t counter = 0, commit = 0;
+  auto run = [&](const char* what, bool expect_written, double p_in, double p_out) {
+    const std::vector<uint8_t> img = scene(rng);
+    const uint32_t fc0 = tb.read(kRegFrameCounter);
+    const int irq0 = tb.irqs;
+    const bool got = tb.frame(img, p_in, p_out, &words, &codes);
+    if (!expect_written) {
+      CHECK(!got && words.empty(), "%s: a disabled device wrote %zu words", what, words.size());
+      CHECK(tb.read(kRegFrameCounter) == fc0, "%s: FRAME_COUNTER moved", what);
+      return;
+    }
+    model.setOptions(opts);
+    const int bad = got ? compare(img, model, words, codes) : -1;
+    ++frames;
+    if (bad) { ++frames_bad; std::printf("  FAIL %s: %d pixels differ\n", what, bad); ++g_fail; }
+    ++counter;
+    const uint32_t idx = tb.read(kRegLastIndex);
+    CHECK(tb.read(kRegFrameCounter) == counter, "%s: FRAME_COUNTER %u, want %u", what, tb.read(kRegFrameCounter), counter);
+    CHECK(idx == (counter - 1) % TB_BUFFERS, "%s: LAST_INDEX %u", what, idx);
+    CHECK(tb.read(regBufferFrame(static_cast<int>(idx))) == counter, "%s: BUFFER_FRAME", what);
+    CHECK(tb.read(regBufferStampLo(static_cast<int>(idx))) != 0, "%s: stamp", what);
+    CHECK(tb.irqs == irq0 + ((tb.read(kRegControl) & kControlIrqEnable) ? 1 : 0), "%s: interrupts %d", what, tb.irqs - irq0);
+  };
+  // A disabled device (reset state) writes nothing, and still latches a commit.
+  writeOptions(tb, opts);
+  tb.write(kRegConfigCommit, ++commit);
+  run("disabled", false, 1.0, 1.0);
+  CHECK(tb.read(kRegConfigApplied) == commit, "commit latched while disabled");
+  tb.write(kRegControl, kControlEnable | kControlIrqEnable);
+  run("defaults 1", true, 1.0, 1.0);
+  run("defaults 2 (gaps)", true, 0.5, 0.6);
+  run("defaults 3", true, 0.9, 0.3);
+  // A new set: symmetric, BT.601 (mono input passes untouched), gate 6000.
+  opts.kirsch.symmetric = true;
+  opts.binarize.orientation_gate_q13 = 6000;
+  opts.binarize.k_lo_q8 = 512;
+  writeOptions(tb, opts);
+  // not committed yet: the next frame keeps the old options
+  {
+    FrontEndOptions keep = opts;
+    keep.kirsch.symmetric = false;
+    keep.binarize.orientation_gate_q13 = 4289;
+    keep.binarize.k_lo_q8 = 768;
+    std::swap(keep, opts);
+    run("fields written, no commit", true, 0.8, 0.8);
+    std::swap(keep, opts);
+  }
+  tb.write(kRegConfigCommit, ++commit);
+  run("committed", true, 0.7, 0.9);
+  CHECK(tb.read(kRegConfigApplied) == commit, "CONFIG_APPLIED");
+  CHECK((tb.read(kRegErrorFlags) & kErrorBadConfig) == 0, "no bad config yet");
+  // Refused sets: each keeps the old options and sets bit 2.
+  const uint32_t refused[][2] = {{kRegKHiQ8, 100}, {kRegOrientationGateQ13, 12869}, {kRegStatisticsMode, 1},
+                                 {kRegShadowFloorQ8, 0}, {kRegBinarizeFlags, 2}, {kRegKirschMode, 2}};
+  for (const auto& r : refused) {
+    const uint32_t old = tb.read(r[0]);
+    tb.write(r[0], r[1]);
+    tb.write(kRegConfigCommit, ++commit);
+    run("refused set", true, 0.9, 0.9);
+    CHECK((tb.read(kRegErrorFlags) & kErrorBadConfig) != 0, "bad config flag for %03x = %u", r[0], r[1]);
+    CHECK(tb.read(kRegConfigApplied) == commit, "applied after refusal");
+    tb.write(r[0], old);
+    tb.write(kRegErrorClear, kErrorBadConfig);
+    run("after clear", true, 1.0, 1.0);
+    CHECK((tb.read(kRegErrorFlags) & kErrorBadConfig) == 0, "ERROR_CLEAR");
+  }
+  // CONTROL reset: statistics forgotten (the model's reset()).
+  tb.write(kRegControl, kControlEnable | kControlReset | kControlIrqEnable);
+  model.reset();
+  run("after CONTROL reset", true, 0.6, 0.6);
+  CHECK((tb.read(kRegControl) & kControlReset) == 0, "reset bit self-clears");
+  run("after reset 2", true, 0.6, 0.6);
+  // interrupt off
+  tb.write(kRegControl, kControlEnable);
+  run("no interrupt", true, 1.0, 1.0);
+
+  std::printf("tb_ravven_frontend (%dx%d): %d frames compared word for word through the register page, %d differ; %d check failures: %s\n",
+              TB_WIDTH, TB_HEIGHT, frames, frames_bad, g_fail, g_fail ? "FAIL" : "PASS");
+  if (!junit.empty()) {
+    FILE* j = std::fopen(junit.c_str(), "w");
+    if (j) {
+      std::fprintf(j, "<?xml version=\"1.0\"?>\n<testsuite name=\"rtl\" tests=\"1\">\n  <testcase classname=\"rtl.ravven_frontend\" name=\"register_page_and_words\">%s</testcase>\n</testsuite>\n",
+                   g_fail ? "<failure message=\"see the log\"/>" : "");
+      std::fclose(j);
+    }
+  }
+  return g_fail ? 1 : 0;
+}
