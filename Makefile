@@ -56,6 +56,8 @@ test: build
 	  || { grep -E -B2 -A6 'error:|Error [0-9]' $(WS)/test.log | head -60; echo "[test] catkin run_tests failed (log: $(WS)/test.log)"; }; \
 	  grep -E '^\[ *(OK|FAILED|SKIPPED|PASSED) *\]|^\[=+\]|^\[[a-z_]+\]' $(WS)/test.log | tail -250
 	@$(MAKE) --no-print-directory sanitize
+	@$(MAKE) --no-print-directory rtl-test RTL_CORE=$(WS)/devel/lib/libravven_tag_core.so \
+	  RTL_JUNIT=$(WS)/build/test_results/rtl/rtl.xml || true
 	@bash $(ROOT)/scripts/test_summary.sh $(WS)/build/test_results $(ASAN_DIR)/ctest.log
 
 unit: build
@@ -84,3 +86,26 @@ callgrind: build
 
 clean:
 	rm -rf $(WS) $(OUT)
+
+# ---- the RTL of the FPGA front end (hw/, hw/README.md) ----------------------------------------
+# Verilator and Yosys from Debian.
+DEB_PACKAGES += verilator yosys
+.PHONY: rtl-test synth
+RTL_BUILD ?= $(WS)/rtl
+RTL_CORE ?=
+RTL_JUNIT ?=
+RTL_FULL ?=
+# Verilator testbenches against the C++ model: the CI slice of frames, RTL_FULL=1 the full set.
+# RTL_CORE: a built libravven_tag_core (`make test` passes the workspace's); default a CMake build
+# of the core in RTL_BUILD. RTL_JUNIT: a JUnit XML for the test summary (a build failure writes a
+# failing one).
+rtl-test: deps
+	@$(MAKE) --no-print-directory -C $(ROOT)/hw/sim BUILD=$(RTL_BUILD) JOBS=$(JOBS) \
+	  $(if $(RTL_CORE),CORE_LIB=$(RTL_CORE)) $(if $(RTL_FULL),FULL=1) $(if $(RTL_JUNIT),JUNIT=$(RTL_JUNIT)) \
+	  || { if [ -n "$(RTL_JUNIT)" ] && [ ! -f "$(RTL_JUNIT)" ]; then mkdir -p $(dir $(RTL_JUNIT)); \
+	       echo '<testsuite name="rtl"><testcase classname="rtl" name="build"><failure message="rtl-test failed"/></testcase></testsuite>' \
+	       > $(RTL_JUNIT); fi; echo "[rtl-test] FAILED"; exit 1; }
+
+# yosys synth_xilinx of the top for the xc7z020: cell counts and logic levels into hw/synth/report.md.
+synth: deps
+	@cd $(ROOT) && bash hw/synth/report.sh

@@ -8,7 +8,11 @@ BUILD  ?= $(ROOT)/.ws/rtl
 RTL    := $(wildcard $(ROOT)/hw/rtl/*.v)
 JOBS   ?= 2
 JUNIT  ?=
-CORE_LIB := $(BUILD)/core/libravven_tag_core.a
+# CORE_LIB: the golden model; default the CMake build below, or a built one (`make rtl-test` passes
+# the catkin workspace's libravven_tag_core.so).
+comma := ,
+CORE_LIB ?= $(BUILD)/core/libravven_tag_core.a
+CORE_LINK := $(CORE_LIB) $(if $(filter %.so,$(CORE_LIB)),-Wl$(comma)-rpath$(comma)$(dir $(CORE_LIB))) -lhwy
 OPENCV_CFLAGS := $(shell pkg-config --cflags opencv4 2>/dev/null)
 OPENCV_LIBS   := $(if $(OPENCV_CFLAGS),$(shell pkg-config --libs-only-L opencv4) -lopencv_imgcodecs -lopencv_imgproc -lopencv_core)
 OPENCV_DEF    := $(if $(OPENCV_CFLAGS),-DRVT_WITH_OPENCV)
@@ -18,21 +22,23 @@ TB_ARGS ?= $(if $(FULL),--full) $(if $(JUNIT),--junit $(JUNIT)) $(if $(strip $(I
 VFLAGS := --cc --exe --build -j $(JOBS) -O3 --x-assign fast --x-initial fast \
   -Wno-WIDTH -Wno-UNUSED -Wno-DECLFILENAME
 
-.PHONY: all run core clean
+.PHONY: all run clean FORCE
 all: run
 
-# The golden model: the core library as the package builds it (Highway kernels included).
-core:
+# The golden model: the core library as the package builds it (Highway kernels included); cmake
+# rebuilds only what changed, and the testbenches relink only when the library did.
+$(BUILD)/core/libravven_tag_core.a: FORCE
+	@mkdir -p $(BUILD)
 	@cmake -S $(ROOT) -B $(BUILD)/core -DRAVVEN_CORE_ONLY=ON -DCMAKE_BUILD_TYPE=Release > $(BUILD)/core.configure.log 2>&1 \
 	  || { cat $(BUILD)/core.configure.log; exit 1; }
 	@cmake --build $(BUILD)/core -j$(JOBS) --target ravven_tag_core > $(BUILD)/core.build.log 2>&1 \
 	  || { tail -40 $(BUILD)/core.build.log; exit 1; }
 
-$(BUILD)/tb_frontend_pixels/Vfrontend_pixels: $(RTL) tb_frontend_pixels.cpp core
+$(BUILD)/tb_frontend_pixels/Vfrontend_pixels: $(RTL) tb_frontend_pixels.cpp $(CORE_LIB)
 	@mkdir -p $(BUILD)
 	@verilator $(VFLAGS) --top-module frontend_pixels -Mdir $(BUILD)/tb_frontend_pixels \
 	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include $(OPENCV_CFLAGS) $(OPENCV_DEF)" \
-	  -LDFLAGS "$(CORE_LIB) -lhwy $(OPENCV_LIBS) -lpthread" \
+	  -LDFLAGS "$(CORE_LINK) $(OPENCV_LIBS) -lpthread" \
 	  $(RTL) $(abspath tb_frontend_pixels.cpp) -o Vfrontend_pixels > $(BUILD)/tb_frontend_pixels.build.log 2>&1 \
 	  || { tail -40 $(BUILD)/tb_frontend_pixels.build.log; exit 1; }
 
@@ -40,18 +46,19 @@ $(BUILD)/tb_frontend_pixels/Vfrontend_pixels: $(RTL) tb_frontend_pixels.cpp core
 TOP_W := 64
 TOP_H := 48
 TOP_N := 3
-$(BUILD)/tb_ravven_frontend/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp core
+$(BUILD)/tb_ravven_frontend/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp $(CORE_LIB)
 	@mkdir -p $(BUILD)
 	@verilator $(VFLAGS) --top-module ravven_frontend -Mdir $(BUILD)/tb_ravven_frontend \
 	  -GWIDTH=$(TOP_W) -GHEIGHT=$(TOP_H) -GNUM_BUFFERS=$(TOP_N) -GSTRIDE_BYTES=$$(( $(TOP_W) * 8 )) \
 	  -GBUFFER_BYTES=$$(( $(TOP_W) * $(TOP_H) * 8 )) \
 	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include -DTB_WIDTH=$(TOP_W) -DTB_HEIGHT=$(TOP_H) -DTB_BUFFERS=$(TOP_N)" \
-	  -LDFLAGS "$(CORE_LIB) -lhwy -lpthread" \
+	  -LDFLAGS "$(CORE_LINK) -lpthread" \
 	  $(RTL) $(abspath tb_ravven_frontend.cpp) -o Vravven_frontend > $(BUILD)/tb_ravven_frontend.build.log 2>&1 \
 	  || { tail -40 $(BUILD)/tb_ravven_frontend.build.log; exit 1; }
 
 # Both testbenches; the second one's JUnit beside the first's.
 run: $(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(BUILD)/tb_ravven_frontend/Vravven_frontend
+	@$(if $(JUNIT),mkdir -p $(dir $(JUNIT)))
 	$(BUILD)/tb_ravven_frontend/Vravven_frontend $(if $(JUNIT),--junit $(basename $(JUNIT))_top.xml)
 	$(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(TB_ARGS)
 
