@@ -20,6 +20,12 @@ if(RAVVEN_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
   add_compile_definitions(RAVVEN_SANITIZED=1)
 endif()
+# libFuzzer (clang only, with RAVVEN_CORE_ONLY and RAVVEN_SANITIZE): every library gets the
+# coverage instrumentation, and test/fuzz builds one fuzz_<name> per harness (`make fuzz`).
+option(RAVVEN_FUZZ "Build the libFuzzer harnesses of test/fuzz (clang)" OFF)
+if(RAVVEN_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
 find_package(apriltag REQUIRED)
@@ -159,6 +165,9 @@ if(RAVVEN_CORE_ONLY)
     target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/test)
     add_test(NAME ${name} COMMAND ${name})
   endforeach()
+  # The fuzz harnesses: replay_<name> (every compiler: the seed corpora and regressions as a
+  # CTest test) and, with RAVVEN_FUZZ, the libFuzzer binaries fuzz_<name>.
+  add_subdirectory(test/fuzz)
 elseif(CATKIN_ENABLE_TESTING)
   foreach(t ${RAVVEN_TESTS})
     get_filename_component(name ${t} NAME_WE)

@@ -1,7 +1,7 @@
 # ravven_tag: set-up, build, test and demo from nothing on Debian 12.
 #   make demo   install what is missing, build, render the built-in scene, write the stage pictures
 #   make test   install what is missing, build, run every gtest/rostest and the sanitizer build
-# Other targets: deps, build, sanitize, callgrind, clean.
+# Other targets: deps, build, sanitize, fuzz, callgrind, clean.
 
 SHELL := /bin/bash
 ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
@@ -19,9 +19,10 @@ DEB_PACKAGES := build-essential cmake libgtest-dev ros-core-dev catkin \
   librosbag-dev python3-rosbag python3-rostest librostest-dev \
   libdynamic-reconfigure-config-init-mutex-dev python3-dynamic-reconfigure \
   libdiagnostic-updater-dev libmessage-filters-dev libvisualization-msgs-dev libnav-msgs-dev \
-  libapriltag-dev libopencv-dev libeigen3-dev libyaml-cpp-dev libhwy-dev rosbash valgrind
+  libapriltag-dev libopencv-dev libeigen3-dev libyaml-cpp-dev libhwy-dev rosbash valgrind \
+  clang-14 libfuzzer-14-dev libclang-rt-14-dev
 
-.PHONY: deps build test unit sanitize demo callgrind clean
+.PHONY: deps build test unit sanitize demo callgrind clean fuzz
 
 # Idempotent: asks apt only for what dpkg does not already have.
 deps:
@@ -58,6 +59,8 @@ test: build
 	@$(MAKE) --no-print-directory sanitize
 	@$(MAKE) --no-print-directory rtl-test RTL_CORE=$(WS)/devel/lib/libravven_tag_core.so \
 	  RTL_JUNIT=$(WS)/build/test_results/rtl/rtl.xml || true
+	@rm -rf $(WS)/fuzz-ci; $(MAKE) --no-print-directory fuzz FUZZ_SECONDS=$(CI_FUZZ_SECONDS) FUZZ_RUNS= \
+	  FUZZ_CORPUS=$(WS)/fuzz-ci FUZZ_JUNIT=$(WS)/build/test_results/fuzz FUZZ_HARNESS= || true
 	@bash $(ROOT)/scripts/test_summary.sh $(WS)/build/test_results $(ASAN_DIR)/ctest.log
 
 unit: build
@@ -76,6 +79,21 @@ sanitize: deps
 	@cd $(ASAN_DIR) && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	  ctest --output-on-failure -j$(JOBS) > ctest.log 2>&1; rc=$$?; \
 	  tail -15 ctest.log | sed 's/^/[sanitize] /'; exit 0
+
+# libFuzzer harnesses of test/fuzz (clang-14, ASan + UBSan), one at a time: FUZZ_SECONDS each
+# (0: no time limit) or FUZZ_RUNS executions each; FUZZ_HARNESS= a subset (e.g. "stream tag_map").
+# The corpora grow in FUZZ_CORPUS (outside the tree), findings in FUZZ_CORPUS/findings/<harness>/.
+# `make sanitize` replays the checked-in seeds and regressions (test/fuzz/corpus, regressions);
+# `make test` also fuzzes each harness for CI_FUZZ_SECONDS from the seeds.
+FUZZ_BUILD ?= $(WS)/fuzz
+FUZZ_CORPUS ?= $(WS)/fuzz-corpus
+FUZZ_SECONDS ?= 60
+FUZZ_RUNS ?=
+FUZZ_HARNESS ?=
+FUZZ_JUNIT ?=
+CI_FUZZ_SECONDS ?= 15
+fuzz: deps
+	@JOBS=$(JOBS) bash $(ROOT)/scripts/fuzz.sh $(FUZZ_BUILD) $(FUZZ_CORPUS) $(FUZZ_SECONDS) "$(FUZZ_RUNS)" "$(FUZZ_JUNIT)" $(FUZZ_HARNESS)
 
 demo: build
 	@source $(WS)/devel/setup.bash && bash $(ROOT)/scripts/demo.sh $(OUT)
