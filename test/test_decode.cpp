@@ -741,8 +741,8 @@ TEST(Decode, PeerPhotosDecodeFromTheirPublishedCorners) {
     }
   }
   // ViSP: `v u` rows (OpenCV pixel convention assumed, as ViSP's), one label line per tag.
-  const cv::Mat visp = cv::imread(visp_dir + "/AprilTag.png", cv::IMREAD_GRAYSCALE);
   std::ifstream gt(visp_dir + "/ground_truth_detection.txt");
+  const cv::Mat visp = gt ? cv::imread(visp_dir + "/AprilTag.png", cv::IMREAD_GRAYSCALE) : cv::Mat();
   int visp_total = 0, visp_decoded = 0;
   if (visp.empty() || !gt) {
     std::printf("[ peer     ] optional ViSP photo (GPL-2, not in the repository) not found at %s: left out\n",
