@@ -68,6 +68,7 @@ module binarize (
   reg [7:0]  acc [0:127];
   reg [7:0]  tmap [0:16511];
   reg [14:0] wbase, wbase0;   // write base of the current tile row, of the frame's first
+  reg [7:0]  wslot0, rslot0;  // their slots
   reg [7:0]  wslot;
   wire [11:0] cgx = g_first ? 12'd0 : gx;
   wire [11:0] cgy = g_first ? 12'd0 : gy;
@@ -120,46 +121,49 @@ module binarize (
     end
   end
 
-  // Kirsch sums
+
+  // Kirsch sums. The sums of squares are kept as two 23-bit halves with the carry of the low
+  // half registered (one short adder per clock); the snapshot adds the pending carry.
   reg [33:0] sum_acc [0:3];
-  reg [45:0] sq_acc [0:3];
-  reg        kv1;
-  reg [47:0] kr1;
+  reg [22:0] sq_lo [0:3];
+  reg [22:0] sq_hi [0:3];
+  reg [3:0]  sq_c;
+  reg        kv1, kv2;
+  reg [47:0] kr1, kr2;
   reg [23:0] ksq [0:3];
+  reg        clear_sums;
   integer d;
   always @(posedge clk) begin
     if (ce) begin
       kv1 <= k_valid;
       kr1 <= k_resp;
       for (d = 0; d < 4; d = d + 1) ksq[d] <= kr1[12*d +: 12] * kr1[12*d +: 12];
-    end
-  end
-  reg kv2;
-  reg [47:0] kr2;
-  reg clear_sums;
-  always @(posedge clk) begin
-    if (ce) begin
       kv2 <= kv1;
       kr2 <= kr1;
     end
     if (clear_sums) begin
       for (d = 0; d < 4; d = d + 1) begin
         sum_acc[d] <= 34'd0;
-        sq_acc[d] <= 46'd0;
+        sq_lo[d] <= 23'd0;
+        sq_hi[d] <= 23'd0;
       end
-    end else if (ce && kv2) begin
-      for (d = 0; d < 4; d = d + 1) begin
-        sum_acc[d] <= sum_acc[d] + {22'd0, kr2[12*d +: 12]};
-        sq_acc[d] <= sq_acc[d] + {22'd0, ksq[d]};
+      sq_c <= 4'd0;
+    end else if (ce) begin
+      for (d = 0; d < 4; d = d + 1) begin : acc_d
+        reg [23:0] lo;
+        lo = {1'b0, sq_lo[d]} + (kv2 ? {1'b0, ksq[d][22:0]} : 24'd0);
+        if (kv2) sum_acc[d] <= sum_acc[d] + {22'd0, kr2[12*d +: 12]};
+        sq_lo[d] <= lo[22:0];
+        sq_hi[d] <= sq_hi[d] + {22'd0, sq_c[d]} + (kv2 ? {22'd0, ksq[d][23]} : 23'd0);
+        sq_c[d] <= lo[23];
       end
     end
   end
 
   // ---------------- setup engine ----------------
-  reg        have_prev;        // a frame completed since reset
-  reg        frame_seen;
-  reg        st_valid;         // statistics of this frame's thresholds exist
-  reg [7:0]  wslot0, rslot0;
+  // One 80-bit adder done in four 20-bit slices (a rotating register pair and a carry), used by a
+  // shift-add multiplier, a restoring divider and the program below; a 32-bit square root.
+  reg        have_prev, frame_seen, st_valid;
   reg [45:0] sq_p [0:3];
   reg [33:0] sums_p [0:3];
   reg [7:0]  gmax_p, gmin_p;
@@ -173,46 +177,45 @@ module binarize (
   reg        use_codes, split_q;
   reg [13:0] gate_q;
 
-  // engines
-  reg [79:0] ma, mr;
-  reg [39:0] mb;
-  reg [79:0] da, dq, dr;
-  reg [47:0] db;
-  reg [31:0] sv, sres, sbit;
-  reg [6:0]  cnt;
-  reg [1:0]  eng;              // 0 none, 1 mul, 2 div, 3 sqrt
+  reg [79:0] ea, eb, er;       // ALU operands (rotating) and result
+  reg        esub, ec;         // subtract; carry (after a subtract: 1 = no borrow)
+  reg [1:0]  eslice;
+  reg [79:0] edv;              // divider: dividend bits still to shift in (MSB first)
+  reg [31:0] eq;               // divider: quotient
+  reg [39:0] emb;              // multiplier: multiplier bits (LSB first)
+  reg [6:0]  ecnt;             // iterations left
+  reg [31:0] sv, sres, sbit, ssum;
+  localparam E_IDLE = 3'd0, E_ALU = 3'd1, E_MUL = 3'd2, E_DIV = 3'd3, E_SQRT = 3'd4, E_SQRT2 = 3'd5;
+  reg [2:0]  est;              // engine state
+  reg [2:0]  ekind;            // what the ALU pass belongs to: E_IDLE (a plain add/sub), E_MUL, E_DIV
   reg [5:0]  pc;
   reg [1:0]  dd;
+  reg        busy;
   reg [21:0] n;
   reg [43:0] nn;
-  reg [37:0] mean_q;
+  reg [31:0] mean_q, sigma, klo_prod, tsum;
   reg [67:0] p1;
-  reg [31:0] sigma;
-  reg [31:0] klo_prod;
   reg [8:0]  cscale;
-  reg [14:0] tyx;              // tiles_y * tiles_x
-  reg        busy;
   wire [11:0] wm2 = width_m1 - 12'd1;   // W - 2
   wire [11:0] hm2 = height_m1 - 12'd1;  // H - 2
+  wire [20:0] slice = {1'b0, ea[19:0]} + {1'b0, esub ? ~eb[19:0] : eb[19:0]} + {20'd0, ec};
 
-  task start_mul(input [79:0] a, input [39:0] b);
+  task alu(input [79:0] a, input [79:0] b, input sub, input [2:0] kind);
     begin
-      ma <= a; mb <= b; mr <= 80'd0; cnt <= 7'd40; eng <= 2'd1;
+      ea <= a; eb <= b; esub <= sub; ec <= sub; eslice <= 2'd0; ekind <= kind; est <= E_ALU;
     end
   endtask
-  task start_div(input [79:0] a, input [47:0] b);
+  task mul(input [79:0] a, input [39:0] b, input [6:0] bits);  // ea = a * b
     begin
-      da <= a; db <= b; dq <= 80'd0; dr <= 80'd0; cnt <= 7'd80; eng <= 2'd2;
+      ea <= 80'd0; eb <= a; emb <= b; ecnt <= bits; est <= E_MUL;
     end
   endtask
-  task start_sqrt(input [31:0] v);
+  task div(input [79:0] r0, input [79:0] dvd, input [79:0] dvs, input [6:0] bits);
+    // eq = ({r0, dvd's first `bits` bits}) / dvs: dvd left-aligned, r0 < dvs
     begin
-      sv <= v; sres <= 32'd0; sbit <= 32'h4000_0000; cnt <= 7'd16; eng <= 2'd3;
+      ea <= r0; eb <= dvs; edv <= dvd; eq <= 32'd0; ecnt <= bits; est <= E_DIV;
     end
   endtask
-
-  wire [79:0] dr_shift = {dr[78:0], da[79]};
-  wire [31:0] sum_rb = sres + sbit;
 
   always @(posedge clk) begin
     clear_sums <= 1'b0;
@@ -221,138 +224,159 @@ module binarize (
       frame_seen <= 1'b0;
       busy <= 1'b0;
       setup_done <= 1'b0;
-      eng <= 2'd0;
+      est <= E_IDLE;
       st_valid <= 1'b0;
       rbase0 <= 15'd0;
       wbase0 <= 15'd0;
+      rslot0 <= 8'd0;
+      wslot0 <= 8'd0;
       clear_sums <= 1'b1;
     end else begin
       if (frame_end) frame_seen <= 1'b1;
+      setup_done <= 1'b0;
       if (setup_go && !busy) begin
         busy <= 1'b1;
-        setup_done <= 1'b0;
         pc <= 6'd0;
         dd <= 2'd0;
         // snapshot of the previous frame; the accumulators start over
         for (d = 0; d < 4; d = d + 1) begin
           sums_p[d] <= sum_acc[d];
-          sq_p[d] <= sq_acc[d];
+          sq_p[d] <= {sq_hi[d] + {22'd0, sq_c[d]}, sq_lo[d]};
         end
         gmax_p <= gmax_acc;
         gmin_p <= gmin_acc;
         have_prev <= frame_seen;
         rbase0 <= wbase0;
+        rslot0 <= wslot0;
         clear_sums <= 1'b1;
         sfloor <= cfg_shadow_floor;
         use_codes <= cfg_split || (cfg_gate != 14'd0);
         split_q <= cfg_split;
         gate_q <= (cfg_gate == 14'd0) ? 14'd12868 : cfg_gate;
-      end else if (busy && eng != 2'd0) begin
-        case (eng)
-          2'd1: begin
-            if (mb[0]) mr <= mr + ma;
-            ma <= {ma[78:0], 1'b0};
-            mb <= {1'b0, mb[39:1]};
-          end
-          2'd2: begin
-            da <= {da[78:0], 1'b0};
-            if (dr_shift >= {32'd0, db}) begin
-              dr <= dr_shift - {32'd0, db};
-              dq <= {dq[78:0], 1'b1};
-            end else begin
-              dr <= dr_shift;
-              dq <= {dq[78:0], 1'b0};
+      end else if (busy && est != E_IDLE) begin
+        case (est)
+          E_ALU: begin
+            ea <= {ea[19:0], ea[79:20]};
+            eb <= {eb[19:0], eb[79:20]};
+            er <= {slice[19:0], er[79:20]};
+            ec <= slice[20];
+            eslice <= eslice + 2'd1;
+            if (eslice == 2'd3) begin
+              case (ekind)
+                E_MUL: begin
+                  ea <= {slice[19:0], er[79:20]};   // the sum becomes the accumulator
+                  eb <= {eb[18:0], eb[79:20], 1'b0};  // multiplicand rotated back, times 2
+                  est <= (ecnt == 7'd1) ? E_IDLE : E_MUL;
+                  ecnt <= ecnt - 7'd1;
+                end
+                E_DIV: begin
+                  if (slice[20]) ea <= {slice[19:0], er[79:20]};  // no borrow: keep the difference
+                  else ea <= {ea[19:0], ea[79:20]};
+                  eq <= {eq[30:0], slice[20]};
+                  est <= (ecnt == 7'd1) ? E_IDLE : E_DIV;
+                  ecnt <= ecnt - 7'd1;
+                end
+                default: est <= E_IDLE;
+              endcase
             end
           end
-          default: begin
-            if (sv >= sum_rb) begin
-              sv <= sv - sum_rb;
+          E_MUL: begin
+            emb <= {1'b0, emb[39:1]};
+            if (emb[0]) begin
+              ea <= ea; esub <= 1'b0; ec <= 1'b0; eslice <= 2'd0; ekind <= E_MUL; est <= E_ALU;
+            end else begin
+              eb <= {eb[78:0], 1'b0};
+              ecnt <= ecnt - 7'd1;
+              if (ecnt == 7'd1) est <= E_IDLE;
+            end
+          end
+          E_DIV: begin
+            // shift the next dividend bit in, then a trial subtraction
+            ea <= {ea[78:0], edv[79]};
+            edv <= {edv[78:0], 1'b0};
+            esub <= 1'b1; ec <= 1'b1; eslice <= 2'd0; ekind <= E_DIV; est <= E_ALU;
+          end
+          E_SQRT: begin
+            ssum <= sres + sbit;
+            est <= E_SQRT2;
+          end
+          default: begin  // E_SQRT2
+            if (sv >= ssum) begin
+              sv <= sv - ssum;
               sres <= (sres >> 1) + sbit;
             end else begin
               sres <= sres >> 1;
             end
             sbit <= sbit >> 2;
+            est <= (sbit == 32'd1) ? E_IDLE : E_SQRT;
           end
         endcase
-        cnt <= cnt - 7'd1;
-        if (cnt == 7'd1) eng <= 2'd0;
       end else if (busy) begin
-        // the program; each step reads the last engine's result and starts the next
+        // the program; each step reads the last operation's result and starts the next
         pc <= pc + 6'd1;
         case (pc)
-          6'd0: start_mul({68'd0, wm2}, {28'd0, hm2});                 // n
-          6'd1: begin n <= mr[21:0]; start_mul({58'd0, mr[21:0]}, {18'd0, mr[21:0]}); end  // n^2
-          6'd2: begin nn <= mr[43:0];
-                  start_div({42'd0, sums_p[dd], 4'd0} + {58'd0, n[21:1]}, {26'd0, n}); end // mean
-          6'd3: begin mean_q <= dq[37:0]; start_mul({34'd0, sq_p[dd]}, {18'd0, n}); end   // n sumsq
-          6'd4: begin p1 <= mr[67:0]; start_mul({46'd0, sums_p[dd]}, {6'd0, sums_p[dd]}); end  // sum^2
-          6'd5: start_div({p1 - mr[67:0], 8'd0} , {4'd0, nn});         // 256 var
-          6'd6: start_sqrt(dq[31:0]);
-          6'd7: begin sigma <= sres; start_mul({48'd0, sres}, {24'd0, cfg_k_lo}); end
-          6'd8: begin klo_prod <= mr[31:0]; start_mul({48'd0, sigma}, {24'd0, cfg_k_hi}); end
-          6'd9: begin : thr
-                  reg [31:0] tlo, thi;
-                  // thresholdQ4: mean + ((k sigma + 128) >> 8), 32-bit as the model
-                  tlo = {8'd0, mean_q[23:0]} + ((klo_prod + 32'd128) >> 8);
-                  thi = {8'd0, mean_q[23:0]} + ((mr[31:0] + 32'd128) >> 8);
-                  t_lo[dd] <= tlo[23:0];
-                  hi16[dd] <= !have_prev ? 16'hFFFF : (thi[31:20] != 12'd0 ? 16'hFFFF : thi[19:4]);
-                  if (dd != 2'd3) begin
-                    dd <= dd + 2'd1;
-                    pc <= 6'd3;
-                    start_div({42'd0, sums_p[dd + 2'd1], 4'd0} + {58'd0, n[21:1]}, {26'd0, n});
-                  end
-                end
-          6'd10: begin
-                  // contrast: (range << 16) / (255 * 230)
-                  start_div({56'd0, gmax_p - gmin_p, 16'd0}, 48'd58650);
-                end
-          6'd11: begin
-                  if (cfg_contrast_floor[8] || gmax_p == 8'd0 || gmax_p < gmin_p)
-                    cscale <= 9'd256;
-                  else if (dq > 80'd256)
-                    cscale <= (9'd256 < cfg_contrast_floor) ? cfg_contrast_floor : 9'd256;
-                  else
-                    cscale <= (dq[8:0] < cfg_contrast_floor) ? cfg_contrast_floor : dq[8:0];
-                end
-          6'd12: start_mul({71'd0, cscale}, {25'd0, cfg_t_mag});
-          6'd13: begin
-                  tmag_eff <= mr[23:8];
-                  start_mul({72'd0, tiles_y_m1 + 8'd1}, {31'd0, tiles_x});
-                end
-          6'd14: begin
-                  tyx <= mr[14:0];
-                  dsh <= {gmax_p, 8'd0} - {gmax_p, 4'd0} - {gmax_p, 3'd0} - {gmax_p, 1'd0};  // 230 gmax
-                  shadow_on <= have_prev && !cfg_shadow_floor[8] && gmax_p != 8'd0;
-                  st_valid <= have_prev;
-                  // this frame's tile rows start one slot before the previous frame's
-                  wbase0 <= (rbase0 == 15'd0) ? mr[14:0] : rbase0 - {6'd0, tiles_x};
-                end
+          6'd0: mul({68'd0, wm2}, {28'd0, hm2}, 7'd12);                       // n = (W-2)(H-2)
+          6'd1: begin n <= ea[21:0]; mul({58'd0, ea[21:0]}, {18'd0, ea[21:0]}, 7'd22); end  // n^2
+          6'd2: nn <= ea[43:0];
+          // per direction dd: mean = (16 sum + n/2) / n
+          6'd3: alu({42'd0, sums_p[dd], 4'd0}, {59'd0, n[21:1]}, 1'b0, E_IDLE);
+          6'd4: div(80'd0, {er[39:0], 40'd0}, {58'd0, n}, 7'd40);
+          6'd5: begin mean_q <= eq; mul({34'd0, sq_p[dd]}, {18'd0, n}, 7'd22); end   // n sumsq
+          6'd6: begin p1 <= ea[67:0]; mul({46'd0, sums_p[dd]}, {6'd0, sums_p[dd]}, 7'd34); end  // sum^2
+          6'd7: alu({12'd0, p1}, ea, 1'b1, E_IDLE);                            // n sumsq - sum^2
+          // 256 var = (num << 8) / n^2 < 2^32: the top 44 bits of num << 8 are below n^2
+          6'd8: div({36'd0, er[67:24]}, {er[23:0], 8'd0, 48'd0}, {36'd0, nn}, 7'd32);
+          6'd9: begin sv <= eq; sres <= 32'd0; sbit <= 32'h4000_0000; est <= E_SQRT; end
+          6'd10: begin sigma <= sres; mul({48'd0, sres}, {24'd0, cfg_k_lo}, 7'd16); end
+          6'd11: begin klo_prod <= ea[31:0] + 32'd128; mul({48'd0, sigma}, {24'd0, cfg_k_hi}, 7'd16); end
+          6'd12: begin
+                   tsum <= ea[31:0] + 32'd128;                                // k_hi sigma + 128
+                   t_lo[dd] <= mean_q[23:0] + klo_prod[31:8];                  // thresholdQ4 (k_lo)
+                 end
+          6'd13: begin : thr
+                   reg [31:0] thi;
+                   thi = mean_q + {8'd0, tsum[31:8]};
+                   hi16[dd] <= !have_prev ? 16'hFFFF : (thi[31:20] != 12'd0 ? 16'hFFFF : thi[19:4]);
+                   if (dd != 2'd3) begin
+                     dd <= dd + 2'd1;
+                     pc <= 6'd3;
+                   end
+                 end
+          // contrast: (range << 16) / (255 * 230), clamped to [floor, 256]
+          6'd14: div(80'd0, {56'd0, gmax_p - gmin_p, 16'd0} << 56, 80'd58650, 7'd24);
+          6'd15: begin
+                   if (cfg_contrast_floor[8] || gmax_p == 8'd0 || gmax_p < gmin_p) cscale <= 9'd256;
+                   else if (eq > 32'd256) cscale <= 9'd256;
+                   else cscale <= (eq[8:0] < cfg_contrast_floor) ? cfg_contrast_floor : eq[8:0];
+                 end
+          6'd16: mul({71'd0, cscale}, {25'd0, cfg_t_mag}, 7'd15);
+          6'd17: begin
+                   tmag_eff <= ea[23:8];
+                   mul({72'd0, tiles_y_m1 + 8'd1}, {31'd0, tiles_x}, 7'd9);
+                 end
+          6'd18: begin
+                   dsh <= {gmax_p, 8'd0} - {gmax_p, 4'd0} - {gmax_p, 3'd0} - {gmax_p, 1'd0};  // 230 gmax
+                   shadow_on <= have_prev && !cfg_shadow_floor[8] && gmax_p != 8'd0;
+                   st_valid <= have_prev;
+                   // this frame's tile rows start one slot before the previous frame's
+                   wbase0 <= (rbase0 == 15'd0) ? ea[14:0] : rbase0 - {6'd0, tiles_x};
+                   wslot0 <= (rslot0 == 8'd0) ? tiles_y_m1 + 8'd1 : rslot0 - 8'd1;
+                 end
           default: begin
-                  busy <= 1'b0;
-                  setup_done <= 1'b1;
-                end
+                   busy <= 1'b0;
+                   setup_done <= 1'b1;
+                 end
         endcase
-      end else begin
-        setup_done <= 1'b0;
       end
     end
-  end
-  // the write base of the frame's first tile row, taken when the frame starts
-  always @(posedge clk) begin
-    if (rst) wslot0 <= 8'd0;
-    else if (busy && eng == 2'd0 && pc == 6'd14) wslot0 <= (rslot0 == 8'd0) ? tiles_y_m1 + 8'd1 : rslot0 - 8'd1;
-  end
-  always @(posedge clk) begin
-    if (rst) rslot0 <= 8'd0;
-    else if (setup_go && !busy) rslot0 <= wslot0;
   end
 
   // ---------------- per pixel ----------------
   // b0: tile map read (previous frame), slot counters
-  reg [14:0] rbase;
+  reg [14:0] rbase, rbase_next;
   reg [7:0]  rslot;
   reg [7:0]  white;
+  reg [8:0]  tiles_y_q;
   localparam NP = 15;  // ticks from p_* to the codes
   localparam SWD = 2 + 24 + 8 + 48 + 16 + 16;
   reg [SWD-1:0] side [0:NP-1];
@@ -363,22 +387,25 @@ module binarize (
       for (i = 1; i < NP; i = i + 1) side[i] <= side[i - 1];
     end
   end
-  wire [14:0] rb_row = p_first ? rbase0 :
-                       (p_valid && p_x == 12'd0 && p_y[3:0] == 4'd0) ?
-                         (({1'b0, rslot} == {1'b0, tiles_y_m1} + 9'd1) ? 15'd0 : rbase + {6'd0, tiles_x}) : rbase;
+  wire row_step = p_valid && p_x == 12'd0 && p_y[3:0] == 4'd0;
+  wire slot_wrap = {1'b0, rslot} == tiles_y_q;
+  wire [14:0] rb_row = p_first ? rbase0 : (row_step ? (slot_wrap ? 15'd0 : rbase_next) : rbase);
   always @(posedge clk) begin
+    tiles_y_q <= {1'b0, tiles_y_m1} + 9'd1;
     if (ce) begin
       if (p_first) begin
         rbase <= rbase0;
         rslot <= rslot0;
-      end else if (p_valid && p_x == 12'd0 && p_y[3:0] == 4'd0) begin
+      end else if (row_step) begin
         rbase <= rb_row;
-        rslot <= ({1'b0, rslot} == {1'b0, tiles_y_m1} + 9'd1) ? 8'd0 : rslot + 8'd1;
+        rslot <= slot_wrap ? 8'd0 : rslot + 8'd1;
       end
       white <= tmap[rb_row + {7'd0, p_x[11:4]}];
     end
+    rbase_next <= rbase + {6'd0, tiles_x};
   end
-  // b1 .. b9: q = floor(white * 65536 / dsh), 9 quotient bits (white <= gmax, so q < 512)
+  // b1 .. b9: q = floor(white * 65536 / dsh), 9 quotient bits (white <= gmax, so q < 512), one
+  // trial subtraction per tick (its borrow decides)
   reg [24:0] dvr [0:9];
   reg [8:0]  dvq [0:9];
   always @(posedge clk) begin
@@ -389,17 +416,12 @@ module binarize (
   end
   genvar k;
   generate
-    for (k = 0; k < 9; k = k + 1) begin : div
-      wire [24:0] sub = {9'd0, dsh} << (8 - k);
+    for (k = 0; k < 9; k = k + 1) begin : sdiv
+      wire [25:0] diff = {1'b0, dvr[k]} - ({10'd0, dsh} << (8 - k));
       always @(posedge clk) begin
         if (ce) begin
-          if (dvr[k] >= sub) begin
-            dvr[k + 1] <= dvr[k] - sub;
-            dvq[k + 1] <= dvq[k] | (9'd1 << (8 - k));
-          end else begin
-            dvr[k + 1] <= dvr[k];
-            dvq[k + 1] <= dvq[k];
-          end
+          dvr[k + 1] <= diff[25] ? dvr[k] : diff[24:0];
+          dvq[k + 1] <= {dvq[k][7:0], !diff[25]};
         end
       end
     end
@@ -422,46 +444,65 @@ module binarize (
     if (ce) begin
       for (d = 0; d < 4; d = d + 1) begin
         lprod[d] <= t_lo[d] * scale;
-        lo16[d] <= (lprod[d][32:12] > 21'h00FFFF) ? 16'hFFFF : lprod[d][27:12];
+        lo16[d] <= (lprod[d][32:28] != 5'd0) ? 16'hFFFF : lprod[d][27:12];
       end
     end
   end
-  // orientation codes of the pixel, from theta (computed beside the divider)
+  // The plane codes from theta (OrientationCodes' rule), six ticks beside the divider:
+  // u = |t - s|, a = min(u, 2 pi - u), err = min(a, pi - a), pass = err <= gate, away = a > pi/2.
+  localparam [15:0] SIDE_N = -16'sd12868, SIDE_NW = -16'sd19302, SIDE_W = 16'sd25736, SIDE_SW = 16'sd19302;
+  wire [15:0] side_of [0:3];
+  assign side_of[0] = SIDE_N;
+  assign side_of[1] = SIDE_NW;
+  assign side_of[2] = SIDE_W;
+  assign side_of[3] = SIDE_SW;
+  reg [15:0] pu [0:3], pa [0:3], pe [0:3];
+  reg [3:0]  paway;
+  reg [1:0]  pcode [0:3];
+  generate
+    for (k = 0; k < 4; k = k + 1) begin : codes
+      wire signed [16:0] d1 = $signed({p_theta[15], p_theta}) - $signed({side_of[k][15], side_of[k]});
+      wire signed [16:0] d2 = $signed({side_of[k][15], side_of[k]}) - $signed({p_theta[15], p_theta});
+      always @(posedge clk) begin
+        if (ce) begin
+          // tick 0 (beside b0): u = |t - s| (0 .. 2 pi)
+          pu[k] <= d1[16] ? d2[15:0] : d1[15:0];
+          // tick 1: a = min(u, 2 pi - u)  (u < 2 pi - u <=> u < pi)
+          pa[k] <= (pu[k] < 16'd25736) ? pu[k] : 16'd51472 - pu[k];
+          // tick 2: err = min(a, pi - a)  (a < pi - a <=> a < pi / 2), away = a > pi / 2
+          pe[k] <= (pa[k] < 16'd12868) ? pa[k] : 16'd25736 - pa[k];
+          paway[k] <= pa[k] > 16'd12868;
+          // tick 3: the code
+          pcode[k] <= (pe[k] <= {2'b0, gate_q}) ? ((paway[k] & split_q) ? 2'd2 : 2'd1) : 2'd0;
+        end
+      end
+    end
+  endgenerate
+  // the codes are registered at tick 3; the compare reads tick 13: ten more
+  reg [7:0] code_d [0:9];
+  always @(posedge clk) begin
+    if (ce) begin
+      code_d[0] <= {pcode[3], pcode[2], pcode[1], pcode[0]};
+      for (i = 1; i < 10; i = i + 1) code_d[i] <= code_d[i - 1];
+    end
+  end
   wire [SWD-1:0] sl = side[NP-2];
-  wire [15:0] th_l = sl[31:16];
   wire [15:0] mg_l = sl[15:0];
   wire [47:0] kk_l = sl[79:32];
-  function [1:0] plane_code(input [15:0] t, input [15:0] s, input [13:0] gate, input split);
-    reg [15:0] u, wrapped, a, folded, err;
-    reg pass, away;
-    begin
-      u = ($signed(t) > $signed(s)) ? t - s : s - t;
-      wrapped = 16'd51472 - u;
-      a = u < wrapped ? u : wrapped;
-      folded = 16'd25736 - a;
-      err = a < folded ? a : folded;
-      pass = err <= {2'b0, gate};
-      away = (a > 16'd12868) & split;
-      plane_code = pass ? (away ? 2'd2 : 2'd1) : 2'd0;
-    end
-  endfunction
-  localparam [15:0] SIDE_N = -16'sd12868, SIDE_NW = -16'sd19302, SIDE_W = 16'sd25736, SIDE_SW = 16'sd19302;
+  wire [7:0]  cc_l = code_d[9];
   always @(posedge clk) begin
     if (ce) begin : cmp
       reg gate_m;
-      reg [1:0] b [0:3];
-      reg [1:0] c [0:3];
+      reg [1:0] b;
+      reg [7:0] o;
       gate_m = $signed(mg_l) > $signed(tmag_eff);
-      c[0] = plane_code(th_l, SIDE_N, gate_q, split_q);
-      c[1] = plane_code(th_l, SIDE_NW, gate_q, split_q);
-      c[2] = plane_code(th_l, SIDE_W, gate_q, split_q);
-      c[3] = plane_code(th_l, SIDE_SW, gate_q, split_q);
       for (d = 0; d < 4; d = d + 1) begin
-        b[d] = {1'b0, ({4'd0, kk_l[12*d +: 12]} > hi16[d]) | (({4'd0, kk_l[12*d +: 12]} > lo16[d]) & gate_m)};
-        if (!st_valid) b[d] = 2'd0;
-        else if (use_codes && b[d][0]) b[d] = c[d];
+        b = {1'b0, ({4'd0, kk_l[12*d +: 12]} > hi16[d]) | (({4'd0, kk_l[12*d +: 12]} > lo16[d]) & gate_m)};
+        if (!st_valid) b = 2'd0;
+        else if (use_codes && b[0]) b = cc_l[2*d +: 2];
+        o[2*d +: 2] = b;
       end
-      o_codes <= {b[3], b[2], b[1], b[0]};
+      o_codes <= o;
     end
   end
   wire [SWD-1:0] so = side[NP-1];
