@@ -39,7 +39,7 @@ module gradient #(
   wire [13:0] s_d = win[1*14 +: 14];
   wire border = (wx == 12'd0) || (wx == width_m1) || (wy == 12'd0) || (wy == height_m1);
 
-  localparam NS = 16;  // pipeline ticks after the window
+  localparam NS = 20;  // pipeline ticks after the window
   // Side band through the pipeline: valid, first, x, y, passenger.
   localparam SW = 2 + 24 + PW;
   reg [SW-1:0] side [0:NS-1];
@@ -62,10 +62,11 @@ module gradient #(
       z1 <= border;
     end
   end
-  // t2: magnitude bound and the shift
-  wire [14:0] adx = dx[14] ? -dx : dx;
-  wire [14:0] ady = dy[14] ? -dy : dy;
-  wire [14:0] m = adx > ady ? adx : ady;
+  // t2: |dx|, |dy|; t3: their maximum; t4: the shift
+  reg [14:0] adx, ady, m3;
+  reg signed [14:0] dx2, dy2, dx3, dy3, dx4, dy4;
+  reg        z2, z3, z4;
+  reg [3:0]  s4;
   function [3:0] shift_of(input [14:0] v);  // 15 - floor(log2 v) for v in 1 .. 2^15 - 1
     integer k;
     begin
@@ -73,49 +74,50 @@ module gradient #(
       for (k = 0; k < 15; k = k + 1) if (v[k]) shift_of = 4'd15 - k[3:0];
     end
   endfunction
-  reg signed [14:0] dx2, dy2;
-  reg [3:0]         s2;
-  reg               z2;
   always @(posedge clk) begin
     if (ce) begin
-      dx2 <= dx;
-      dy2 <= dy;
-      s2  <= shift_of(m);
-      z2  <= z1 || (m == 15'd0);
+      adx <= dx[14] ? -dx : dx;
+      ady <= dy[14] ? -dy : dy;
+      dx2 <= dx; dy2 <= dy; z2 <= z1;
+      m3 <= adx > ady ? adx : ady;
+      dx3 <= dx2; dy3 <= dy2; z3 <= z2;
+      s4 <= shift_of(m3);
+      z4 <= z3 || (m3 == 15'd0);
+      dx4 <= dx3; dy4 <= dy3;
     end
   end
-  // t3: normalized inputs (17-bit signed values in 20-bit registers)
+  // t5: normalized inputs (17-bit signed values in 20-bit registers)
   reg signed [19:0] xn, yn;
-  reg [3:0]         s3;
-  reg               z3;
+  reg [3:0]         s5;
+  reg               z5;
   always @(posedge clk) begin
     if (ce) begin
-      xn <= $signed({{5{dx2[14]}}, dx2}) <<< s2;
-      yn <= $signed({{5{dy2[14]}}, dy2}) <<< s2;
-      s3 <= s2;
-      z3 <= z2;
+      xn <= $signed({{5{dx4[14]}}, dx4}) <<< s4;
+      yn <= $signed({{5{dy4[14]}}, dy4}) <<< s4;
+      s5 <= s4;
+      z5 <= z4;
     end
   end
-  // t4: pre-rotation and the first angle step
+  // t6: pre-rotation and the first angle step (the angle is a choice of four constants: the sign
+  // of y, and the sign of the rotated y, which is that of x for y < 0 and of -x otherwise)
   localparam signed [17:0] L1 = 18'sd12868, L2 = 18'sd6434;
-  wire signed [19:0] x0 = yn[19] ? -yn : yn;
-  wire signed [19:0] y0 = yn[19] ? xn : -xn;
-  wire signed [17:0] zpre = (yn[19] ? L1 : -L1) + (y0[19] ? L2 : -L2);
+  wire y0neg = yn[19] ? xn[19] : (!xn[19] && xn != 20'sd0);
   reg signed [19:0] xr [0:10];
   reg signed [19:0] yr [0:10];
-  reg signed [17:0] zr [0:10];
+  reg signed [17:0] zq [0:10];  // zq[j]: the angle before the step of iteration j - 1 (one tick late)
   reg [3:0]         sr [0:10];
   reg               zz [0:10];
   always @(posedge clk) begin
     if (ce) begin
-      xr[0] <= x0;
-      yr[0] <= y0;
-      zr[0] <= zpre;
-      sr[0] <= s3;
-      zz[0] <= z3;
+      xr[0] <= yn[19] ? -yn : yn;
+      yr[0] <= yn[19] ? xn : -xn;
+      zq[0] <= (yn[19] ? L1 : -L1) + (y0neg ? L2 : -L2);
+      sr[0] <= s5;
+      zz[0] <= z5;
     end
   end
-  // t5 .. t14: the ten iterations, shift 0 .. 9, LUT atan(2^-(k+1))
+  // t7 .. t16: the ten iterations, shift 0 .. 9, LUT atan(2^-(k+1)); the angle step of iteration
+  // k (by the sign of its new y) is added a tick later
   function signed [17:0] lut(input integer k);
     case (k)
       0: lut = 18'sd3798; 1: lut = 18'sd2007; 2: lut = 18'sd1019; 3: lut = 18'sd511;
@@ -128,43 +130,43 @@ module gradient #(
     for (k = 0; k < 10; k = k + 1) begin : iter
       wire signed [19:0] ys = yr[k] >>> k;
       wire signed [19:0] xs = xr[k] >>> k;
-      wire signed [19:0] xnext = xr[k] + (yr[k][19] ? -ys : ys);
-      wire signed [19:0] ynext = yr[k] - (yr[k][19] ? -xs : xs);
       always @(posedge clk) begin
         if (ce) begin
-          xr[k + 1] <= xnext;
-          yr[k + 1] <= ynext;
-          zr[k + 1] <= zr[k] + (ynext[19] ? lut(k) : -lut(k));
+          xr[k + 1] <= yr[k][19] ? xr[k] - ys : xr[k] + ys;
+          yr[k + 1] <= yr[k][19] ? yr[k] + xs : yr[k] - xs;
+          if (k == 0) zq[k + 1] <= zq[k];
+          else zq[k + 1] <= zq[k] + (yr[k][19] ? lut(k - 1) : -lut(k - 1));
           sr[k + 1] <= sr[k];
           zz[k + 1] <= zz[k];
         end
       end
     end
   endgenerate
-  // t15: angle, x * K; t16: magnitude shifted back
+  // t17: the last angle step, x * K (DSP48E1); t18: -z, (x K + 2^16) >> 17; t19: saturate,
+  // + 2^(s-1); t20: >> s
   localparam signed [17:0] PI = 18'sd25736;
-  wire signed [17:0] angle = -zr[10];
-  wire signed [17:0] angle_sat = angle > PI ? PI : (angle < -PI ? -PI : angle);
-  reg signed [17:0] ang15;
+  reg signed [17:0] z17, a18, a19;
   reg [36:0]        prod;
-  reg [3:0]         s15;
-  reg               z15;
+  reg [19:0]        ms18, rd19;
+  reg [3:0]         s17, s18, s19;
+  reg               z17f, z18, z19;
+  reg  [15:0]       mag16, th16;
   always @(posedge clk) begin
     if (ce) begin
-      ang15 <= angle_sat;
-      prod  <= xr[10][18:0] * 18'd79594;
-      s15   <= sr[10];
-      z15   <= zz[10];
-    end
-  end
-  wire [19:0] mag_scaled = (prod + 37'd65536) >> 17;
-  wire [19:0] rounded = mag_scaled + ((20'd1 << s15) >> 1);
-  reg  [15:0] mag16;
-  reg  [15:0] th16;
-  always @(posedge clk) begin
-    if (ce) begin
-      mag16 <= z15 ? 16'd0 : (rounded >> s15);
-      th16  <= z15 ? 16'd0 : ang15[15:0];
+      z17 <= zq[10] + (yr[10][19] ? lut(9) : -lut(9));
+      prod <= xr[10][18:0] * 18'd79594;
+      s17 <= sr[10];
+      z17f <= zz[10];
+      a18 <= -z17;
+      ms18 <= prod[36:17] + {19'd0, prod[16]};
+      s18 <= s17;
+      z18 <= z17f;
+      a19 <= a18 > PI ? PI : (a18 < -PI ? -PI : a18);
+      rd19 <= ms18 + ((20'd1 << s18) >> 1);
+      s19 <= s18;
+      z19 <= z18;
+      mag16 <= z19 ? 16'd0 : (rd19 >> s19);
+      th16 <= z19 ? 16'd0 : a19[15:0];
     end
   end
   assign o_mag = mag16;
