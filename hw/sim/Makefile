@@ -18,7 +18,15 @@ OPENCV_LIBS   := $(if $(OPENCV_CFLAGS),$(shell pkg-config --libs-only-L opencv4)
 OPENCV_DEF    := $(if $(OPENCV_CFLAGS),-DRVT_WITH_OPENCV)
 PEER   ?= $(ROOT)/../shared/peer-data
 IMAGES ?= $(wildcard $(PEER)/apriltag-test/*.jpg $(PEER)/visp-apriltag/*.png)
-TB_ARGS ?= $(if $(FULL),--full) $(if $(JUNIT),--junit $(JUNIT)) $(if $(strip $(IMAGES)),--images $(IMAGES))
+# Frames rendered by dump_frames: a slice of the flight bag around its busiest frame, and frames of
+# the synthetic set. FRAMES=0 skips them.
+FLIGHT_FRAMES ?= $(if $(FULL),120,44)
+SYNTH_FRAMES ?= $(if $(FULL),24,6)
+FRAMES ?= 1
+FRAME_DIR := $(BUILD)/frames-$(FLIGHT_FRAMES)-$(SYNTH_FRAMES)
+TB_ARGS ?= $(if $(FULL),--full) $(if $(JUNIT),--junit $(JUNIT)) \
+  $(if $(filter 1,$(FRAMES)),--sequence $(FRAME_DIR)/flight $(if $(FULL),--sequence-sets 0$(comma)1$(comma)7)) \
+  --images $(IMAGES) $(if $(filter 1,$(FRAMES)),$(wildcard $(FRAME_DIR)/synth_*.pgm))
 VFLAGS := --cc --exe --build -j $(JOBS) -O3 --x-assign fast --x-initial fast \
   -Wno-WIDTH -Wno-UNUSED -Wno-DECLFILENAME
 
@@ -56,8 +64,22 @@ $(BUILD)/tb_ravven_frontend/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp $(CO
 	  $(RTL) $(abspath tb_ravven_frontend.cpp) -o Vravven_frontend > $(BUILD)/tb_ravven_frontend.build.log 2>&1 \
 	  || { tail -40 $(BUILD)/tb_ravven_frontend.build.log; exit 1; }
 
+# The frame renderer (the flight scenario of nodelets/common and the synthetic set of src/sim).
+SIM_LIBS := $(if $(filter %.so,$(CORE_LIB)),$(dir $(CORE_LIB))libravven_tag_sim.a $(dir $(CORE_LIB))libravven_tag_backend.so $(CORE_LINK),\
+  $(BUILD)/core/libravven_tag_sim.a $(BUILD)/core/libravven_tag_backend.a $(CORE_LINK))
+$(BUILD)/dump_frames: dump_frames.cpp $(ROOT)/nodelets/common/flight_scenario.cpp $(CORE_LIB)
+	@$(if $(filter %.so,$(CORE_LIB)),,cmake --build $(BUILD)/core -j$(JOBS) --target ravven_tag_sim >> $(BUILD)/core.build.log 2>&1 || { tail -40 $(BUILD)/core.build.log; exit 1; })
+	@g++ -std=c++17 -O2 -I$(ROOT)/include -I$(ROOT)/nodelets -I/usr/include/eigen3 $(OPENCV_CFLAGS) \
+	  dump_frames.cpp $(ROOT)/nodelets/common/flight_scenario.cpp -o $@ $(SIM_LIBS) \
+	  $(shell pkg-config --libs opencv4) -lapriltag -lyaml-cpp -lpthread
+
+$(FRAME_DIR)/.done: $(BUILD)/dump_frames
+	@rm -rf $(FRAME_DIR)
+	@$(BUILD)/dump_frames $(FRAME_DIR) $(FLIGHT_FRAMES) $(SYNTH_FRAMES)
+	@touch $@
+
 # Both testbenches; the second one's JUnit beside the first's.
-run: $(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(BUILD)/tb_ravven_frontend/Vravven_frontend
+run: $(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(BUILD)/tb_ravven_frontend/Vravven_frontend $(if $(filter 1,$(FRAMES)),$(FRAME_DIR)/.done)
 	@$(if $(JUNIT),mkdir -p $(dir $(JUNIT)))
 	$(BUILD)/tb_ravven_frontend/Vravven_frontend $(if $(JUNIT),--junit $(basename $(JUNIT))_top.xml)
 	$(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(TB_ARGS)

@@ -6,8 +6,12 @@
 // every output word (gray and the four Kirsch bytes of the Table 7.1 word), the four binary plane
 // codes, theta and the gradient magnitude are compared with the model's planes, pixel by pixel.
 //
-// Usage: tb_frontend_pixels [--full] [--seed N] [--images DIR_OR_FILES...]
-//   default: the CI slice (small and medium frames); --full adds the largest sizes and more.
+// Usage: tb_frontend_pixels [--full] [--seed N] [--junit FILE] [--images FILES...]
+//                           [--sequence DIR]... [--sequence-sets 0,7]
+//   default: the CI slice (small and medium frames); --full adds the largest sizes. --images: each
+//   image twice (a sequence of two) under option sets 0 and 1; --sequence: the PGM frames of DIR in
+//   name order as one sequence (the flight bag's slice) under the listed option sets.
+#include <algorithm>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -287,10 +291,17 @@ int main(int argc, char** argv) {
   uint32_t seed = 1;
   std::string junit;
   std::vector<std::string> images;
+  std::vector<std::string> sequences;  // directories of PGM frames, each one sequence in name order
+  std::vector<int> sequence_sets = {0};
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--full")) full = true;
     else if (!std::strcmp(argv[i], "--junit") && i + 1 < argc) junit = argv[++i];
     else if (!std::strcmp(argv[i], "--seed") && i + 1 < argc) seed = static_cast<uint32_t>(std::atoi(argv[++i]));
+    else if (!std::strcmp(argv[i], "--sequence") && i + 1 < argc) sequences.push_back(argv[++i]);
+    else if (!std::strcmp(argv[i], "--sequence-sets") && i + 1 < argc) {
+      sequence_sets.clear();
+      for (const char* p = argv[++i]; *p;) { sequence_sets.push_back(std::atoi(p)); while (*p && *p != ',') ++p; if (*p) ++p; }
+    }
     else if (!std::strcmp(argv[i], "--images")) { while (i + 1 < argc && argv[i + 1][0] != '-') images.push_back(argv[++i]); }
   }
   std::mt19937 rng(seed);
@@ -346,6 +357,25 @@ int main(int argc, char** argv) {
         q.frames.push_back(f);
         q.p_in = 0.8; q.p_out = 0.8;
         seqs.push_back(q);
+      }
+    }
+    if (std::find(sequence_sets.begin(), sequence_sets.end(), static_cast<int>(si)) != sequence_sets.end()) {
+      for (const std::string& dir : sequences) {
+        std::vector<cv::String> files;
+        cv::glob(dir + "/*.pgm", files, false);
+        std::sort(files.begin(), files.end());
+        Seq q;
+        for (const cv::String& path : files) {
+          cv::Mat m = cv::imread(path, cv::IMREAD_GRAYSCALE);
+          if (m.empty() || m.cols > 2048 || m.rows > 2048) continue;
+          Frame f;
+          f.name = path;
+          f.w = m.cols; f.h = m.rows; f.rgb = false;
+          f.data.assign(m.data, m.data + m.total());
+          q.frames.push_back(f);
+        }
+        q.p_in = 0.85; q.p_out = 0.75;
+        if (!q.frames.empty()) seqs.push_back(q);
       }
     }
 #endif
