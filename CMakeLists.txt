@@ -31,6 +31,9 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
 find_package(apriltag REQUIRED)
 find_package(Eigen3 REQUIRED)
 find_package(yaml-cpp REQUIRED)
+# Google Highway (libhwy-dev): the explicit SIMD of the front end's row kernels (simd.h). Its
+# headers only: the dispatch is the core's own (src/simd_dispatch.h says why).
+find_package(hwy REQUIRED)
 # Google Highway (libhwy-dev): the explicit SIMD of the front end's row kernels (simd.h).
 find_package(hwy REQUIRED)
 
@@ -60,6 +63,9 @@ file(GLOB RAVVEN_CORE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp
      ${PROJECT_SOURCE_DIR}/src/fpga/*.cpp)
 add_library(ravven_tag_core ${RAVVEN_CORE_SOURCES})
 target_include_directories(ravven_tag_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
+# The kernel files re-include themselves once per SIMD target (HWY_TARGET_INCLUDE "src/...").
+target_include_directories(ravven_tag_core PRIVATE ${PROJECT_SOURCE_DIR}
+                           $<TARGET_PROPERTY:hwy::hwy,INTERFACE_INCLUDE_DIRECTORIES>)
 # The kernel files re-include themselves once per SIMD target (HWY_TARGET_INCLUDE "src/...").
 target_include_directories(ravven_tag_core PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(ravven_tag_core PUBLIC hwy::hwy)

@@ -249,10 +249,12 @@ void rowMaxMinImpl(const uint8_t* HWY_RESTRICT r, int n, uint8_t* HWY_RESTRICT a
 HWY_AFTER_NAMESPACE();
 
 #if HWY_ONCE
+#include "src/simd_dispatch.h"
+
 namespace ravven_tag {
 
-HWY_EXPORT(thresholdRowImpl);
-HWY_EXPORT(rowMaxMinImpl);
+RAVVEN_SIMD_EXPORT(thresholdRowImpl);
+RAVVEN_SIMD_EXPORT(rowMaxMinImpl);
 
 namespace {
 
@@ -311,10 +313,10 @@ uint64_t isqrt64(uint64_t v) {
 void thresholdRow(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, const uint16_t* k3, const int16_t* m,
                   const int16_t* th, int n, const RowThresholds& t, bool per_pixel, int16_t t_mag, const CodeParams& p,
                   bool with_codes, uint8_t* o0, uint8_t* o1, uint8_t* o2, uint8_t* o3) {
-  HWY_DYNAMIC_DISPATCH(thresholdRowImpl)(k0, k1, k2, k3, m, th, n, t, per_pixel, t_mag, p, with_codes, o0, o1, o2, o3);
+  RAVVEN_SIMD_DISPATCH(thresholdRowImpl)(k0, k1, k2, k3, m, th, n, t, per_pixel, t_mag, p, with_codes, o0, o1, o2, o3);
 }
 
-void rowMaxMin(const uint8_t* r, int n, uint8_t* acc, uint8_t* low) { HWY_DYNAMIC_DISPATCH(rowMaxMinImpl)(r, n, acc, low); }
+void rowMaxMin(const uint8_t* r, int n, uint8_t* acc, uint8_t* low) { RAVVEN_SIMD_DISPATCH(rowMaxMinImpl)(r, n, acc, low); }
 
 // The shadow compensation's tiles: the brightest gray per tile (a vertical running max over the
 // tile's rows, then across each tile's columns).

@@ -121,6 +121,8 @@ void cordicRowImpl(const int32_t* HWY_RESTRICT ix_q13, const int32_t* HWY_RESTRI
 HWY_AFTER_NAMESPACE();
 
 #if HWY_ONCE
+#include "src/simd_dispatch.h"
+
 namespace ravven_tag {
 
 namespace {
@@ -194,10 +196,10 @@ CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13) {
   return {magnitude, angle};
 }
 
-HWY_EXPORT(cordicRowImpl);
+RAVVEN_SIMD_EXPORT(cordicRowImpl);
 
 void cordicRow(const int32_t* ix_q13, const int32_t* iy_q13, int n, int16_t* magnitude_q13, int16_t* theta_q13) {
-  HWY_DYNAMIC_DISPATCH(cordicRowImpl)(ix_q13, iy_q13, n, magnitude_q13, theta_q13);
+  RAVVEN_SIMD_DISPATCH(cordicRowImpl)(ix_q13, iy_q13, n, magnitude_q13, theta_q13);
 }
 
 CordicResult cordicAtan2Unnormalized(int32_t iy_q13, int32_t ix_q13) {

@@ -1,7 +1,11 @@
 // Stage 2 `gradient`: central differences on the smoothed image (thesis 4.3.3, Fig. 4.10, 5.3.1)
 // and the CORDIC per pixel (5.3.2).
-#include "ravven_tag/parallel.h"
-#include "ravven_tag/gradient.h"
+// The row kernels are compiled once per SIMD target (simd.h): this file includes itself through
+// Highway's foreach_target.h, and everything but the kernels is compiled once (HWY_ONCE).
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "src/gradient.cpp"
+#include <hwy/foreach_target.h>  // IWYU pragma: keep
+#include <hwy/highway.h>
 
 #include <algorithm>
 #include <cstdlib>
@@ -10,26 +14,17 @@
 
 #include "ravven_tag/cordic.h"
 #include "ravven_tag/fixed_point.h"
-#include "ravven_tag/simd.h"
+#include "ravven_tag/gradient.h"
+#include "ravven_tag/parallel.h"
 
+HWY_BEFORE_NAMESPACE();
 namespace ravven_tag {
-
-namespace {
-
-template <typename T>
-bool sameSize(const ImageView<T>& v, int w, int h) {
-  return !v.empty() && v.width == w && v.height == h && v.stride >= v.width;
-}
-
-template <typename T>
-void zeroRow(const ImageView<T>& v, int y) {
-  if (!v.empty()) std::memset(v.row(y), 0, sizeof(T) * static_cast<std::size_t>(v.width));
-}
+namespace HWY_NAMESPACE {
 
 // Central differences of one row into the 32-bit CORDIC inputs; returns max(|dx|, |dy|). A plain
-// loop (no optional stores inside), so it vectorizes.
-RAVVEN_SIMD_CLONES
-int32_t differenceRow(const int16_t* __restrict up, const int16_t* __restrict mid, const int16_t* __restrict dn,
+// loop (no optional stores inside), compiled for each SIMD target: the compiler vectorizes it
+// with that target's instructions (the kernel tests run each target).
+int32_t differenceRowImpl(const int16_t* __restrict up, const int16_t* __restrict mid, const int16_t* __restrict dn,
                       int n, int32_t* __restrict dx_row, int32_t* __restrict dy_row) {
   int32_t max_abs = 0;
   for (int x = 0; x < n; ++x) {
@@ -46,8 +41,7 @@ int32_t differenceRow(const int16_t* __restrict up, const int16_t* __restrict mi
 }
 
 // The same with the int16 ix / iy planes (the differences truncated, as before) in the same pass.
-RAVVEN_SIMD_CLONES
-int32_t differenceRowStore(const int16_t* __restrict up, const int16_t* __restrict mid,
+int32_t differenceRowStoreImpl(const int16_t* __restrict up, const int16_t* __restrict mid,
                            const int16_t* __restrict dn, int n, int32_t* __restrict dx_row,
                            int32_t* __restrict dy_row, int16_t* __restrict gx, int16_t* __restrict gy) {
   int32_t max_abs = 0;
@@ -67,10 +61,44 @@ int32_t differenceRowStore(const int16_t* __restrict up, const int16_t* __restri
 }
 
 // The int16 ix or iy plane alone (only when the caller wants one of them).
-RAVVEN_SIMD_CLONES
-void narrowRow(const int32_t* __restrict v, int n, int16_t* __restrict out) {
+void narrowRowImpl(const int32_t* __restrict v, int n, int16_t* __restrict out) {
   for (int x = 0; x < n; ++x) out[x] = static_cast<int16_t>(v[x]);
 }
+
+}  // namespace HWY_NAMESPACE
+}  // namespace ravven_tag
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+#include "src/simd_dispatch.h"
+
+namespace ravven_tag {
+
+namespace {
+
+template <typename T>
+bool sameSize(const ImageView<T>& v, int w, int h) {
+  return !v.empty() && v.width == w && v.height == h && v.stride >= v.width;
+}
+
+template <typename T>
+void zeroRow(const ImageView<T>& v, int y) {
+  if (!v.empty()) std::memset(v.row(y), 0, sizeof(T) * static_cast<std::size_t>(v.width));
+}
+
+RAVVEN_SIMD_EXPORT(differenceRowImpl);
+RAVVEN_SIMD_EXPORT(differenceRowStoreImpl);
+RAVVEN_SIMD_EXPORT(narrowRowImpl);
+
+int32_t differenceRow(const int16_t* up, const int16_t* mid, const int16_t* dn, int n, int32_t* dx_row,
+                      int32_t* dy_row) {
+  return RAVVEN_SIMD_DISPATCH(differenceRowImpl)(up, mid, dn, n, dx_row, dy_row);
+}
+int32_t differenceRowStore(const int16_t* up, const int16_t* mid, const int16_t* dn, int n, int32_t* dx_row,
+                           int32_t* dy_row, int16_t* gx, int16_t* gy) {
+  return RAVVEN_SIMD_DISPATCH(differenceRowStoreImpl)(up, mid, dn, n, dx_row, dy_row, gx, gy);
+}
+void narrowRow(const int32_t* v, int n, int16_t* out) { RAVVEN_SIMD_DISPATCH(narrowRowImpl)(v, n, out); }
 
 }  // namespace
 
@@ -129,3 +157,4 @@ Status computeGradient(ImageView<const int16_t> s, ImageView<int16_t> ix_q13, Im
 }
 
 }  // namespace ravven_tag
+#endif  // HWY_ONCE

@@ -1,43 +1,31 @@
 // Stage 3 `kirsch`: |N|, |NW|, |W|, |SW| compass responses (thesis 4.3.4.1, Fig. 4.12, 5.4.1),
 // optionally symmetric (each with its opposite mask, KirschOptions).
-#include "ravven_tag/parallel.h"
-#include "ravven_tag/kirsch.h"
+// The row kernels are compiled once per SIMD target (simd.h): this file includes itself through
+// Highway's foreach_target.h, and everything but the kernels is compiled once (HWY_ONCE).
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "src/kirsch.cpp"
+#include <hwy/foreach_target.h>  // IWYU pragma: keep
+#include <hwy/highway.h>
 
 #include <algorithm>
 #include <cstdlib>
 #include <cstring>
 #include <mutex>
 
-#include "ravven_tag/simd.h"
+#include "ravven_tag/kirsch.h"
+#include "ravven_tag/parallel.h"
 
+HWY_BEFORE_NAMESPACE();
 namespace ravven_tag {
-
-const char* directionName(Direction d) {
-  switch (d) {
-    case Direction::kN: return "N";
-    case Direction::kNW: return "NW";
-    case Direction::kW: return "W";
-    case Direction::kSW: return "SW";
-  }
-  return "?";
-}
-
-const std::array<std::array<int, 9>, kNumDirections> kKirschMasks = {{
-    {{5, 5, 5, -3, 0, -3, -3, -3, -3}},   // N
-    {{5, 5, -3, 5, 0, -3, -3, -3, -3}},   // NW
-    {{5, -3, -3, 5, 0, -3, 5, -3, -3}},   // W
-    {{-3, -3, -3, 5, 0, -3, 5, 5, -3}},   // SW
-}};
-
-namespace {
+namespace HWY_NAMESPACE {
 
 // The 3x3 neighbourhood of pixel x of the middle row b (rows a above, c below), as the eight
 // compass masks need it. Why 8A - 3T: with T the sum of all eight neighbours and A the sum of the
 // three cells a mask weights 5, the mask is 5A - 3(T - A). Like the thesis's two-multiplier
 // factorization, but one neighbourhood sum is shared by all directions. Why int16: T <= 2040, so
 // 8A and 3T are <= 6120 and 8A - 3T = 5A - 3(T - A) lies in [-3825, 3825]; 16-bit lanes hold
-// every intermediate exactly, twice the lanes of int. Inlined into the row kernels (each its own
-// SIMD clones); the sums a kernel does not use are not computed. The types (3T in 16 bits, the A
+// every intermediate exactly, twice the lanes of int. Inlined into the row kernels (compiled for
+// each SIMD target); the sums a kernel does not use are not computed. The types (3T in 16 bits, the A
 // sums promoted) are the ones the one-sided kernel had before it shared this: callgrind counts
 // the same instructions for computeKirsch (12.91 M over 9 flight frames).
 struct KirschCell {
@@ -61,8 +49,7 @@ __attribute__((always_inline)) inline uint16_t kirschMagnitude(int a, int16_t t3
 }
 
 // One interior row, the thesis's one-sided planes.
-RAVVEN_SIMD_CLONES
-void kirschRow(const uint8_t* __restrict a, const uint8_t* __restrict b, const uint8_t* __restrict c, int n,
+void kirschRowImpl(const uint8_t* __restrict a, const uint8_t* __restrict b, const uint8_t* __restrict c, int n,
                uint16_t* __restrict on, uint16_t* __restrict onw, uint16_t* __restrict ow,
                uint16_t* __restrict osw) {
   for (int x = 1; x <= n; ++x) {
@@ -76,8 +63,7 @@ void kirschRow(const uint8_t* __restrict a, const uint8_t* __restrict b, const u
 
 // One interior row, symmetric (KirschOptions::symmetric): each plane the larger magnitude of its
 // mask and the opposite one.
-RAVVEN_SIMD_CLONES
-void kirschRowSymmetric(const uint8_t* __restrict a, const uint8_t* __restrict b, const uint8_t* __restrict c,
+void kirschRowSymmetricImpl(const uint8_t* __restrict a, const uint8_t* __restrict b, const uint8_t* __restrict c,
                         int n, uint16_t* __restrict on, uint16_t* __restrict onw, uint16_t* __restrict ow,
                         uint16_t* __restrict osw) {
   for (int x = 1; x <= n; ++x) {
@@ -89,15 +75,12 @@ void kirschRowSymmetric(const uint8_t* __restrict a, const uint8_t* __restrict b
   }
 }
 
-}  // namespace
-
 // Kirsch responses are <= kKirschMax < 4096, so blocks of 128 fit 32 bits (128 * 4095^2 < 2^31)
 // and the squares are 16 x 16 -> 32-bit products (pmaddwd on x86: 16 lanes instead of 32-bit
 // squares widened to 64). One pass: the row's maximum is taken on the way and a row with larger
 // values (only from direct callers) is redone with the 64-bit loop (the 32-bit sums, unsigned so
 // that they may wrap, are then dropped). Both are exact integer sums.
-RAVVEN_SIMD_CLONES
-void kirschRowSums(const uint16_t* __restrict r, int n, uint64_t* sum, uint64_t* sumsq) {
+void kirschRowSumsImpl(const uint16_t* __restrict r, int n, uint64_t* sum, uint64_t* sumsq) {
   constexpr int kBlock = 128;
   uint64_t s1 = 0, s2 = 0;
   uint16_t max_v = 0;
@@ -126,6 +109,40 @@ void kirschRowSums(const uint16_t* __restrict r, int n, uint64_t* sum, uint64_t*
   *sumsq += s2;
 }
 
+}  // namespace HWY_NAMESPACE
+}  // namespace ravven_tag
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+#include "src/simd_dispatch.h"
+
+namespace ravven_tag {
+
+const char* directionName(Direction d) {
+  switch (d) {
+    case Direction::kN: return "N";
+    case Direction::kNW: return "NW";
+    case Direction::kW: return "W";
+    case Direction::kSW: return "SW";
+  }
+  return "?";
+}
+
+const std::array<std::array<int, 9>, kNumDirections> kKirschMasks = {{
+    {{5, 5, 5, -3, 0, -3, -3, -3, -3}},   // N
+    {{5, 5, -3, 5, 0, -3, -3, -3, -3}},   // NW
+    {{5, -3, -3, 5, 0, -3, 5, -3, -3}},   // W
+    {{-3, -3, -3, 5, 0, -3, 5, 5, -3}},   // SW
+}};
+
+RAVVEN_SIMD_EXPORT(kirschRowImpl);
+RAVVEN_SIMD_EXPORT(kirschRowSymmetricImpl);
+RAVVEN_SIMD_EXPORT(kirschRowSumsImpl);
+
+void kirschRowSums(const uint16_t* r, int n, uint64_t* sum, uint64_t* sumsq) {
+  RAVVEN_SIMD_DISPATCH(kirschRowSumsImpl)(r, n, sum, sumsq);
+}
+
 void kirschRows(ImageView<const uint8_t> g, int y, const KirschOptions& options, uint16_t* const* rows) {
   const int w = g.width;
   const int h = g.height;
@@ -138,9 +155,9 @@ void kirschRows(ImageView<const uint8_t> g, int y, const KirschOptions& options,
   const uint8_t* c = g.row(y + 1);
   for (int d = 0; d < kNumDirections; ++d) rows[d][0] = rows[d][w - 1] = 0;
   if (options.symmetric) {
-    kirschRowSymmetric(a, b, c, w - 2, rows[0], rows[1], rows[2], rows[3]);
+    RAVVEN_SIMD_DISPATCH(kirschRowSymmetricImpl)(a, b, c, w - 2, rows[0], rows[1], rows[2], rows[3]);
   } else {
-    kirschRow(a, b, c, w - 2, rows[0], rows[1], rows[2], rows[3]);
+    RAVVEN_SIMD_DISPATCH(kirschRowImpl)(a, b, c, w - 2, rows[0], rows[1], rows[2], rows[3]);
   }
 }
 
@@ -198,3 +215,4 @@ Status kirschSums(ImageView<const uint8_t> g, int threads, const KirschOptions& 
 }
 
 }  // namespace ravven_tag
+#endif  // HWY_ONCE

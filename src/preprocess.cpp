@@ -1,7 +1,11 @@
 // Stage 1 `preprocess`: grayscale (thesis 4.3.1, eq. 4.2, 5.1) and normalize + separable Gaussian
 // (thesis 4.3.2, Fig. 4.8, 5.2). Integer only; formats in fixed_point.h.
-#include "ravven_tag/parallel.h"
-#include "ravven_tag/preprocess.h"
+// The row kernels are compiled once per SIMD target (simd.h): this file includes itself through
+// Highway's foreach_target.h, and everything but the kernels is compiled once (HWY_ONCE).
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "src/preprocess.cpp"
+#include <hwy/foreach_target.h>  // IWYU pragma: keep
+#include <hwy/highway.h>
 
 #include <algorithm>
 #include <cstring>
@@ -9,7 +13,72 @@
 #include <vector>
 
 #include "ravven_tag/fixed_point.h"
-#include "ravven_tag/simd.h"
+#include "ravven_tag/parallel.h"
+#include "ravven_tag/preprocess.h"
+
+HWY_BEFORE_NAMESPACE();
+namespace ravven_tag {
+namespace HWY_NAMESPACE {
+
+// Row kernels: plain loops over __restrict pointers, compiled for each SIMD target (the
+// compiler vectorizes them with that target's instructions; the kernel tests run each target).
+void shiftAddRowImpl(const uint8_t* __restrict src, int w, int ri, uint8_t* __restrict dst) {
+  // eq. 4.2: three truncating shifts and two adders, no multiplier. Max 63 + 127 + 31 = 221.
+  if (ri == 0) {
+    for (int x = 0; x < w; ++x)
+      dst[x] = static_cast<uint8_t>((src[3 * x] >> 2) + (src[3 * x + 1] >> 1) + (src[3 * x + 2] >> 3));
+  } else {
+    for (int x = 0; x < w; ++x)
+      dst[x] = static_cast<uint8_t>((src[3 * x + 2] >> 2) + (src[3 * x + 1] >> 1) + (src[3 * x] >> 3));
+  }
+}
+
+void bt601RowImpl(const uint8_t* __restrict src, int w, int ri, uint8_t* __restrict dst) {
+  const int bi = 2 - ri;
+  for (int x = 0; x < w; ++x) {
+    const uint8_t* p = src + 3 * x;
+    dst[x] = static_cast<uint8_t>((kBt601R * p[ri] + kBt601G * p[1] + kBt601B * p[bi] + 128) >> 8);
+  }
+}
+
+// The Gaussian in 32-bit lanes. Both taps are multiples of 4 (924 = 4 * 231, 2248 = 4 * 562), so
+// the horizontal pass keeps h / 4 = 231 (g[x-1] + g[x+1]) + 562 g[x] <= 255 * 1024 and the
+// vertical sum is 16 S with S = 231 (up + dn) + 562 mid <= 255 * 2^20 < 2^28. Then
+//   (16 S * 131586 + 2^35) >> 36 = (S * 65793 + 2^30) >> 31          (65793 = 2^16 + 2^8 + 1)
+//   = (S >> 15) + (((S & 0x7FFF) << 8) + 2^22 + S + (S >> 8)) >> 23
+// (write S = 2^15 a + b, take the whole multiples of 2^31 out, then floor by 2^8 first: the
+// dropped low bits, S & 255, are below 2^8). Every term < 2^29: exact in int32, checked against
+// the 64-bit form for every S in [0, 255 * 2^20].
+constexpr int32_t kGaussOuter4 = kGaussTapOuterQ12 / 4;
+constexpr int32_t kGaussCenter4 = kGaussTapCenterQ12 / 4;
+static_assert(kGaussOuter4 * 4 == kGaussTapOuterQ12 && kGaussCenter4 * 4 == kGaussTapCenterQ12,
+              "Gaussian taps must be multiples of 4 for the 32-bit form");
+static_assert(kGaussNormShift == 36 && kGaussNormMul == 131586, "32-bit Gaussian form derived for these");
+
+void gaussHRowImpl(const uint8_t* __restrict g, int w, int32_t* __restrict dst) {
+  if (w == 1) {
+    dst[0] = (2 * kGaussOuter4 + kGaussCenter4) * g[0];
+    return;
+  }
+  dst[0] = kGaussOuter4 * (g[0] + g[1]) + kGaussCenter4 * g[0];
+  for (int x = 1; x < w - 1; ++x) dst[x] = kGaussOuter4 * (g[x - 1] + g[x + 1]) + kGaussCenter4 * g[x];
+  dst[w - 1] = kGaussOuter4 * (g[w - 2] + g[w - 1]) + kGaussCenter4 * g[w - 1];
+}
+
+void gaussVRowImpl(const int32_t* __restrict up, const int32_t* __restrict mid, const int32_t* __restrict dn, int w,
+               int16_t* __restrict out) {
+  for (int x = 0; x < w; ++x) {
+    const int32_t s = kGaussOuter4 * (up[x] + dn[x]) + kGaussCenter4 * mid[x];
+    out[x] = static_cast<int16_t>((s >> 15) + ((((s & 0x7FFF) << 8) + (1 << 22) + s + (s >> 8)) >> 23));
+  }
+}
+
+}  // namespace HWY_NAMESPACE
+}  // namespace ravven_tag
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+#include "src/simd_dispatch.h"
 
 namespace ravven_tag {
 
@@ -87,60 +156,16 @@ Status checkSameSize(const ImageView<A>& a, const ImageView<B>& b, const char* w
   return Status::Ok();
 }
 
-// Row kernels: plain loops over __restrict pointers so that the compiler vectorizes them.
-RAVVEN_SIMD_CLONES
-void shiftAddRow(const uint8_t* __restrict src, int w, int ri, uint8_t* __restrict dst) {
-  // eq. 4.2: three truncating shifts and two adders, no multiplier. Max 63 + 127 + 31 = 221.
-  if (ri == 0) {
-    for (int x = 0; x < w; ++x)
-      dst[x] = static_cast<uint8_t>((src[3 * x] >> 2) + (src[3 * x + 1] >> 1) + (src[3 * x + 2] >> 3));
-  } else {
-    for (int x = 0; x < w; ++x)
-      dst[x] = static_cast<uint8_t>((src[3 * x + 2] >> 2) + (src[3 * x + 1] >> 1) + (src[3 * x] >> 3));
-  }
-}
+RAVVEN_SIMD_EXPORT(shiftAddRowImpl);
+RAVVEN_SIMD_EXPORT(bt601RowImpl);
+RAVVEN_SIMD_EXPORT(gaussHRowImpl);
+RAVVEN_SIMD_EXPORT(gaussVRowImpl);
 
-RAVVEN_SIMD_CLONES
-void bt601Row(const uint8_t* __restrict src, int w, int ri, uint8_t* __restrict dst) {
-  const int bi = 2 - ri;
-  for (int x = 0; x < w; ++x) {
-    const uint8_t* p = src + 3 * x;
-    dst[x] = static_cast<uint8_t>((kBt601R * p[ri] + kBt601G * p[1] + kBt601B * p[bi] + 128) >> 8);
-  }
-}
-
-// The Gaussian in 32-bit lanes. Both taps are multiples of 4 (924 = 4 * 231, 2248 = 4 * 562), so
-// the horizontal pass keeps h / 4 = 231 (g[x-1] + g[x+1]) + 562 g[x] <= 255 * 1024 and the
-// vertical sum is 16 S with S = 231 (up + dn) + 562 mid <= 255 * 2^20 < 2^28. Then
-//   (16 S * 131586 + 2^35) >> 36 = (S * 65793 + 2^30) >> 31          (65793 = 2^16 + 2^8 + 1)
-//   = (S >> 15) + (((S & 0x7FFF) << 8) + 2^22 + S + (S >> 8)) >> 23
-// (write S = 2^15 a + b, take the whole multiples of 2^31 out, then floor by 2^8 first: the
-// dropped low bits, S & 255, are below 2^8). Every term < 2^29: exact in int32, checked against
-// the 64-bit form for every S in [0, 255 * 2^20].
-constexpr int32_t kGaussOuter4 = kGaussTapOuterQ12 / 4;
-constexpr int32_t kGaussCenter4 = kGaussTapCenterQ12 / 4;
-static_assert(kGaussOuter4 * 4 == kGaussTapOuterQ12 && kGaussCenter4 * 4 == kGaussTapCenterQ12,
-              "Gaussian taps must be multiples of 4 for the 32-bit form");
-static_assert(kGaussNormShift == 36 && kGaussNormMul == 131586, "32-bit Gaussian form derived for these");
-
-RAVVEN_SIMD_CLONES
-void gaussHRow(const uint8_t* __restrict g, int w, int32_t* __restrict dst) {
-  if (w == 1) {
-    dst[0] = (2 * kGaussOuter4 + kGaussCenter4) * g[0];
-    return;
-  }
-  dst[0] = kGaussOuter4 * (g[0] + g[1]) + kGaussCenter4 * g[0];
-  for (int x = 1; x < w - 1; ++x) dst[x] = kGaussOuter4 * (g[x - 1] + g[x + 1]) + kGaussCenter4 * g[x];
-  dst[w - 1] = kGaussOuter4 * (g[w - 2] + g[w - 1]) + kGaussCenter4 * g[w - 1];
-}
-
-RAVVEN_SIMD_CLONES
-void gaussVRow(const int32_t* __restrict up, const int32_t* __restrict mid, const int32_t* __restrict dn, int w,
-               int16_t* __restrict out) {
-  for (int x = 0; x < w; ++x) {
-    const int32_t s = kGaussOuter4 * (up[x] + dn[x]) + kGaussCenter4 * mid[x];
-    out[x] = static_cast<int16_t>((s >> 15) + ((((s & 0x7FFF) << 8) + (1 << 22) + s + (s >> 8)) >> 23));
-  }
+void shiftAddRow(const uint8_t* src, int w, int ri, uint8_t* dst) { RAVVEN_SIMD_DISPATCH(shiftAddRowImpl)(src, w, ri, dst); }
+void bt601Row(const uint8_t* src, int w, int ri, uint8_t* dst) { RAVVEN_SIMD_DISPATCH(bt601RowImpl)(src, w, ri, dst); }
+void gaussHRow(const uint8_t* g, int w, int32_t* dst) { RAVVEN_SIMD_DISPATCH(gaussHRowImpl)(g, w, dst); }
+void gaussVRow(const int32_t* up, const int32_t* mid, const int32_t* dn, int w, int16_t* out) {
+  RAVVEN_SIMD_DISPATCH(gaussVRowImpl)(up, mid, dn, w, out);
 }
 
 }  // namespace
@@ -194,3 +219,4 @@ Status gaussianSmooth(ImageView<const uint8_t> gray, ImageView<int16_t> smoothed
 }
 
 }  // namespace ravven_tag
+#endif  // HWY_ONCE

@@ -1,6 +1,5 @@
-// The targets of the row kernels (simd.h): what this build compiled, what the CPU runs, and the
-// hook that forces one (hwy::SetSupportedTargetsForTest, which resets Highway's dispatch so that
-// the next call of each kernel picks again).
+// The targets of the row kernels (simd.h, simd_dispatch.h): what this build compiled, what the
+// CPU runs, and the forced target of tests and benchmarks.
 #undef HWY_TARGET_INCLUDE
 #define HWY_TARGET_INCLUDE "src/simd.cpp"
 #include <hwy/foreach_target.h>  // IWYU pragma: keep
@@ -16,19 +15,27 @@ int64_t compiledTarget() { return HWY_TARGET; }
 HWY_AFTER_NAMESPACE();
 
 #if HWY_ONCE
+#include <atomic>
 #include <cctype>
 
+#if HWY_ARCH_ARM && defined(__linux__)
+#include <sys/auxv.h>
+#endif
+
 #include "ravven_tag/simd.h"
+#include "src/simd_dispatch.h"
 
 namespace ravven_tag {
 
-HWY_EXPORT(compiledTarget);
+RAVVEN_SIMD_EXPORT(compiledTarget);
 
 namespace {
+
 std::string upper(std::string s) {
   for (char& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
   return s;
 }
+
 // Highway's names, but its x86-64 baseline (HWY_SCALAR) is named for what runs there: the SSE2
 // kernels of kernels_sse2.h and the plain loops, which GCC vectorizes for SSE2.
 std::string targetName(int64_t bit) {
@@ -37,13 +44,52 @@ std::string targetName(int64_t bit) {
 #endif
   return hwy::TargetName(bit);
 }
-// The CPU's own targets. hwy::SupportedTargets() answers with the forced set while one is forced,
-// so this is read before the first force (simdTargets() is called by forceSimdTarget first).
+
+// The targets this CPU (and its OS) can run, as HWY_TARGETS bits, by the instruction sets each
+// of Highway's targets is compiled with (hwy/ops/set_macros-inl.h). The baseline target of the
+// compiler flags and the scalar fallback always.
+int64_t detectCpuTargets() {
+  int64_t t = HWY_STATIC_TARGET | HWY_SCALAR | HWY_EMU128;
+#if HWY_ARCH_X86 && (defined(__GNUC__) || defined(__clang__))
+  __builtin_cpu_init();  // (the AVX / AVX-512 checks include the OS's register state)
+  const bool ssse3 = __builtin_cpu_supports("ssse3");
+  const bool sse4 = ssse3 && __builtin_cpu_supports("sse4.1") && __builtin_cpu_supports("sse4.2") &&
+                    __builtin_cpu_supports("pclmul") && __builtin_cpu_supports("aes");
+  const bool avx2 = sse4 && __builtin_cpu_supports("avx") && __builtin_cpu_supports("avx2") &&
+                    __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2") &&
+                    __builtin_cpu_supports("fma") && __builtin_cpu_supports("f16c");
+  const bool avx3 = avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+                    __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512bw");
+  if (ssse3) t |= HWY_SSSE3;
+  if (sse4) t |= HWY_SSE4;
+  if (avx2) t |= HWY_AVX2;
+  if (avx3) t |= HWY_AVX3;
+#elif HWY_ARCH_ARM_A64 && defined(__linux__)
+  t |= HWY_NEON;  // Advanced SIMD is part of AArch64 (SVE targets are not picked)
+#elif HWY_ARCH_ARM_V7 && defined(__linux__)
+  // Highway's ARMv7 NEON target is compiled for neon-vfpv4.
+  const unsigned long hwcap = getauxval(AT_HWCAP);
+  if ((hwcap & HWCAP_NEON) && (hwcap & HWCAP_VFPv4)) t |= HWY_NEON;
+#endif
+  return t;
+}
+
 int64_t cpuTargets() {
-  static const int64_t cpu = hwy::SupportedTargets();
+  static const int64_t cpu = detectCpuTargets();
   return cpu;
 }
+
+// What the kernels may use: the CPU's targets, or the one forced. Process-wide like the CPU.
+std::atomic<int64_t>& chosen() {
+  static std::atomic<int64_t> targets{cpuTargets()};
+  return targets;
+}
+
 }  // namespace
+
+namespace simd_detail {
+int64_t chosenTargets() { return chosen().load(std::memory_order_relaxed); }
+}  // namespace simd_detail
 
 std::vector<SimdTarget> simdTargets() {
   std::vector<SimdTarget> out;
@@ -57,20 +103,19 @@ std::vector<SimdTarget> simdTargets() {
 }
 
 SimdTarget currentSimdTarget() {
-  const int64_t bit = HWY_DYNAMIC_DISPATCH(compiledTarget)();
+  const int64_t bit = RAVVEN_SIMD_DISPATCH(compiledTarget)();
   return {bit, targetName(bit)};
 }
 
 bool forceSimdTarget(const std::string& name) {
   const std::string want = upper(name);
-  const std::vector<SimdTarget> targets = simdTargets();
   if (want.empty() || want == "BEST") {
-    hwy::SetSupportedTargetsForTest(0);
+    chosen().store(cpuTargets(), std::memory_order_relaxed);
     return true;
   }
-  for (const SimdTarget& t : targets) {
+  for (const SimdTarget& t : simdTargets()) {
     if (upper(t.name) == want || upper(hwy::TargetName(t.bits)) == want) {
-      hwy::SetSupportedTargetsForTest(t.bits);
+      chosen().store(t.bits, std::memory_order_relaxed);
       return true;
     }
   }

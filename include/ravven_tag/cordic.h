@@ -25,8 +25,9 @@ struct CordicResult {
 CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13);
 
 // The same function over a row, bit-identical to cordicAtan2 for |ix|, |iy| <= kCordicRowMaxAbs
-// (so that the magnitude fits int16; test_cordic checks every pair of the gradient domain): branch-free, so the compiler
-// vectorizes it (AVX-512 / AVX2 clones on x86-64, NEON on ARM; simd.h). Undefined results outside that domain.
+// (so that the magnitude fits int16; test_cordic checks every pair of the gradient domain on every
+// SIMD target): explicit SIMD (Highway on SSSE3 .. AVX-512 and NEON, SSE2 by hand; simd.h).
+// Undefined results outside that domain.
 void cordicRow(const int32_t* ix_q13, const int32_t* iy_q13, int n, int16_t* magnitude_q13,
                int16_t* theta_q13);
 

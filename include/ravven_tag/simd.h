@@ -12,6 +12,11 @@
 // kernel for SSE/AVX2/AVX-512/NEON, runtime dispatch included, and a test hook that forces each
 // target.
 //
+// -DHWY_COMPILE_ONLY_STATIC -march=x86-64 is the x86-64 baseline build (SSE2 only), with
+// -march=haswell the AVX2-only one, with -march=native this CPU's. -DRAVVEN_NO_SIMD_CLONES, the
+// switch of the GCC target clones this replaced, changes nothing now (the clones are gone; Highway
+// dispatches through a table, not an ifunc, so a ThreadSanitizer build needs no switch).
+//
 // Nothing here holds results; the forced target (forceSimdTarget) is process-wide, as the CPU
 // is, and meant for tests and benchmarks.
 #pragma once
@@ -41,9 +46,3 @@ std::string simdTargetList();
 
 }  // namespace ravven_tag
 
-// (transitional) GCC target clones for the kernels not yet written with Highway.
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(RAVVEN_NO_SIMD_CLONES)
-#define RAVVEN_SIMD_CLONES __attribute__((target_clones("arch=x86-64-v4", "avx2", "default")))
-#else
-#define RAVVEN_SIMD_CLONES
-#endif

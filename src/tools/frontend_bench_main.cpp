@@ -1,8 +1,9 @@
-// `rosrun ravven_tag frontend_bench [--frames N] [--stats current|previous] [IMAGE]`
+// `rosrun ravven_tag frontend_bench [--frames N] [--stats current|previous] [--simd TARGET] [IMAGE]`
 //
 // Times stages 1-5 (the front end) per frame on the built-in 752x480 demo scene (or an image),
 // as thesis Tables 5.19-5.22: mean, min and p99 per stage over N frames. Used by
 // scripts/callgrind.sh for instruction counts (valgrind counts are repeatable, wall time is not).
+// --simd TARGET runs the row kernels on that SIMD target (simd.h; the report names the one used).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -15,12 +16,16 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <iostream>
+
 #include "ravven_tag/front_end.h"
 #include "ravven_tag/sim/scene.h"
+#include "common/simd_option.h"
 
 using namespace ravven_tag;
 
 int main(int argc, char** argv) {
+  if (!tools::takeSimdOption(&argc, argv, std::cout, std::cerr)) return 2;
   int frames = 200;
   std::string image_path;
   FrontEndOptions options;
@@ -43,7 +48,7 @@ int main(int argc, char** argv) {
       if (a == "--k-lo") options.binarize.k_lo_q8 = static_cast<uint16_t>(std::lround(v * 256));
       if (a == "--k-hi") options.binarize.k_hi_q8 = static_cast<uint16_t>(std::lround(v * 256));
     } else if (a == "-h" || a == "--help") {
-      std::printf("usage: frontend_bench [--frames N] [--threads N] [--stats current|previous] [--t-mag F] [--k-lo F] [--k-hi F] [IMAGE]\n");
+      std::printf("usage: frontend_bench [--frames N] [--threads N] [--stats current|previous] [--t-mag F] [--k-lo F] [--k-hi F] [--simd TARGET] [IMAGE]\n");
       return 0;
     } else if (!a.empty() && a[0] == '-') {
       std::fprintf(stderr, "frontend_bench: unknown option %s\n", a.c_str());
