@@ -355,13 +355,15 @@ module binarize (
                    mul({72'd0, tiles_y_m1 + 8'd1}, {31'd0, tiles_x}, 7'd9);
                  end
           6'd18: begin
-                   dsh <= {gmax_p, 8'd0} - {gmax_p, 4'd0} - {gmax_p, 3'd0} - {gmax_p, 1'd0};  // 230 gmax
+                   dsh <= {gmax_p, 8'd0} - {gmax_p, 4'd0};                      // 240 gmax, then - 10 gmax
+                   tsum <= {21'd0, gmax_p, 3'd0} + {23'd0, gmax_p, 1'd0};
                    shadow_on <= have_prev && !cfg_shadow_floor[8] && gmax_p != 8'd0;
                    st_valid <= have_prev;
                    // this frame's tile rows start one slot before the previous frame's
                    wbase0 <= (rbase0 == 15'd0) ? ea[14:0] : rbase0 - {6'd0, tiles_x};
                    wslot0 <= (rslot0 == 8'd0) ? tiles_y_m1 + 8'd1 : rslot0 - 8'd1;
                  end
+          6'd19: dsh <= dsh - tsum[15:0];                                        // 230 gmax
           default: begin
                    busy <= 1'b0;
                    setup_done <= 1'b1;

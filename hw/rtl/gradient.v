@@ -132,8 +132,9 @@ module gradient #(
       wire signed [19:0] xs = xr[k] >>> k;
       always @(posedge clk) begin
         if (ce) begin
-          xr[k + 1] <= yr[k][19] ? xr[k] - ys : xr[k] + ys;
-          yr[k + 1] <= yr[k][19] ? yr[k] + xs : yr[k] - xs;
+          // one adder each: x -/+ ys and y +/- xs as a + (b ^ m) + m, m the sign of y
+          xr[k + 1] <= xr[k] + (ys ^ {20{yr[k][19]}}) + {19'd0, yr[k][19]};
+          yr[k + 1] <= yr[k] + (xs ^ {20{!yr[k][19]}}) + {19'd0, !yr[k][19]};
           if (k == 0) zq[k + 1] <= zq[k];
           else zq[k + 1] <= zq[k] + (yr[k][19] ? lut(k - 1) : -lut(k - 1));
           sr[k + 1] <= sr[k];

@@ -57,9 +57,16 @@ module register_page #(
   reg [31:0] r_gray, r_klo, r_khi, r_tmag, r_smode, r_flags, r_gate, r_minpix, r_sfloor, r_cfloor, r_kmode;
   // status
   reg [31:0] frame_counter, last_index, error_flags, applied;
-  reg [63:0] now_ns, stamp_sof, stamp_end;
+  reg [63:0] stamp_sof, stamp_end;
+  reg [31:0] now_lo, now_hi;   // the stamp counter, ns: the high half takes the low half's carry a clock later
+  reg        now_c;
+  wire [63:0] now_ns = {now_hi + {31'd0, now_c}, now_lo};
+  // BUFFER_FRAME and BUFFER_STAMP in LUT RAM, written once per frame at its publication; a valid
+  // bit per buffer (cleared by reset and when the buffer's next frame starts) makes both read 0
+  // while the buffer is being written or has never been.
   reg [31:0] buffer_frame [0:15];
   reg [63:0] buffer_stamp [0:15];
+  reg [15:0] buffer_valid;
   reg [3:0]  cur_index;
   reg        in_frame;
 
@@ -92,10 +99,11 @@ module register_page #(
       opt_contrast_floor <= 9'd64; opt_symmetric <= 1'b0;
       opt_width_m1 <= WIDTH[11:0] - 12'd1; opt_height_m1 <= HEIGHT[11:0] - 12'd1;
       frame_counter <= 32'd0; last_index <= 32'hFFFF_FFFF; error_flags <= 32'd0; applied <= 32'd0;
-      now_ns <= 64'd0; in_frame <= 1'b0; irq <= 1'b0; cur_index <= 4'd0;
-      for (i = 0; i < 16; i = i + 1) begin buffer_frame[i] <= 32'd0; buffer_stamp[i] <= 64'd0; end
+      now_lo <= 32'd0; now_hi <= 32'd0; now_c <= 1'b0; in_frame <= 1'b0; irq <= 1'b0; cur_index <= 4'd0;
+      buffer_valid <= 16'd0;
     end else begin
-      now_ns <= now_ns + NS_PER_CLOCK;
+      {now_c, now_lo} <= {1'b0, now_lo} + {1'b0, NS_PER_CLOCK};
+      now_hi <= now_hi + {31'd0, now_c};
       irq <= 1'b0;
       // AXI write channel
       if (s_axil_awvalid && !aw_h && !s_axil_awready) begin s_axil_awready <= 1'b1; aw_a <= s_axil_awaddr; aw_h <= 1'b1; end
@@ -144,7 +152,7 @@ module register_page #(
         end
         if (control[0]) begin
           cur_index <= next_index;
-          buffer_frame[next_index] <= 32'd0;
+          buffer_valid[next_index] <= 1'b0;
           stamp_sof <= now_ns;
           in_frame <= 1'b1;
         end
@@ -154,13 +162,19 @@ module register_page #(
       // dependence because FRAME_COUNTER is what it polls)
       if (frame_written && in_frame) begin
         in_frame <= 1'b0;
-        buffer_stamp[cur_index] <= stamp_sof;
+        buffer_valid[cur_index] <= 1'b1;
         stamp_end <= now_ns;
-        buffer_frame[cur_index] <= next_counter;
         last_index <= {28'd0, cur_index};
         frame_counter <= next_counter;
         irq <= control[2];
       end
+    end
+  end
+
+  always @(posedge clk) begin
+    if (!rst && frame_written && in_frame) begin
+      buffer_frame[cur_index] <= next_counter;
+      buffer_stamp[cur_index] <= stamp_sof;
     end
   end
 
@@ -202,8 +216,9 @@ module register_page #(
       12'h0B4: rd = r_cfloor;
       12'h0B8: rd = r_kmode;
       default: begin
-        if (ra >= 12'h100 && ra < 12'h140) rd = buffer_frame[ra[5:2]];
-        else if (ra >= 12'h140 && ra < 12'h1C0) rd = so[2] ? buffer_stamp[so[6:3]][63:32] : buffer_stamp[so[6:3]][31:0];
+        if (ra >= 12'h100 && ra < 12'h140) rd = buffer_valid[ra[5:2]] ? buffer_frame[ra[5:2]] : 32'd0;
+        else if (ra >= 12'h140 && ra < 12'h1C0)
+          rd = !buffer_valid[so[6:3]] ? 32'd0 : (so[2] ? buffer_stamp[so[6:3]][63:32] : buffer_stamp[so[6:3]][31:0]);
       end
     endcase
   end
