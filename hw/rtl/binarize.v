@@ -193,7 +193,7 @@ module binarize (
   reg        busy;
   reg [21:0] n;
   reg [43:0] nn;
-  reg [31:0] mean_q, sigma, klo_prod, tsum;
+  reg [31:0] mean_q, sigma, klo_prod, tsum, thr_sum;
   reg [67:0] p1;
   reg [8:0]  cscale;
   wire [11:0] wm2 = width_m1 - 12'd1;   // W - 2
@@ -333,28 +333,27 @@ module binarize (
                    tsum <= ea[31:0] + 32'd128;                                // k_hi sigma + 128
                    t_lo[dd] <= mean_q[23:0] + klo_prod[31:8];                  // thresholdQ4 (k_lo)
                  end
-          6'd13: begin : thr
-                   reg [31:0] thi;
-                   thi = mean_q + {8'd0, tsum[31:8]};
-                   hi16[dd] <= !have_prev ? 16'hFFFF : (thi[31:20] != 12'd0 ? 16'hFFFF : thi[19:4]);
+          6'd13: thr_sum <= mean_q + {8'd0, tsum[31:8]};                       // thresholdQ4 (k_hi)
+          6'd14: begin
+                   hi16[dd] <= !have_prev ? 16'hFFFF : (thr_sum[31:20] != 12'd0 ? 16'hFFFF : thr_sum[19:4]);
                    if (dd != 2'd3) begin
                      dd <= dd + 2'd1;
                      pc <= 6'd3;
                    end
                  end
           // contrast: (range << 16) / (255 * 230), clamped to [floor, 256]
-          6'd14: div(80'd0, {56'd0, gmax_p - gmin_p, 16'd0} << 56, 80'd58650, 7'd24);
-          6'd15: begin
+          6'd15: div(80'd0, {56'd0, gmax_p - gmin_p, 16'd0} << 56, 80'd58650, 7'd24);
+          6'd16: begin
                    if (cfg_contrast_floor[8] || gmax_p == 8'd0 || gmax_p < gmin_p) cscale <= 9'd256;
-                   else if (eq > 32'd256) cscale <= 9'd256;
+                   else if (eq[31:9] != 23'd0 || (eq[8] && eq[7:0] != 8'd0)) cscale <= 9'd256;  // eq > 256
                    else cscale <= (eq[8:0] < cfg_contrast_floor) ? cfg_contrast_floor : eq[8:0];
                  end
-          6'd16: mul({71'd0, cscale}, {25'd0, cfg_t_mag}, 7'd15);
-          6'd17: begin
+          6'd17: mul({71'd0, cscale}, {25'd0, cfg_t_mag}, 7'd15);
+          6'd18: begin
                    tmag_eff <= ea[23:8];
                    mul({72'd0, tiles_y_m1 + 8'd1}, {31'd0, tiles_x}, 7'd9);
                  end
-          6'd18: begin
+          6'd19: begin
                    dsh <= {gmax_p, 8'd0} - {gmax_p, 4'd0};                      // 240 gmax, then - 10 gmax
                    tsum <= {21'd0, gmax_p, 3'd0} + {23'd0, gmax_p, 1'd0};
                    shadow_on <= have_prev && !cfg_shadow_floor[8] && gmax_p != 8'd0;
@@ -363,7 +362,7 @@ module binarize (
                    wbase0 <= (rbase0 == 15'd0) ? ea[14:0] : rbase0 - {6'd0, tiles_x};
                    wslot0 <= (rslot0 == 8'd0) ? tiles_y_m1 + 8'd1 : rslot0 - 8'd1;
                  end
-          6'd19: dsh <= dsh - tsum[15:0];                                        // 230 gmax
+          6'd20: dsh <= dsh - tsum[15:0];                                        // 230 gmax
           default: begin
                    busy <= 1'b0;
                    setup_done <= 1'b1;

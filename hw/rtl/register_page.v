@@ -71,10 +71,13 @@ module register_page #(
   reg        in_frame;
 
   // option checks (frontEndOptionsFromRegisters, checkBinarizeOptions, capabilities)
-  wire cfg_ok = r_gray <= 32'd1 && r_klo <= 32'hFFFF && r_khi <= 32'hFFFF && r_tmag <= 32'h7FFF &&
+  // registered: the fields are written before the CONFIG_COMMIT that makes them count
+  reg  cfg_ok;
+  wire cfg_ok_now = r_gray <= 32'd1 && r_klo <= 32'hFFFF && r_khi <= 32'hFFFF && r_tmag <= 32'h7FFF &&
                 r_smode == 32'd0 && (r_flags & ~32'd1) == 32'd0 && r_gate <= 32'd12868 &&
                 r_minpix <= 32'h7FFF_FFFF && r_sfloor >= 32'd1 && r_sfloor <= 32'd256 &&
                 r_cfloor >= 32'd1 && r_cfloor <= 32'd256 && r_kmode <= 32'd1 && r_khi >= r_klo;
+  always @(posedge clk) cfg_ok <= cfg_ok_now;
   assign enable = control[0];
 
   wire [3:0] next_index = (last_index == 32'hFFFF_FFFF || last_index[3:0] == NUM_BUFFERS[3:0] - 4'd1) ? 4'd0 : last_index[3:0] + 4'd1;

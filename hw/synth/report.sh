@@ -11,7 +11,13 @@ python3 - "$secs" <<'PY'
 import re, sys
 secs = int(sys.argv[1])
 stat = open('build/synth/stat.txt').read()
-cells = {m.group(1): int(m.group(2)) for m in re.finditer(r'^\s+(\w+)\s+(\d+)\s*$', stat, re.M)}
+cellre = re.compile(r'^\s+(\w+)\s+(\d+)\s*$', re.M)
+# per module (=== name === sections), then the whole design (=== design hierarchy ===)
+sections = re.split(r'^=== (.+?) ===\s*$', stat, flags=re.M)
+modules = {}
+for name, body in zip(sections[1::2], sections[2::2]):
+    modules[name.strip()] = {m.group(1): int(m.group(2)) for m in cellre.finditer(body)}
+cells = modules.get('design hierarchy') or {m.group(1): int(m.group(2)) for m in cellre.finditer(stat)}
 g = lambda *names: sum(cells.get(n, 0) for n in names)
 lut_logic = g('LUT1', 'LUT2', 'LUT3', 'LUT4', 'LUT5', 'LUT6')
 inv = g('INV')  # yosys' inverters (mostly a carry chain's propagate input): each a LUT1 in a real mapping
@@ -53,6 +59,16 @@ out.append('The thesis design (Table 5.16) held the whole front end including it
            '(preprocess, gradient + CORDIC, kirsch, binarize with its statistics engine), the register page '
            'and the output FIFO; the segmenter and the segment-list writer are not in it yet '
            '(hw/README.md), so the two columns do not hold the same work.\n')
+out.append('## Per module\n')
+out.append('| module | LUT (logic + INV) | LUT RAM + SRL (LUTs) | FF | RAMB36 / RAMB18 | DSP48E1 | CARRY4 |')
+out.append('|---|---|---|---|---|---|---|')
+for name, c in modules.items():
+    if name == 'design hierarchy': continue
+    h = lambda *n: sum(c.get(x, 0) for x in n)
+    lr = 4 * h('RAM32M', 'RAM64M') + 2 * h('RAM128X1S', 'RAM32X1D', 'RAM64X1D') + h('RAM32X1S', 'RAM64X1S') + h('SRL16E', 'SRLC32E')
+    out.append(f"| `{name}` | {h('LUT1','LUT2','LUT3','LUT4','LUT5','LUT6') + h('INV')} | {lr} | {h('FDRE','FDSE','FDCE','FDPE')} | "
+               f"{h('RAMB36E1')} / {h('RAMB18E1')} | {h('DSP48E1')} | {h('CARRY4')} |")
+out.append('')
 out.append('## All cells\n')
 out.append('```')
 out.extend(f'{n:12s} {cells[n]}' for n in sorted(cells))
