@@ -57,7 +57,7 @@ module register_page #(
   reg [31:0] r_gray, r_klo, r_khi, r_tmag, r_smode, r_flags, r_gate, r_minpix, r_sfloor, r_cfloor, r_kmode;
   // status
   reg [31:0] frame_counter, last_index, error_flags, applied;
-  reg [63:0] stamp_sof, stamp_end;
+  reg [63:0] stamp_end;
   reg [31:0] now_lo, now_hi;   // the stamp counter, ns: the high half takes the low half's carry a clock later
   reg        now_c;
   wire [63:0] now_ns = {now_hi + {31'd0, now_c}, now_lo};
@@ -67,8 +67,13 @@ module register_page #(
   reg [31:0] buffer_frame [0:15];
   reg [63:0] buffer_stamp [0:15];
   reg [15:0] buffer_valid;
-  reg [3:0]  cur_index;
-  reg        in_frame;
+  // Frames between their start and their publication: a new frame may start while the words of
+  // the one before are still in the output FIFO, so up to two, in a queue of (buffer, stamp).
+  reg [3:0]  assign_index;     // the buffer of the last frame started
+  reg        assigned_any;
+  reg [3:0]  q_idx0, q_idx1;
+  reg [63:0] q_st0, q_st1;
+  reg [1:0]  q_n;
 
   // option checks (frontEndOptionsFromRegisters, checkBinarizeOptions, capabilities)
   // registered: the fields are written before the CONFIG_COMMIT that makes them count
@@ -80,7 +85,11 @@ module register_page #(
   always @(posedge clk) cfg_ok <= cfg_ok_now;
   assign enable = control[0];
 
-  wire [3:0] next_index = (last_index == 32'hFFFF_FFFF || last_index[3:0] == NUM_BUFFERS[3:0] - 4'd1) ? 4'd0 : last_index[3:0] + 4'd1;
+  wire [3:0] next_index = (!assigned_any || assign_index == NUM_BUFFERS[3:0] - 4'd1) ? 4'd0 : assign_index + 4'd1;
+  wire [15:0] next_onehot = 16'd1 << next_index;
+  wire [15:0] pub_onehot = 16'd1 << q_idx0;
+  wire        start_frame = frame_sof && control[0];
+  wire        publish = frame_written && q_n != 2'd0;
   wire [31:0] next_counter = (frame_counter == 32'hFFFF_FFFF) ? 32'd1 : frame_counter + 32'd1;
 
   integer i;
@@ -102,7 +111,8 @@ module register_page #(
       opt_contrast_floor <= 9'd64; opt_symmetric <= 1'b0;
       opt_width_m1 <= WIDTH[11:0] - 12'd1; opt_height_m1 <= HEIGHT[11:0] - 12'd1;
       frame_counter <= 32'd0; last_index <= 32'hFFFF_FFFF; error_flags <= 32'd0; applied <= 32'd0;
-      now_lo <= 32'd0; now_hi <= 32'd0; now_c <= 1'b0; in_frame <= 1'b0; irq <= 1'b0; cur_index <= 4'd0;
+      now_lo <= 32'd0; now_hi <= 32'd0; now_c <= 1'b0; irq <= 1'b0;
+      assign_index <= 4'd0; assigned_any <= 1'b0; q_n <= 2'd0;
       buffer_valid <= 16'd0;
     end else begin
       {now_c, now_lo} <= {1'b0, now_lo} + {1'b0, NS_PER_CLOCK};
@@ -153,21 +163,35 @@ module register_page #(
             error_flags <= ((err_clear != 32'd0) ? (error_flags & ~err_clear) : error_flags) | 32'd4;
           end
         end
-        if (control[0]) begin
-          cur_index <= next_index;
-          buffer_valid[next_index] <= 1'b0;
-          stamp_sof <= now_ns;
-          in_frame <= 1'b1;
-        end
       end
+      // the queue of started frames: push at the start, pop at the publication
+      if (start_frame) begin
+        assign_index <= next_index;
+        assigned_any <= 1'b1;
+      end
+      case ({start_frame, publish})
+        2'b10: begin
+          if (q_n == 2'd0) begin q_idx0 <= next_index; q_st0 <= now_ns; end
+          else begin q_idx1 <= next_index; q_st1 <= now_ns; end
+          q_n <= q_n + 2'd1;
+        end
+        2'b01: begin
+          q_idx0 <= q_idx1; q_st0 <= q_st1;
+          q_n <= q_n - 2'd1;
+        end
+        2'b11: begin
+          if (q_n == 2'd1) begin q_idx0 <= next_index; q_st0 <= now_ns; end
+          else begin q_idx0 <= q_idx1; q_st0 <= q_st1; q_idx1 <= next_index; q_st1 <= now_ns; end
+        end
+        default: ;
+      endcase
+      buffer_valid <= (buffer_valid | (publish ? pub_onehot : 16'd0)) & ~(start_frame ? next_onehot : 16'd0);
       // publication: stamp, status, BUFFER_FRAME, LAST_INDEX, FRAME_COUNTER, interrupt (the
       // page's registers change together on this clock; a reader sees them in that order of
       // dependence because FRAME_COUNTER is what it polls)
-      if (frame_written && in_frame) begin
-        in_frame <= 1'b0;
-        buffer_valid[cur_index] <= 1'b1;
+      if (publish) begin
         stamp_end <= now_ns;
-        last_index <= {28'd0, cur_index};
+        last_index <= {28'd0, q_idx0};
         frame_counter <= next_counter;
         irq <= control[2];
       end
@@ -175,9 +199,9 @@ module register_page #(
   end
 
   always @(posedge clk) begin
-    if (!rst && frame_written && in_frame) begin
-      buffer_frame[cur_index] <= next_counter;
-      buffer_stamp[cur_index] <= stamp_sof;
+    if (!rst && publish) begin
+      buffer_frame[q_idx0] <= next_counter;
+      buffer_stamp[q_idx0] <= q_st0;
     end
   end
 

@@ -104,6 +104,43 @@ struct Tb {
     }
     return v;
   }
+  // Frames back to back: the next frame's pixels are offered as soon as the last one's are
+  // taken, while the output is back-pressured, so a frame starts while the words of the one
+  // before are still in the core. Returns the words of all frames.
+  bool frames(const std::vector<std::vector<uint8_t>>& imgs, double p_out, std::vector<uint64_t>* words,
+              std::vector<uint8_t>* codes) {
+    std::vector<uint8_t> all;
+    for (const auto& im : imgs) all.insert(all.end(), im.begin(), im.end());
+    const std::size_t n = all.size(), per = imgs.empty() ? 1 : imgs[0].size();
+    words->clear();
+    codes->clear();
+    std::uniform_real_distribution<double> u(0, 1);
+    std::size_t next = 0;
+    int idle = 0;
+    while (words->size() < n) {
+      const bool offering = next < n;
+      t->s_axis_video_tvalid = offering;
+      t->s_axis_video_tdata = offering ? all[next] : 0;
+      t->s_axis_video_tuser = offering && next % per == 0;
+      t->s_axis_video_tlast = offering && next % TB_WIDTH == TB_WIDTH - 1;
+      t->m_axis_tready = u(rng) < p_out;
+      t->eval();
+      const bool in = offering && t->s_axis_video_tready;
+      if (t->m_axis_tvalid && t->m_axis_tready) {
+        words->push_back(t->m_axis_tdata);
+        codes->push_back(t->dbg_codes);
+        idle = 0;
+      } else if (++idle > 20000) {
+        break;
+      }
+      tick();
+      if (in) ++next;
+    }
+    t->s_axis_video_tvalid = 0;
+    for (int i = 0; i < 50; ++i) tick();
+    return words->size() == n;
+  }
+
   // One frame through the video stream; returns the words.
   bool frame(const std::vector<uint8_t>& img, double p_in, double p_out, std::vector<uint64_t>* words,
              std::vector<uint8_t>* codes) {
@@ -278,6 +315,34 @@ int main(int argc, char** argv) {
   // interrupt off
   tb.write(kRegControl, kControlEnable);
   run("no interrupt", true, 1.0, 1.0);
+
+  // Back to back under back-pressure: the publication queue (a frame starts before the one
+  // before is published) keeps buffers, counters and words in order.
+  {
+    std::vector<std::vector<uint8_t>> imgs;
+    for (int k = 0; k < 5; ++k) imgs.push_back(scene(rng));
+    const bool got = tb.frames(imgs, 0.5, &words, &codes);
+    CHECK(got, "back to back: %zu words", words.size());
+    model.setOptions(opts);
+    for (int k = 0; k < 5 && got; ++k) {
+      std::vector<uint64_t> w(words.begin() + k * TB_WIDTH * TB_HEIGHT, words.begin() + (k + 1) * TB_WIDTH * TB_HEIGHT);
+      std::vector<uint8_t> c(codes.begin() + k * TB_WIDTH * TB_HEIGHT, codes.begin() + (k + 1) * TB_WIDTH * TB_HEIGHT);
+      const int bad = compare(imgs[k], model, w, c);
+      ++frames;
+      if (bad) { ++frames_bad; ++g_fail; std::printf("  FAIL back to back frame %d: %d pixels differ\n", k, bad); }
+    }
+    counter += 5;
+    const uint32_t idx = tb.read(kRegLastIndex);
+    CHECK(tb.read(kRegFrameCounter) == counter, "back to back: FRAME_COUNTER %u, want %u", tb.read(kRegFrameCounter), counter);
+    CHECK(idx == (counter - 1) % TB_BUFFERS, "back to back: LAST_INDEX %u", idx);
+    for (uint32_t b = 0; b < TB_BUFFERS; ++b) {
+      // buffer b holds the newest frame n <= counter with (n - 1) % buffers == b
+      uint32_t want = counter;
+      while ((want - 1) % TB_BUFFERS != b) --want;
+      CHECK(tb.read(regBufferFrame(static_cast<int>(b))) == want, "back to back: BUFFER_FRAME[%u] = %u, want %u", b,
+            tb.read(regBufferFrame(static_cast<int>(b))), want);
+    }
+  }
 
   std::printf("tb_ravven_frontend (%dx%d): %d frames compared word for word through the register page, %d differ; %d check failures: %s\n",
               TB_WIDTH, TB_HEIGHT, frames, frames_bad, g_fail, g_fail ? "FAIL" : "PASS");
