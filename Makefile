@@ -57,11 +57,12 @@ test: build
 	  || { grep -E -B2 -A6 'error:|Error [0-9]' $(WS)/test.log | head -60; echo "[test] catkin run_tests failed (log: $(WS)/test.log)"; }; \
 	  grep -E '^\[ *(OK|FAILED|SKIPPED|PASSED) *\]|^\[=+\]|^\[[a-z_]+\]' $(WS)/test.log | tail -250
 	@$(MAKE) --no-print-directory sanitize
+	@$(MAKE) --no-print-directory arm-test ARM_TESTS='$(CI_ARM_TESTS)' || true
 	@$(MAKE) --no-print-directory rtl-test RTL_CORE=$(WS)/devel/lib/libravven_tag_core.so \
 	  RTL_JUNIT=$(WS)/build/test_results/rtl/rtl.xml || true
 	@rm -rf $(WS)/fuzz-ci; $(MAKE) --no-print-directory fuzz FUZZ_SECONDS=$(CI_FUZZ_SECONDS) FUZZ_RUNS= \
 	  FUZZ_CORPUS=$(WS)/fuzz-ci FUZZ_JUNIT=$(WS)/build/test_results/fuzz FUZZ_HARNESS= || true
-	@bash $(ROOT)/scripts/test_summary.sh $(WS)/build/test_results $(ASAN_DIR)/ctest.log
+	@bash $(ROOT)/scripts/test_summary.sh $(WS)/build/test_results $(ASAN_DIR)/ctest.log $(ARM_BUILD)/ctest.log
 
 unit: build
 	@rm -rf $(WS)/build/test_results
@@ -94,6 +95,19 @@ FUZZ_JUNIT ?=
 CI_FUZZ_SECONDS ?= 15
 fuzz: deps
 	@JOBS=$(JOBS) bash $(ROOT)/scripts/fuzz.sh $(FUZZ_BUILD) $(FUZZ_CORPUS) $(FUZZ_SECONDS) "$(FUZZ_RUNS)" "$(FUZZ_JUNIT)" $(FUZZ_HARNESS)
+
+# The Zynq's ARMv7 (armhf, Cortex-A9 with NEON) as a built and tested target: the ROS-free core,
+# back end, tools and gtests cross-built against an armhf sysroot (Debian 12's packages, unpacked
+# outside the checkout and the host's package database, reused while its package list holds),
+# the gtests run under qemu-arm-static (scripts/arm/arm_test.sh; docs/zynq.md). ARM_TESTS: a
+# CTest regex for a subset; `make test` runs CI_ARM_TESTS.
+ARM_SYSROOT ?= $(HOME)/.cache/ravven_tag/armhf-sysroot
+ARM_BUILD ?= $(WS)/arm
+ARM_TESTS ?=
+CI_ARM_TESTS ?= ^test_(simd|cordic|binarize|kirsch|gradient|preprocess|front_end)
+.PHONY: arm-test
+arm-test:
+	@JOBS=$(JOBS) bash $(ROOT)/scripts/arm/arm_test.sh $(ARM_SYSROOT) $(ARM_BUILD) "$(ARM_TESTS)"
 
 demo: build
 	@source $(WS)/devel/setup.bash && bash $(ROOT)/scripts/demo.sh $(OUT)

@@ -69,7 +69,7 @@ int64_t detectCpuTargets() {
 #elif HWY_ARCH_ARM_V7 && defined(__linux__)
   // Highway's ARMv7 NEON target is compiled for neon-vfpv4.
   const unsigned long hwcap = getauxval(AT_HWCAP);
-  if ((hwcap & HWCAP_NEON) && (hwcap & HWCAP_VFPv4)) t |= HWY_NEON;
+  if ((hwcap & HWCAP_ARM_NEON) && (hwcap & HWCAP_ARM_VFPv4)) t |= HWY_NEON;
 #endif
   return t;
 }

@@ -45,6 +45,10 @@ TEST(CpuHold, OneIdlePolicySpinnerPerAllowedCpu) {
   hold.stop();
   EXPECT_FALSE(hold.running());
   EXPECT_EQ(hold.spinners(), 0);
+  // Joined threads leave /proc/self/task at once natively; under qemu-user (the armhf tests) the
+  // emulator's host thread lingers for a moment after the join, so allow it up to 2 s.
+  for (int i = 0; i < 200 && idlePolicyThreads() != before; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_EQ(idlePolicyThreads(), before);
 }
 

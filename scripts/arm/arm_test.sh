@@ -1,0 +1,57 @@
+#!/bin/bash
+# The Zynq's ARMv7 (armhf, Cortex-A9: -mcpu=cortex-a9 -mfpu=neon -mfloat-abi=hard) as a built and
+# tested target, from nothing on Debian 12: the cross toolchain and qemu-user-static (apt), an
+# armhf sysroot outside the host's package database (sysroot.sh), the ROS-free core, back end,
+# tools and gtests cross-built against it (toolchain-armhf.cmake), and the gtests run by CTest
+# under qemu-arm-static.
+#   scripts/arm/arm_test.sh SYSROOT BUILD_DIR [CTEST_REGEX]
+# CTEST_REGEX: only the tests whose names match it (grep -E; all when empty); only their binaries
+# and the tools are built.
+# Log: BUILD_DIR/ctest.log; the last line is "[arm] tests: N passed, N failed".
+set -euo pipefail
+SYSROOT=${1:?usage: arm_test.sh SYSROOT BUILD_DIR [CTEST_REGEX]}
+BUILD=${2:?usage: arm_test.sh SYSROOT BUILD_DIR [CTEST_REGEX]}
+REGEX=${3:-}
+ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+JOBS=${JOBS:-$(nproc)}
+SUDO=$([ "$(id -u)" = 0 ] || echo sudo)
+start=$(date +%s)
+
+missing=$(for p in crossbuild-essential-armhf qemu-user-static debian-archive-keyring; do
+  dpkg-query -W -f='${Status}\n' $p 2>/dev/null | grep -q '^install ok installed' || echo $p; done)
+if [ -n "$missing" ]; then
+  echo "[arm] installing:" $missing
+  $SUDO env DEBIAN_FRONTEND=noninteractive apt-get update -qq
+  $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $missing
+fi
+bash "$ROOT/scripts/arm/sysroot.sh" "$SYSROOT"
+
+mkdir -p "$BUILD"
+rm -f "$BUILD/ctest.log"  # (a failed build must not report an earlier run)
+cmake -S "$ROOT" -B "$BUILD" -DCMAKE_TOOLCHAIN_FILE="$ROOT/scripts/arm/toolchain-armhf.cmake" \
+  -DRAVVEN_ARM_SYSROOT="$SYSROOT" -DRAVVEN_CORE_ONLY=ON -DCMAKE_BUILD_TYPE=Release > "$BUILD/configure.log" 2>&1 \
+  || { tail -30 "$BUILD/configure.log"; echo "[arm] configure FAILED"; exit 1; }
+targets=()
+ctest_regex=
+if [ -n "$REGEX" ]; then
+  # The test binaries the regex names (each test is its binary), and the tools.
+  mapfile -t targets < <(cd "$BUILD" && ctest -N | sed -n 's/^ *Test *#[0-9]*: //p' | grep -E "$REGEX" || true)
+  [ "${#targets[@]}" -gt 0 ] || { echo "[arm] no test matches $REGEX"; exit 1; }
+  ctest_regex="^($(IFS='|'; echo "${targets[*]}"))\$"
+  targets+=(detect frontend_bench)
+fi
+echo "[arm] cross build in $BUILD${REGEX:+ (tests matching $REGEX)}"
+cmake --build "$BUILD" -j"$JOBS" ${targets[@]:+--target "${targets[@]}"} > "$BUILD/build.log" 2>&1 \
+  || { grep -E -B2 -A6 'error:|Error [0-9]' "$BUILD/build.log" | head -60; echo "[arm] build FAILED (log: $BUILD/build.log)"; exit 1; }
+file "$BUILD/detect" | sed 's/^/[arm] /'
+echo "[arm] $(qemu-arm-static -L "$SYSROOT" "$BUILD/detect" --simd best --help 2>&1 | grep 'simd target' || true)"
+cd "$BUILD"
+set +e
+ctest --output-on-failure -j"$JOBS" --timeout 1500 ${ctest_regex:+-R "$ctest_regex"} > ctest.log 2>&1
+rc=$?
+set -e
+tail -25 ctest.log | sed 's/^/[arm] /'
+passed=$(grep -cE 'Test +#[0-9]+: .* Passed' ctest.log || true)
+failed=$(grep -cE 'Test +#[0-9]+: .* (\*\*\*Failed|Failed|\*\*\*Exception|\*\*\*Timeout|Not Run)' ctest.log || true)
+echo "[arm] tests: $passed passed, $failed failed ($(( $(date +%s) - start )) s in all)"
+[ "$rc" = 0 ] && [ "$passed" -gt 0 ]
