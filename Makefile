@@ -1,7 +1,7 @@
 # ravven_tag: set-up, build, test and demo from nothing on Debian 12.
 #   make demo   install what is missing, build, render the built-in scene, write the stage pictures
 #   make test   install what is missing, build, run every gtest/rostest and the sanitizer build
-# Other targets: deps, build, sanitize, fuzz, callgrind, clean.
+# Other targets: deps, build, sanitize, fuzz, soak, callgrind, clean.
 
 SHELL := /bin/bash
 ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
@@ -22,7 +22,7 @@ DEB_PACKAGES := build-essential cmake libgtest-dev ros-core-dev catkin \
   libapriltag-dev libopencv-dev libeigen3-dev libyaml-cpp-dev libhwy-dev rosbash valgrind \
   clang-14 libfuzzer-14-dev libclang-rt-14-dev
 
-.PHONY: deps build test unit sanitize demo callgrind clean fuzz
+.PHONY: deps build test unit sanitize demo callgrind clean fuzz soak
 
 # Idempotent: asks apt only for what dpkg does not already have.
 deps:
@@ -82,7 +82,8 @@ sanitize: deps
 	  tail -15 ctest.log | sed 's/^/[sanitize] /'; exit 0
 
 # libFuzzer harnesses of test/fuzz (clang-14, ASan + UBSan), one at a time: FUZZ_SECONDS each
-# (0: no time limit) or FUZZ_RUNS executions each; FUZZ_HARNESS= a subset (e.g. "stream tag_map").
+# (0: no time limit) or FUZZ_RUNS executions each; FUZZ_HARNESS= a subset (e.g. "stream tag_map");
+# FUZZ_TIMEOUT= seconds (wall) an input may take before it counts as a hang (1).
 # The corpora grow in FUZZ_CORPUS (outside the tree), findings in FUZZ_CORPUS/findings/<harness>/.
 # `make sanitize` replays the checked-in seeds and regressions (test/fuzz/corpus, regressions);
 # `make test` also fuzzes each harness for CI_FUZZ_SECONDS from the seeds.
@@ -92,9 +93,23 @@ FUZZ_SECONDS ?= 60
 FUZZ_RUNS ?=
 FUZZ_HARNESS ?=
 FUZZ_JUNIT ?=
+FUZZ_TIMEOUT ?= 1
 CI_FUZZ_SECONDS ?= 15
 fuzz: deps
-	@JOBS=$(JOBS) bash $(ROOT)/scripts/fuzz.sh $(FUZZ_BUILD) $(FUZZ_CORPUS) $(FUZZ_SECONDS) "$(FUZZ_RUNS)" "$(FUZZ_JUNIT)" $(FUZZ_HARNESS)
+	@JOBS=$(JOBS) FUZZ_TIMEOUT=$(FUZZ_TIMEOUT) bash $(ROOT)/scripts/fuzz.sh $(FUZZ_BUILD) $(FUZZ_CORPUS) $(FUZZ_SECONDS) "$(FUZZ_RUNS)" "$(FUZZ_JUNIT)" $(FUZZ_HARNESS)
+
+# The long soak run (nodelets/common/soak.h): fused, chain and fpga in one manager over
+# SOAK_FRAMES frames with faults interleaved; memory, descriptors, threads every 10,000 frames.
+# A roscore of its own on port SOAK_PORT. `make test` runs the short one (test/ros/soak.test).
+SOAK_FRAMES ?= 100000
+SOAK_ARGS ?=
+SOAK_PORT ?= 11391
+soak: build
+	@source $(WS)/devel/setup.bash && export ROS_MASTER_URI=http://localhost:$(SOAK_PORT) && \
+	  { roscore -p $(SOAK_PORT) > $(WS)/soak_roscore.log 2>&1 & core=$$!; }; \
+	  for i in $$(seq 100); do rosparam list > /dev/null 2>&1 && break; sleep 0.2; done; \
+	  rosrun ravven_tag soak --frames $(SOAK_FRAMES) --report-every 10000 $(SOAK_ARGS); rc=$$?; \
+	  kill -INT $$core; wait $$core 2>/dev/null; exit $$rc
 
 # The Zynq's ARMv7 (armhf, Cortex-A9 with NEON) as a built and tested target: the ROS-free core,
 # back end, tools and gtests cross-built against an armhf sysroot (Debian 12's packages, unpacked

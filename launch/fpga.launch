@@ -19,7 +19,7 @@
   <arg name="image" default="image"/>
   <arg name="camera_info" default="camera_info"/>
   <arg name="tags" default="$(find ravven_tag)/launch/tags_flight.yaml"/>
-  <arg name="stall_timeout" default="0.2"/>
+  <arg name="stall_timeout" default="0"/>
   <arg name="failover" default="false"/>
   <arg name="frame_id" default="camera"/>
   <arg name="publish_tf" default="true"/>

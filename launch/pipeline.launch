@@ -34,7 +34,7 @@
   <arg name="device" default="/tmp/ravven_fpga" doc="fpga backend: /dev/uioN, /dev/mem or the emulated device file"/>
   <arg name="fpga_emulator" default="true" doc="fpga backend: start fpga_emulator on the image topic"/>
   <arg name="fpga_failover" default="false" doc="fpga backend: CPU front end on a stalled stream"/>
-  <arg name="fpga_stall_timeout" default="0.2" doc="fpga backend: s without a frame before the stream counts as stalled"/>
+  <arg name="fpga_stall_timeout" default="0" doc="fpga backend: s without a frame before the stream counts as stalled; 0: from the camera's frame period"/>
 
   <!-- An unknown backend stops the launch here: the lookup fails with a KeyError naming it. -->
   <arg name="_backend_is_known" value="$(eval {'chain': 1, 'fused': 1, 'apriltag3': 1, 'fpga': 1}[backend])"/>

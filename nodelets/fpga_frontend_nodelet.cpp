@@ -15,6 +15,14 @@
 // ~poll_interval_ms, ~reopen_interval (s). dynamic_reconfigure (cfg/FpgaFrontend.cfg) goes to the
 // control registers.
 //
+// Stall timeout: ~stall_timeout > 0 is a fixed time in seconds. <= 0 (the default) follows the
+// camera: kStallPeriods times the longest of the last kStallIntervals frame intervals, within
+// [kMinAutoStallTimeoutS, kMaxAutoStallTimeoutS], and kStartupStallTimeoutS until two frames have
+// come. So a camera at 1-120 Hz, or one that changes its rate in flight, is never taken for a
+// stalled stream (a fixed 0.2 s declared a 5 Hz camera stalled at every frame). A stall keeps the
+// frame held for its list: the frame after it still carries that list (the pairing checks the
+// frame counters), unless the CPU failover has published frames meanwhile.
+//
 // Threads: one device thread owns the FrameSource (not thread-safe) and does every register access;
 // it runs while `running_` is set and is joined in the destructor (never a thread that only checks
 // ros::ok(): unloading the nodelet must not hang). The image callback (failover) runs on the
@@ -28,6 +36,7 @@
 #include <sys/stat.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstring>
@@ -109,7 +118,9 @@ class FpgaFrontendNodelet : public StageNodelet {
     config_.buffer_map = pnh.param("buffer_map", 1);
     config_.use_interrupt = pnh.param("use_interrupt", true);
     config_.poll_interval_ms = std::max(1, pnh.param("poll_interval_ms", 2));
-    stall_timeout_s_ = std::max(0.001, pnh.param("stall_timeout", 0.2));
+    const double stall_timeout = pnh.param("stall_timeout", 0.0);
+    auto_stall_timeout_ = stall_timeout <= 0.0;
+    stall_timeout_s_ = auto_stall_timeout_ ? kStartupStallTimeoutS : std::max(0.001, stall_timeout);
     failover_ = pnh.param("failover", false);
     frame_id_ = pnh.param<std::string>("frame_id", "camera");
     reopen_interval_s_ = std::max(0.05, pnh.param("reopen_interval", 0.5));
@@ -201,6 +212,7 @@ class FpgaFrontendNodelet : public StageNodelet {
     opened_inode_ = ::stat(config_.path.c_str(), &sb) == 0 ? sb.st_ino : 0;
     have_held_ = false;
     last_frame_wall_ = ros::WallTime::now();  // the stall clock starts at open
+    resetFramePeriod();
     {
       std::lock_guard<std::mutex> lock(shared_mutex_);
       config_dirty_ = true;  // the node's configuration wins over what the registers held
@@ -277,7 +289,9 @@ class FpgaFrontendNodelet : public StageNodelet {
       ++stalls_;
       stall_detected_after_s_ = since;
     }
-    have_held_ = false;  // its list will not come: the frame after it is lost or late
+    // The held frame's list comes with the next frame, late or not (handleFrame pairs by frame
+    // counter); only frames the failover publishes meanwhile would make it stale.
+    if (failover_) have_held_ = false;
     setState(failover_ ? kFailover : kStalled);
     reportError("fpga stream stalled: no frame within " + std::to_string(stall_timeout_s_) + " s" +
                 (failover_ ? " (CPU front end takes over from `image`)" : ""));
@@ -329,7 +343,9 @@ class FpgaFrontendNodelet : public StageNodelet {
   }
 
   void noteFrameArrived() {
-    last_frame_wall_ = ros::WallTime::now();
+    const ros::WallTime now = ros::WallTime::now();
+    notePeriod(now);
+    last_frame_wall_ = now;
     if (state_ != kFpga) {
       if (state_ == kFailover) stopFailover();
       setState(kFpga);
@@ -429,6 +445,31 @@ class FpgaFrontendNodelet : public StageNodelet {
     frameDone(header);
   }
 
+  // ---- Automatic stall timeout (see the top of this file) -------------------------------------
+  void resetFramePeriod() {
+    have_prev_arrival_ = false;
+    intervals_seen_ = 0;
+    if (auto_stall_timeout_) setStallTimeout(kStartupStallTimeoutS);
+  }
+
+  void notePeriod(const ros::WallTime& now) {
+    if (have_prev_arrival_) {
+      intervals_[intervals_seen_ % kStallIntervals] = (now - prev_arrival_).toSec();
+      ++intervals_seen_;
+    }
+    prev_arrival_ = now;
+    have_prev_arrival_ = true;
+    if (!auto_stall_timeout_ || intervals_seen_ == 0) return;
+    const std::size_t n = std::min<std::size_t>(intervals_seen_, kStallIntervals);
+    const double longest = *std::max_element(intervals_.begin(), intervals_.begin() + n);
+    setStallTimeout(std::clamp(kStallPeriods * longest, kMinAutoStallTimeoutS, kMaxAutoStallTimeoutS));
+  }
+
+  void setStallTimeout(double s) {
+    std::lock_guard<std::mutex> lock(shared_mutex_);
+    stall_timeout_s_ = s;
+  }
+
   void setState(State s) {
     state_ = s;
     setWarning("fpga", s == kFpga ? "" : std::string("fpga source ") + stateName(s));
@@ -459,6 +500,7 @@ class FpgaFrontendNodelet : public StageNodelet {
     stat.add("unpaired frames", unpaired_);
     stat.add("stalls", stalls_);
     stat.add("stall timeout (s)", stall_timeout_s_);
+    stat.add("stall timeout", auto_stall_timeout_ ? "auto (frame period)" : "fixed");
     stat.add("stall detected after (s)", stall_detected_after_s_);
     stat.add("failover", failover_);
     stat.add("failovers", failovers_);
@@ -475,9 +517,19 @@ class FpgaFrontendNodelet : public StageNodelet {
   ros::Publisher gray_pub_, segments_pub_;
   std::atomic<bool> listened_{false};
 
+  // Automatic stall timeout: kStallPeriods x the longest of the last kStallIntervals intervals.
+  static constexpr double kStartupStallTimeoutS = 2.5;  // before two frames: a 1 Hz camera's first
+  static constexpr double kMinAutoStallTimeoutS = 0.1;
+  static constexpr double kMaxAutoStallTimeoutS = 5.0;
+  static constexpr double kStallPeriods = 3.0;
+  static constexpr std::size_t kStallIntervals = 16;
+
   // Fixed after onInit.
   fpga::FrameSourceConfig config_;
-  double stall_timeout_s_ = 0.2;
+  bool auto_stall_timeout_ = true;
+  // Written by the device thread (automatic mode) under shared_mutex_; read without the lock by
+  // the device thread, with it by the diagnostics.
+  double stall_timeout_s_ = kStartupStallTimeoutS;
   double reopen_interval_s_ = 0.5;
   bool failover_ = false;
   std::string frame_id_;
@@ -494,6 +546,10 @@ class FpgaFrontendNodelet : public StageNodelet {
   uint32_t held_counter_ = 0;
   ros::Time held_stamp_;
   ros::WallTime last_frame_wall_;
+  std::array<double, kStallIntervals> intervals_{};
+  std::size_t intervals_seen_ = 0;
+  ros::WallTime prev_arrival_;
+  bool have_prev_arrival_ = false;
   std::atomic<int> state_{kNoDevice};
 
   // Under shared_mutex_: configuration hand-over and the device counters.

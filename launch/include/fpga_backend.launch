@@ -19,7 +19,7 @@
   <arg name="register_base" default="0" doc="devmem: physical address of the register page"/>
   <arg name="buffer_base" default="0" doc="devmem: physical address of the frame-buffer ring"/>
   <arg name="buffer_size" default="0" doc="devmem: bytes of the ring"/>
-  <arg name="stall_timeout" default="0.2" doc="s without a frame before the stream counts as stalled"/>
+  <arg name="stall_timeout" default="0" doc="s without a frame before the stream counts as stalled; 0: 3 x the longest recent frame interval (any camera rate)"/>
   <arg name="failover" default="false" doc="true: the CPU front end takes over from $(arg image) while stalled"/>
   <arg name="frame_id" default="camera" doc="frame_id of the outputs (the FPGA stream carries none)"/>
   <arg name="emulator" default="false" doc="true: run fpga_emulator on $(arg image) into $(arg device)"/>
