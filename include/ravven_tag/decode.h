@@ -170,6 +170,10 @@ class Decoder {
 // then the earlier one in the vector. Survivors keep their relative order. Deterministic:
 // candidates are taken best first, and one is kept when it overlaps no kept detection of its
 // family and id. Detections with non-finite corners never overlap anything.
-void deduplicate(std::vector<Detection>* detections);
+// `no_nesting` (the classic layouts, whose tags neither nest nor overlap in the world): a
+// detection whose centre lies inside a better one's corners is dropped too, whatever its id: a
+// code read in a piece of a tag (a few data cells, the border's inner edge). tag16h5 (h = 5) at
+// max_hamming 2 reads such pieces as other ids.
+void deduplicate(std::vector<Detection>* detections, bool no_nesting = false);
 
 }  // namespace ravven_tag

@@ -24,6 +24,10 @@ struct Point2d {
 // A candidate quadrilateral from the `quads` stage, corners in the order above.
 struct Quad {
   std::array<Point2d, 4> p;
+  // The border's polarity seen from inside the quad: false for a dark inside and light outside
+  // (the outer edge of the classic layouts' black border), true for a light inside and dark
+  // outside (the inner edge of the dark ring of tagStandard*, tagCircle*, tagCustom*).
+  bool light_inside = false;
 };
 
 struct Detection {

@@ -50,6 +50,13 @@
 
 namespace ravven_tag {
 
+// Which quads stage 6 looks for: those whose inside is the dark side of their edges (the outer
+// edge of a classic layout's black border: tag36h11, tag36h10, tag25h9, tag16h5), those whose
+// inside is the light side (the inner edge of the dark ring of tagStandard41h12, tagStandard52h13,
+// tagCircle21h7, tagCircle49h12, tagCustom48h12: libapriltag's reversed_border), or both. The
+// Detector sets it from its families.
+enum class QuadPolarity { kDarkInside, kLightInside, kBoth };
+
 struct QuadOptions {
   // Shortest segment used, in pixels (|dx| + |dy|). Default 4. Lower finds smaller tags and
   // costs more time; tags smaller than ~4x this on a side are missed.
@@ -93,6 +100,9 @@ struct QuadOptions {
   // stage's time. 0 = off; the Detector turns it off for other layouts (tagStandard*, tagCircle*).
   // Default 0.25.
   double min_interior_range_fraction = 0.25;
+  // Polarity of the quads looked for (QuadPolarity). Default kDarkInside; each polarity is its own
+  // loop search over the same oriented segments (the segments turned round for kLightInside).
+  QuadPolarity polarity = QuadPolarity::kDarkInside;
   // Most quads returned per frame (the rest are counted as dropped). Default 1024.
   int max_quads = 1024;
   // Threads for the orientation, the connection, the loop search and the refinement (and the

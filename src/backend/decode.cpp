@@ -695,9 +695,24 @@ bool polygonsOverlap(const std::array<Point2d, 4>& a, const std::array<Point2d, 
   return true;
 }
 
+// True when `q` lies inside the convex polygon p[0..3] (either winding).
+bool insideConvex(const std::array<Point2d, 4>& p, const Point2d& q) {
+  int sign = 0;
+  for (int k = 0; k < 4; ++k) {
+    const Point2d& a = p[k];
+    const Point2d& b = p[(k + 1) % 4];
+    const double c = (b.x - a.x) * (q.y - a.y) - (b.y - a.y) * (q.x - a.x);
+    const int s = c > 0 ? 1 : (c < 0 ? -1 : 0);
+    if (s == 0) continue;
+    if (sign != 0 && s != sign) return false;
+    sign = s;
+  }
+  return true;
+}
+
 }  // namespace
 
-void deduplicate(std::vector<Detection>* detections) {
+void deduplicate(std::vector<Detection>* detections, bool no_nesting) {
   if (detections == nullptr || detections->size() < 2) return;
   std::vector<Detection>& d = *detections;
   std::vector<std::size_t> order(d.size());
@@ -718,8 +733,9 @@ void deduplicate(std::vector<Detection>* detections) {
     bool duplicate = false;
     if (finiteCorners(d[i])) {
       for (std::size_t j : kept) {
-        if (d[j].id == d[i].id && d[j].family == d[i].family && finiteCorners(d[j]) &&
-            polygonsOverlap(d[i].p, d[j].p)) {
+        if (!finiteCorners(d[j])) continue;
+        const bool same_tag = d[j].id == d[i].id && d[j].family == d[i].family;
+        if ((same_tag && polygonsOverlap(d[i].p, d[j].p)) || (no_nesting && insideConvex(d[j].p, d[i].c))) {
           duplicate = true;
           break;
         }

@@ -32,16 +32,21 @@ Status Detector::create(const DetectorOptions& options, std::unique_ptr<Detector
     if (!st.ok()) return st;
     families.push_back(std::move(f));
   }
-  // The flat-interior test of stage 6 holds for the classic layout only (quads.h).
-  bool classic = true;
+  // The flat-interior test of stage 6 holds for the classic layout only (quads.h); the quads'
+  // polarity follows the families' borders (QuadPolarity).
+  bool classic = true, dark_inside = false, light_inside = false;
   for (const TagFamily& f : families) {
     const apriltag_family_t* a = f.get();
     classic = classic && !a->reversed_border && a->total_width == a->width_at_border + 2;
+    (a->reversed_border ? light_inside : dark_inside) = true;
   }
   Decoder decoder(std::move(families), options.decode);
   if (!decoder.status().ok()) return decoder.status();
   out->reset(new Detector(options, std::move(decoder)));
   (*out)->classic_layout_ = classic;
+  (*out)->polarity_ = dark_inside && light_inside ? QuadPolarity::kBoth
+                      : light_inside             ? QuadPolarity::kLightInside
+                                                 : QuadPolarity::kDarkInside;
   return Status::Ok();
 }
 
@@ -142,6 +147,7 @@ Status Detector::backEnd(const std::array<SegmentList, kNumDirections>& segments
   StageClock clock(&out->timings);
   QuadOptions quad_options = options_.quads;
   if (!classic_layout_) quad_options.min_interior_range_fraction = 0;
+  quad_options.polarity = polarity_;
   // Each quad is decoded as findQuads outputs it, so that it can skip the pieces of a tag it has
   // read (classic layouts only: other layouts may hold a tag inside a tag). Each batch it is
   // about to output is read at once on the back end's threads (prepare: a quad's reading is a
@@ -190,7 +196,7 @@ Status Detector::backEnd(const std::array<SegmentList, kNumDirections>& segments
   clock.stamp(kStageQuads);
   out->timings.back().ms = std::max(0.0, out->timings.back().ms - decode_ms);
   out->counters.decoded = static_cast<uint32_t>(out->detections.size());
-  deduplicate(&out->detections);
+  deduplicate(&out->detections, classic_layout_);
   out->counters.detections = static_cast<uint32_t>(out->detections.size());
   clock.stamp(kStageDecode);
   out->timings.back().ms += decode_ms;

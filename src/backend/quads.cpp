@@ -313,14 +313,15 @@ inline void sampleLineInside(const ImageView<const uint8_t>& g, const Point2d& p
   }
 }
 
-// Locates one edge of the quad (from a to b, dark inside on the left) to sub-pixel precision.
+// Locates one edge of the quad (from a to b, its inside on the left) to sub-pixel precision.
+// `sign` is +1 when the inside is the dark side, -1 when it is the light side (Quad::light_inside).
 bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double search,
-                double extent, Line* out) {
+                double extent, double sign, Line* out) {
   const Point2d d = sub(b, a);
   const double len = norm(d);
   if (len < 4) return false;
   const Point2d u{d.x / len, d.y / len};
-  const Point2d n_out{-u.y, u.x};  // from the dark inside to the bright outside
+  const Point2d n_out{-u.y, u.x};  // from the inside to the outside
   const int samples = std::clamp(static_cast<int>(len / 2), 6, 48);
   constexpr double kStep = 0.5;
   const int steps = static_cast<int>(search / kStep);
@@ -362,8 +363,8 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
     const Point2d e0 = posAt(s_lo), e1 = posAt(s_hi);
     if (!insideForSampling(g, e0.x, e0.y) || !insideForSampling(g, e1.x, e1.y)) continue;
     sampleLineInside(g, p, n_out, wide + 1, kStep, s_lo, s_hi, profile.data());
-    for (int i = s_lo + 1; i < s_hi; ++i) rise[i] = profile[i + 1] - profile[i - 1];
-    // The strongest rise from dark to bright within the search range.
+    for (int i = s_lo + 1; i < s_hi; ++i) rise[i] = sign * (profile[i + 1] - profile[i - 1]);
+    // The strongest rise from the inside's tone to the outside's within the search range.
     int best = -1;
     double best_v = 0;
     for (int i = lo + 1; i + 1 < np - lo; ++i) {
@@ -381,7 +382,7 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
       if (l - 2 < s_lo) {
         if (!sampleAt(l - 2)) break;
         s_lo = l - 2;
-        rise[l - 1] = profile[l] - profile[l - 2];
+        rise[l - 1] = sign * (profile[l] - profile[l - 2]);
       }
       if (rise[l - 1] < half) break;
       --l;
@@ -390,7 +391,7 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
       if (r + 2 > s_hi) {
         if (!sampleAt(r + 2)) break;
         s_hi = r + 2;
-        rise[r + 1] = profile[r + 2] - profile[r];
+        rise[r + 1] = sign * (profile[r + 2] - profile[r]);
       }
       if (rise[r + 1] < half) break;
       ++r;
@@ -874,9 +875,10 @@ bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad, int
       // The rise around the peak may be followed for up to a border cell (an eighth of the tag)
       // each side: a smeared edge's ramp, but not on into the data cells.
       const double extent = std::clamp(0.75 * cap[i], s, kMaxRampHalfWidthPx);
-      if (!refineEdge(gray, q.p[i], q.p[(i + 1) % 4], s, extent, &lines[i])) return false;
+      if (!refineEdge(gray, q.p[i], q.p[(i + 1) % 4], s, extent, q.light_inside ? -1.0 : 1.0, &lines[i]))
+        return false;
     }
-    Quad r;
+    Quad r = q;
     for (int i = 0; i < 4; ++i) {
       if (!intersect(lines[(i + 3) % 4], lines[i], &r.p[i])) return false;
       if (dist(r.p[i], quad->p[i]) > walk[i]) return false;  // walked away
@@ -886,6 +888,11 @@ bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad, int
   *quad = q;
   return true;
 }
+
+namespace {
+void quadsOfPolarity(const std::vector<OrientedSegment>& segs, ImageView<const uint8_t> gray, const QuadOptions& o,
+                     bool light, std::vector<Quad>* out, QuadCounters* counters, const QuadVisitor* visit);
+}  // namespace
 
 Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
                  const QuadOptions& o, std::vector<Quad>* out, QuadCounters* counters, const QuadVisitor* visit) {
@@ -901,6 +908,29 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
   }
   std::vector<OrientedSegment> segs;
   orientSegments(segments, gray, o, &segs, &c);
+  if (o.polarity != QuadPolarity::kLightInside) quadsOfPolarity(segs, gray, o, false, out, &c, visit);
+  if (o.polarity != QuadPolarity::kDarkInside) {
+    // Light inside: the same search over the segments turned round (the light side on the left),
+    // so that the loops it closes counter-clockwise have the light side inside.
+    for (OrientedSegment& s : segs) {
+      std::swap(s.start, s.end);
+      s.theta = s.theta > 0 ? s.theta - M_PI : s.theta + M_PI;
+    }
+    quadsOfPolarity(segs, gray, o, true, out, &c, visit);
+  }
+  c.quads = static_cast<uint32_t>(out->size());
+  return Status::Ok();
+}
+
+namespace {
+
+// Steps 4-7 of findQuads for one polarity of the border (Quad::light_inside): `segs` are
+// oriented with the quad's inside on their left. Appends to *out, adds to *counters.
+void quadsOfPolarity(const std::vector<OrientedSegment>& segs, ImageView<const uint8_t> gray, const QuadOptions& o,
+                     bool light, std::vector<Quad>* out, QuadCounters* counters, const QuadVisitor* visit) {
+  QuadCounters& c = *counters;
+  // Contrast across a side, right minus left, is positive when the inside (left) is dark.
+  const double sign = light ? -1.0 : 1.0;
   const std::size_t n = segs.size();
   std::vector<double> len(n);
   std::vector<Line> lines(n);
@@ -1014,6 +1044,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
             ++f.loops;
             const int loop[4] = {a, b, cc, d};
             Quad q;
+            q.light_inside = light;
             bool ok = true;
             for (int k = 0; k < 4 && ok; ++k) {
               // Corner k sits between segment k-1 and segment k.
@@ -1058,6 +1089,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
             if (len[a] < 0.5 * dist(da, ab) || len[b] < 0.5 * opposite || len[cc] < 0.5 * dist(bc, cd)) continue;
             Quad q;
             q.p = {da, ab, bc, cd};
+            q.light_inside = light;
             if (!convexCcw(q, o.min_area_px2)) continue;
             const std::pair<uint64_t, int> key{chainKey(a, b, cc), 0};
             const auto loop = std::lower_bound(in_loop.begin(), in_loop.end(), key, byKey);
@@ -1133,7 +1165,8 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
         for (int k = 0; k < 4 && edges && static_cast<std::size_t>(qi) < complete_quads; ++k) {
           const Point2d& p0 = quads[qi].p[k];
           const Point2d& p1 = quads[qi].p[(k + 1) % 4];
-          edges = sideContrast(gray, p0, p1, o.min_contrast) > 0 || sideContrastAt(gray, p0, p1, o.min_contrast, 3.0) > 0;
+          edges = sign * sideContrast(gray, p0, p1, o.min_contrast) > 0 ||
+                  sign * sideContrastAt(gray, p0, p1, o.min_contrast, 3.0) > 0;
         }
         if (!edges) {
           state[qi] = kCut;
@@ -1145,8 +1178,8 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
         }
       }
     });
-    c.no_contrast = no_contrast;
-    c.flat_interior = flat;
+    c.no_contrast += no_contrast;
+    c.flat_interior += flat;
     // Groups: a grid of corner centroids (cells of 8 px; a match within 8 px of every corner has
     // its centroid in this cell or a neighbour; larger tolerances group less, never wrongly).
     // A cell's leaders in the order they came: first_leader / last_leader per cell, next_leader
@@ -1208,7 +1241,7 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
     std::vector<int> member_begin, member_list;
     bucketIndices(group, groups, &member_begin, &member_list);
     const auto members = [&](int gi) { return rowOf(member_begin, member_list, static_cast<std::size_t>(gi)); };
-    c.duplicates = static_cast<uint32_t>(std::count_if(state.begin(), state.end(), [](uint8_t v) { return v != kCut; })) -
+    c.duplicates += static_cast<uint32_t>(std::count_if(state.begin(), state.end(), [](uint8_t v) { return v != kCut; })) -
                    static_cast<uint32_t>(groups);
     // Waves (with a visitor): a group whose leader lies inside a larger group's leader waits
     // for the second wave (findQuads in quads.h). Leaders are found through a grid of their
@@ -1320,8 +1353,8 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
       if (state[qi] != kCut) kept.push_back(qi);
     emitAll(quads, kept, nullptr);
   }
-  c.quads = static_cast<uint32_t>(out->size());
-  return Status::Ok();
 }
+
+}  // namespace
 
 }  // namespace ravven_tag

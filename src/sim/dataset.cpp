@@ -3,13 +3,14 @@
 #include "ravven_tag/sim/dataset.h"
 
 #include <apriltag/apriltag.h>
-#include <apriltag/tag25h9.h>
-#include <apriltag/tag36h11.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <opencv2/imgproc.hpp>
+
+#include "ravven_tag/decode.h"
 
 namespace ravven_tag {
 namespace sim {
@@ -63,16 +64,13 @@ struct FamilyGeometry {
 };
 
 FamilyGeometry familyGeometry(const std::string& family, int quiet_cells) {
-  apriltag_family_t* fam = family == "tag25h9" ? tag25h9_create() : tag36h11_create();
+  TagFamily owned;
   FamilyGeometry g;
+  if (!TagFamily::create(family, &owned).ok()) return g;
+  const apriltag_family_t* fam = owned.get();
   g.ring_half = 0.5 * fam->total_width / fam->width_at_border;
   g.sheet_half = 0.5 * (fam->total_width + 2 * quiet_cells) / fam->width_at_border;
   g.ncodes = static_cast<int>(fam->ncodes);
-  if (family == "tag25h9") {
-    tag25h9_destroy(fam);
-  } else {
-    tag36h11_destroy(fam);
-  }
   return g;
 }
 
@@ -701,6 +699,85 @@ void applyEffects(const SceneSpec& sc, cv::Mat* image) {
   }
 }
 
+// A floor plane under the camera, drawn per canvas pixel by intersecting its ray with the plane
+// (exact perspective out to the horizon; the canvas's supersampling antialiases it, and what is
+// finer than a canvas pixel near the horizon aliases as it would in a camera). Above the horizon
+// the canvas keeps what it had (the wall). `tiles`: square tiles of one random tone each with
+// dark grout lines; otherwise a black-and-white checkerboard.
+void drawFloor(Rng* rng, bool tiles, const SceneSpec& sc, int s, cv::Mat* canvas) {
+  const CameraModel& cam = sc.camera;
+  const double height_m = rng->uniform(0.8, 3.0);
+  const double pitch = rng->uniform(25.0, 75.0) * kDeg;  // optical axis below the horizontal
+  const double roll = rng->uniform(-20.0, 20.0) * kDeg;
+  const double yaw = rng->uniform(0.0, 2.0 * kPi);      // of the pattern on the floor
+  const double square_m = rng->uniform(0.08, 0.4);
+  const double grout = tiles ? rng->uniform(0.03, 0.08) : 0.0;  // of a tile's side
+  const bool dark_grout = !tiles || rng->chance(0.7);
+  // World "up" in the camera frame (x right, y down, z forward), the camera pitched down and
+  // rolled about its axis; e1, e2 span the floor.
+  const double cr = std::cos(roll), sr = std::sin(roll);
+  const cv::Vec3d up0(0.0, -std::cos(pitch), -std::sin(pitch));
+  const cv::Vec3d up(cr * up0[0] - sr * up0[1], sr * up0[0] + cr * up0[1], up0[2]);
+  cv::Vec3d e1 = cv::Vec3d(1.0, 0.0, 0.0) - up * up[0];
+  e1 /= cv::norm(e1);
+  const cv::Vec3d e2 = up.cross(e1);
+  const double cy = std::cos(yaw), sy = std::sin(yaw);
+  std::vector<float> tone(64 * 64);
+  for (float& t : tone)
+    t = static_cast<float>(tiles ? rng->uniform(sc.paper_gray * 0.75, sc.paper_gray) : sc.paper_gray);
+  const float ink = static_cast<float>(sc.ink_gray);
+  const double so = 0.5 * (s - 1);
+  for (int y = 0; y < canvas->rows; ++y) {
+    float* row = canvas->ptr<float>(y);
+    const double ry = ((y - so) / s - cam.cy) / cam.fy;
+    for (int x = 0; x < canvas->cols; ++x) {
+      const double rx = ((x - so) / s - cam.cx) / cam.fx;
+      const double down = -(up[0] * rx + up[1] * ry + up[2]);
+      if (down < 1e-3) continue;  // at or above the horizon
+      const double t = height_m / down;
+      const double px = t * rx, py = t * ry, pz = t;
+      const double a = px * e1[0] + py * e1[1] + pz * e1[2], b = px * e2[0] + py * e2[1] + pz * e2[2];
+      const double u = (cy * a - sy * b) / square_m, v = (sy * a + cy * b) / square_m;
+      const double fu = std::floor(u), fv = std::floor(v);
+      const long iu = static_cast<long>(fu), iv = static_cast<long>(fv);
+      if (!tiles) {
+        row[x] = ((iu + iv) & 1) ? ink : tone[0];
+        continue;
+      }
+      const bool in_grout = u - fu < grout || v - fv < grout;
+      row[x] = in_grout ? (dark_grout ? ink : static_cast<float>(sc.paper_gray))
+                        : tone[static_cast<std::size_t>(((iu & 63) * 64 + (iv & 63)))];
+    }
+  }
+}
+
+// The clutter `kind` over the canvas (supersampled `s` times), seeded by `rng`.
+void drawClutter(Rng* rng, Clutter kind, const SceneSpec& sc, int s, cv::Mat* canvas) {
+  const cv::Matx33d ck = canvasK(sc.camera, s);
+  switch (kind) {
+    case Clutter::kCheckerFloor:
+      drawFloor(rng, false, sc, s, canvas);
+      break;
+    case Clutter::kTiledFloor:
+      drawFloor(rng, true, sc, s, canvas);
+      break;
+    case Clutter::kLineGrid:
+      drawLineGrids(rng, sc, ck, canvas);
+      break;
+    case Clutter::kText:
+      drawText(rng, sc, ck, canvas);
+      break;
+    case Clutter::kRectangles:
+      drawBlobs(rng, sc, s, canvas);
+      break;
+    case Clutter::kFineTexture:
+      drawNoise(rng, static_cast<int>(rng->next() % 3), sc, s, canvas);
+      break;
+    case Clutter::kNone:
+      break;
+  }
+}
+
 Status renderDistractor(const DatasetFrame& frame, RenderedScene* out) {
   const SceneSpec& sc = frame.scene;
   const CameraModel& cam = sc.camera;
@@ -752,6 +829,26 @@ std::string numbered(const std::string& stem, int i) {
 
 }  // namespace
 
+const char* clutterName(Clutter clutter) {
+  switch (clutter) {
+    case Clutter::kNone:
+      return "none";
+    case Clutter::kCheckerFloor:
+      return "checker_floor";
+    case Clutter::kTiledFloor:
+      return "tiled_floor";
+    case Clutter::kLineGrid:
+      return "line_grid";
+    case Clutter::kText:
+      return "text";
+    case Clutter::kRectangles:
+      return "rectangles";
+    case Clutter::kFineTexture:
+      return "fine_texture";
+  }
+  return "?";
+}
+
 const char* distractorKindName(DistractorKind kind) {
   switch (kind) {
     case DistractorKind::kNone:
@@ -773,12 +870,12 @@ const char* distractorKindName(DistractorKind kind) {
 }
 
 const std::vector<double>& distanceBinEdges() {
-  static const std::vector<double> edges = {0.3, 1.0, 2.0, 3.0, 4.0, 6.0};
+  static const std::vector<double> edges = {0.3, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0};
   return edges;
 }
 
 const std::vector<double>& angleBinEdges() {
-  static const std::vector<double> edges = {0.0, 15.0, 30.0, 45.0, 60.0, 75.0};
+  static const std::vector<double> edges = {0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 85.0};
   return edges;
 }
 
@@ -865,6 +962,57 @@ std::vector<DatasetFrame> makeSyntheticSet(const DatasetSpec& spec) {
       frames.push_back(std::move(f));
     }
   }
+
+  // The further sets, after the others so that those keep their frames: one tag frame per call,
+  // of `family`, in cell (d, a), over `clutter`, named stem_d<d>_a<a>_<i>.
+  auto tagFrame = [&](const std::string& stem, const std::string& family, Clutter clutter, int d, int a, int i) {
+    Rng rng(mixSeed(spec.seed, index++));
+    DatasetFrame f = newFrame(&rng);
+    char name[80];
+    std::snprintf(name, sizeof(name), "%s_d%d_a%d_%03d", stem.c_str(), d, a, i);
+    f.name = name;
+    f.distance_bin = d;
+    f.angle_bin = a;
+    f.family = family;
+    f.clutter = clutter;
+    f.pattern_seed = rng.next();
+    PlacementRequest req;
+    req.family = family;
+    req.size_m = spec.tag_size_m;
+    req.dist_lo = de[d], req.dist_hi = de[d + 1];
+    req.tilt_lo_deg = ae[a], req.tilt_hi_deg = ae[a + 1];
+    placeTags(&rng, req, spec.occlusion_and_clipping, &f);
+    frames.push_back(std::move(f));
+  };
+  // The cells of the main set (the bins before the last of each, within the spec's limits).
+  auto mainCells = [&](const std::function<void(int, int)>& cell) {
+    for (int d = 0; d + 2 < static_cast<int>(de.size()); ++d) {
+      if (de[d] >= spec.max_distance_m) continue;
+      for (int a = 0; a + 2 < static_cast<int>(ae.size()); ++a)
+        if (ae[a] < spec.max_tilt_deg) cell(d, a);
+    }
+  };
+  const Clutter clutters[kNumClutters] = {Clutter::kCheckerFloor, Clutter::kTiledFloor, Clutter::kLineGrid,
+                                          Clutter::kText,         Clutter::kRectangles, Clutter::kFineTexture};
+  for (Clutter c : clutters) {
+    mainCells([&](int d, int a) {
+      for (int i = 0; i < spec.clutter_frames_per_bin; ++i)
+        tagFrame(std::string("clutter_") + clutterName(c), "tag36h11", c, d, a, i);
+    });
+  }
+  if (spec.family_frames_per_bin > 0) {
+    for (const std::string& family : TagFamily::knownNames()) {
+      if (family == "tag36h11") continue;
+      mainCells([&](int d, int a) {
+        for (int i = 0; i < spec.family_frames_per_bin; ++i) tagFrame("family_" + family, family, Clutter::kNone, d, a, i);
+      });
+    }
+  }
+  const int last_d = static_cast<int>(de.size()) - 2, last_a = static_cast<int>(ae.size()) - 2;
+  for (int i = 0; i < spec.small_steep_frames_per_bin; ++i) {
+    for (int a = 0; a <= last_a; ++a) tagFrame("small", "tag36h11", Clutter::kNone, last_d, a, i);
+    for (int d = 0; d < last_d; ++d) tagFrame("steep", "tag36h11", Clutter::kNone, d, last_a, i);
+  }
   return frames;
 }
 
@@ -872,6 +1020,19 @@ Status renderFrame(const DatasetFrame& frame, RenderedScene* out) {
   if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "dataset: null output");
   out->image.release();
   out->truth.clear();
+  if (!frame.distractor && frame.clutter != Clutter::kNone) {
+    SceneSpec scene = frame.scene;
+    const int s = std::clamp(scene.supersample, 1, 8);
+    try {
+      scene.background = cv::Mat(scene.camera.height * s, scene.camera.width * s, CV_32FC1,
+                                 cv::Scalar(scene.background_gray));
+      Rng rng(frame.pattern_seed);
+      drawClutter(&rng, frame.clutter, scene, s, &scene.background);
+    } catch (const cv::Exception& e) {
+      return Status::Error(StatusCode::kInvalidArgument, std::string("dataset: OpenCV: ") + e.what());
+    }
+    return renderScene(scene, out);
+  }
   if (!frame.distractor || frame.distractor_kind == DistractorKind::kFamilyMismatch) {
     return renderScene(frame.scene, out);
   }

@@ -22,14 +22,11 @@ constexpr int kMaxCanvasSide = 16384;  // supersampled canvas, float: at most 1 
 constexpr int kMaxPixelsPerCell = 64;
 constexpr double kMinDepthM = 1e-3;
 
-// The families the renderer draws (layouts whose data bits lie inside the border), created
-// through decode.h's TagFamily, i.e. libapriltag's own constructors.
-const char* const kRenderableFamilies[] = {"tag16h5", "tag25h9", "tag36h10", "tag36h11", "tagCircle21h7"};
-
+// The renderer draws every family decode.h's TagFamily creates (libapriltag's own constructors),
+// in apriltag_to_image's layout (tagCells).
 bool renderable(const std::string& name) {
-  for (const char* f : kRenderableFamilies)
-    if (name == f) return true;
-  return false;
+  const std::vector<std::string> names = TagFamily::knownNames();
+  return std::find(names.begin(), names.end(), name) != names.end();
 }
 
 bool finite3(const cv::Vec3d& v) {
@@ -110,6 +107,11 @@ Status checkSpec(const SceneSpec& spec) {
     return bad("camera intrinsics must be finite with fx, fy > 0");
   }
   if (spec.supersample < 1 || spec.supersample > 8) return bad("supersample must be 1..8");
+  if (!spec.background.empty() &&
+      (spec.background.type() != CV_32FC1 || spec.background.rows != c.height * spec.supersample ||
+       spec.background.cols != c.width * spec.supersample)) {
+    return bad("background must be CV_32FC1 at the canvas size (camera size times supersample)");
+  }
   if (static_cast<int64_t>(c.width) * spec.supersample > kMaxCanvasSide ||
       static_cast<int64_t>(c.height) * spec.supersample > kMaxCanvasSide) {
     return bad("scene size times supersample exceeds " + std::to_string(kMaxCanvasSide) + " px");
@@ -278,11 +280,7 @@ void applyLighting(const SceneSpec& spec, cv::Mat* image) {
 
 }  // namespace
 
-std::vector<std::string> knownFamilies() {
-  std::vector<std::string> names;
-  for (const char* f : kRenderableFamilies) names.emplace_back(f);
-  return names;
-}
+std::vector<std::string> knownFamilies() { return TagFamily::knownNames(); }
 
 cv::Vec3d rvecFromRollPitchYaw(double roll, double pitch, double yaw) {
   return rvecFromQuat(quatMul(quatAxis(1, yaw), quatMul(quatAxis(0, pitch), quatAxis(2, roll))));
@@ -372,7 +370,12 @@ Status renderScene(const SceneSpec& spec, RenderedScene* out) {
   try {
     const int s = spec.supersample;
     const CameraModel& cam = spec.camera;
-    cv::Mat canvas(cam.height * s, cam.width * s, CV_32FC1, cv::Scalar(spec.background_gray));
+    cv::Mat canvas;
+    if (spec.background.empty()) {
+      canvas = cv::Mat(cam.height * s, cam.width * s, CV_32FC1, cv::Scalar(spec.background_gray));
+    } else {
+      canvas = spec.background.clone();
+    }
     paintBackgroundTexture(spec, &canvas);
 
     const cv::Matx33d canvas_k = canvasFromImage(s) * cameraMatrix(cam);

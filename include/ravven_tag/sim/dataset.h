@@ -51,6 +51,20 @@ constexpr int kNumDistractorKinds = 6;  // kCheckerboard .. kFamilyMismatch
 
 const char* distractorKindName(DistractorKind kind);
 
+// Backgrounds with dense, regular edges drawn behind the tags of a tag frame: the floors, walls
+// and shelves an indoor drone flies over. Each is seeded by DatasetFrame::pattern_seed.
+enum class Clutter {
+  kNone,          // the flat (textured) background
+  kCheckerFloor,  // a black-and-white checkerboard floor in perspective, receding to the horizon
+  kTiledFloor,    // square floor tiles with grout lines, in perspective, to the horizon
+  kLineGrid,      // grids of straight lines (sim's kLineGrid distractor)
+  kText,          // lines of text (kText)
+  kRectangles,    // random rectangles, nested squares, outlines, ellipses (kBlobs)
+  kFineTexture,   // high-frequency binary texture, a carpet's (kNoise's blocky variants)
+};
+constexpr int kNumClutters = 6;  // kCheckerFloor .. kFineTexture
+const char* clutterName(Clutter clutter);
+
 struct DatasetSpec {
   uint64_t seed = 1;
   // Tag frames per (distance bin, angle bin) cell: 25 cells, so 25 * frames_per_bin tag frames
@@ -64,6 +78,15 @@ struct DatasetSpec {
   // tilts below 60 degrees asks for 4.0 and 60.0).
   double max_distance_m = 6.0;
   double max_tilt_deg = 75.0;
+  // Tag frames (tag36h11) over each clutter class, per (distance bin, angle bin) cell of the
+  // bins above (at most max_distance_m / max_tilt_deg). 0 (default) = none.
+  int clutter_frames_per_bin = 0;
+  // Tag frames of each other family TagFamily::knownNames() gives (tag16h5 .. tagStandard52h13),
+  // per cell; the detectors look for that family on them. 0 (default) = none.
+  int family_frames_per_bin = 0;
+  // Small and steep tags: frames per cell of the two bins beyond the others, 6-8 m (a 0.16 m
+  // tag is 12-16 px at fx 600) at every tilt, and 75-85 degrees at every distance. 0 = none.
+  int small_steep_frames_per_bin = 0;
   // Effects on (default) or every frame clean: no blur, noise, texture or lighting gradient.
   bool effects = true;
   // Occluded and clipped extra tags on (default) or off.
@@ -87,7 +110,9 @@ struct DatasetFrame {
   SceneSpec scene;   // for distractors other than kFamilyMismatch: no tags, only the effects
   bool distractor = false;
   DistractorKind distractor_kind = DistractorKind::kNone;
-  uint64_t pattern_seed = 0;  // the distractor pattern's own seed
+  uint64_t pattern_seed = 0;  // the distractor pattern's (or the clutter's) own seed
+  Clutter clutter = Clutter::kNone;  // tag frames: what lies behind the tags
+  std::string family = "tag36h11";   // the family the detectors look for on this frame
   // The cell a tag frame was made for (each of its tags lies inside it); -1 for distractors.
   int distance_bin = -1;
   int angle_bin = -1;
@@ -95,7 +120,8 @@ struct DatasetFrame {
   CameraIntrinsics intrinsics;  // the scene's camera (no distortion)
 };
 
-// Bin edges: distance [0.3,1) [1,2) [2,3) [3,4) [4,6) m; tilt [0,15) .. [60,75) degrees.
+// Bin edges: distance [0.3,1) [1,2) [2,3) [3,4) [4,6) [6,8) m; tilt [0,15) .. [60,75) [75,85)
+// degrees. The last bin of each is the small-and-steep set's only (DatasetSpec).
 const std::vector<double>& distanceBinEdges();
 const std::vector<double>& angleBinEdges();
 // "0.3-1 m", "15-30 deg".

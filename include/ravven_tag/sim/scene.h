@@ -45,7 +45,7 @@ struct CameraModel {
 
 struct TagPlacement {
   int id = 0;
-  std::string family = "tag36h11";  // tag16h5, tag25h9, tag36h10, tag36h11, tagCircle21h7
+  std::string family = "tag36h11";  // any of TagFamily::knownNames()
   double size_m = 0.16;             // see "Tag size" above
   cv::Vec3d rvec{0.0, 0.0, 0.0};    // Rodrigues vector, tag frame -> camera frame
   cv::Vec3d tvec{0.0, 0.0, 1.0};    // tag centre in the camera frame, metres
@@ -82,6 +82,12 @@ struct SceneSpec {
   double gain_direction_deg = 0.0;  // 0: left -> right, 90: top -> bottom
 
   Occluder occluder;
+
+  // A drawn background behind the tags (a patterned floor, a wall of text: sim/dataset.h's
+  // clutter), CV_32FC1 gray levels at the supersampled canvas size (camera.height * supersample
+  // rows, camera.width * supersample columns), before the lighting gain; empty = the flat
+  // background_gray. The texture above is added to it.
+  cv::Mat background;
 
   double blur_sigma_px = 0.0;   // Gaussian blur after downsampling (lens / focus), 0 = none
   double noise_sigma = 0.0;     // additive Gaussian sensor noise, gray levels, 0 = none
