@@ -7,6 +7,8 @@
 #            tree); CORPUS_DIR/findings/<harness>/ gets crash-*, leak-*, timeout-*, oom-* files.
 # SECONDS    per harness (0 = no time limit); RUNS per harness (empty = no run limit).
 # JUNIT_DIR  when not empty, one JUnit XML per harness there (scripts/test_summary.sh reads it).
+# FUZZ_TIMEOUT (environment): seconds of wall time an input may take (default 1; libFuzzer's
+#            -timeout); test/fuzz/options/<harness> may set its own.
 # Prints per harness: executions, rate, coverage (edges, features), corpus size and findings;
 # exits non-zero when a harness had a finding or did not run.
 set -u
@@ -44,7 +46,7 @@ for h in "${harnesses[@]}"; do
   bin="$build/test/fuzz/fuzz_$h"
   out="$corpus/$h"; findings="$corpus/findings/$h"; log="$corpus/$h.log"
   mkdir -p "$out" "$findings"
-  args=(-rss_limit_mb=512 -malloc_limit_mb=512 -timeout=1 -print_final_stats=1 -reload=0
+  args=(-rss_limit_mb=512 -malloc_limit_mb=512 -timeout="${FUZZ_TIMEOUT:-1}" -print_final_stats=1 -reload=0
         -artifact_prefix="$findings/")
   [ "$seconds" != 0 ] && args+=(-max_total_time="$seconds")
   [ -n "$runs" ] && args+=(-runs="$runs")
@@ -58,6 +60,8 @@ for h in "${harnesses[@]}"; do
   rc=$?
   t=$(( $(date +%s) - t0 ))
   execs=$(grep -o 'stat::number_of_executed_units: [0-9]*' "$log" | tail -1 | awk '{print $2}')
+  # A run stopped by a finding prints no final stats: its last status line's count.
+  [ -z "$execs" ] && execs=$(grep -oE '^#[0-9]+' "$log" | tail -1 | tr -d '#')
   cov=$(grep -o 'cov: [0-9]*' "$log" | tail -1 | awk '{print $2}')
   ft=$(grep -o 'ft: [0-9]*' "$log" | tail -1 | awk '{print $2}')
   ncorp=$(ls "$out" | wc -l)
@@ -67,6 +71,7 @@ for h in "${harnesses[@]}"; do
   line="$h: ${execs:-0} execs in ${t} s (${rate}/s), coverage ${cov:-?} edges / ${ft:-?} features, corpus ${ncorp}, findings ${new}"
   ok=1
   if [ $rc -ne 0 ] || [ "$new" -gt 0 ] || [ -z "$execs" ]; then
+    execs=${execs:-0}
     ok=0; status=1
     line="$line, FAILED (exit $rc; log $log)"
     grep -E '^(==[0-9]+==ERROR|SUMMARY|.*runtime error)' "$log" | head -5 | sed 's/^/[fuzz]   /'
