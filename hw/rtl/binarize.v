@@ -8,7 +8,8 @@
 //  * setup (at the start of frame N+1, before its first pixel is taken): a sequential engine
 //    (one shift-add multiplier, one restoring divider, one square root) computes mean_q4,
 //    sigma_q4, the thresholds of the frame's options, the contrast-scaled t_mag;
-//  * per pixel (frame N+1): the tile's shadow scale (9-step pipelined divider), the tile's low
+//  * per pixel (frame N+1): the tile's shadow scale (a 256-entry table over the tile white,
+//    built at the end of the setup by an exact recurrence for floor(65536 w / (230 gmax))), the tile's low
 //    thresholds (four 24x9 products), the compares and the plane codes.
 // The tile map holds tiles_y + 1 rows of slots used in rotation: frame N+1 writes its tile row j
 // where frame N kept row j - 1 (read 16 rows earlier), so one map serves both frames.
@@ -180,12 +181,12 @@ module binarize (
   reg [79:0] ea, eb, er;       // ALU operands (rotating) and result
   reg        esub, ec;         // subtract; carry (after a subtract: 1 = no borrow)
   reg [1:0]  eslice;
-  reg [79:0] edv;              // divider: dividend bits still to shift in (MSB first)
+  reg [39:0] edv;              // divider: dividend bits still to shift in (MSB first)
   reg [31:0] eq;               // divider: quotient
   reg [39:0] emb;              // multiplier: multiplier bits (LSB first)
   reg [6:0]  ecnt;             // iterations left
   reg [31:0] sv, sres, sbit, ssum;
-  localparam E_IDLE = 3'd0, E_ALU = 3'd1, E_MUL = 3'd2, E_DIV = 3'd3, E_SQRT = 3'd4, E_SQRT2 = 3'd5;
+  localparam E_IDLE = 3'd0, E_ALU = 3'd1, E_MUL = 3'd2, E_DIV = 3'd3, E_SQRT = 3'd4, E_SQRT2 = 3'd5, E_TAB = 3'd6;
   reg [2:0]  est;              // engine state
   reg [2:0]  ekind;            // what the ALU pass belongs to: E_IDLE (a plain add/sub), E_MUL, E_DIV
   reg [5:0]  pc;
@@ -196,6 +197,9 @@ module binarize (
   reg [31:0] mean_q, sigma, klo_prod, tsum, thr_sum;
   reg [67:0] p1;
   reg [8:0]  cscale;
+  reg [16:0] tq0, tdmr, tr0, tr, tq;  // the scale table's recurrence
+  reg        tc;
+  reg [8:0]  tw;
   wire [11:0] wm2 = width_m1 - 12'd1;   // W - 2
   wire [11:0] hm2 = height_m1 - 12'd1;  // H - 2
   wire [20:0] slice = {1'b0, ea[19:0]} + {1'b0, esub ? ~eb[19:0] : eb[19:0]} + {20'd0, ec};
@@ -210,7 +214,7 @@ module binarize (
       ea <= 80'd0; eb <= a; emb <= b; ecnt <= bits; est <= E_MUL;
     end
   endtask
-  task div(input [79:0] r0, input [79:0] dvd, input [79:0] dvs, input [6:0] bits);
+  task div(input [79:0] r0, input [39:0] dvd, input [79:0] dvs, input [6:0] bits);
     // eq = ({r0, dvd's first `bits` bits}) / dvs: dvd left-aligned, r0 < dvs
     begin
       ea <= r0; eb <= dvs; edv <= dvd; eq <= 32'd0; ecnt <= bits; est <= E_DIV;
@@ -292,9 +296,21 @@ module binarize (
           end
           E_DIV: begin
             // shift the next dividend bit in, then a trial subtraction
-            ea <= {ea[78:0], edv[79]};
-            edv <= {edv[78:0], 1'b0};
+            ea <= {ea[78:0], edv[39]};
+            edv <= {edv[38:0], 1'b0};
             esub <= 1'b1; ec <= 1'b1; eslice <= 2'd0; ekind <= E_DIV; est <= E_ALU;
+          end
+          E_TAB: begin
+            // cycle w: r(w+1) and the carry of step w; q(w) from the carry of step w - 1
+            begin : tab
+              reg [17:0] dmr;
+              dmr = {1'b0, tr} - {1'b0, tdmr};                                // r + R0 - dsh
+              tr <= dmr[17] ? tr + tr0 : dmr[16:0];
+              tc <= !dmr[17];
+            end
+            if (tw != 9'd0) tq <= tq + tq0 + {16'd0, tc};
+            tw <= tw + 9'd1;
+            if (tw == 9'd256) est <= E_IDLE;
           end
           E_SQRT: begin
             ssum <= sres + sbit;
@@ -320,12 +336,12 @@ module binarize (
           6'd2: nn <= ea[43:0];
           // per direction dd: mean = (16 sum + n/2) / n
           6'd3: alu({42'd0, sums_p[dd], 4'd0}, {59'd0, n[21:1]}, 1'b0, E_IDLE);
-          6'd4: div(80'd0, {er[39:0], 40'd0}, {58'd0, n}, 7'd40);
+          6'd4: div(80'd0, er[39:0], {58'd0, n}, 7'd40);
           6'd5: begin mean_q <= eq; mul({34'd0, sq_p[dd]}, {18'd0, n}, 7'd22); end   // n sumsq
           6'd6: begin p1 <= ea[67:0]; mul({46'd0, sums_p[dd]}, {6'd0, sums_p[dd]}, 7'd34); end  // sum^2
           6'd7: alu({12'd0, p1}, ea, 1'b1, E_IDLE);                            // n sumsq - sum^2
           // 256 var = (num << 8) / n^2 < 2^32: the top 44 bits of num << 8 are below n^2
-          6'd8: div({36'd0, er[67:24]}, {er[23:0], 8'd0, 48'd0}, {36'd0, nn}, 7'd32);
+          6'd8: div({36'd0, er[67:24]}, {er[23:0], 8'd0, 8'd0}, {36'd0, nn}, 7'd32);
           6'd9: begin sv <= eq; sres <= 32'd0; sbit <= 32'h4000_0000; est <= E_SQRT; end
           6'd10: begin sigma <= sres; mul({48'd0, sres}, {24'd0, cfg_k_lo}, 7'd16); end
           6'd11: begin klo_prod <= ea[31:0] + 32'd128; mul({48'd0, sigma}, {24'd0, cfg_k_hi}, 7'd16); end
@@ -342,7 +358,7 @@ module binarize (
                    end
                  end
           // contrast: (range << 16) / (255 * 230), clamped to [floor, 256]
-          6'd15: div(80'd0, {56'd0, gmax_p - gmin_p, 16'd0} << 56, 80'd58650, 7'd24);
+          6'd15: div(80'd0, {gmax_p - gmin_p, 16'd0, 16'd0}, 80'd58650, 7'd24);
           6'd16: begin
                    if (cfg_contrast_floor[8] || gmax_p == 8'd0 || gmax_p < gmin_p) cscale <= 9'd256;
                    else if (eq[31:9] != 23'd0 || (eq[8] && eq[7:0] != 8'd0)) cscale <= 9'd256;  // eq > 256
@@ -363,6 +379,16 @@ module binarize (
                    wslot0 <= (rslot0 == 8'd0) ? tiles_y_m1 + 8'd1 : rslot0 - 8'd1;
                  end
           6'd20: dsh <= dsh - tsum[15:0];                                        // 230 gmax
+          // The shadow scale of every tile white w: q(w) = floor(65536 w / dsh), built as
+          // q(w + 1) = q(w) + Q0 + [r(w) + R0 >= dsh] with 65536 = Q0 dsh + R0, then clamped.
+          6'd21: div(80'd0, {17'h10000, 23'd0}, {64'd0, dsh}, 7'd17);
+          6'd22: begin
+                   tq0 <= eq[16:0];
+                   tdmr <= {1'b0, dsh} - ea[16:0];                                // dsh - R0
+                   tr0 <= ea[16:0];
+                   tr <= 17'd0; tq <= 17'd0; tc <= 1'b0; tw <= 9'd0;
+                   est <= E_TAB;
+                 end
           default: begin
                    busy <= 1'b0;
                    setup_done <= 1'b1;
@@ -370,6 +396,17 @@ module binarize (
         endcase
       end
     end
+  end
+
+  // The table: entry w is written on cycle w + 1 of the recurrence, when tq holds q(w).
+  reg [8:0] stab [0:255];
+  wire       tab_we = busy && est == E_TAB && tw != 9'd0;
+  wire [8:0] tab_w9 = tw - 9'd1;
+  wire [7:0] tab_w = tab_w9[7:0];
+  wire       tq_big = tq[16:9] != 8'd0 || (tq[8] && tq[7:0] != 8'd0);  // q > 256
+  wire [8:0] tq_cl = tq_big ? 9'd256 : tq[8:0];
+  always @(posedge clk) begin
+    if (tab_we) stab[tab_w] <= (tq_cl < sfloor) ? sfloor : tq_cl;
   end
 
   // ---------------- per pixel ----------------
@@ -405,40 +442,17 @@ module binarize (
     end
     rbase_next <= rbase + {6'd0, tiles_x};
   end
-  // b1 .. b9: q = floor(white * 65536 / dsh), 9 quotient bits (white <= gmax, so q < 512), one
-  // trial subtraction per tick (its borrow decides)
-  reg [24:0] dvr [0:9];
-  reg [8:0]  dvq [0:9];
+  // b1: the tile's shadow scale from the table (clamped to [floor, 256] when it was built);
+  // b2 .. b11: delayed to the products' tick
+  reg [8:0] sc_d [1:11];
   always @(posedge clk) begin
     if (ce) begin
-      dvr[0] <= {1'b0, white, 16'd0};
-      dvq[0] <= 9'd0;
+      sc_d[1] <= stab[white];
+      for (i = 2; i < 12; i = i + 1) sc_d[i] <= sc_d[i - 1];
     end
   end
+  wire [8:0] scale = shadow_on ? sc_d[11] : 9'd256;
   genvar k;
-  generate
-    for (k = 0; k < 9; k = k + 1) begin : sdiv
-      wire [25:0] diff = {1'b0, dvr[k]} - ({10'd0, dsh} << (8 - k));
-      always @(posedge clk) begin
-        if (ce) begin
-          dvr[k + 1] <= diff[25] ? dvr[k] : diff[24:0];
-          dvq[k + 1] <= {dvq[k][7:0], !diff[25]};
-        end
-      end
-    end
-  endgenerate
-  // b10: clamp; b11: products; b12: low thresholds; b13: compare
-  reg [8:0] scale;
-  always @(posedge clk) begin
-    if (ce) begin
-      if (!shadow_on) scale <= 9'd256;
-      else begin : clampq
-        reg [8:0] q;
-        q = dvq[9] > 9'd256 ? 9'd256 : dvq[9];
-        scale <= q < sfloor ? sfloor : q;
-      end
-    end
-  end
   reg [32:0] lprod [0:3];
   reg [15:0] lo16 [0:3];
   always @(posedge clk) begin
