@@ -18,6 +18,9 @@ HWY_AFTER_NAMESPACE();
 #include <atomic>
 #include <cctype>
 
+#if HWY_ARCH_X86 && defined(__clang__)
+#include <cpuid.h>
+#endif
 #if HWY_ARCH_ARM && defined(__linux__)
 #include <sys/auxv.h>
 #endif
@@ -45,6 +48,18 @@ std::string targetName(int64_t bit) {
   return hwy::TargetName(bit);
 }
 
+#if HWY_ARCH_X86 && (defined(__GNUC__) || defined(__clang__))
+// clang 14's __builtin_cpu_supports knows no "f16c" (the fuzz build is clang): CPUID.1:ECX.29.
+bool cpuHasF16c() {
+#if defined(__clang__) && __clang_major__ < 15
+  unsigned a = 0, b = 0, c = 0, d = 0;
+  return __get_cpuid(1, &a, &b, &c, &d) != 0 && (c & bit_F16C) != 0;
+#else
+  return __builtin_cpu_supports("f16c");
+#endif
+}
+#endif
+
 // The targets this CPU (and its OS) can run, as HWY_TARGETS bits, by the instruction sets each
 // of Highway's targets is compiled with (hwy/ops/set_macros-inl.h). The baseline target of the
 // compiler flags and the scalar fallback always.
@@ -57,7 +72,7 @@ int64_t detectCpuTargets() {
                     __builtin_cpu_supports("pclmul") && __builtin_cpu_supports("aes");
   const bool avx2 = sse4 && __builtin_cpu_supports("avx") && __builtin_cpu_supports("avx2") &&
                     __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2") &&
-                    __builtin_cpu_supports("fma") && __builtin_cpu_supports("f16c");
+                    __builtin_cpu_supports("fma") && cpuHasF16c();
   const bool avx3 = avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
                     __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512bw");
   if (ssse3) t |= HWY_SSSE3;
