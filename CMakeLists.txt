@@ -171,7 +171,7 @@ if(RAVVEN_CORE_ONLY)
     target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/test)
     add_test(NAME ${name} COMMAND ${name})
   endforeach()
-  # The fuzz harnesses: replay_<name> (every compiler: the seed corpora and regressions as a
+  # The fuzz harnesses: fuzz_replay_<name> (every compiler: the seed corpora and regressions as a
   # CTest test) and, with RAVVEN_FUZZ, the libFuzzer binaries fuzz_<name>.
   add_subdirectory(test/fuzz)
 elseif(CATKIN_ENABLE_TESTING)

@@ -1,8 +1,8 @@
 # Fuzz harnesses (test/fuzz/fuzz_<name>.cpp, each one LLVMFuzzerTestOneInput), their seed corpora
 # (corpus/<name>/), the inputs of fixed findings (regressions/<name>/) and dictionaries
 # (dict/<name>.dict). Included by the core-only build (RAVVEN_CORE_ONLY):
-#   replay_<name>  the harness with replay_main.cpp (any compiler): CTest test fuzz_replay_<name>
-#                  runs it on the corpus and the regressions (`make sanitize`, under ASan + UBSan);
+#   fuzz_replay_<name>  the harness with replay_main.cpp (any compiler), also the CTest test
+#                  that runs it on the corpus and the regressions (`make sanitize`, under ASan + UBSan);
 #   fuzz_<name>    with RAVVEN_FUZZ (clang): the libFuzzer binary that `make fuzz` runs.
 file(GLOB RAVVEN_FUZZ_HARNESSES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_*.cpp)
 # The harnesses need the core and the back end only (not the sim and tools libraries, which the
@@ -23,9 +23,9 @@ foreach(h ${RAVVEN_FUZZ_HARNESSES})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
     list(APPEND inputs ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
   endif()
-  add_executable(replay_${name} ${h} ${CMAKE_CURRENT_SOURCE_DIR}/replay_main.cpp)
-  ravven_fuzz_target(replay_${name} ${h} ${name})
-  add_test(NAME fuzz_replay_${name} COMMAND replay_${name} ${inputs})
+  add_executable(fuzz_replay_${name} ${h} ${CMAKE_CURRENT_SOURCE_DIR}/replay_main.cpp)
+  ravven_fuzz_target(fuzz_replay_${name} ${h} ${name})
+  add_test(NAME fuzz_replay_${name} COMMAND fuzz_replay_${name} ${inputs})
   if(RAVVEN_FUZZ)
     add_executable(fuzz_${name} ${h})
     ravven_fuzz_target(fuzz_${name} ${h} ${name})

@@ -1,4 +1,4 @@
-// The main of replay_<name>: runs a harness's LLVMFuzzerTestOneInput on every file of the
+// The main of fuzz_replay_<name>: runs a harness's LLVMFuzzerTestOneInput on every file of the
 // directories (and files) on its command line, in name order, without libFuzzer, so that any
 // compiler's sanitizer build replays the seed corpora and regressions as a test. An input that
 // takes longer than --max-seconds (default 10, sanitizers on) fails the run, as a hang.
