@@ -57,7 +57,7 @@ test: build
 	  || { grep -E -B2 -A6 'error:|Error [0-9]' $(WS)/test.log | head -60; echo "[test] catkin run_tests failed (log: $(WS)/test.log)"; }; \
 	  grep -E '^\[ *(OK|FAILED|SKIPPED|PASSED) *\]|^\[=+\]|^\[[a-z_]+\]' $(WS)/test.log | tail -250
 	@$(MAKE) --no-print-directory sanitize
-	@$(MAKE) --no-print-directory arm-test ARM_TESTS='$(CI_ARM_TESTS)' || true
+	@GTEST_FILTER='$(CI_ARM_GTEST_FILTER)' $(MAKE) --no-print-directory arm-test ARM_TESTS='$(CI_ARM_TESTS)' || true
 	@$(MAKE) --no-print-directory rtl-test RTL_CORE=$(WS)/devel/lib/libravven_tag_core.so \
 	  RTL_JUNIT=$(WS)/build/test_results/rtl/rtl.xml || true
 	@rm -rf $(WS)/fuzz-ci; $(MAKE) --no-print-directory fuzz FUZZ_SECONDS=$(CI_FUZZ_SECONDS) FUZZ_RUNS= \
@@ -115,11 +115,14 @@ soak: build
 # back end, tools and gtests cross-built against an armhf sysroot (Debian 12's packages, unpacked
 # outside the checkout and the host's package database, reused while its package list holds),
 # the gtests run under qemu-arm-static (scripts/arm/arm_test.sh; docs/zynq.md). ARM_TESTS: a
-# CTest regex for a subset; `make test` runs CI_ARM_TESTS.
+# grep -E regex for a subset; `make test` runs CI_ARM_TESTS, less the tests of CI_ARM_GTEST_FILTER
+# (the whole CORDIC domain twice: minutes under the emulator; test_gradient compares the NEON
+# CORDIC with the model per pixel, and `make arm-test` runs them).
 ARM_SYSROOT ?= $(HOME)/.cache/ravven_tag/armhf-sysroot
 ARM_BUILD ?= $(WS)/arm
 ARM_TESTS ?=
-CI_ARM_TESTS ?= ^test_(simd|cordic|binarize|kirsch|gradient|preprocess|front_end)
+CI_ARM_TESTS ?= ^test_(simd|cordic|binarize|kirsch|gradient|preprocess|front_end)\b
+CI_ARM_GTEST_FILTER ?= -Cordic.ExhaustiveOverGradientDomain:Cordic.RowKernelBitIdenticalOverGradientDomain
 .PHONY: arm-test
 arm-test:
 	@JOBS=$(JOBS) bash $(ROOT)/scripts/arm/arm_test.sh $(ARM_SYSROOT) $(ARM_BUILD) "$(ARM_TESTS)"

@@ -7,7 +7,9 @@
 #   scripts/arm/arm_test.sh SYSROOT BUILD_DIR [CTEST_REGEX]
 # CTEST_REGEX: only the tests whose names match it (grep -E; all when empty); only their binaries
 # and the tools are built.
-# Log: BUILD_DIR/ctest.log; the last line is "[arm] tests: N passed, N failed".
+# GTEST_FILTER (environment, gtest's own): e.g. "-Cordic.ExhaustiveOverGradientDomain" leaves
+# out tests too slow for CI under the emulator. Log: BUILD_DIR/ctest.log; the last line is
+# "[arm] tests: N passed, N failed".
 set -euo pipefail
 SYSROOT=${1:?usage: arm_test.sh SYSROOT BUILD_DIR [CTEST_REGEX]}
 BUILD=${2:?usage: arm_test.sh SYSROOT BUILD_DIR [CTEST_REGEX]}
@@ -46,6 +48,7 @@ cmake --build "$BUILD" -j"$JOBS" ${targets[@]:+--target "${targets[@]}"} > "$BUI
 file "$BUILD/detect" | sed 's/^/[arm] /'
 echo "[arm] $(qemu-arm-static -L "$SYSROOT" "$BUILD/detect" --simd best --help 2>&1 | grep 'simd target' || true)"
 cd "$BUILD"
+[ -z "${GTEST_FILTER:-}" ] || echo "[arm] GTEST_FILTER=$GTEST_FILTER"
 set +e
 ctest --output-on-failure -j"$JOBS" --timeout 1500 ${ctest_regex:+-R "$ctest_regex"} > ctest.log 2>&1
 rc=$?
