@@ -41,7 +41,7 @@ cmake --build "$build" -j"${JOBS:-$(nproc)}" --target "${targets[@]}" > "$build/
   || { tail -40 "$build/build.log"; fail_build "build FAILED (log: $build/build.log)"; }
 
 status=0
-[ -n "$junit" ] && mkdir -p "$junit"
+[ -n "$junit" ] && mkdir -p "$junit" && rm -f "$junit/fuzz_build.xml"
 for h in "${harnesses[@]}"; do
   bin="$build/test/fuzz/fuzz_$h"
   out="$corpus/$h"; findings="$corpus/findings/$h"; log="$corpus/$h.log"
