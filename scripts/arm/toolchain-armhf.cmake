@@ -18,8 +18,12 @@ set(CMAKE_CXX_COMPILER arm-linux-gnueabihf-g++)
 set(RAVVEN_ARM_FLAGS "-mcpu=cortex-a9 -mfpu=neon -mfloat-abi=hard")
 # (-Wno-psabi: GCC notes that std::vector of small structs is passed differently since GCC 7.1)
 set(RAVVEN_ARM_WARN "-Wno-psabi")
-set(CMAKE_C_FLAGS_INIT "${RAVVEN_ARM_FLAGS}")
-set(CMAKE_CXX_FLAGS_INIT "${RAVVEN_ARM_FLAGS} ${RAVVEN_ARM_WARN}")
+# 64-bit file offsets (LFS): under qemu-user on a 64-bit host, readdir with a 32-bit off_t fails
+# with EOVERFLOW on the host's 64-bit directory offsets (test_front_end's include check saw an
+# empty src/).
+set(RAVVEN_ARM_DEFS "-D_FILE_OFFSET_BITS=64")
+set(CMAKE_C_FLAGS_INIT "${RAVVEN_ARM_FLAGS} ${RAVVEN_ARM_DEFS}")
+set(CMAKE_CXX_FLAGS_INIT "${RAVVEN_ARM_FLAGS} ${RAVVEN_ARM_DEFS} ${RAVVEN_ARM_WARN}")
 # The sysroot's shared libraries depend on others there: let the linker find those too.
 set(RAVVEN_ARM_LINK "-Wl,-rpath-link,${RAVVEN_ARM_SYSROOT}/usr/lib/arm-linux-gnueabihf -Wl,-rpath-link,${RAVVEN_ARM_SYSROOT}/lib/arm-linux-gnueabihf")
 set(CMAKE_EXE_LINKER_FLAGS_INIT "${RAVVEN_ARM_LINK}")
