@@ -10,7 +10,8 @@
 //                           [--sequence DIR]... [--sequence-sets 0,7]
 //   default: the CI slice (small and medium frames); --full adds the largest sizes. --images: each
 //   image twice (a sequence of two) under option sets 0 and 1; --sequence: the PGM frames of DIR in
-//   name order as one sequence (the flight bag's slice) under the listed option sets.
+//   name order as one sequence (the flight bag's slice) under the listed option sets. --only-set N:
+//   that option set alone.
 #include <algorithm>
 #include <cstdint>
 #include <cstdio>
@@ -153,10 +154,10 @@ struct Dut {
     top->rst = 0;
     tick();
   }
-  void configure(const OptionSet& s, int w, int h) {
+  void configure(const OptionSet& s, int w, int h, bool rgb) {
     top->cfg_width_m1 = w - 1;
     top->cfg_height_m1 = h - 1;
-    top->cfg_rgb = s.rgb;
+    top->cfg_rgb = rgb;  // the frame's own format (a mono sequence under an RGB option set stays mono)
     top->cfg_bt601 = s.o.preprocess.gray_mode == GrayMode::kBt601;
     top->cfg_k_lo = s.o.binarize.k_lo_q8;
     top->cfg_k_hi = s.o.binarize.k_hi_q8;
@@ -290,12 +291,14 @@ int main(int argc, char** argv) {
   bool full = false;
   uint32_t seed = 1;
   std::string junit;
+  int only_set = -1;
   std::vector<std::string> images;
   std::vector<std::string> sequences;  // directories of PGM frames, each one sequence in name order
   std::vector<int> sequence_sets = {0};
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--full")) full = true;
     else if (!std::strcmp(argv[i], "--junit") && i + 1 < argc) junit = argv[++i];
+    else if (!std::strcmp(argv[i], "--only-set") && i + 1 < argc) only_set = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--seed") && i + 1 < argc) seed = static_cast<uint32_t>(std::atoi(argv[++i]));
     else if (!std::strcmp(argv[i], "--sequence") && i + 1 < argc) sequences.push_back(argv[++i]);
     else if (!std::strcmp(argv[i], "--sequence-sets") && i + 1 < argc) {
@@ -312,6 +315,7 @@ int main(int argc, char** argv) {
   long long words = 0;
   Dut dut;
   for (std::size_t si = 0; si < sets.size(); ++si) {
+    if (only_set >= 0 && static_cast<int>(si) != only_set) continue;
     const OptionSet& s = sets[si];
     std::vector<Seq> seqs;
     // sizes: the CI slice, then (full) the extremes
@@ -390,7 +394,7 @@ int main(int argc, char** argv) {
         ImageView<const uint8_t> in(f.data.data(), f.w, f.h, f.rgb ? 3 * f.w : f.w);
         const Status st = model.process(in, fmt, &mf);
         if (!st.ok()) { std::printf("model error %s\n", st.toString().c_str()); return 2; }
-        dut.configure(s, f.w, f.h);
+        dut.configure(s, f.w, f.h, f.rgb);
         std::vector<Out> out;
         const bool done = runFrame(dut, f, q.p_in, q.p_out, rng, &out);
         const int bad = done ? compareFrame(f, mf, out) : -1;
