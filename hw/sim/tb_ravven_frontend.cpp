@@ -52,7 +52,9 @@ struct Tb {
   std::unique_ptr<Vravven_frontend> t{new Vravven_frontend(ctx.get())};
   std::mt19937 rng{7};
   int irqs = 0;
+  uint64_t clocks = 0;
   void tick() {
+    ++clocks;
     t->aclk = 1;
     t->eval();
     if (t->irq) ++irqs;
@@ -269,7 +271,14 @@ int main(int argc, char** argv) {
   run("disabled", false, 1.0, 1.0);
   CHECK(tb.read(kRegConfigApplied) == commit, "commit latched while disabled");
   tb.write(kRegControl, kControlEnable | kControlIrqEnable);
-  run("defaults 1", true, 1.0, 1.0);
+  {
+    // no gaps, no back-pressure: clocks from the frame's first pixel offered to its last word
+    const uint64_t c0 = tb.clocks;
+    run("defaults 1", true, 1.0, 1.0);
+    const uint64_t c = tb.clocks - c0 - 50 - 5 * 2;  // less the idle tail and the register reads
+    std::printf("  one frame without gaps: %llu clocks for %d pixels (setup, %d pixels at one per clock, drain)\n",
+                static_cast<unsigned long long>(c), TB_WIDTH * TB_HEIGHT, TB_WIDTH * TB_HEIGHT);
+  }
   run("defaults 2 (gaps)", true, 0.5, 0.6);
   run("defaults 3", true, 0.9, 0.3);
   // A new set: symmetric, BT.601 (mono input passes untouched), gate 6000.
