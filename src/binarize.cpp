@@ -381,6 +381,8 @@ Status checkBinarizeOptions(const BinarizeOptions& options) {
     return Status::Error(StatusCode::kInvalidArgument, "binarize: shadow floor outside 1 .. 256 (Q8)");
   if (options.contrast_floor_q8 < 1 || options.contrast_floor_q8 > 256)
     return Status::Error(StatusCode::kInvalidArgument, "binarize: contrast floor outside 1 .. 256 (Q8)");
+  if (options.threshold_cap_q8 > 128)
+    return Status::Error(StatusCode::kInvalidArgument, "binarize: threshold_cap_q8 must be 0..128");
   return Status::Ok();
 }
 
@@ -473,6 +475,15 @@ Status binarizeRows(ImageView<const int16_t> magnitude_q13, ImageView<const int1
     if (stats.valid) {
       t_lo[d] = thresholdQ4(stats.direction[d], options.k_lo_q8);
       t_hi[d] = thresholdQ4(stats.direction[d], options.k_hi_q8);
+    }
+  }
+  // The cap of cluttered frames (threshold_cap_q8), from the statistics' gray range.
+  if (stats.valid && options.threshold_cap_q8 > 0 && stats.gray_max > stats.gray_min) {
+    const uint64_t step_q4 = 15u * static_cast<uint64_t>(stats.gray_max - stats.gray_min) << kStatFracBits;
+    const uint64_t cap = (step_q4 * options.threshold_cap_q8) >> 8;
+    for (int d = 0; d < kNumDirections; ++d) {
+      t_lo[d] = std::min(t_lo[d], cap);
+      t_hi[d] = std::min(t_hi[d], 2 * cap);
     }
   }
   // The frame's thresholds as uint16 (see thresholdPixels). With the shadow compensation, per

@@ -150,6 +150,43 @@ BinarizeOptions faithfulOptions() {
 const BinarizeOptions faithful = faithfulOptions();
 }  // namespace
 
+// threshold_cap_q8: each direction's thresholds at most cap (low) and 2 cap (high), cap the
+// given fraction of an ideal step edge's response over the frame's gray range; the rule per pixel
+// as HysteresisRulePerPixel otherwise, and off (0) the thresholds of mean + k sigma.
+TEST(Binarize, ThresholdCapRulePerPixel) {
+  std::mt19937 rng(9);
+  Planes p(83, 47);
+  fillRandom(&p, &rng);
+  FrameStatistics s = computeStatistics(p.kv());
+  s.gray_min = 20;
+  s.gray_max = 60;  // a step of 40 gray levels: 600 Kirsch units
+  for (uint16_t cap_q8 : {uint16_t{0}, uint16_t{16}, uint16_t{56}, uint16_t{128}}) {
+    BinarizeOptions o;
+    o.split_polarity = false;
+    o.orientation_gate_q13 = 0;
+    o.threshold_cap_q8 = cap_q8;
+    o.contrast_floor_q8 = 256;  // the magnitude gate as given (the gray range would scale it)
+    ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), {}, s, o, p.bwv()).ok());
+    const uint64_t cap_q4 = cap_q8 == 0 ? ~uint64_t{0} : ((15u * 40u * 16u) * cap_q8) >> 8;
+    long capped = 0;
+    for (int d = 0; d < kNumDirections; ++d) {
+      const uint64_t lo = std::min<uint64_t>(thresholdQ4(s.direction[d], o.k_lo_q8), cap_q4);
+      const uint64_t hi = std::min<uint64_t>(thresholdQ4(s.direction[d], o.k_hi_q8), cap_q4 == ~uint64_t{0} ? cap_q4 : 2 * cap_q4);
+      capped += lo < thresholdQ4(s.direction[d], o.k_lo_q8) ? 1 : 0;
+      for (int y = 0; y < 47; ++y)
+        for (int x = 0; x < 83; ++x) {
+          const uint64_t k = static_cast<uint64_t>(p.k[d].at(x, y)) * 16;
+          const bool expect = k > hi || (k > lo && p.mag.at(x, y) > o.t_mag_q13);
+          ASSERT_EQ(p.bw[d].at(x, y), expect ? 1 : 0) << "cap " << cap_q8 << " d " << d;
+        }
+    }
+    if (cap_q8 == 16) EXPECT_EQ(capped, kNumDirections);  // the cap did bind
+  }
+  BinarizeOptions bad;
+  bad.threshold_cap_q8 = 129;
+  EXPECT_FALSE(checkBinarizeOptions(bad).ok());
+}
+
 TEST(Binarize, PolaritySplitAndOrientationGate) {
   std::mt19937 rng(11);
   const int w = 41, h = 29;

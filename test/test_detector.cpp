@@ -10,6 +10,7 @@
 #include "ravven_tag/apriltag3_reference.h"
 #include "ravven_tag/decode.h"
 #include "ravven_tag/detector.h"
+#include "ravven_tag/fpga/register_map.h"
 #include "ravven_tag/front_end.h"
 #include "ravven_tag/quads.h"
 #include "ravven_tag/sim/dataset.h"
@@ -336,4 +337,49 @@ TEST(Detector, SegmentCapacityGrowsWithTheImage) {
   for (std::size_t i = 0; i < grown.detections.size(); ++i) EXPECT_EQ(grown.detections[i].id, full.detections[i].id);
   // The configured capacity stays what was set (options()), only the front end's copy grows.
   EXPECT_EQ(det->options().front_end.segmenter.segment_capacity, static_cast<int>(most / 2));
+}
+
+// BinarizeOptions::threshold_cap_q8 over a checkerboard floor (sim/dataset.h's clutter): the
+// floor's edges set mean + k sigma above the tags' own edges; with the cap more of the tags are
+// found, none falsely. The device has no register for it and refuses it (register_map.h).
+TEST(Detector, ThresholdCapFindsMoreTagsOverACheckerboardFloor) {
+  sim::DatasetSpec spec;
+  spec.seed = 3;
+  spec.frames_per_bin = 0;
+  spec.distractors_per_kind = 0;
+  spec.clutter_frames_per_bin = 1;
+  spec.max_distance_m = 3.0;
+  const std::vector<sim::DatasetFrame> set = sim::makeSyntheticSet(spec);
+  DetectorOptions plain, capped;
+  capped.front_end.binarize.threshold_cap_q8 = 56;
+  std::unique_ptr<Detector> a, b;
+  ASSERT_TRUE(Detector::create(plain, &a).ok());
+  ASSERT_TRUE(Detector::create(capped, &b).ok());
+  int counted = 0, found_plain = 0, found_capped = 0, false_positives = 0;
+  for (const sim::DatasetFrame& f : set) {
+    if (f.clutter != sim::Clutter::kCheckerFloor) continue;
+    sim::RenderedScene scene;
+    ASSERT_TRUE(sim::renderFrame(f, &scene).ok()) << f.name;
+    const ImageView<const uint8_t> view(scene.image.data, scene.image.cols, scene.image.rows, scene.image.step);
+    DetectionResult ra, rb;
+    ASSERT_TRUE(a->detect(view, PixelFormat::kMono8, nullptr, &ra).ok());
+    ASSERT_TRUE(b->detect(view, PixelFormat::kMono8, nullptr, &rb).ok());
+    auto near = [](const Detection& d, const sim::TagGroundTruth& t) {
+      return d.id == t.id && std::hypot(d.c.x - t.centre.x, d.c.y - t.centre.y) < 3.0;
+    };
+    for (const sim::TagGroundTruth& t : scene.truth) {
+      if (!t.fully_visible || t.occluded) continue;
+      ++counted;
+      found_plain += std::any_of(ra.detections.begin(), ra.detections.end(), [&](const Detection& d) { return near(d, t); });
+      found_capped += std::any_of(rb.detections.begin(), rb.detections.end(), [&](const Detection& d) { return near(d, t); });
+    }
+    for (const Detection& d : rb.detections)
+      false_positives += std::none_of(scene.truth.begin(), scene.truth.end(), [&](const sim::TagGroundTruth& t) { return near(d, t); });
+  }
+  std::printf("[threshold cap] checkerboard floor: %d tags, found %d without the cap, %d with it, %d false\n", counted,
+              found_plain, found_capped, false_positives);
+  EXPECT_GT(found_capped, found_plain);
+  EXPECT_EQ(false_positives, 0);
+  fpga::FrontEndRegisters regs;
+  EXPECT_FALSE(fpga::frontEndRegistersFromOptions(capped.front_end, &regs).ok());
 }

@@ -12,7 +12,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <map>
 #include <memory>
 #include <opencv2/imgproc.hpp>
 #include <string>
@@ -82,15 +81,18 @@ Status throughTheStream(const FrontEndFrame& carrier, Lists* decoded) {
   return Status::Ok();
 }
 
-// The detectors of one family, created once for every test (the big code books take a while).
+// The detectors of one family, kept while a test asks for that family (the big code books take
+// a while to build, and AprilTag 3's tables of the big families take gigabytes: one at a time).
 struct FamilyDetectors {
+  std::string family;
   std::unique_ptr<Detector> ravven;
   std::unique_ptr<AprilTag3Detector> at3;
 };
 FamilyDetectors& detectorsFor(const std::string& family) {
-  static std::map<std::string, FamilyDetectors> cache;
-  FamilyDetectors& d = cache[family];
-  if (!d.ravven) {
+  static FamilyDetectors d;
+  if (d.family != family) {
+    d = FamilyDetectors();
+    d.family = family;
     DetectorOptions o;
     o.families = {family};
     EXPECT_TRUE(Detector::create(o, &d.ravven).ok());

@@ -226,6 +226,7 @@ TEST(FrontEnd, ShadowCompensationKeepsShadowedEdges) {
   FrontEndOptions on, off;
   off.binarize.shadow_floor_q8 = 256;
   ASSERT_EQ(on.binarize.shadow_floor_q8, 128);  // the default is on
+  on.segmenter.min_pixels = off.segmenter.min_pixels = 1;  // count the shadowed edges' every blob
   FrontEnd fe_on(on), fe_off(off);
   FrontEndFrame f_on, f_off;
   ASSERT_TRUE(fe_on.process(view, PixelFormat::kMono8, &f_on).ok());

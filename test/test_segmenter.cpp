@@ -467,9 +467,11 @@ TEST(Segmenter, StructuredShapesMatchOracle) {
 TEST(Segmenter, StructuredShapesKnownAnswers) {
   Segmenter seg;
   SegmentList out;
+  SegmenterOptions every_blob;  // the known answers count every blob, single pixels too
+  every_blob.min_pixels = 1;
   for (const Shape& s : structuredShapes()) {
     ASSERT_TRUE(
-        seg.run(s.planes.bwView(), s.planes.thetaView(), Direction::kN, SegmenterOptions(), &out)
+        seg.run(s.planes.bwView(), s.planes.thetaView(), Direction::kN, every_blob, &out)
             .ok());
     if (s.name.rfind("spiral", 0) == 0 || s.name.rfind("comb", 0) == 0 ||
         s.name.rfind("upside-down comb", 0) == 0 || s.name.rfind("teeth", 0) == 0 ||
@@ -562,6 +564,7 @@ TEST(Segmenter, LabelCapacityAtFullWidth) {
   for (int x = 0; x < 2048; x += 2) p.set(x, 0);
   p.positionTheta();
   SegmenterOptions o;
+  o.min_pixels = 1;  // single-pixel blobs
   o.label_capacity = 1000;
   Segmenter seg;
   SegmentList out;
@@ -596,7 +599,9 @@ TEST(Segmenter, SegmentOverflow) {
     const Planes p = isolatedPixels(nc.first);
     ASSERT_EQ(p.foreground(), static_cast<uint32_t>(nc.first));
     SegmentList out;
-    ASSERT_TRUE(seg.run(p.bwView(), p.thetaView(), Direction::kW, SegmenterOptions(), &out).ok());
+    SegmenterOptions every_blob;  // single-pixel blobs
+    every_blob.min_pixels = 1;
+    ASSERT_TRUE(seg.run(p.bwView(), p.thetaView(), Direction::kW, every_blob, &out).ok());
     EXPECT_EQ(out.segments.size(), static_cast<std::size_t>(std::min(nc.first, 2048)));
     EXPECT_EQ(out.features.size(), out.segments.size());
     EXPECT_EQ(out.segment_overflow, nc.second) << nc.first << " blobs";
@@ -758,6 +763,7 @@ TEST(Segmenter, BadInputReturnsError) {
   EXPECT_EQ(seg.run(bw, th, Direction::kN, def, nullptr).code, StatusCode::kInvalidArgument);
   // Limits that are fine.
   SegmenterOptions edge;
+  edge.min_pixels = 1;
   edge.label_capacity = 65535;
   edge.segment_capacity = 0;
   ASSERT_TRUE(seg.run(bw, th, Direction::kN, edge, &out).ok());

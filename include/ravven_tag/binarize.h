@@ -79,6 +79,14 @@ struct BinarizeOptions {
   // previous frame in the hardware mode). Range 1 .. 256, Q8; default 0.25 (64), measured:
   // README "Binarize".
   uint16_t contrast_floor_q8 = 64;
+  // Threshold cap for cluttered frames (our addition; 0 = off). mean + k sigma assumes that most
+  // of the frame is not edge: over a checkerboard floor, a grid or a fine texture, sigma measures
+  // the clutter and the thresholds climb above the tags' own edges, which then break into
+  // fragments. With a cap, the low threshold is at most threshold_cap_q8 / 256 of the response
+  // of an ideal step edge of the statistics' frame contrast (15 (gray_max - gray_min) Kirsch
+  // units), the high one at most twice that. One multiply and two minimums per frame. Range
+  // 0 .. 128.
+  uint16_t threshold_cap_q8 = 0;
 };
 
 // Tile edge of the shadow compensation, pixels.

@@ -81,8 +81,12 @@ struct SegmenterOptions {
   // Segments kept per direction per frame, 0 .. 65535. Default 2048 (results BRAM).
   int segment_capacity = kSegmentCapacity;
   // Blobs with fewer pixels are dropped before they take a segment slot (not counted as
-  // overflow). Default 1 (keep all), the faithful behaviour.
-  int min_pixels = 1;
+  // overflow). 1 keeps all (the thesis). Default 5: a 4-connected blob of n pixels spans at
+  // most n - 1 pixels (|dx| + |dy|), so a blob of under 5 can give no segment of the `quads`
+  // stage's default min_segment_length (4), and dropping it here loses nothing downstream. Over
+  // dense clutter (a checkerboard floor, grids, fine texture) most blobs are such dots and
+  // corners, and they took the segment slots that the tags in the lowest rows needed.
+  int min_pixels = 5;
 };
 
 // Ok when every option is inside its documented range (Segmenter::run checks it too).

@@ -31,6 +31,10 @@ Status frontEndRegistersFromOptions(const FrontEndOptions& options, FrontEndRegi
   if (mode > static_cast<uint32_t>(StatisticsMode::kCurrentFrame)) {
     return Status::Error(StatusCode::kInvalidArgument, "statistics_mode has no register encoding");
   }
+  if (options.binarize.threshold_cap_q8 != 0) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "threshold_cap_q8 has no register: the device's thresholds are mean + k sigma (0 = off)");
+  }
   FrontEndRegisters r;
   r.gray_mode = gray;
   r.k_lo_q8 = options.binarize.k_lo_q8;

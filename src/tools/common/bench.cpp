@@ -44,6 +44,10 @@ constexpr int kDefaultDistractorsPerKind = 24;
 constexpr int kQuickFramesPerBin = 5;
 constexpr int kQuickDistractorsPerKind = 4;
 constexpr int kCallgrindFrames = 5;
+// The further sets of sim/dataset.h: frames per cell (full run / --quick).
+constexpr int kDefaultClutterFramesPerBin = 2, kQuickClutterFramesPerBin = 1;
+constexpr int kDefaultFamilyFramesPerBin = 1, kQuickFamilyFramesPerBin = 1;
+constexpr int kDefaultSmallSteepFramesPerBin = 4, kQuickSmallSteepFramesPerBin = 1;
 constexpr const char* kDefaultPeerDir = "../shared/peer-data";
 // The test's population (test_synthetic_set): 0.3 .. 4 m, tilt below 60 degrees.
 constexpr double kCoreMaxDistanceM = 4.0;
@@ -217,26 +221,43 @@ Status runSyntheticBench(const BenchConfig& config, BenchResult* result) {
   if (result->frames.empty())
     return Status::Error(StatusCode::kInvalidArgument, "bench: empty synthetic set");
 
-  std::unique_ptr<Detector> ravven;
+  // Every detector looks for the frame's family (DatasetFrame::family): one of each per family,
+  // created as the set first asks for it (before the frame is timed).
+  struct FamilyDetectors {
+    std::unique_ptr<Detector> ravven;
+    std::vector<std::unique_ptr<AprilTag3Detector>> at3;  // per decimate
+  };
+  std::map<std::string, FamilyDetectors> by_family;
+  auto detectorsFor = [&](const std::string& family, FamilyDetectors** out) {
+    FamilyDetectors& d = by_family[family];
+    *out = &d;
+    if (d.ravven || !d.at3.empty()) return Status::Ok();
+    if (config.run_ravven) {
+      DetectorOptions o = config.ravven_options;
+      o.default_tag_size_m = config.dataset.tag_size_m;
+      if (family != "tag36h11" || o.families.empty()) o.families = {family};
+      const Status st = Detector::create(o, &d.ravven);
+      if (!st.ok()) return st;
+    }
+    for (float dec : config.apriltag3_decimates) {
+      AprilTag3Options o;
+      o.families = {family};
+      o.quad_decimate = dec;
+      o.nthreads = 1;
+      o.refine_edges = true;
+      std::unique_ptr<AprilTag3Detector> a;
+      const Status st = AprilTag3Detector::create(o, &a);
+      if (!st.ok()) return st;
+      d.at3.push_back(std::move(a));
+    }
+    return Status::Ok();
+  };
   if (config.run_ravven) {
-    DetectorOptions o = config.ravven_options;
-    o.default_tag_size_m = config.dataset.tag_size_m;
-    const Status st = Detector::create(o, &ravven);
-    if (!st.ok()) return st;
     DetectorRun r;
     r.name = "ravven";
     result->runs.push_back(r);
   }
-  std::vector<std::unique_ptr<AprilTag3Detector>> at3;
   for (float dec : config.apriltag3_decimates) {
-    AprilTag3Options o;
-    o.quad_decimate = dec;
-    o.nthreads = 1;
-    o.refine_edges = true;
-    std::unique_ptr<AprilTag3Detector> d;
-    const Status st = AprilTag3Detector::create(o, &d);
-    if (!st.ok()) return st;
-    at3.push_back(std::move(d));
     DetectorRun r;
     r.name = apriltagName(dec);
     result->runs.push_back(r);
@@ -266,6 +287,14 @@ Status runSyntheticBench(const BenchConfig& config, BenchResult* result) {
       }
     }
     const ImageView<const uint8_t> view = viewOf(scene.image);
+    // The other families' frames come family by family: their detectors go when the next
+    // family starts (AprilTag 3's tables of the big families take gigabytes each).
+    if (i > 0 && result->frames[i - 1].family != f.family && result->frames[i - 1].family != "tag36h11")
+      by_family.erase(result->frames[i - 1].family);
+    FamilyDetectors* fd = nullptr;
+    st = detectorsFor(f.family, &fd);
+    if (!st.ok()) return Status::Error(st.code, "bench: detectors for " + f.family + ": " + st.message);
+    Detector* ravven = fd->ravven.get();
     std::size_t r = 0;
     if (ravven) {
       DetectionResult res;
@@ -289,7 +318,7 @@ Status runSyntheticBench(const BenchConfig& config, BenchResult* result) {
         ok[k] = k < res.pose_status.size() && res.pose_status[k].ok();
       scoreFrame(i, f, scene, res.detections, res.poses, ok, &run);
     }
-    for (auto& d : at3) {
+    for (auto& d : fd->at3) {
       std::vector<Detection> dets;
       t0 = Clock::now();
       st = d->detect(view, &dets);
@@ -484,6 +513,54 @@ void printSynthetic(const BenchConfig& cfg, const BenchResult& r, double wall_s,
       "recall per viewing-angle bin (out-of-plane tilt)",
       static_cast<int>(sim::angleBinEdges().size()) - 1,
       [](const TagOutcome& o) { return o.angle_bin; }, sim::angleBinLabel);
+
+  // The further sets (clutter classes, families, small and steep tags), one row each: recall,
+  // false positives and mean frame time of every detector on that set's frames.
+  struct SetRow {
+    std::string name;
+    std::function<bool(const sim::DatasetFrame&)> in;
+  };
+  std::vector<SetRow> sets;
+  auto mainSet = [](const sim::DatasetFrame& f) {
+    return f.clutter == sim::Clutter::kNone && f.family == "tag36h11" && f.name.rfind("tags_", 0) == 0;
+  };
+  sets.push_back({"main set (tag36h11, no clutter)", mainSet});
+  for (int c = 1; c <= sim::kNumClutters; ++c) {
+    const sim::Clutter k = static_cast<sim::Clutter>(c);
+    sets.push_back({std::string("clutter ") + sim::clutterName(k), [k](const sim::DatasetFrame& f) { return f.clutter == k; }});
+  }
+  for (const std::string& fam : TagFamily::knownNames()) {
+    if (fam == "tag36h11") continue;
+    sets.push_back({"family " + fam, [fam](const sim::DatasetFrame& f) { return !f.distractor && f.family == fam; }});
+  }
+  sets.push_back({"small tags (6-8 m, 12-16 px)", [](const sim::DatasetFrame& f) { return f.name.rfind("small_", 0) == 0; }});
+  sets.push_back({"steep tags (75-85 deg)", [](const sim::DatasetFrame& f) { return f.name.rfind("steep_", 0) == 0; }});
+  bool header = false;
+  for (const SetRow& set : sets) {
+    std::vector<char> in(r.frames.size());
+    int frames = 0;
+    for (std::size_t i = 0; i < r.frames.size(); ++i) frames += (in[i] = set.in(r.frames[i])) ? 1 : 0;
+    if (frames == 0 || (set.name.rfind("main", 0) == 0 && frames == r.tag_frames)) continue;
+    if (!header) {
+      out << "\nper set: recall (found/counted), false positives, mean ms per frame\n  " << std::left
+          << std::setw(34) << "set" << std::right;
+      for (const DetectorRun& run : r.runs) out << std::setw(30) << displayName(run.name);
+      out << "\n";
+      header = true;
+    }
+    out << "  " << std::left << std::setw(34) << (set.name + " (" + std::to_string(frames) + ")") << std::right;
+    for (const DetectorRun& run : r.runs) {
+      const Summary sm = summarize(run, [&](const TagOutcome& o) { return in[static_cast<std::size_t>(o.frame)] != 0; });
+      int fps = 0;
+      for (const FalsePositive& fp : run.false_positives) fps += in[static_cast<std::size_t>(fp.frame)] ? 1 : 0;
+      double ms = 0;
+      for (std::size_t i = 0; i < run.frame_ms.size() && i < in.size(); ++i) ms += in[i] ? run.frame_ms[i] : 0;
+      out << std::setw(30)
+          << (std::to_string(sm.found) + "/" + std::to_string(sm.counted) + " " + std::to_string(fps) + " fp " +
+              fmt("%.2f", ms / frames) + " ms");
+    }
+    out << "\n";
+  }
 
   out << "\noverall (corners within " << kMatchTolerancePx
       << " px; pose from the detector's corners with "
@@ -1352,6 +1429,7 @@ bool writeJson(const BenchConfig& cfg, const BenchResult& r, const std::vector<P
 struct Args {
   int frames_per_bin = -1;
   int distractors_per_kind = -1;
+  int clutter_frames_per_bin = -1, family_frames_per_bin = -1, small_steep_frames_per_bin = -1;
   uint64_t seed = 1;
   std::string peer_dir;
   bool peer_given = false;
@@ -1379,6 +1457,14 @@ void printUsage(std::ostream& os) {
         "  --distractors-per-kind N frames of each of the 6 distractor kinds (default "
      << kDefaultDistractorsPerKind
      << ")\n"
+        "  --clutter-frames-per-bin N  tag frames per cell over each of the 6 clutter classes\n"
+        "                           (checker and tiled floors, line grids, text, rectangles, fine\n"
+        "                           texture; default "
+     << kDefaultClutterFramesPerBin << ", 0 = none)\n"
+        "  --family-frames-per-bin N   tag frames per cell of each of the 8 other families (default "
+     << kDefaultFamilyFramesPerBin << ")\n"
+        "  --small-steep-frames-per-bin N  frames per cell of the 6-8 m and 75-85 deg bins (default "
+     << kDefaultSmallSteepFramesPerBin << ")\n"
         "  --seed S                 seed of the synthetic set (default 1)\n"
         "  --peer DIR               photos DIR/*/*.jpg|png (default "
      << kDefaultPeerDir
@@ -1390,7 +1476,7 @@ void printUsage(std::ostream& os) {
         "frames)\n"
         "  --quick                  a small set ("
      << kQuickFramesPerBin << " frames per cell, " << kQuickDistractorsPerKind
-     << " per distractor kind), about 20 s\n"
+     << " per distractor kind, one frame per cell of the further sets), about a minute\n"
         "  --symmetric-kirsch       ravven with KirschOptions::symmetric (each plane the larger of its\n"
         "                           mask and the opposite one)\n";
 }
@@ -1428,6 +1514,16 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* why) {
       if (!value(&v)) return false;
       if (!parseInt(v, 0, 1000, &a->distractors_per_kind)) {
         *why = "--distractors-per-kind wants an integer 0..1000, got '" + v + "'";
+        return false;
+      }
+    } else if (arg == "--clutter-frames-per-bin" || arg == "--family-frames-per-bin" ||
+               arg == "--small-steep-frames-per-bin") {
+      if (!value(&v)) return false;
+      int* target = arg == "--clutter-frames-per-bin"  ? &a->clutter_frames_per_bin
+                    : arg == "--family-frames-per-bin" ? &a->family_frames_per_bin
+                                                       : &a->small_steep_frames_per_bin;
+      if (!parseInt(v, 0, 1000, target)) {
+        *why = arg + " wants an integer 0..1000, got '" + v + "'";
         return false;
       }
     } else if (arg == "--seed") {
@@ -1505,6 +1601,13 @@ int runBenchTool(int argc, char** argv, std::ostream& out, std::ostream& err) {
         a.distractors_per_kind >= 0
             ? a.distractors_per_kind
             : (a.quick ? kQuickDistractorsPerKind : kDefaultDistractorsPerKind);
+    auto pick = [&](int given, int quick, int full) { return given >= 0 ? given : (a.quick ? quick : full); };
+    cfg.dataset.clutter_frames_per_bin =
+        pick(a.clutter_frames_per_bin, kQuickClutterFramesPerBin, kDefaultClutterFramesPerBin);
+    cfg.dataset.family_frames_per_bin =
+        pick(a.family_frames_per_bin, kQuickFamilyFramesPerBin, kDefaultFamilyFramesPerBin);
+    cfg.dataset.small_steep_frames_per_bin =
+        pick(a.small_steep_frames_per_bin, kQuickSmallSteepFramesPerBin, kDefaultSmallSteepFramesPerBin);
     cfg.progress = &err;
     BenchResult result;
     const auto t0 = Clock::now();

@@ -37,6 +37,7 @@ struct Args {
   int threads = 1;
   int decimate = -1;  // --decimate N; -1: each backend's default
   bool symmetric_kirsch = false;
+  int threshold_cap_q8 = 0;  // --threshold-cap F, Q8
   bool json = false;
   bool help = false;
   std::string annotate_dir;  // --annotate DIR: a picture of the detections per image
@@ -45,7 +46,7 @@ struct Args {
 void printUsage(std::ostream& os) {
   os << "usage: detect [--family F]... [--backend ravven|apriltag3] [--camera fx,fy,cx,cy[,k1,k2,p1,p2,k3]]\n"
         "              [--tag-size M] [--max-hamming N] [--repeat N] [--threads N] [--decimate N] [--json]\n"
-        "              [--annotate DIR] [--symmetric-kirsch]\n"
+        "              [--annotate DIR] [--symmetric-kirsch] [--threshold-cap F]\n"
         "              IMAGE...\n"
         "  One line per detection: FILE ID HAMMING MARGIN x0 y0 x1 y1 x2 y2 x3 y3 [tx ty tz qx qy qz qw]\n"
         "  (corners as AprilTag 3's p[0..3]: pixel centres at +0.5; pose with --camera and --tag-size).\n"
@@ -56,6 +57,9 @@ void printUsage(std::ostream& os) {
         "  factor that fits; 1..8 always by N (quads are refined and decoded on the full image either way);\n"
         "  apriltag3: its quad_decimate (default 1 here).\n"
         "  --symmetric-kirsch: ravven's Kirsch planes the same in every orientation (KirschOptions).\n"
+        "  --threshold-cap F: ravven's binarize thresholds at most F (0..0.5) of a step edge's response\n"
+        "  over the frame's gray range (BinarizeOptions::threshold_cap_q8): for frames full of edges\n"
+        "  (checkerboard or tiled floors, grids, fine texture); 0 (default) = off.\n"
         "  Families: ";
   const auto names = TagFamily::knownNames();
   for (std::size_t i = 0; i < names.size(); ++i) os << (i ? ", " : "") << names[i];
@@ -133,6 +137,14 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* error) {
       a->threads = static_cast<int>(n);
     } else if (opt == "--symmetric-kirsch") {
       a->symmetric_kirsch = true;
+    } else if (opt == "--threshold-cap") {
+      if (!value(&v)) return false;
+      std::vector<double> n;
+      if (!parseNumberList(v, &n) || n.size() != 1 || !(n[0] >= 0 && n[0] <= 0.5)) {
+        *error = "--threshold-cap takes a fraction 0..0.5, got '" + v + "'";
+        return false;
+      }
+      a->threshold_cap_q8 = static_cast<int>(std::lround(n[0] * 256));
     } else if (opt == "--decimate") {
       if (!value(&v)) return false;
       char* end = nullptr;
@@ -269,6 +281,7 @@ int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
     o.front_end.threads = o.quads.threads = a.threads;
     if (a.decimate >= 0) o.decimate = a.decimate;
     o.front_end.kirsch.symmetric = a.symmetric_kirsch;
+    o.front_end.binarize.threshold_cap_q8 = static_cast<uint16_t>(a.threshold_cap_q8);
     st = Detector::create(o, &ravven);
   } else {
     AprilTag3Options o;
