@@ -34,8 +34,6 @@ find_package(yaml-cpp REQUIRED)
 # Google Highway (libhwy-dev): the explicit SIMD of the front end's row kernels (simd.h). Its
 # headers only: the dispatch is the core's own (src/simd_dispatch.h says why).
 find_package(hwy REQUIRED)
-# Google Highway (libhwy-dev): the explicit SIMD of the front end's row kernels (simd.h).
-find_package(hwy REQUIRED)
 
 set(RAVVEN_CATKIN_COMPONENTS roscpp nodelet pluginlib sensor_msgs geometry_msgs std_msgs
     image_transport cv_bridge tf2 tf2_ros tf2_eigen tf2_geometry_msgs dynamic_reconfigure
@@ -66,9 +64,10 @@ target_include_directories(ravven_tag_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
 # The kernel files re-include themselves once per SIMD target (HWY_TARGET_INCLUDE "src/...").
 target_include_directories(ravven_tag_core PRIVATE ${PROJECT_SOURCE_DIR}
                            $<TARGET_PROPERTY:hwy::hwy,INTERFACE_INCLUDE_DIRECTORIES>)
-# The kernel files re-include themselves once per SIMD target (HWY_TARGET_INCLUDE "src/...").
-target_include_directories(ravven_tag_core PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(ravven_tag_core PUBLIC hwy::hwy)
+# Highway's SSE4 and AVX2 targets need PCLMUL and AES only for its crypto ops, which no kernel
+# uses: without the requirement -march=haswell (which GCC gives no AES) makes AVX2 the static
+# target of a one-target build (-DHWY_COMPILE_ONLY_STATIC), and CPUs without AES-NI get SSE4/AVX2.
+target_compile_definitions(ravven_tag_core PRIVATE HWY_DISABLE_PCLMUL_AES)
 set_target_properties(ravven_tag_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 if(NOT RAVVEN_SANITIZE)
   target_compile_options(ravven_tag_core PRIVATE -O3)

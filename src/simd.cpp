@@ -68,8 +68,12 @@ int64_t detectCpuTargets() {
 #if HWY_ARCH_X86 && (defined(__GNUC__) || defined(__clang__))
   __builtin_cpu_init();  // (the AVX / AVX-512 checks include the OS's register state)
   const bool ssse3 = __builtin_cpu_supports("ssse3");
+#if defined(HWY_DISABLE_PCLMUL_AES)  // (CMakeLists.txt: no kernel uses them)
+  const bool sse4 = ssse3 && __builtin_cpu_supports("sse4.1") && __builtin_cpu_supports("sse4.2");
+#else
   const bool sse4 = ssse3 && __builtin_cpu_supports("sse4.1") && __builtin_cpu_supports("sse4.2") &&
                     __builtin_cpu_supports("pclmul") && __builtin_cpu_supports("aes");
+#endif
   const bool avx2 = sse4 && __builtin_cpu_supports("avx") && __builtin_cpu_supports("avx2") &&
                     __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2") &&
                     __builtin_cpu_supports("fma") && cpuHasF16c();
