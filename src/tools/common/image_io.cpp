@@ -4,7 +4,9 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <cerrno>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -71,6 +73,70 @@ bool readFileBytes(const std::string& path, std::vector<uchar>* bytes, std::stri
     return false;
   }
   return true;
+}
+
+uint32_t be16(const uchar* p) { return (uint32_t(p[0]) << 8) | p[1]; }
+uint32_t be32(const uchar* p) { return (be16(p) << 16) | be16(p + 2); }
+uint32_t le32(const uchar* p) { return uint32_t(p[0]) | (uint32_t(p[1]) << 8) | (uint32_t(p[2]) << 16) | (uint32_t(p[3]) << 24); }
+
+// The size a PNG, JPEG, BMP or PNM file declares in its header (false: another format, or no
+// size found). OpenCV allocates the declared size before it decodes (up to 2^30 pixels), so a
+// file of a few bytes that declares 44352x8192 would cost a gigabyte.
+bool declaredSize(const std::vector<uchar>& b, uint64_t* w, uint64_t* h) {
+  const std::size_t n = b.size();
+  if (n >= 24 && std::memcmp(b.data(), "\x89PNG\r\n\x1a\n", 8) == 0 && std::memcmp(&b[12], "IHDR", 4) == 0) {
+    *w = be32(&b[16]);
+    *h = be32(&b[20]);
+    return true;
+  }
+  if (n >= 4 && b[0] == 0xFF && b[1] == 0xD8) {  // JPEG: the first SOFn marker segment
+    std::size_t i = 2;
+    while (i + 4 <= n) {
+      if (b[i] != 0xFF) {  // garbage between segments: libjpeg skips to the next marker too
+        ++i;
+        continue;
+      }
+      const uchar m = b[i + 1];
+      if (m == 0xFF) { ++i; continue; }
+      if (m == 0xD8 || m == 0x01 || (m >= 0xD0 && m <= 0xD7)) { i += 2; continue; }
+      if (m == 0xD9 || m == 0xDA) return false;  // end, or the scan before any frame header
+      const std::size_t len = be16(&b[i + 2]);
+      if (m >= 0xC0 && m <= 0xCF && m != 0xC4 && m != 0xC8 && m != 0xCC) {
+        if (i + 9 > n) return false;
+        *h = be16(&b[i + 5]);
+        *w = be16(&b[i + 7]);
+        return true;
+      }
+      i += 2 + len;
+    }
+    return false;
+  }
+  if (n >= 26 && b[0] == 'B' && b[1] == 'M') {
+    const int32_t bw = static_cast<int32_t>(le32(&b[18])), bh = static_cast<int32_t>(le32(&b[22]));
+    *w = static_cast<uint64_t>(bw < 0 ? -static_cast<int64_t>(bw) : bw);
+    *h = static_cast<uint64_t>(bh < 0 ? -static_cast<int64_t>(bh) : bh);
+    return true;
+  }
+  if (n >= 3 && b[0] == 'P' && b[1] >= '1' && b[1] <= '6') {  // PNM: "P5 <w> <h> ..." with comments
+    std::size_t i = 2;
+    uint64_t v[2] = {0, 0};
+    for (int k = 0; k < 2; ++k) {
+      for (;;) {
+        while (i < n && std::isspace(b[i])) ++i;
+        if (i < n && b[i] == '#') {
+          while (i < n && b[i] != '\n') ++i;
+          continue;
+        }
+        break;
+      }
+      if (i >= n || !std::isdigit(b[i])) return false;
+      while (i < n && std::isdigit(b[i]) && v[k] < (1ull << 40)) v[k] = v[k] * 10 + (b[i++] - '0');
+    }
+    *w = v[0];
+    *h = v[1];
+    return true;
+  }
+  return false;
 }
 
 }  // namespace
@@ -143,6 +209,12 @@ bool toEightBit(const cv::Mat& in, InputImage* out, std::string* reason) {
 bool loadImage(const std::string& path, InputImage* img, std::string* reason) {
   std::vector<uchar> bytes;
   if (!readFileBytes(path, &bytes, reason)) return false;
+  uint64_t w = 0, h = 0;
+  if (declaredSize(bytes, &w, &h) && w * h > kMaxImagePixels) {
+    *reason = "declares " + std::to_string(w) + "x" + std::to_string(h) + " pixels, above the " +
+              std::to_string(kMaxImagePixels) + " the tools take";
+    return false;
+  }
   cv::Mat decoded;
   {
     ScopedStderrSilence silence;

@@ -2,6 +2,7 @@
 // or a decoder's own message on stderr) and conversion of any decoded image to mono8 / bgr8.
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 #include <opencv2/core.hpp>
@@ -18,8 +19,13 @@ struct InputImage {
   std::string note;  // how the file was converted, when it was
 };
 
+// The largest image the tools decode: 2^25 pixels (e.g. 8192 x 4096; a 12 MP photo is 4000 x
+// 3000). A PNG, JPEG, BMP or PNM file that declares more is refused before it is decoded (OpenCV
+// would allocate the declared size first: a 2 KB JPEG declaring 44352 x 8192 took 1 GB).
+constexpr uint64_t kMaxImagePixels = uint64_t(1) << 25;
+
 // Reads and decodes `path`; false with a one-line `reason` (missing, a directory, empty, not an
-// image, truncated, unsupported channels).
+// image, truncated, declares more than kMaxImagePixels, unsupported channels).
 bool loadImage(const std::string& path, InputImage* img, std::string* reason);
 
 // Any decoded image -> 8-bit mono or BGR (16-bit scaled, alpha dropped ...).
