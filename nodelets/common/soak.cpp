@@ -30,6 +30,8 @@ namespace soak {
 
 namespace {
 
+constexpr double kSettleS = 0.25;
+
 // Detections bit for bit: ids, family, hamming and corners (hex floats).
 std::string signature(const TagDetectionArray& msg) {
   std::string s;
@@ -266,7 +268,10 @@ SoakReport runSoak(const SoakOptions& opt, const std::vector<sensor_msgs::ImageC
   for (auto& b : backends) std::fprintf(stderr, " %s", b->name.c_str());
   std::fprintf(stderr, "; a fault every %d frames\n", opt.fault_every);
 
-  // The fpga backend answers frame k when frame k+1 has been written: pending is frame k.
+  // The fpga backend answers frame k when frame k+1 has been written: pending is frame k, and
+  // `faulted` says that no answer will come for it. After a frame with nothing to wait for, the
+  // loop gives FpgaFrontend kSettleS to take that frame off the ring before it writes the next
+  // one (else FpgaFrontend may see only the newer frame, skip one and lose a pair).
   struct Pending {
     bool valid = false, faulted = false;
     long k = 0;
@@ -314,7 +319,7 @@ SoakReport runSoak(const SoakOptions& opt, const std::vector<sensor_msgs::ImageC
           ++rep.bad_messages;
           break;
         }
-        case 1:  // a damaged segment list: bits flipped, or the list cut short
+        case 1:  // a damaged segment list (frame k's, carrying k-1's list): bits flipped, or cut short
           if (device) {
             if ((fault_kind / 4) % 2 == 0) {
               device->flipBitsInNextList(3, static_cast<uint64_t>(k), fpga::BitFlipTarget::kListPayload);
@@ -362,13 +367,20 @@ SoakReport runSoak(const SoakOptions& opt, const std::vector<sensor_msgs::ImageC
         checkAnswer(*b, k, t, false);
         continue;
       }
-      // Frame k carries frame k-1's list: a damaged list (or a swallowed frame) loses k-1 and
+      // A swallowed frame k: nothing was written, so the pending frame k-1 is still waiting for
+      // its list, which frame k+1 carries (the device's list is still k-1's); k gets no answer.
+      if (swallowed) continue;
+      // Frame k carries frame k-1's list: a damaged list loses k-1 and, unpaired, k too.
       // k's pairing; the frame after a damaged one is unpaired too.
-      if (fpga_pending.valid) checkAnswer(*b, fpga_pending.k, fpga_pending.stamp, fpga_pending.faulted || fpga_faulted);
+      if (fpga_pending.valid) {
+        const bool none = fpga_pending.faulted || fpga_faulted;
+        checkAnswer(*b, fpga_pending.k, fpga_pending.stamp, none);
+        if (none) ros::WallDuration(kSettleS).sleep();
+      }
       fpga_pending.valid = true;
       fpga_pending.k = k;
       fpga_pending.stamp = t;
-      fpga_pending.faulted = fpga_faulted || swallowed;
+      fpga_pending.faulted = fpga_faulted;
     }
     if (opt.report_every > 0 && (k + 1) % opt.report_every == 0) {
       rep.samples.push_back(sampleProcess(k + 1));
