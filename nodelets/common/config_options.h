@@ -9,6 +9,8 @@
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <type_traits>
+#include <utility>
 
 #include "ravven_tag/binarize.h"
 #include "ravven_tag/decode.h"
@@ -38,6 +40,12 @@ KirschOptions kirschFromConfig(const C& c) {
   return o;
 }
 
+// Whether a config has the threshold cap (the FPGA's has none: no register).
+template <typename C, typename = void>
+struct HasThresholdCap : std::false_type {};
+template <typename C>
+struct HasThresholdCap<C, std::void_t<decltype(std::declval<C>().threshold_cap)>> : std::true_type {};
+
 template <typename C>
 BinarizeOptions binarizeFromConfig(const C& c) {
   constexpr double kPi = 3.14159265358979323846;
@@ -52,6 +60,8 @@ BinarizeOptions binarizeFromConfig(const C& c) {
       roundClamped(c.orientation_gate_deg * kPi / 180.0 * kQ13One, 0, kQ13HalfPi));
   o.shadow_floor_q8 = static_cast<uint16_t>(roundClamped(c.shadow_floor * 256.0, 1, 256));
   o.contrast_floor_q8 = static_cast<uint16_t>(roundClamped(c.contrast_floor * 256.0, 1, 256));
+  if constexpr (HasThresholdCap<C>::value)
+    o.threshold_cap_q8 = static_cast<uint16_t>(roundClamped(c.threshold_cap * 256.0, 0, 128));
   return o;
 }
 

@@ -36,6 +36,7 @@ void expectSame(const BinarizeOptions& cfg, const BinarizeOptions& core, const c
   EXPECT_EQ(cfg.orientation_gate_q13, core.orientation_gate_q13) << what;
   EXPECT_EQ(cfg.shadow_floor_q8, core.shadow_floor_q8) << what;
   EXPECT_EQ(cfg.contrast_floor_q8, core.contrast_floor_q8) << what;
+  EXPECT_EQ(cfg.threshold_cap_q8, core.threshold_cap_q8) << what;
 }
 
 void expectSame(const SegmenterOptions& cfg, const SegmenterOptions& core, const char* what) {
