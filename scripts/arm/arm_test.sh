@@ -43,8 +43,12 @@ if [ -n "$REGEX" ]; then
   targets+=(detect frontend_bench)
 fi
 echo "[arm] cross build in $BUILD${REGEX:+ (tests matching $REGEX)}"
-cmake --build "$BUILD" -j"$JOBS" ${targets[@]:+--target "${targets[@]}"} > "$BUILD/build.log" 2>&1 \
-  || { grep -E -B2 -A6 'error:|Error [0-9]' "$BUILD/build.log" | head -60; echo "[arm] build FAILED (log: $BUILD/build.log)"; exit 1; }
+# -k: a target that fails to build is reported, and the tests of the others still run (CTest
+# counts a test whose binary is missing as not run, a failure).
+build_ok=1
+cmake --build "$BUILD" -j"$JOBS" ${targets[@]:+--target "${targets[@]}"} -- -k > "$BUILD/build.log" 2>&1 \
+  || { build_ok=0; grep -E -B4 'error:|Error [0-9]' "$BUILD/build.log" | head -40;
+       echo "[arm] build FAILED for some targets (log: $BUILD/build.log); running the tests that built"; }
 file "$BUILD/detect" | sed 's/^/[arm] /'
 echo "[arm] $(qemu-arm-static -L "$SYSROOT" "$BUILD/detect" --simd best --help 2>&1 | grep 'simd target' || true)"
 cd "$BUILD"
@@ -57,4 +61,4 @@ tail -25 ctest.log | sed 's/^/[arm] /'
 passed=$(grep -cE 'Test +#[0-9]+: .* Passed' ctest.log || true)
 failed=$(grep -cE 'Test +#[0-9]+: .* (\*\*\*Failed|Failed|\*\*\*Exception|\*\*\*Timeout|Not Run)' ctest.log || true)
 echo "[arm] tests: $passed passed, $failed failed ($(( $(date +%s) - start )) s in all)"
-[ "$rc" = 0 ] && [ "$passed" -gt 0 ]
+[ "$rc" = 0 ] && [ "$passed" -gt 0 ] && [ "$build_ok" = 1 ]
