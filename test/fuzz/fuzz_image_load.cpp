@@ -14,7 +14,9 @@
 #include "common/image_io.h"
 #include "ravven_tag/detector.h"
 
-#if defined(__has_include)
+// Only in a sanitizer build (RAVVEN_SANITIZE defines RAVVEN_SANITIZED): elsewhere the header may
+// exist while no sanitizer runtime is linked (a cross build of the replay without ASan).
+#if defined(RAVVEN_SANITIZED) && defined(__has_include)
 #if __has_include(<sanitizer/common_interface_defs.h>)
 #include <sanitizer/common_interface_defs.h>
 #define RAVVEN_HAVE_SANITIZER_REPORT_FD 1
