@@ -304,7 +304,7 @@ TEST(Detector, LargeImageIsDecimatedAndKeepsFullResolutionCorners) {
 TEST(Detector, SegmentCapacityGrowsWithTheImage) {
   EXPECT_EQ(grownCapacity(2048, 752, 480), 2048);
   EXPECT_EQ(grownCapacity(2048, 1024, 512), 2048);
-  EXPECT_EQ(grownCapacity(2048, 1504, 960), (2048L * 1504 * 960 + kCapacityReferencePixels - 1) / kCapacityReferencePixels);
+  EXPECT_EQ(grownCapacity(2048, 1504, 960), (int64_t{2048} * 1504 * 960 + kCapacityReferencePixels - 1) / kCapacityReferencePixels);
   EXPECT_EQ(grownCapacity(2048, 2048, 2048), 16384);
   EXPECT_EQ(grownCapacity(20000, 2048, 2048), 65535);
   const sim::SceneSpec spec = scaledDemoScene(2.0);

@@ -6,6 +6,7 @@
 // instance per thread or camera; nothing is shared between instances.
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <string>
@@ -50,7 +51,7 @@ struct DetectorOptions {
 };
 
 // See DetectorOptions::grow_capacity.
-constexpr long kCapacityReferencePixels = 1L << 19;
+constexpr int64_t kCapacityReferencePixels = int64_t{1} << 19;
 // The capacity `configured` grown for a front-end image of width x height (at least configured,
 // at most 65535).
 int grownCapacity(int configured, int width, int height);

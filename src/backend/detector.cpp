@@ -71,10 +71,11 @@ double Detector::tagSize(int id) const {
 }
 
 int grownCapacity(int configured, int width, int height) {
-  const long area = static_cast<long>(std::max(0, width)) * std::max(0, height);
+  // 64-bit: a long is 32 bits on ARMv7, and 2048 x 1504 x 960 overflows it.
+  const int64_t area = static_cast<int64_t>(std::max(0, width)) * std::max(0, height);
   if (area <= kCapacityReferencePixels) return configured;
-  const long grown = (static_cast<long>(configured) * area + kCapacityReferencePixels - 1) / kCapacityReferencePixels;
-  return static_cast<int>(std::min<long>(65535, std::max<long>(configured, grown)));
+  const int64_t grown = (static_cast<int64_t>(configured) * area + kCapacityReferencePixels - 1) / kCapacityReferencePixels;
+  return static_cast<int>(std::min<int64_t>(65535, std::max<int64_t>(configured, grown)));
 }
 
 Status Detector::detect(ImageView<const uint8_t> in, PixelFormat format, const CameraIntrinsics* camera,
