@@ -15,6 +15,7 @@
 #include "ravven_tag/quads.h"
 #include "ravven_tag/sim/dataset.h"
 #include "ravven_tag/sim/scene.h"
+#include "support/truth_match.h"
 
 using namespace ravven_tag;
 
@@ -364,9 +365,7 @@ TEST(Detector, ThresholdCapFindsMoreTagsOverACheckerboardFloor) {
     DetectionResult ra, rb;
     ASSERT_TRUE(a->detect(view, PixelFormat::kMono8, nullptr, &ra).ok());
     ASSERT_TRUE(b->detect(view, PixelFormat::kMono8, nullptr, &rb).ok());
-    auto near = [](const Detection& d, const sim::TagGroundTruth& t) {
-      return d.id == t.id && std::hypot(d.c.x - t.centre.x, d.c.y - t.centre.y) < 3.0;
-    };
+    const auto near = test::matchesTruth;
     for (const sim::TagGroundTruth& t : scene.truth) {
       if (!t.fully_visible || t.occluded) continue;
       ++counted;

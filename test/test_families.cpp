@@ -23,6 +23,7 @@
 #include "ravven_tag/fpga/stream_format.h"
 #include "ravven_tag/front_end.h"
 #include "ravven_tag/sim/dataset.h"
+#include "support/truth_match.h"
 
 namespace ravven_tag {
 namespace {
@@ -223,9 +224,7 @@ TEST(Families, SyntheticFramesOfEveryFamilyRecallAtLeastAprilTag3s) {
     ASSERT_TRUE(det->detect(viewOf(scene.image), PixelFormat::kMono8, nullptr, &r).ok());
     std::vector<Detection> ref;
     ASSERT_TRUE(at3->detect(viewOf(scene.image), &ref).ok());
-    auto matches = [](const Detection& d, const sim::TagGroundTruth& t) {
-      return d.id == t.id && std::hypot(d.c.x - t.centre.x, d.c.y - t.centre.y) < 3.0;
-    };
+    const auto matches = test::matchesTruth;
     for (const sim::TagGroundTruth& t : scene.truth) {
       if (!t.fully_visible || t.occluded) continue;
       ++counted;

@@ -235,7 +235,7 @@ Status runSyntheticBench(const BenchConfig& config, BenchResult* result) {
     if (config.run_ravven) {
       DetectorOptions o = config.ravven_options;
       o.default_tag_size_m = config.dataset.tag_size_m;
-      if (family != "tag36h11" || o.families.empty()) o.families = {family};
+      o.families = {family};
       const Status st = Detector::create(o, &d.ravven);
       if (!st.ok()) return st;
     }
