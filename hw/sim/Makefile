@@ -64,13 +64,24 @@ $(BUILD)/tb_ravven_frontend/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp $(CO
 	  $(RTL) $(abspath tb_ravven_frontend.cpp) -o Vravven_frontend > $(BUILD)/tb_ravven_frontend.build.log 2>&1 \
 	  || { tail -40 $(BUILD)/tb_ravven_frontend.build.log; exit 1; }
 
-# The frame renderer (the flight scenario of nodelets/common and the synthetic set of src/sim).
+# The segmenter (stage 5) alone, on adversarial planes and the planes of the frames below.
+$(BUILD)/tb_segmenter/Vsegmenter: $(ROOT)/hw/rtl/segmenter.v tb_segmenter.cpp $(CORE_LIB)
+	@mkdir -p $(BUILD)
+	@verilator $(VFLAGS) --top-module segmenter -Mdir $(BUILD)/tb_segmenter \
+	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include $(OPENCV_CFLAGS) $(OPENCV_DEF)" \
+	  -LDFLAGS "$(CORE_LINK) $(OPENCV_LIBS) -lpthread" \
+	  $(ROOT)/hw/rtl/segmenter.v $(abspath tb_segmenter.cpp) -o Vsegmenter > $(BUILD)/tb_segmenter.build.log 2>&1 \
+	  || { tail -40 $(BUILD)/tb_segmenter.build.log; exit 1; }
+SEG_ARGS ?= $(if $(FULL),--full) $(if $(filter 1,$(FRAMES)),--sequence $(FRAME_DIR)/flight) \
+  --images $(IMAGES) $(if $(filter 1,$(FRAMES)),$(wildcard $(FRAME_DIR)/synth_*.pgm))
+
+# The frame renderer (the flight scenario of ros_tools/ and the synthetic set of src/sim).
 SIM_LIBS := $(if $(filter %.so,$(CORE_LIB)),$(dir $(CORE_LIB))libravven_tag_sim.a $(dir $(CORE_LIB))libravven_tag_backend.so $(CORE_LINK),\
   $(BUILD)/core/libravven_tag_sim.a $(BUILD)/core/libravven_tag_backend.a $(CORE_LINK))
-$(BUILD)/dump_frames: dump_frames.cpp $(ROOT)/nodelets/common/flight_scenario.cpp $(CORE_LIB)
+$(BUILD)/dump_frames: dump_frames.cpp $(ROOT)/ros_tools/flight_scenario.cpp $(CORE_LIB)
 	@$(if $(filter %.so,$(CORE_LIB)),,cmake --build $(BUILD)/core -j$(JOBS) --target ravven_tag_sim >> $(BUILD)/core.build.log 2>&1 || { tail -40 $(BUILD)/core.build.log; exit 1; })
-	@g++ -std=c++17 -O2 -I$(ROOT)/include -I$(ROOT)/nodelets -I/usr/include/eigen3 $(OPENCV_CFLAGS) \
-	  dump_frames.cpp $(ROOT)/nodelets/common/flight_scenario.cpp -o $@ $(SIM_LIBS) \
+	@g++ -std=c++17 -O2 -I$(ROOT)/include -I$(ROOT) -I/usr/include/eigen3 $(OPENCV_CFLAGS) \
+	  dump_frames.cpp $(ROOT)/ros_tools/flight_scenario.cpp -o $@ $(SIM_LIBS) \
 	  $(shell pkg-config --libs opencv4) -lapriltag -lyaml-cpp -lpthread
 
 $(FRAME_DIR)/.done: $(BUILD)/dump_frames
@@ -78,11 +89,12 @@ $(FRAME_DIR)/.done: $(BUILD)/dump_frames
 	@$(BUILD)/dump_frames $(FRAME_DIR) $(FLIGHT_FRAMES) $(SYNTH_FRAMES)
 	@touch $@
 
-# Both testbenches; the second one's JUnit beside the first's.
-run: $(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(BUILD)/tb_ravven_frontend/Vravven_frontend $(if $(filter 1,$(FRAMES)),$(FRAME_DIR)/.done)
+# The testbenches; the second and third one's JUnit beside the first's.
+run: $(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(BUILD)/tb_ravven_frontend/Vravven_frontend $(BUILD)/tb_segmenter/Vsegmenter $(if $(filter 1,$(FRAMES)),$(FRAME_DIR)/.done)
 	@$(if $(JUNIT),mkdir -p $(dir $(JUNIT)))
 	$(BUILD)/tb_ravven_frontend/Vravven_frontend $(if $(JUNIT),--junit $(basename $(JUNIT))_top.xml)
 	$(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(TB_ARGS)
+	$(BUILD)/tb_segmenter/Vsegmenter $(if $(JUNIT),--junit $(basename $(JUNIT))_segmenter.xml) $(SEG_ARGS)
 
 clean:
 	rm -rf $(BUILD)
