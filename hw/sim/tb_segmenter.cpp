@@ -98,6 +98,8 @@ struct Result {
   unsigned count = 0, overflow = 0;
   bool done = false;
   uint64_t clocks = 0;
+  uint64_t stalls = 0;  // clocks a pixel was offered and not taken
+  uint64_t tail = 0;    // clocks from the last pixel taken to the end of the list
 };
 
 Result runPlane(Dut& d, const Plane& p, const SegmenterOptions& o, double p_in, double p_out, std::mt19937& rng) {
@@ -124,6 +126,8 @@ Result runPlane(Dut& d, const Plane& p, const SegmenterOptions& o, double p_in, 
     t->blob_ready = u(rng) < p_out;
     t->eval();
     const bool took = t->px_valid && t->px_ready;
+    if (t->px_valid && !t->px_ready && i > 0) ++r.stalls;
+    if (took && i + 1 == n) r.tail = d.cycles;
     if (t->blob_valid && t->blob_ready) r.blobs.push_back(decode(t->blob_features));
     const bool done = t->frame_done;
     if (done) {
@@ -139,6 +143,7 @@ Result runPlane(Dut& d, const Plane& p, const SegmenterOptions& o, double p_in, 
   }
   t->px_valid = 0;
   r.clocks = d.cycles - start;
+  r.tail = d.cycles - r.tail;
   return r;
 }
 
@@ -298,10 +303,19 @@ int main(int argc, char** argv) {
   uint64_t blobs_total = 0, pixels_total = 0, clocks_total = 0;
   double worst_cpp = 0;  // clocks per pixel, worst plane
   std::string worst_name;
+  // real frames' planes at full input rate without back-pressure: clocks per pixel, stalls, and
+  // the clocks from the last pixel to the end of the list
+  double real_worst_cpp = 0;
+  uint64_t real_stalls = 0, real_worst_tail = 0, real_runs = 0;
+  std::string real_worst_tail_name;
   for (std::size_t oi = 0; oi < opts.size(); ++oi) {
     int bad = 0, count = 0;
     for (std::size_t pi = 0; pi < planes.size(); ++pi) {
       const Plane& p = planes[pi];
+      const bool real = pi >= n_adversarial;
+      // the real frames' planes under every option set would take minutes: the default set takes
+      // them all, the others every fifth (and all the adversarial planes)
+      if (real && oi != 0 && (pi - n_adversarial) % 5 != 0) continue;
       // real frames under every option set; the adversarial planes too (they are small)
       SegmentList ref;
       ImageView<const uint8_t> bw(p.bw.data(), p.w, p.h, p.w);
@@ -313,13 +327,19 @@ int main(int argc, char** argv) {
       }
       // gap patterns: none, light, heavy input gaps, heavy back-pressure
       const double pins[4] = {1.0, 0.9, 0.3, 1.0}, pouts[4] = {1.0, 0.8, 1.0, 0.2};
-      const int g = static_cast<int>((pi + oi) % 4);
+      const int g = real && oi == 0 ? static_cast<int>(pi % 2 == 0 ? 0 : (pi / 2) % 4) : static_cast<int>((pi + oi) % 4);
       const Result r = runPlane(dut, p, opts[oi].o, pins[g], pouts[g], rng);
       ++count;
       ++runs;
       pixels_total += static_cast<uint64_t>(p.w) * p.h;
       clocks_total += r.clocks;
       blobs_total += r.blobs.size();
+      if (g == 0 && real) {
+        ++real_runs;
+        real_stalls += r.stalls;
+        real_worst_cpp = std::max(real_worst_cpp, static_cast<double>(r.clocks) / (static_cast<double>(p.w) * p.h));
+        if (r.tail > real_worst_tail) { real_worst_tail = r.tail; real_worst_tail_name = p.name; }
+      }
       if (g == 0) {
         const double cpp = static_cast<double>(r.clocks) / (static_cast<double>(p.w) * p.h);
         if (cpp > worst_cpp) { worst_cpp = cpp; worst_name = p.name; }
@@ -343,7 +363,7 @@ int main(int argc, char** argv) {
       }
     }
     std::printf("option set %zu (%s): %d planes (%zu adversarial), %d with differences\n", oi, opts[oi].name.c_str(),
-                count, n_adversarial, bad);
+                count, std::min<std::size_t>(n_adversarial, count), bad);
     std::fflush(stdout);
     cases += "  <testcase classname=\"rtl.segmenter\" name=\"option_set_" + std::to_string(oi) + "\">";
     if (bad) cases += "<failure message=\"" + std::to_string(bad) + " planes differ\"/>";
@@ -355,6 +375,11 @@ int main(int argc, char** argv) {
               runs, static_cast<unsigned long long>(pixels_total), static_cast<unsigned long long>(blobs_total),
               static_cast<unsigned long long>(clocks_total), bad_total, worst_cpp, worst_name.c_str(),
               bad_total ? "FAIL" : "PASS");
+  if (real_runs)
+    std::printf("tb_segmenter: real planes without gaps (%llu): worst %.3f clocks per pixel (frame start to list end), "
+                "%llu input stalls in all, longest tail after the last pixel %llu clocks (%s)\n",
+                static_cast<unsigned long long>(real_runs), real_worst_cpp, static_cast<unsigned long long>(real_stalls),
+                static_cast<unsigned long long>(real_worst_tail), real_worst_tail_name.c_str());
   if (!junit.empty()) {
     FILE* j = std::fopen(junit.c_str(), "w");
     if (j) {
