@@ -39,61 +39,73 @@ inline __m128i mulPositive32(__m128i a, __m128i b) {
   const __m128i odd = _mm_mul_epu32(_mm_srli_epi64(a, 32), _mm_srli_epi64(b, 32));
   return _mm_unpacklo_epi32(_mm_shuffle_epi32(even, 0x08), _mm_shuffle_epi32(odd, 0x08));
 }
-// 2^e as a float, for 0 <= e + 127 < 255 (the exponent field).
-inline __m128 pow2(__m128i e) { return _mm_castsi128_ps(_mm_slli_epi32(_mm_add_epi32(e, _mm_set1_epi32(127)), 23)); }
 
-// cordicRow's arithmetic (cordic.cpp) on 4 lanes. The per-lane shifts are float products by a
-// power of two, exact here: x << s has |x| << s < 2^16 in the row domain (|x|, |y| <= 16384, s =
-// 15 - floor(log2 max(|x|, |y|))), and (mag + half) >> s has mag + half < 2^24 and >= 0, so the
-// product is exact and truncation is the floor.
-inline void cordic4(__m128i x_in, __m128i y_in, __m128i* mag_out, __m128i* angle_out, int32_t lut_sum) {
-  const __m128i zero = _mm_setzero_si128();
-  const __m128i m = max32(abs32(x_in), abs32(y_in));
-  const __m128i exponent = _mm_srli_epi32(_mm_castps_si128(_mm_cvtepi32_ps(_mm_or_si128(m, _mm_set1_epi32(1)))), 23);
-  const __m128i s = max32(_mm_sub_epi32(_mm_set1_epi32(kCordicNormBits - 1 + 127), exponent), zero);
-  const __m128 scale = pow2(s);
-  const __m128i x = _mm_cvttps_epi32(_mm_mul_ps(_mm_cvtepi32_ps(x_in), scale));
-  const __m128i y = _mm_cvttps_epi32(_mm_mul_ps(_mm_cvtepi32_ps(y_in), scale));
+// cordicRow's arithmetic (cordic.cpp) on 4 lanes, shaped for SSE2's two-operand instructions
+// (about 270 instructions a group of 4 before, 190 now). Identities used, each exact:
+//  * the normalizing shift from float(max(|x|, |y|)) = max(|float x|, |float y|) (conversion
+//    exact below 2^24), and 2^s, 2^-s written into a float's exponent field from m's: with E
+//    that field, s + 127 = 269 - E and 127 - s = E - 15 (a floor of 1.0 gives m = 0 its s = 15);
+//  * the per-lane shifts x << s as float products by 2^s, exact: |x| << s < 2^16 in the row
+//    domain (|x|, |y| <= 16384), truncation is the floor;
+//  * |y >> k| = ((y >> k) ^ sy) - sy with sy the sign mask of y (the shift keeps the sign), so one
+//    sign mask per iteration serves both updates and the next angle step;
+//  * (mag + (1 << s >> 1)) >> s = trunc(mag * 2^-s + 0.5) for mag >= 0: mag * 2^-s has s fraction
+//    bits and under 17 - s integer bits, so the sum is exact in a float; at s = 0 the half is 0
+//    in both (mag is an integer);
+//  * the angle clamp and the zero case after the 16-bit pack (packssdw saturates, and the clamp to
+//    +-pi after it is the clamp before it), magnitude and angle in one register.
+inline void cordic4(__m128i x_in, __m128i y_in, __m128i* mag_angle_out, int32_t lut_sum) {
+  const __m128 fx = _mm_cvtepi32_ps(x_in);
+  const __m128 fy = _mm_cvtepi32_ps(y_in);
+  const __m128 abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7FFFFFFF));
+  const __m128 fm = _mm_max_ps(_mm_and_ps(fx, abs_mask), _mm_and_ps(fy, abs_mask));
+  const __m128i nonzero = _mm_castps_si128(_mm_cmpneq_ps(fm, _mm_setzero_ps()));
+  const __m128i e = _mm_and_si128(_mm_castps_si128(_mm_max_ps(fm, _mm_set1_ps(1.0f))), _mm_set1_epi32(0x7F800000));
+  const __m128 scale = _mm_castsi128_ps(_mm_sub_epi32(_mm_set1_epi32(static_cast<int32_t>((kCordicNormBits - 1u + 2u * 127u) << 23)), e));
+  const __m128 inv = _mm_castsi128_ps(_mm_sub_epi32(e, _mm_set1_epi32((kCordicNormBits - 1) << 23)));
+  const __m128i x = _mm_cvttps_epi32(_mm_mul_ps(fx, scale));
+  const __m128i y = _mm_cvttps_epi32(_mm_mul_ps(fy, scale));
+  // Setup (pre-rotation by -+90 degrees): xo = |y|, yo = -negIf(x, sy), and the negated angle
+  // nz = -z with the sum of the LUT steps folded into its start.
   const __m128i sy = _mm_srai_epi32(y, 31);
-  __m128i xo = abs32(y);
-  __m128i yo = _mm_sub_epi32(zero, _mm_sub_epi32(_mm_xor_si128(x, sy), sy));
-  const __m128i l1 = _mm_set1_epi32(kCordicLutQ13[1]);
-  __m128i z = _mm_sub_epi32(_mm_sub_epi32(zero, _mm_sub_epi32(_mm_xor_si128(l1, sy), sy)), _mm_set1_epi32(lut_sum));
-  z = _mm_add_epi32(z, _mm_and_si128(_mm_srai_epi32(yo, 31), _mm_set1_epi32(2 * kCordicLutQ13[2])));
+  __m128i xo = _mm_sub_epi32(_mm_xor_si128(y, sy), sy);
+  __m128i yo = _mm_sub_epi32(sy, _mm_xor_si128(x, sy));
+  __m128i nz = _mm_sub_epi32(_mm_set1_epi32(kCordicLutQ13[1] + lut_sum),
+                             _mm_and_si128(sy, _mm_set1_epi32(2 * kCordicLutQ13[1])));
+  __m128i so = _mm_srai_epi32(yo, 31);
+  nz = _mm_sub_epi32(nz, _mm_and_si128(so, _mm_set1_epi32(2 * kCordicLutQ13[2])));
 #pragma GCC unroll 10
   for (int it = 3; it < 3 + kCordicIterations; ++it) {
     const int sh = it - 3;
-    const __m128i xn = _mm_add_epi32(xo, abs32(_mm_srai_epi32(yo, sh)));
-    const __m128i so = _mm_srai_epi32(yo, 31);
-    const __m128i yn = _mm_sub_epi32(yo, _mm_sub_epi32(_mm_xor_si128(_mm_srai_epi32(xo, sh), so), so));
-    z = _mm_add_epi32(z, _mm_and_si128(_mm_srai_epi32(yn, 31), _mm_set1_epi32(2 * kCordicLutQ13[it])));
+    const __m128i xn = _mm_sub_epi32(_mm_add_epi32(xo, _mm_xor_si128(_mm_srai_epi32(yo, sh), so)), so);
+    const __m128i yn = _mm_sub_epi32(_mm_add_epi32(yo, so), _mm_xor_si128(_mm_srai_epi32(xo, sh), so));
+    so = _mm_srai_epi32(yn, 31);
+    nz = _mm_sub_epi32(nz, _mm_and_si128(so, _mm_set1_epi32(2 * kCordicLutQ13[it])));
     xo = xn;
     yo = yn;
   }
-  const __m128i angle = min32(max32(_mm_sub_epi32(zero, z), _mm_set1_epi32(-kQ13Pi)), _mm_set1_epi32(kQ13Pi));
+  // K: xo >= 0 and xo * K < 2^36, split as floor((256 A + B) / 2^17) = floor((A + floor(B / 256)) / 2^9).
   const __m128i gain = _mm_set1_epi32(kCordicGainQ17);
   const __m128i a = mulPositive32(_mm_srli_epi32(xo, 8), gain);
   const __m128i b = _mm_add_epi32(mulPositive32(_mm_and_si128(xo, _mm_set1_epi32(255)), gain),
                                   _mm_set1_epi32(1 << (kCordicGainFracBits - 1)));
   const __m128i mag_scaled = _mm_srai_epi32(_mm_add_epi32(a, _mm_srli_epi32(b, 8)), kCordicGainFracBits - 8);
-  // (1 << s) >> 1 = trunc(2^s / 2); then (mag_scaled + half) >> s = trunc((mag_scaled + half) * 2^-s).
-  const __m128i half = _mm_cvttps_epi32(_mm_mul_ps(scale, _mm_set1_ps(0.5f)));
-  const __m128 inv = pow2(_mm_sub_epi32(zero, s));
-  const __m128i mag = _mm_cvttps_epi32(_mm_mul_ps(_mm_cvtepi32_ps(_mm_add_epi32(mag_scaled, half)), inv));
-  const __m128i nonzero = _mm_xor_si128(_mm_cmpeq_epi32(m, zero), _mm_set1_epi32(-1));
-  *mag_out = _mm_and_si128(mag, nonzero);
-  *angle_out = _mm_and_si128(angle, nonzero);
+  const __m128i mag = _mm_cvttps_epi32(_mm_add_ps(_mm_mul_ps(_mm_cvtepi32_ps(mag_scaled), inv), _mm_set1_ps(0.5f)));
+  const __m128i both = _mm_packs_epi32(mag, nz);  // magnitude in the low 4 lanes, -z in the high 4
+  const __m128i lo = _mm_set_epi16(-kQ13Pi, -kQ13Pi, -kQ13Pi, -kQ13Pi, INT16_MIN, INT16_MIN, INT16_MIN, INT16_MIN);
+  const __m128i hi = _mm_set_epi16(kQ13Pi, kQ13Pi, kQ13Pi, kQ13Pi, INT16_MAX, INT16_MAX, INT16_MAX, INT16_MAX);
+  *mag_angle_out = _mm_and_si128(_mm_min_epi16(_mm_max_epi16(both, lo), hi), _mm_packs_epi32(nonzero, nonzero));
 }
 
 // Whole groups of 4; returns how many pixels it did (the caller does the rest).
 inline int cordicRow(const int32_t* ix, const int32_t* iy, int n, int16_t* mag, int16_t* theta, int32_t lut_sum) {
   int i = 0;
   for (; i + 4 <= n; i += 4) {
-    __m128i m, a;
+    __m128i ma;
     cordic4(_mm_loadu_si128(reinterpret_cast<const __m128i*>(ix + i)),
-            _mm_loadu_si128(reinterpret_cast<const __m128i*>(iy + i)), &m, &a, lut_sum);
-    _mm_storel_epi64(reinterpret_cast<__m128i*>(mag + i), _mm_packs_epi32(m, m));
-    _mm_storel_epi64(reinterpret_cast<__m128i*>(theta + i), _mm_packs_epi32(a, a));
+            _mm_loadu_si128(reinterpret_cast<const __m128i*>(iy + i)), &ma, lut_sum);
+    _mm_storel_epi64(reinterpret_cast<__m128i*>(mag + i), ma);
+    _mm_storeh_pi(reinterpret_cast<__m64*>(theta + i), _mm_castsi128_ps(ma));
   }
   return i;
 }
