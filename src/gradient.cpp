@@ -16,6 +16,9 @@
 #include "ravven_tag/fixed_point.h"
 #include "ravven_tag/gradient.h"
 #include "ravven_tag/parallel.h"
+#if HWY_ARCH_X86_64
+#include "src/kernels_sse2.h"
+#endif
 
 HWY_BEFORE_NAMESPACE();
 namespace ravven_tag {
@@ -27,7 +30,14 @@ namespace HWY_NAMESPACE {
 int32_t differenceRowImpl(const int16_t* __restrict up, const int16_t* __restrict mid, const int16_t* __restrict dn,
                       int n, int32_t* __restrict dx_row, int32_t* __restrict dy_row) {
   int32_t max_abs = 0;
-  for (int x = 0; x < n; ++x) {
+  int x0 = 0;
+#if HWY_TARGET == HWY_SCALAR && HWY_ARCH_X86_64
+  // Highway's x86 baseline is one lane wide, and GCC's SSE2 code for this loop emulates the 32-bit
+  // abs and max: the 16-bit SSE2 kernel (kernels_sse2.h) does the groups of 8.
+  x0 = sse2::differenceRow<false>(up, mid, dn, n, dx_row, dy_row, nullptr, nullptr, &max_abs);
+  if (max_abs >= 32767) x0 = max_abs = 0;  // a difference may have wrapped: the whole row below
+#endif
+  for (int x = x0; x < n; ++x) {
     const int32_t dx = mid[x + 1] - mid[x - 1];
     const int32_t dy = dn[x] - up[x];
     dx_row[x] = dx;
@@ -45,7 +55,12 @@ int32_t differenceRowStoreImpl(const int16_t* __restrict up, const int16_t* __re
                            const int16_t* __restrict dn, int n, int32_t* __restrict dx_row,
                            int32_t* __restrict dy_row, int16_t* __restrict gx, int16_t* __restrict gy) {
   int32_t max_abs = 0;
-  for (int x = 0; x < n; ++x) {
+  int x0 = 0;
+#if HWY_TARGET == HWY_SCALAR && HWY_ARCH_X86_64
+  x0 = sse2::differenceRow<true>(up, mid, dn, n, dx_row, dy_row, gx, gy, &max_abs);
+  if (max_abs >= 32767) x0 = max_abs = 0;
+#endif
+  for (int x = x0; x < n; ++x) {
     const int32_t dx = mid[x + 1] - mid[x - 1];
     const int32_t dy = dn[x] - up[x];
     dx_row[x] = dx;

@@ -110,6 +110,50 @@ inline int cordicRow(const int32_t* ix, const int32_t* iy, int n, int16_t* mag, 
   return i;
 }
 
+// The largest int16 lane (SSE2 has pmaxsw; the halves folded onto the low lane).
+inline int32_t maxLane16(__m128i m) {
+  m = _mm_max_epi16(m, _mm_srli_si128(m, 8));
+  m = _mm_max_epi16(m, _mm_srli_si128(m, 4));
+  m = _mm_max_epi16(m, _mm_srli_si128(m, 2));
+  return static_cast<int16_t>(_mm_cvtsi128_si32(m) & 0xFFFF);
+}
+
+// differenceRowImpl / differenceRowStoreImpl (gradient.cpp) on 8 lanes: the central differences in
+// 16 bits, sign-extended to the 32-bit rows, and max(|dx|, |dy|) from the saturating differences
+// (exact below 32767; 32767 when a difference is 32767 or more, and only then may the wrapped
+// 16-bit one differ from the true one: the caller redoes such a row with its plain loop). Whole
+// groups of 8; returns how many pixels it did, their maximum in *max_abs.
+template <bool kStore>
+inline int differenceRow(const int16_t* up, const int16_t* mid, const int16_t* dn, int n, int32_t* dx_row,
+                         int32_t* dy_row, int16_t* gx, int16_t* gy, int32_t* max_abs) {
+  const __m128i zero = _mm_setzero_si128();
+  __m128i mx = zero;
+  int x = 0;
+  for (; x + 8 <= n; x += 8) {
+    const __m128i r = _mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + x + 1));
+    const __m128i l = _mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + x - 1));
+    const __m128i u = _mm_loadu_si128(reinterpret_cast<const __m128i*>(up + x));
+    const __m128i d = _mm_loadu_si128(reinterpret_cast<const __m128i*>(dn + x));
+    const __m128i dx = _mm_sub_epi16(r, l);
+    const __m128i dy = _mm_sub_epi16(d, u);
+    if (kStore) {
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(gx + x), dx);
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(gy + x), dy);
+    }
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(dx_row + x), _mm_srai_epi32(_mm_unpacklo_epi16(dx, dx), 16));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(dx_row + x + 4), _mm_srai_epi32(_mm_unpackhi_epi16(dx, dx), 16));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(dy_row + x), _mm_srai_epi32(_mm_unpacklo_epi16(dy, dy), 16));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(dy_row + x + 4), _mm_srai_epi32(_mm_unpackhi_epi16(dy, dy), 16));
+    const __m128i sx = _mm_subs_epi16(r, l);
+    const __m128i sy = _mm_subs_epi16(d, u);
+    const __m128i ax = _mm_max_epi16(sx, _mm_subs_epi16(zero, sx));
+    const __m128i ay = _mm_max_epi16(sy, _mm_subs_epi16(zero, sy));
+    mx = _mm_max_epi16(mx, _mm_max_epi16(ax, ay));
+  }
+  *max_abs = maxLane16(mx);
+  return x;
+}
+
 // Unsigned 16-bit a > b (SSE2 compares signed): flip the sign bits.
 inline __m128i gtU16(__m128i a, __m128i b) {
   const __m128i bias = _mm_set1_epi16(static_cast<int16_t>(0x8000));
