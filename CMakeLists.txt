@@ -113,16 +113,15 @@ foreach(main ${RAVVEN_TOOL_MAINS})
   endif()
 endforeach()
 
-# ---- ROS layer: nodelets/ (the only C++ that includes ros/) -------------------------------------
-# nodelets/*.cpp and nodelets/common/*.cpp -> libravven_tag_nodelets (plugins in
-# nodelet_plugins.xml); nodelets/*_main.cpp -> programs that need ROS (bag_bench, ...).
+# ---- ROS layer: nodelets/ and ros_tools/ (the only C++ that includes ros/) ----------------------
+# nodelets/*.cpp and nodelets/common/*.cpp -> libravven_tag_nodelets (the plugins of
+# nodelet_plugins.xml and what they share). ros_tools/*_main.cpp -> the programs that need ROS
+# (bag_bench, make_flight_bag, fpga_emulator, localize_bench, calibrate_bundle, soak), on
+# ros_tools/*.cpp -> libravven_tag_ros_tools (flight bag, benchmarks, soak), which the plugin
+# library does not link.
 if(NOT RAVVEN_CORE_ONLY)
   file(GLOB RAVVEN_NODELET_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/nodelets/*.cpp
        ${PROJECT_SOURCE_DIR}/nodelets/common/*.cpp)
-  file(GLOB RAVVEN_ROS_MAINS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/nodelets/*_main.cpp)
-  if(RAVVEN_ROS_MAINS)
-    list(REMOVE_ITEM RAVVEN_NODELET_SOURCES ${RAVVEN_ROS_MAINS})
-  endif()
   add_library(ravven_tag_nodelets ${RAVVEN_NODELET_SOURCES})
   target_include_directories(ravven_tag_nodelets PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/nodelets
                              ${catkin_INCLUDE_DIRS} ${OpenCV_INCLUDE_DIRS} ${EIGEN3_INCLUDE_DIR})
@@ -133,11 +132,21 @@ if(NOT RAVVEN_CORE_ONLY)
     add_dependencies(ravven_tag_nodelets ${PROJECT_NAME}_gencfg)
   endif()
   target_compile_options(ravven_tag_nodelets PRIVATE -O2)
+
+  file(GLOB RAVVEN_ROS_TOOL_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/ros_tools/*.cpp)
+  file(GLOB RAVVEN_ROS_MAINS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/ros_tools/*_main.cpp)
+  list(REMOVE_ITEM RAVVEN_ROS_TOOL_SOURCES ${RAVVEN_ROS_MAINS})
+  add_library(ravven_tag_ros_tools STATIC ${RAVVEN_ROS_TOOL_SOURCES})
+  # headers as "ros_tools/<name>.h"
+  target_include_directories(ravven_tag_ros_tools PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(ravven_tag_ros_tools PUBLIC ravven_tag_nodelets ravven_tag_sim)
+  set_target_properties(ravven_tag_ros_tools PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  target_compile_options(ravven_tag_ros_tools PRIVATE -O2)
   foreach(main ${RAVVEN_ROS_MAINS})
     get_filename_component(tool ${main} NAME_WE)
     string(REGEX REPLACE "_main$" "" tool ${tool})
     add_executable(${tool} ${main})
-    target_link_libraries(${tool} ravven_tag_nodelets)
+    target_link_libraries(${tool} ravven_tag_ros_tools)
     set_target_properties(${tool} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION})
     install(TARGETS ${tool} RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
   endforeach()
@@ -189,7 +198,7 @@ elseif(CATKIN_ENABLE_TESTING)
     get_filename_component(name ${t} NAME_WE)
     if(EXISTS ${PROJECT_SOURCE_DIR}/test/ros/${name}.cpp)
       add_rostest_gtest(rostest_${name} test/ros/${name}.test test/ros/${name}.cpp)
-      target_link_libraries(rostest_${name} ravven_tag_nodelets ravven_tag_sim gtest pthread)
+      target_link_libraries(rostest_${name} ravven_tag_ros_tools gtest pthread)
       target_include_directories(rostest_${name} PRIVATE ${PROJECT_SOURCE_DIR}/test)
       target_compile_definitions(rostest_${name} PRIVATE RAVVEN_SHARED_DIR="${RAVVEN_SHARED_DIR}" RAVVEN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
       add_dependencies(rostest_${name} ${PROJECT_NAME}_generate_messages_cpp)

@@ -98,7 +98,7 @@ CI_FUZZ_SECONDS ?= 15
 fuzz: deps
 	@JOBS=$(JOBS) FUZZ_TIMEOUT=$(FUZZ_TIMEOUT) bash $(ROOT)/scripts/fuzz.sh $(FUZZ_BUILD) $(FUZZ_CORPUS) $(FUZZ_SECONDS) "$(FUZZ_RUNS)" "$(FUZZ_JUNIT)" $(FUZZ_HARNESS)
 
-# The long soak run (nodelets/common/soak.h): fused, chain and fpga in one manager over
+# The long soak run (ros_tools/soak.h): fused, chain and fpga in one manager over
 # SOAK_FRAMES frames with faults interleaved; memory, descriptors, threads every 10,000 frames.
 # A roscore of its own on port SOAK_PORT. `make test` runs the short one (test/ros/soak.test).
 SOAK_FRAMES ?= 100000

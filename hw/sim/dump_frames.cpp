@@ -16,7 +16,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "common/flight_scenario.h"
+#include "ros_tools/flight_scenario.h"
 #include "ravven_tag/sim/dataset.h"
 
 using namespace ravven_tag;

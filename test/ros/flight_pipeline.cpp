@@ -27,8 +27,8 @@
 #include <nodelet/loader.h>
 #include <ros/ros.h>
 
-#include "common/flight_bag.h"
-#include "common/flight_bench.h"
+#include "ros_tools/flight_bag.h"
+#include "ros_tools/flight_bench.h"
 #include "support/thread_policy.h"
 
 namespace {

@@ -12,8 +12,8 @@
 #include <gtest/gtest.h>
 #include <ros/ros.h>
 
-#include "common/flight_bag.h"
-#include "common/flight_bench.h"
+#include "ros_tools/flight_bag.h"
+#include "ros_tools/flight_bench.h"
 #include "ravven_tag/TagDetectionArray.h"
 
 namespace {

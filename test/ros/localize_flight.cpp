@@ -19,8 +19,8 @@
 #include <nodelet/loader.h>
 #include <ros/ros.h>
 
-#include "common/flight_bag.h"
-#include "common/localize_bench.h"
+#include "ros_tools/flight_bag.h"
+#include "ros_tools/localize_bench.h"
 
 namespace {
 

@@ -2,9 +2,9 @@
 #include <gtest/gtest.h>
 #include <ros/ros.h>
 
-#include "common/flight_bag.h"
-#include "common/flight_scenario.h"
-#include "common/soak.h"
+#include "ros_tools/flight_bag.h"
+#include "ros_tools/flight_scenario.h"
+#include "ros_tools/soak.h"
 
 namespace {
 

@@ -40,9 +40,9 @@
 #include <nodelet/loader.h>
 #include <ros/ros.h>
 
-#include "common/flight_bag.h"
-#include "common/flight_bench.h"
-#include "common/flight_plot.h"
+#include "ros_tools/flight_bag.h"
+#include "ros_tools/flight_bench.h"
+#include "ros_tools/flight_plot.h"
 #include "common/ros_conversions.h"
 #include "ravven_tag/cpu_hold.h"
 #include "ravven_tag/fpga/emulated_device.h"

@@ -1,5 +1,5 @@
 // OpenCV plot of a flight (flight_plot.h).
-#include "common/flight_plot.h"
+#include "ros_tools/flight_plot.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,7 +1,7 @@
 // Stage 9 `localize` measured on the flight bag (docs/design.md "Localize" and "Measuring"; thesis ch. 1,
 // absolute positioning): the bag's frames played through a backend's real nodelets and the
 // ravven_tag/Localizer nodelet, the published ~pose compared with the bag's ground truth. Used by
-// localize_bench (nodelets/localize_bench_main.cpp) and the rostest localize_flight.
+// localize_bench (ros_tools/localize_bench_main.cpp) and the rostest localize_flight.
 //
 // What is compared: the Localizer runs with ~assume_camera_is_base, so its ~pose is the camera
 // OPTICAL frame (x right, y down, z forward) in `map`, the same frame as the bag's ground truth
@@ -30,7 +30,7 @@
 #include <geometry_msgs/PoseWithCovarianceStamped.h>
 #include <nodelet/loader.h>
 
-#include "common/flight_bag.h"
+#include "ros_tools/flight_bag.h"
 #include "ravven_tag/TagDetectionArray.h"
 #include "ravven_tag/status.h"
 

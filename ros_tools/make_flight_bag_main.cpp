@@ -10,7 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <ros/ros.h>
 
-#include "common/flight_bag.h"
+#include "ros_tools/flight_bag.h"
 
 namespace {
 

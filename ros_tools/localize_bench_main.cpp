@@ -16,7 +16,7 @@
 #include <nodelet/loader.h>
 #include <ros/ros.h>
 
-#include "common/localize_bench.h"
+#include "ros_tools/localize_bench.h"
 
 using namespace ravven_tag;
 using namespace ravven_tag::flight;

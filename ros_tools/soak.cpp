@@ -1,5 +1,5 @@
 // The soak run (soak.h).
-#include "common/soak.h"
+#include "ros_tools/soak.h"
 
 #include <dirent.h>
 
@@ -20,7 +20,7 @@
 #include <ros/ros.h>
 #include <sensor_msgs/CameraInfo.h>
 
-#include "common/flight_bench.h"
+#include "ros_tools/flight_bench.h"
 #include "common/ros_conversions.h"
 #include "ravven_tag/TagDetectionArray.h"
 #include "ravven_tag/fpga/emulated_device.h"

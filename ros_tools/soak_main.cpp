@@ -16,9 +16,9 @@
 
 #include <ros/ros.h>
 
-#include "common/flight_bag.h"
-#include "common/flight_scenario.h"
-#include "common/soak.h"
+#include "ros_tools/flight_bag.h"
+#include "ros_tools/flight_scenario.h"
+#include "ros_tools/soak.h"
 
 using namespace ravven_tag;
 
@@ -76,7 +76,7 @@ int main(int argc, char** argv) {
         return 2;
       }
     } else {
-      std::fprintf(stderr, "%s: unknown option %s (see the top of nodelets/soak_main.cpp)\n", kTool, a.c_str());
+      std::fprintf(stderr, "%s: unknown option %s (see the top of ros_tools/soak_main.cpp)\n", kTool, a.c_str());
       return 2;
     }
   }

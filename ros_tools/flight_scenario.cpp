@@ -1,6 +1,6 @@
 // The synthetic flight (flight_scenario.h): trajectory, lighting, motion blur; frames rendered
 // by sim/scene.h.
-#include "common/flight_scenario.h"
+#include "ros_tools/flight_scenario.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,5 +1,5 @@
 // Stage 9 `localize` on the flight bag: playing, collecting and scoring (localize_bench.h).
-#include "common/localize_bench.h"
+#include "ros_tools/localize_bench.h"
 
 #include <algorithm>
 #include <cmath>
@@ -14,8 +14,8 @@
 #include <boost/make_shared.hpp>
 #include <ros/ros.h>
 
-#include "common/flight_bench.h"
-#include "common/flight_plot.h"
+#include "ros_tools/flight_bench.h"
+#include "ros_tools/flight_plot.h"
 
 namespace ravven_tag {
 namespace flight {

@@ -24,7 +24,7 @@
 #include <ros/ros.h>
 #include <tf2_msgs/TFMessage.h>
 
-#include "common/flight_bag.h"
+#include "ros_tools/flight_bag.h"
 #include "ravven_tag/StageTimings.h"
 #include "ravven_tag/TagDetectionArray.h"
 

@@ -1,5 +1,5 @@
 // Playing a flight bag through running nodelets and collecting the outputs (flight_bench.h).
-#include "common/flight_bench.h"
+#include "ros_tools/flight_bench.h"
 
 #include <algorithm>
 #include <atomic>

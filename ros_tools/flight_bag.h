@@ -18,7 +18,7 @@
 #include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/Image.h>
 
-#include "common/flight_scenario.h"
+#include "ros_tools/flight_scenario.h"
 #include "ravven_tag/TagDetection.h"
 #include "ravven_tag/status.h"
 

@@ -1,6 +1,6 @@
 // The synthetic flight as a rosbag (flight_bag.h): writing with rosbag::Bag, reading back the
 // frames and the ground truth tf.
-#include "common/flight_bag.h"
+#include "ros_tools/flight_bag.h"
 
 #include <algorithm>
 #include <cmath>
