@@ -36,7 +36,7 @@ module segmenter #(
   input  wire         frame_start,
   input  wire [11:0]  cfg_width_m1,
   input  wire [11:0]  cfg_height_m1,
-  input  wire [15:0]  cfg_min_pixels,
+  input  wire [30:0]  cfg_min_pixels,    // MIN_PIXELS, 0 .. 2^31 - 1
   input  wire [15:0]  cfg_segment_capacity,
   // pixels in raster order: value 0 background, 1..3 foreground; theta Q13
   input  wire         px_valid,
@@ -123,7 +123,7 @@ module segmenter #(
   // ------------------------------------------------------------------ run encoder
   // FIFO entry: {kind[1:0], eor, eof, begin[11:0], end[11:0], value[1:0], tb[15:0], te[15:0]}
   // kind 0: a run; 1: an end-of-row mark alone; 2: the frame's options (tb = min_pixels,
-  // te = segment capacity, begin = width - 1).
+  // te = segment capacity, begin = width - 1, end[7:0] = min_pixels[23:16]).
   localparam EW = 62;
   reg [EW-1:0] fifo_mem [0:FIFO-1];
   reg [FB:0]   fifo_count;
@@ -137,7 +137,8 @@ module segmenter #(
   reg [11:0] e_wm1, e_hm1, e_x, e_y;
   reg        e_active;      // inside a frame: pixels are taken
   reg        e_cfg_pend;    // the options entry is still to be pushed
-  reg [15:0] e_minpix, e_cap;
+  reg [23:0] e_minpix;         // saturated: a count is at most 2048 x 2048 < 2^24 - 1
+  reg [15:0] e_cap;
   reg        e_open;
   reg [11:0] e_b;
   reg [1:0]  e_v;
@@ -153,7 +154,7 @@ module segmenter #(
     push_data = {EW{1'b0}};
     if (e_cfg_pend && fifo_count < FIFO) begin
       push = 1'b1;
-      push_data = {2'd2, 1'b0, 1'b0, e_wm1, 12'd0, 2'd0, e_minpix, e_cap};
+      push_data = {2'd2, 1'b0, 1'b0, e_wm1, 4'd0, e_minpix[23:16], 2'd0, e_minpix[15:0], e_cap};
     end else if (e_pend) begin
       push = 1'b1;
       push_data = e_pend_data;
@@ -182,7 +183,7 @@ module segmenter #(
       if (frame_start) begin
         e_wm1 <= cfg_width_m1;
         e_hm1 <= cfg_height_m1;
-        e_minpix <= cfg_min_pixels;
+        e_minpix <= cfg_min_pixels > 31'hFFFFFF ? 24'hFFFFFF : cfg_min_pixels[23:0];
         e_cap <= cfg_segment_capacity;
         e_x <= 12'd0;
         e_y <= 12'd0;
@@ -281,7 +282,8 @@ module segmenter #(
   reg        rb;            // bank of the row above
   reg [RB:0] np, nc, j, k, ri;
   reg [11:0] y;
-  reg [15:0] minpix, cap;
+  reg [23:0] minpix;
+  reg [15:0] cap;
   reg [23:0] order_cnt;
   // the run being labelled
   reg [11:0] r_b, r_e;
@@ -340,7 +342,7 @@ wf <= feat_init(r_b, y, r_tb);
         L_IDLE, L_FETCH: if (!fifo_empty) begin
           if (fifo_head[61:60] == 2'd2) begin
             // a frame's options: a new frame
-            minpix <= fifo_head[31:16];
+            minpix <= {fifo_head[41:34], fifo_head[31:16]};
             cap <= fifo_head[15:0];
             cfg_error <= ((({1'b0, fifo_head[57:46]} + 13'd2) & ~13'd1) > (13'd1 << LB)) ||
                          ((({1'b0, fifo_head[57:46]} + 13'd2) >> 1) > (13'd1 << RB));
@@ -505,7 +507,7 @@ wf <= feat_init(r_b, y, r_tb);
         end
         L_EMIT: st <= L_EMIT_OUT;
         L_EMIT_OUT: begin
-          if (feat_q[320 +: 24] < {8'd0, minpix}) begin
+          if (feat_q[320 +: 24] < minpix) begin
             st <= L_WALK;
           end else if (segment_count >= cap) begin
             segment_overflow <= segment_overflow + 1'b1;

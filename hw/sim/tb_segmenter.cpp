@@ -6,8 +6,8 @@
 // written directly (empty, full, one-pixel and two-pixel checkerboards, noise of the values 0..2,
 // combs and nested U shapes whose merges make long chains, stripes, a spiral, the smallest and
 // largest sizes). Each plane goes in with random px_valid gaps while the blob output sees random
-// back-pressure, under several segmenter option sets (min_pixels 0, 1, 5, 40; segment capacity
-// 2048, 7, 0); every blob's eight feature points, thetas and pixel count, their order, the
+// back-pressure, under several segmenter option sets (min_pixels 0, 1, 2, 5, 40, 70000, 2^31 - 1;
+// segment capacity 2048, 65535, 100, 7, 0); every blob's eight feature points, thetas and pixel count, their order, the
 // segment count and the overflow count must equal the model's.
 //
 // Usage: tb_segmenter [--full] [--seed N] [--junit FILE] [--sequence DIR]... [--images FILES...]
@@ -294,6 +294,8 @@ int main(int argc, char** argv) {
   { Opt s{"min_pixels 0, capacity 7", {}}; s.o.min_pixels = 0; s.o.segment_capacity = 7; opts.push_back(s); }
   { Opt s{"min_pixels 40, capacity 0", {}}; s.o.min_pixels = 40; s.o.segment_capacity = 0; opts.push_back(s); }
   { Opt s{"min_pixels 2, capacity 100", {}}; s.o.min_pixels = 2; s.o.segment_capacity = 100; opts.push_back(s); }
+  { Opt s{"min_pixels 70000, capacity 65535", {}}; s.o.min_pixels = 70000; s.o.segment_capacity = 65535; opts.push_back(s); }
+  { Opt s{"min_pixels 2^31 - 1", {}}; s.o.min_pixels = 2147483647; opts.push_back(s); }
 
   Dut dut;
   dut.reset();
