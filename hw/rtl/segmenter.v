@@ -317,15 +317,24 @@ else fresh <= fresh + 1'b1; \
 label <= new_label; \
 label_order <= order_cnt; \
 order_cnt <= order_cnt + 24'd1; \
-parent[new_label] <= new_label; \
+par_we = 1'b1; par_wa = new_label; par_wd = new_label; \
 order[new_label] <= order_cnt; \
-open_q[open_tail] <= new_label; \
+oq_we = 1'b1; oq_wa = open_tail; oq_wd = new_label; \
 open_tail <= open_tail + 1'b1; \
 open_count <= open_count + 1'b1; \
 have_label <= 1'b1; \
 wf <= feat_init(r_b, y, r_tb);
 
+  // One write port per memory: the machine below sets these (blocking, within its clock), and
+  // the writes happen at its end.
+  reg          par_we, oq_we, fs_we, seen_we, rl_we, seen_wd;
+  reg [LB-1:0] par_wa, par_wd, oq_wa, oq_wd, fs_wa, fs_wd, seen_wa, rl_wd;
+  reg [RB+1:0] rl_wa;
+
   always @(posedge clk) begin
+    par_we = 1'b0; oq_we = 1'b0; fs_we = 1'b0; seen_we = 1'b0; rl_we = 1'b0;
+    par_wa = 0; par_wd = 0; oq_wa = 0; oq_wd = 0; fs_wa = 0; fs_wd = 0; seen_wa = 0; seen_wd = 1'b0;
+    rl_wa = 0; rl_wd = 0;
     feat_we <= 1'b0;
     frame_done <= 1'b0;
     if (rst) begin
@@ -424,11 +433,11 @@ wf <= feat_init(r_b, y, r_tb);
             wf <= feat_merge(wf, feat_q);
             merged <= 1'b1;
             if (order[f] < label_order) begin
-              parent[label] <= f;
+              par_we = 1'b1; par_wa = label; par_wd = f;
               label <= f;
               label_order <= order[f];
             end else begin
-              parent[f] <= label;
+              par_we = 1'b1; par_wa = f; par_wd = label;
             end
           end
           k <= k + 1'b1;
@@ -438,11 +447,11 @@ wf <= feat_init(r_b, y, r_tb);
           feat_we <= 1'b1;
           feat_waddr <= label;
           feat_wdata <= (r_e - 12'd1 > r_b) ? feat_add(wf, r_e - 12'd1, y, r_te, {12'd0, r_e - r_b - 12'd2}) : wf;
-          seen[label] <= 1'b1;
+          seen_we = 1'b1; seen_wa = label; seen_wd = 1'b1;
           run_b[cn] <= r_b;
           run_e[cn] <= r_e;
           run_v[cn] <= r_v;
-          run_l[cn] <= label;
+          rl_we = 1'b1; rl_wa = cn; rl_wd = label;
           nc <= nc + 1'b1;
           st <= r_eor ? L_ROWEND : L_FETCH;
         end
@@ -460,7 +469,7 @@ wf <= feat_init(r_b, y, r_tb);
           end else if (parent[f] != f) begin
             f <= parent[f];
           end else begin
-            run_l[ci] <= f;
+            rl_we = 1'b1; rl_wa = ci; rl_wd = f;
             ri <= ri + 1'b1;
             f <= run_l[{!rb, ri[RB-1:0] + 1'b1}];
           end
@@ -487,19 +496,19 @@ wf <= feat_init(r_b, y, r_tb);
             open_head <= open_head + 1'b1;
             if (parent[open_q[open_head]] != open_q[open_head]) begin
               // a merged alias
-              free_stack[free_sp[LB-1:0]] <= open_q[open_head];
+              fs_we = 1'b1; fs_wa = free_sp[LB-1:0]; fs_wd = open_q[open_head];
               free_sp <= free_sp + 1'b1;
               open_count <= open_count - 1'b1;
             end else if (seen[open_q[open_head]] && !final_pass) begin
-              seen[open_q[open_head]] <= 1'b0;
-              open_q[open_tail] <= open_q[open_head];
+              seen_we = 1'b1; seen_wa = open_q[open_head]; seen_wd = 1'b0;
+              oq_we = 1'b1; oq_wa = open_tail; oq_wd = open_q[open_head];
               open_tail <= open_tail + 1'b1;
             end else begin
               // finished: its registers, then out
-              seen[open_q[open_head]] <= 1'b0;
+              seen_we = 1'b1; seen_wa = open_q[open_head]; seen_wd = 1'b0;
               feat_raddr <= open_q[open_head];
               open_count <= open_count - 1'b1;
-              free_stack[free_sp[LB-1:0]] <= open_q[open_head];
+              fs_we = 1'b1; fs_wa = free_sp[LB-1:0]; fs_wd = open_q[open_head];
               free_sp <= free_sp + 1'b1;
               st <= L_EMIT;
             end
@@ -530,6 +539,11 @@ wf <= feat_init(r_b, y, r_tb);
         default: st <= L_IDLE;
       endcase
     end
+    if (par_we) parent[par_wa] <= par_wd;
+    if (oq_we) open_q[oq_wa] <= oq_wd;
+    if (fs_we) free_stack[fs_wa] <= fs_wd;
+    if (seen_we) seen[seen_wa] <= seen_wd;
+    if (rl_we) run_l[rl_wa] <= rl_wd;
   end
 endmodule
 `undef RVT_SEG_NEW_LABEL
