@@ -279,6 +279,214 @@ Pose medoid(const std::vector<Pose>& v, double scale) {
 
 Status invalid(const std::string& msg) { return Status::Error(StatusCode::kInvalidArgument, msg); }
 
+
+// The size of tag `id` (options' table, else the default; 0: unsized, not used).
+double tagSizeOf(const BundleCalibrationOptions& o, int id) {
+  auto it = o.tag_sizes.find(id);
+  if (it != o.tag_sizes.end()) return it->second;
+  return o.default_tag_size > 0 ? o.default_tag_size : 0.0;
+}
+
+// Usable frames: at least min_tags_per_frame sized tags, each id once (an id seen twice in one
+// image is a misdetection of one of them; neither can be trusted). Their observations go to
+// `obs` (frame = the index into `usable`), the indices of the frames into `usable`.
+void usableObservations(const std::vector<std::vector<Detection>>& frames, const CameraIntrinsics& intrinsics,
+                        const BundleCalibrationOptions& o, std::vector<Observation>* obs,
+                        std::vector<size_t>* usable) {
+  for (size_t f = 0; f < frames.size(); ++f) {
+    std::map<int, int> count;
+    for (const Detection& d : frames[f]) {
+      if (tagSizeOf(o, d.id) > 0) ++count[d.id];
+    }
+    std::vector<const Detection*> keep;
+    for (const Detection& d : frames[f]) {
+      bool finite_corners = true;
+      for (const Point2d& p : d.p) finite_corners &= std::isfinite(p.x) && std::isfinite(p.y);
+      if (tagSizeOf(o, d.id) > 0 && count[d.id] == 1 && finite_corners) keep.push_back(&d);
+    }
+    if (static_cast<int>(keep.size()) < o.min_tags_per_frame) continue;
+    for (const Detection* d : keep) {
+      Observation ob;
+      ob.frame = usable->size();
+      ob.id = d->id;
+      ob.det = *d;
+      for (size_t k = 0; k < 4; ++k) ob.u[k] = Vec2(d->p[k].x, d->p[k].y);
+      TagPose pose;
+      if (estimateTagPose(*d, intrinsics, tagSizeOf(o, d->id), PoseOptions(), &pose).ok()) {
+        const TagPose ros = toApriltagRosFrame(pose);
+        ob.T_camera_tag = Pose{toMat3(ros.R), Vec3(ros.t[0], ros.t[1], ros.t[2])};
+        ob.has_pose = true;
+      }
+      obs->push_back(ob);
+    }
+    usable->push_back(f);
+  }
+}
+
+// Initial layout (header step 2): outwards from the master over the co-visibility graph, each
+// new tag at the medoid of its estimates through the tags already placed.
+Status initialLayout(const std::map<size_t, std::vector<const Observation*>>& by_frame, const std::set<int>& ids,
+                     Problem* pb) {
+  pb->tags[pb->master] = Pose();
+  for (;;) {
+    std::map<int, std::vector<Pose>> estimates;
+    for (const auto& kv : by_frame) {
+      for (const Observation* a : kv.second) {
+        if (!a->has_pose || !pb->tags.count(a->id)) continue;
+        for (const Observation* b : kv.second) {
+          if (!b->has_pose || pb->tags.count(b->id)) continue;
+          estimates[b->id].push_back(compose(compose(pb->tags[a->id], inverse(a->T_camera_tag)), b->T_camera_tag));
+        }
+      }
+    }
+    if (estimates.empty()) break;
+    auto most = std::max_element(estimates.begin(), estimates.end(), [](const auto& x, const auto& y) {
+      return x.second.size() < y.second.size();
+    });
+    pb->tags[most->first] = medoid(most->second, pb->sizes[most->first]);
+  }
+  for (int id : ids) {
+    if (!pb->tags.count(id)) {
+      return invalid("calibrateBundle: tag " + std::to_string(id) +
+                     " is connected to the master by no chain of frames with valid poses");
+    }
+  }
+  return Status::Ok();
+}
+
+// Initial camera poses (header step 3): the Localizer on the initial layout; the observations of
+// a frame it cannot place are set inactive.
+Status initialCameras(const std::map<size_t, std::vector<const Observation*>>& by_frame, size_t frames,
+                      const CameraIntrinsics& intrinsics, Problem* pb, std::vector<Observation>* obs) {
+  TagMap layout;
+  for (const auto& kv : pb->tags) {
+    MapTag t;
+    t.id = kv.first;
+    t.size = pb->sizes[kv.first];
+    t.has_pose = true;
+    t.T_map_tag = toTransform(kv.second);
+    layout.tags.push_back(t);
+  }
+  LocalizerOptions lo;
+  lo.max_tag_rms_px = kInitLocalizerGatePx;
+  lo.init_gate_px = kInitLocalizerGatePx;
+  std::unique_ptr<Localizer> localizer;
+  Status s = Localizer::create(layout, lo, &localizer);
+  if (!s.ok()) return s;
+  pb->cameras.assign(frames, Pose());
+  std::vector<bool> camera_ok(frames, false);
+  for (const auto& kv : by_frame) {
+    std::vector<Detection> dets;
+    for (const Observation* ob : kv.second) dets.push_back(ob->det);
+    LocalizerResult lr;
+    if (localizer->localize(dets, intrinsics, std::numeric_limits<double>::quiet_NaN(), &lr).ok()) {
+      pb->cameras[kv.first] = inverse(Pose{toMat3(lr.R), Vec3(lr.t[0], lr.t[1], lr.t[2])});
+      camera_ok[kv.first] = true;
+    }
+    localizer->reset();
+  }
+  for (Observation& ob : *obs) {
+    if (!camera_ok[ob.frame]) ob.active = false;
+  }
+  return Status::Ok();
+}
+
+// Adjustment, dropping inconsistent observations between rounds (header steps 4, 5), then the
+// check that every tag and the master keep consistent observations.
+Status adjustRounds(const Camera& cam, const BundleCalibrationOptions& o, const std::set<int>& ids,
+                    std::vector<Observation>* obs_io, Problem* pb, int* iterations) {
+  std::vector<Observation>& obs = *obs_io;
+  std::vector<double> rms;
+  for (int round = 0; round < 20; ++round) {
+    const int it = adjust(obs, cam, o.max_iterations, pb);
+    if (it < 0) return invalid("calibrateBundle: the adjustment cannot start (a tag behind a camera)");
+    *iterations += it;
+    rms = observationRms(obs, *pb, cam);
+    double worst = 0;
+    for (size_t i = 0; i < obs.size(); ++i) {
+      if (obs[i].active) worst = std::max(worst, rms[i]);
+    }
+    if (worst <= o.max_observation_rms_px) break;
+    // The worst cluster first: one gross outlier inflates its neighbours' residuals too.
+    const double cut = std::max(o.max_observation_rms_px, 0.5 * worst);
+    for (size_t i = 0; i < obs.size(); ++i) {
+      if (obs[i].active && !(rms[i] <= cut)) obs[i].active = false;
+    }
+  }
+  // A tag left without observations or a master without any: the layout is not determined.
+  std::map<int, int> seen;
+  for (size_t i = 0; i < obs.size(); ++i) {
+    if (obs[i].active) ++seen[obs[i].id];
+  }
+  if (!seen.count(pb->master)) return invalid("calibrateBundle: no consistent observation of the master tag");
+  for (int id : ids) {
+    if (!seen.count(id)) {
+      return invalid("calibrateBundle: tag " + std::to_string(id) + " has no consistent observation");
+    }
+  }
+  for (size_t i = 0; i < obs.size(); ++i) {
+    if (obs[i].active && !(rms[i] <= o.max_observation_rms_px)) {
+      return invalid("calibrateBundle: the adjustment did not converge to a consistent layout");
+    }
+  }
+  return Status::Ok();
+}
+
+// The result at the solution: covariance sigma^2 (J^T J)^-1, per-tag residuals, the frames used.
+Status layoutResult(const std::vector<Observation>& obs, const Camera& cam, const BundleCalibrationOptions& o,
+                    const std::set<int>& ids, const std::vector<size_t>& usable, Problem* pb_io,
+                    BundleCalibrationResult* res) {
+  Problem& pb = *pb_io;
+  assignSlots(obs, &pb);
+  Eigen::VectorXd r;
+  std::vector<Eigen::Matrix<double, 8, 6>> Jc, Jt;
+  std::vector<size_t> index;
+  if (!evaluate(obs, pb, cam, &r, &Jc, &Jt, &index)) return invalid("calibrateBundle: final layout not finite");
+  Eigen::MatrixXd H;
+  Eigen::VectorXd g;
+  normalEquations(obs, pb, r, Jc, Jt, index, &H, &g);
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(H);
+  if (ldlt.info() != Eigen::Success) return invalid("calibrateBundle: singular normal equations");
+  const Eigen::MatrixXd Hinv = ldlt.solve(Eigen::MatrixXd::Identity(pb.unknowns, pb.unknowns));
+  if (!Hinv.allFinite()) return invalid("calibrateBundle: singular normal equations");
+
+  const double sigma2 = o.corner_sigma_px * o.corner_sigma_px;
+  std::map<int, std::pair<int, double>> per_tag;  // id -> (observations, sum r^2)
+  for (size_t m = 0; m < index.size(); ++m) {
+    auto& e = per_tag[obs[index[m]].id];
+    ++e.first;
+    e.second += r.segment<8>(static_cast<Eigen::Index>(8 * m)).squaredNorm();
+  }
+  for (int id : ids) {
+    BundleTag bt;
+    bt.id = id;
+    bt.size = pb.sizes[id];
+    bt.T_master_tag = toTransform(pb.tags[id]);
+    bt.observations = per_tag[id].first;
+    bt.rms_px = std::sqrt(per_tag[id].second / (4.0 * std::max(1, per_tag[id].first)));
+    const int slot = pb.tag_slot.at(id);
+    if (slot >= 0) {
+      for (int a = 0; a < 6; ++a) {
+        for (int b = 0; b < 6; ++b) {
+          bt.covariance[static_cast<size_t>(6 * a + b)] =
+              sigma2 * 0.5 * (Hinv(slot + a, slot + b) + Hinv(slot + b, slot + a));
+        }
+      }
+    }
+    res->tags.push_back(bt);
+  }
+  for (size_t f = 0; f < usable.size(); ++f) {
+    if (pb.camera_slot[f] < 0) continue;
+    res->frames_used.push_back(usable[f]);
+    res->T_camera_master.push_back(toTransform(pb.cameras[f]));
+  }
+  res->master_id = pb.master;
+  res->observations_used = static_cast<int>(index.size());
+  res->observations_rejected = static_cast<int>(obs.size() - index.size());
+  res->rms_residual_px = std::sqrt(r.squaredNorm() / static_cast<double>(r.size() / 2));
+  return Status::Ok();
+}
+
 }  // namespace
 
 Status calibrateBundle(const std::vector<std::vector<Detection>>& frames, const CameraIntrinsics& intrinsics,
@@ -301,12 +509,6 @@ Status calibrateBundle(const std::vector<std::vector<Detection>>& frames, const 
                 std::all_of(intrinsics.dist.begin(), intrinsics.dist.end(), [](double v) { return std::isfinite(v); });
   if (!finite || !intrinsics.valid()) return invalid("calibrateBundle: invalid intrinsics");
 
-  auto sizeOf = [&](int id) {
-    auto it = o.tag_sizes.find(id);
-    if (it != o.tag_sizes.end()) return it->second;
-    return o.default_tag_size > 0 ? o.default_tag_size : 0.0;
-  };
-
   BundleCalibrationResult res;
   try {
     Camera cam;
@@ -314,38 +516,9 @@ Status calibrateBundle(const std::vector<std::vector<Detection>>& frames, const 
     cam.D = cv::Mat(1, 5, CV_64F);
     for (int i = 0; i < 5; ++i) cam.D.at<double>(0, i) = intrinsics.dist[static_cast<size_t>(i)];
 
-    // Usable frames: at least min_tags_per_frame sized tags, each id once (an id seen twice in
-    // one image is a misdetection of one of them; neither can be trusted).
     std::vector<Observation> obs;
     std::vector<size_t> usable;
-    for (size_t f = 0; f < frames.size(); ++f) {
-      std::map<int, int> count;
-      for (const Detection& d : frames[f]) {
-        if (sizeOf(d.id) > 0) ++count[d.id];
-      }
-      std::vector<const Detection*> keep;
-      for (const Detection& d : frames[f]) {
-        bool finite_corners = true;
-        for (const Point2d& p : d.p) finite_corners &= std::isfinite(p.x) && std::isfinite(p.y);
-        if (sizeOf(d.id) > 0 && count[d.id] == 1 && finite_corners) keep.push_back(&d);
-      }
-      if (static_cast<int>(keep.size()) < o.min_tags_per_frame) continue;
-      for (const Detection* d : keep) {
-        Observation ob;
-        ob.frame = usable.size();
-        ob.id = d->id;
-        ob.det = *d;
-        for (size_t k = 0; k < 4; ++k) ob.u[k] = Vec2(d->p[k].x, d->p[k].y);
-        TagPose pose;
-        if (estimateTagPose(*d, intrinsics, sizeOf(d->id), PoseOptions(), &pose).ok()) {
-          const TagPose ros = toApriltagRosFrame(pose);
-          ob.T_camera_tag = Pose{toMat3(ros.R), Vec3(ros.t[0], ros.t[1], ros.t[2])};
-          ob.has_pose = true;
-        }
-        obs.push_back(ob);
-      }
-      usable.push_back(f);
-    }
+    usableObservations(frames, intrinsics, o, &obs, &usable);
     if (usable.empty() || obs.empty()) {
       return invalid("calibrateBundle: no frame sees two or more sized tags with finite corners");
     }
@@ -358,152 +531,16 @@ Status calibrateBundle(const std::vector<std::vector<Detection>>& frames, const 
       return invalid("calibrateBundle: master tag " + std::to_string(pb.master) +
                      " is not seen in any frame with another tag");
     }
-    for (int id : ids) pb.sizes[id] = sizeOf(id);
+    for (int id : ids) pb.sizes[id] = tagSizeOf(o, id);
 
-    // Initial layout: outwards from the master over the co-visibility graph (header step 2).
     std::map<size_t, std::vector<const Observation*>> by_frame;
     for (const Observation& ob : obs) by_frame[ob.frame].push_back(&ob);
-    pb.tags[pb.master] = Pose();
-    for (;;) {
-      std::map<int, std::vector<Pose>> estimates;
-      for (const auto& kv : by_frame) {
-        for (const Observation* a : kv.second) {
-          if (!a->has_pose || !pb.tags.count(a->id)) continue;
-          for (const Observation* b : kv.second) {
-            if (!b->has_pose || pb.tags.count(b->id)) continue;
-            estimates[b->id].push_back(compose(compose(pb.tags[a->id], inverse(a->T_camera_tag)), b->T_camera_tag));
-          }
-        }
-      }
-      if (estimates.empty()) break;
-      auto most = std::max_element(estimates.begin(), estimates.end(), [](const auto& x, const auto& y) {
-        return x.second.size() < y.second.size();
-      });
-      pb.tags[most->first] = medoid(most->second, pb.sizes[most->first]);
-    }
-    for (int id : ids) {
-      if (!pb.tags.count(id)) {
-        return invalid("calibrateBundle: tag " + std::to_string(id) +
-                       " is connected to the master by no chain of frames with valid poses");
-      }
-    }
-
-    // Initial camera poses: the Localizer on the initial layout (header step 3).
-    TagMap layout;
-    for (const auto& kv : pb.tags) {
-      MapTag t;
-      t.id = kv.first;
-      t.size = pb.sizes[kv.first];
-      t.has_pose = true;
-      t.T_map_tag = toTransform(kv.second);
-      layout.tags.push_back(t);
-    }
-    LocalizerOptions lo;
-    lo.max_tag_rms_px = kInitLocalizerGatePx;
-    lo.init_gate_px = kInitLocalizerGatePx;
-    std::unique_ptr<Localizer> localizer;
-    Status s = Localizer::create(layout, lo, &localizer);
-    if (!s.ok()) return s;
-    pb.cameras.assign(usable.size(), Pose());
-    std::vector<bool> camera_ok(usable.size(), false);
-    for (const auto& kv : by_frame) {
-      std::vector<Detection> dets;
-      for (const Observation* ob : kv.second) dets.push_back(ob->det);
-      LocalizerResult lr;
-      if (localizer->localize(dets, intrinsics, std::numeric_limits<double>::quiet_NaN(), &lr).ok()) {
-        pb.cameras[kv.first] = inverse(Pose{toMat3(lr.R), Vec3(lr.t[0], lr.t[1], lr.t[2])});
-        camera_ok[kv.first] = true;
-      }
-      localizer->reset();
-    }
-    for (Observation& ob : obs) {
-      if (!camera_ok[ob.frame]) ob.active = false;
-    }
-
-    // Adjustment, dropping inconsistent observations between rounds (header steps 4, 5).
+    Status s = initialLayout(by_frame, ids, &pb);
+    if (s.ok()) s = initialCameras(by_frame, usable.size(), intrinsics, &pb, &obs);
     int iterations = 0;
-    std::vector<double> rms;
-    for (int round = 0; round < 20; ++round) {
-      const int it = adjust(obs, cam, o.max_iterations, &pb);
-      if (it < 0) return invalid("calibrateBundle: the adjustment cannot start (a tag behind a camera)");
-      iterations += it;
-      rms = observationRms(obs, pb, cam);
-      double worst = 0;
-      for (size_t i = 0; i < obs.size(); ++i) {
-        if (obs[i].active) worst = std::max(worst, rms[i]);
-      }
-      if (worst <= o.max_observation_rms_px) break;
-      // The worst cluster first: one gross outlier inflates its neighbours' residuals too.
-      const double cut = std::max(o.max_observation_rms_px, 0.5 * worst);
-      for (size_t i = 0; i < obs.size(); ++i) {
-        if (obs[i].active && !(rms[i] <= cut)) obs[i].active = false;
-      }
-    }
-    // A tag left without observations or a master without any: the layout is not determined.
-    std::map<int, int> seen;
-    for (size_t i = 0; i < obs.size(); ++i) {
-      if (obs[i].active) ++seen[obs[i].id];
-    }
-    if (!seen.count(pb.master)) return invalid("calibrateBundle: no consistent observation of the master tag");
-    for (int id : ids) {
-      if (!seen.count(id)) {
-        return invalid("calibrateBundle: tag " + std::to_string(id) + " has no consistent observation");
-      }
-    }
-    for (size_t i = 0; i < obs.size(); ++i) {
-      if (obs[i].active && !(rms[i] <= o.max_observation_rms_px)) {
-        return invalid("calibrateBundle: the adjustment did not converge to a consistent layout");
-      }
-    }
-
-    // Covariance: sigma^2 (J^T J)^-1 at the solution.
-    assignSlots(obs, &pb);
-    Eigen::VectorXd r;
-    std::vector<Eigen::Matrix<double, 8, 6>> Jc, Jt;
-    std::vector<size_t> index;
-    if (!evaluate(obs, pb, cam, &r, &Jc, &Jt, &index)) return invalid("calibrateBundle: final layout not finite");
-    Eigen::MatrixXd H;
-    Eigen::VectorXd g;
-    normalEquations(obs, pb, r, Jc, Jt, index, &H, &g);
-    const Eigen::LDLT<Eigen::MatrixXd> ldlt(H);
-    if (ldlt.info() != Eigen::Success) return invalid("calibrateBundle: singular normal equations");
-    const Eigen::MatrixXd Hinv = ldlt.solve(Eigen::MatrixXd::Identity(pb.unknowns, pb.unknowns));
-    if (!Hinv.allFinite()) return invalid("calibrateBundle: singular normal equations");
-
-    const double sigma2 = o.corner_sigma_px * o.corner_sigma_px;
-    std::map<int, std::pair<int, double>> per_tag;  // id -> (observations, sum r^2)
-    for (size_t m = 0; m < index.size(); ++m) {
-      auto& e = per_tag[obs[index[m]].id];
-      ++e.first;
-      e.second += r.segment<8>(static_cast<Eigen::Index>(8 * m)).squaredNorm();
-    }
-    for (int id : ids) {
-      BundleTag bt;
-      bt.id = id;
-      bt.size = pb.sizes[id];
-      bt.T_master_tag = toTransform(pb.tags[id]);
-      bt.observations = per_tag[id].first;
-      bt.rms_px = std::sqrt(per_tag[id].second / (4.0 * std::max(1, per_tag[id].first)));
-      const int slot = pb.tag_slot.at(id);
-      if (slot >= 0) {
-        for (int a = 0; a < 6; ++a) {
-          for (int b = 0; b < 6; ++b) {
-            bt.covariance[static_cast<size_t>(6 * a + b)] =
-                sigma2 * 0.5 * (Hinv(slot + a, slot + b) + Hinv(slot + b, slot + a));
-          }
-        }
-      }
-      res.tags.push_back(bt);
-    }
-    for (size_t f = 0; f < usable.size(); ++f) {
-      if (pb.camera_slot[f] < 0) continue;
-      res.frames_used.push_back(usable[f]);
-      res.T_camera_master.push_back(toTransform(pb.cameras[f]));
-    }
-    res.master_id = pb.master;
-    res.observations_used = static_cast<int>(index.size());
-    res.observations_rejected = static_cast<int>(obs.size() - index.size());
-    res.rms_residual_px = std::sqrt(r.squaredNorm() / static_cast<double>(r.size() / 2));
+    if (s.ok()) s = adjustRounds(cam, o, ids, &obs, &pb, &iterations);
+    if (s.ok()) s = layoutResult(obs, cam, o, ids, usable, &pb, &res);
+    if (!s.ok()) return s;
     res.iterations = iterations;
   } catch (const cv::Exception&) {
     return invalid("calibrateBundle: OpenCV error in the projection");

@@ -204,6 +204,221 @@ std::vector<const Observation*> subset(const std::vector<Observation>& obs, cons
 
 Status invalid(const std::string& msg) { return Status::Error(StatusCode::kInvalidArgument, msg); }
 
+Camera cameraOf(const CameraIntrinsics& intrinsics) {
+  Camera cam;
+  cam.K = cv::Matx33d(intrinsics.fx, 0, intrinsics.cx, 0, intrinsics.fy, intrinsics.cy, 0, 0, 1);
+  cam.D = cv::Mat(1, 5, CV_64F);
+  for (int i = 0; i < 5; ++i) cam.D.at<double>(0, i) = intrinsics.dist[static_cast<size_t>(i)];
+  return cam;
+}
+
+// Observations of placed map tags, with their two IPPE hypotheses each; the ids of the other
+// detections go to `unknown` (sorted).
+std::vector<Observation> observationsOf(const std::vector<Detection>& detections, const TagMap& map,
+                                        const CameraIntrinsics& intrinsics, std::vector<int>* unknown) {
+  std::vector<Observation> obs;
+  for (size_t d = 0; d < detections.size(); ++d) {
+    const Detection& det = detections[d];
+    const MapTag* tag = map.find(det.id);
+    if (tag == nullptr || !tag->has_pose) {
+      unknown->push_back(det.id);
+      continue;
+    }
+    Observation o;
+    o.id = det.id;
+    o.detection_index = d;
+    const Mat3 R_mt = toMat3(tag->T_map_tag.R);
+    const Vec3 t_mt(tag->T_map_tag.t[0], tag->T_map_tag.t[1], tag->T_map_tag.t[2]);
+    const auto corners = tagCornersInTagFrame(tag->size);
+    for (size_t k = 0; k < 4; ++k) {
+      o.X[k] = R_mt * Vec3(corners[k][0], corners[k][1], corners[k][2]) + t_mt;
+      o.u[k] = Eigen::Vector2d(det.p[k].x, det.p[k].y);
+    }
+    o.centre = t_mt;
+    TagPose pose;
+    if (estimateTagPose(det, intrinsics, tag->size, PoseOptions(), &pose).ok()) {
+      // pose.h's tag frame -> apriltag_ros's (the map's), then T_map_camera = T_map_tag T_tag_camera.
+      const TagPose ros = toApriltagRosFrame(pose);
+      const std::array<std::array<double, 9>, 2> Rs = {ros.R, ros.R_alt};
+      const std::array<std::array<double, 3>, 2> ts = {ros.t, ros.t_alt};
+      for (size_t b = 0; b < 2; ++b) {
+        const Mat3 R_ct = toMat3(Rs[b]);
+        const Vec3 t_ct(ts[b][0], ts[b][1], ts[b][2]);
+        o.hypothesis[b].R = R_mt * R_ct.transpose();
+        o.hypothesis[b].t = t_mt - o.hypothesis[b].R * t_ct;
+      }
+      o.hypotheses = 2;
+    }
+    obs.push_back(o);
+  }
+  std::sort(unknown->begin(), unknown->end());
+  return obs;
+}
+
+// True when every chosen observation's RMS is within `thr`.
+bool explainsAll(const std::vector<double>& rms, const std::vector<bool>& in, double thr) {
+  for (size_t i = 0; i < rms.size(); ++i) {
+    if (in[i] && !(rms[i] <= thr)) return false;
+  }
+  return true;
+}
+
+// Outlier phase (localizer.h step 4): from the best single-tag hypothesis, drop the worst tag
+// over `max_tag_rms_px` or readmit those under it, refitting after each change. `in`: the tags
+// the fit uses; `p`: the pose over them. False with the reason in `why` when none is left.
+bool selectInliers(const std::vector<Observation>& obs, const Camera& cam, const LocalizerOptions& options,
+                   CameraPose* p_out, std::vector<bool>* in_out, int* iterations, std::string* why) {
+  const size_t n = obs.size();
+  const double thr = options.max_tag_rms_px;
+  std::vector<bool> all(n, true);
+  size_t h_obs = 0;
+  int h_branch = 0;
+  if (!bestHypothesis(obs, all, options.init_gate_px, cam, &h_obs, &h_branch)) {
+    *why = "Localizer::localize: no tag gave a single-tag pose";
+    return false;
+  }
+  CameraPose p = obs[h_obs].hypothesis[static_cast<size_t>(h_branch)];
+  std::vector<double> rms = tagRms(obs, p, cam);
+  std::vector<bool> in(n, false);
+  for (size_t i = 0; i < n; ++i) in[i] = rms[i] < options.init_gate_px;
+  in[h_obs] = true;
+  *iterations += std::max(0, refine(subset(obs, in), options.max_iterations, cam, &p));
+  for (size_t round = 0; round < 2 * n + 2; ++round) {
+    rms = tagRms(obs, p, cam);
+    size_t worst = n;
+    bool readmit = false;
+    for (size_t i = 0; i < n; ++i) {
+      if (in[i] && !(rms[i] <= thr) && (worst == n || !(rms[i] <= rms[worst]))) worst = i;
+      if (!in[i] && rms[i] <= thr) readmit = true;
+    }
+    if (worst != n) {
+      in[worst] = false;
+    } else if (readmit) {
+      for (size_t i = 0; i < n; ++i) {
+        if (rms[i] <= thr) in[i] = true;
+      }
+    } else {
+      break;
+    }
+    if (std::none_of(in.begin(), in.end(), [](bool b) { return b; })) break;
+    *iterations += std::max(0, refine(subset(obs, in), options.max_iterations, cam, &p));
+  }
+  rms = tagRms(obs, p, cam);
+  if (subset(obs, in).empty() || !explainsAll(rms, in, thr)) {
+    *why = "Localizer::localize: every map tag was rejected (no pose explains any tag within " +
+           std::to_string(thr) + " px)";
+    return false;
+  }
+  *p_out = p;
+  *in_out = std::move(in);
+  return true;
+}
+
+// Final phase over the tags used (localizer.h step 5): both branches of the best hypothesis among
+// them, refined, against the outlier phase's pose `p`; minima[0] the better (RMS over `used`).
+void finalMinima(const std::vector<Observation>& obs, const std::vector<bool>& in,
+                 const std::vector<const Observation*>& used, const CameraPose& p, const Camera& cam,
+                 const LocalizerOptions& options, std::array<CameraPose, 2>* minima,
+                 std::array<double, 2>* minima_rms, int* iterations) {
+  *minima_rms = {kInf, kInf};
+  size_t h_obs = 0;
+  int h_branch = 0;
+  if (bestHypothesis(obs, in, options.init_gate_px, cam, &h_obs, &h_branch)) {
+    for (size_t b = 0; b < 2; ++b) {
+      CameraPose q = obs[h_obs].hypothesis[b == 0 ? static_cast<size_t>(h_branch) : static_cast<size_t>(1 - h_branch)];
+      *iterations += std::max(0, refine(used, options.max_iterations, cam, &q));
+      const bool explains = explainsAll(tagRms(obs, q, cam), in, options.max_tag_rms_px);
+      (*minima)[b] = q;
+      (*minima_rms)[b] = explains ? rmsOver(used, q, cam) : kInf;
+    }
+  }
+  // The outlier phase's pose competes too (the hypotheses may all have failed to refine).
+  const double p_rms = rmsOver(used, p, cam);
+  if (!((*minima_rms)[0] <= p_rms * (1.0 + 1e-9) + 1e-12)) {
+    (*minima)[0] = p;
+    (*minima_rms)[0] = p_rms;
+  }
+  if ((*minima_rms)[1] < (*minima_rms)[0]) {
+    std::swap((*minima)[0], (*minima)[1]);
+    std::swap((*minima_rms)[0], (*minima_rms)[1]);
+  }
+}
+
+// What the branch choice of step 5 reads of the previous frame.
+struct BranchPrior {
+  bool valid = false;  // a previous pose, young enough
+  Mat3 R = Mat3::Identity();
+  Vec3 t = Vec3::Zero();
+  double evidence = 0;  // the previous frame's branch evidence
+};
+
+// Which of two distinct minima to report (0 or 1), from this frame's likelihood ratio and the
+// decayed evidence of the frames before (`*evidence`: the evidence this frame ends on).
+int chooseBranch(const std::array<CameraPose, 2>& minima, const std::array<double, 2>& minima_rms,
+                 size_t used_count, double range, const BranchPrior& prior, const LocalizerOptions& options,
+                 double* evidence) {
+  // Log-likelihood ratio of the two minima under Gaussian corner noise: sum r^2 / (2 sigma^2).
+  const double sigma2 = options.corner_sigma_px * options.corner_sigma_px;
+  const double corners = 4.0 * static_cast<double>(used_count);
+  const double llr = (minima_rms[1] * minima_rms[1] - minima_rms[0] * minima_rms[0]) * corners / (2.0 * sigma2);
+  const double cap = 2.0 * options.branch_switch_evidence;
+  if (!prior.valid) {
+    *evidence = std::min(cap, llr);
+    return 0;
+  }
+  // Which minimum continues the previous frame's branch (the poses move little between frames,
+  // the two branches are far apart)?
+  double dist[2];
+  for (size_t b = 0; b < 2; ++b) {
+    dist[b] = rotationAngle(minima[b].R, prior.R) + (minima[b].t - prior.t).norm() / range;
+  }
+  const int current = dist[1] < dist[0] ? 1 : 0;
+  // Evidence for the current branch: the decayed history plus this frame's ratio; switch only
+  // when it has turned clearly against it.
+  const double frame_llr = current == 0 ? llr : -llr;
+  *evidence = std::max(-cap, std::min(cap, options.branch_evidence_decay * prior.evidence + frame_llr));
+  int chosen = current;
+  if (*evidence < -options.branch_switch_evidence) {
+    chosen = 1 - current;
+    *evidence = -*evidence;
+  }
+  return chosen;
+}
+
+// Covariance: sigma^2 (J^T J)^-1 through the SVD of J (no squaring of its condition number);
+// also the pose, sigma and RMS of `res`.
+bool finishResult(const std::vector<const Observation*>& used, const CameraPose& best, const Camera& cam,
+                  const LocalizerOptions& options, LocalizerResult* res, std::string* why) {
+  Eigen::VectorXd r;
+  Eigen::MatrixXd J;
+  if (!residuals(used, best, cam, &r, &J)) {
+    *why = "Localizer::localize: final pose not finite";
+    return false;
+  }
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeThinV);
+  const Eigen::VectorXd sv = svd.singularValues();
+  if (sv.size() != 6 || !sv.allFinite() || !(sv(5) > sv(0) * 1e-12)) {
+    *why = "Localizer::localize: singular Jacobian";
+    return false;
+  }
+  double sigma = options.corner_sigma_px;
+  if (options.sigma_from_residual) {
+    const double nu0 = options.sigma_prior_dof;
+    const double dof = nu0 + static_cast<double>(r.size()) - 6.0;
+    if (dof > 0) sigma = std::sqrt((nu0 * sigma * sigma + r.squaredNorm()) / dof);
+  }
+  res->sigma_px = sigma;
+  const Eigen::MatrixXd V = svd.matrixV();
+  const Mat6 cov = sigma * sigma * V * sv.cwiseAbs2().cwiseInverse().asDiagonal() * V.transpose();
+  for (int a = 0; a < 6; ++a) {
+    for (int b = 0; b < 6; ++b) res->covariance[static_cast<size_t>(6 * a + b)] = 0.5 * (cov(a, b) + cov(b, a));
+  }
+  res->R = toArray(best.R);
+  res->t = {best.t.x(), best.t.y(), best.t.z()};
+  res->rms_residual_px = std::sqrt(r.squaredNorm() / static_cast<double>(r.size() / 2));
+  return true;
+}
+
 }  // namespace
 
 Status Localizer::create(const TagMap& map, const LocalizerOptions& options, std::unique_ptr<Localizer>* out) {
@@ -252,126 +467,24 @@ Status Localizer::localize(const std::vector<Detection>& detections, const Camer
   if (!intrinsics.valid()) return invalid("Localizer::localize: fx and fy must be > 0");
 
   LocalizerResult res;
-  std::vector<Observation> obs;
   // The branch evidence of localizer.h step 5, for the minimum this frame ends on.
   double evidence = 0;
   try {
-    Camera cam;
-    cam.K = cv::Matx33d(intrinsics.fx, 0, intrinsics.cx, 0, intrinsics.fy, intrinsics.cy, 0, 0, 1);
-    cam.D = cv::Mat(1, 5, CV_64F);
-    for (int i = 0; i < 5; ++i) cam.D.at<double>(0, i) = intrinsics.dist[static_cast<size_t>(i)];
-
-    // Observations of placed map tags, with their two IPPE hypotheses each.
-    for (size_t d = 0; d < detections.size(); ++d) {
-      const Detection& det = detections[d];
-      const MapTag* tag = map_.find(det.id);
-      if (tag == nullptr || !tag->has_pose) {
-        res.tags_unknown.push_back(det.id);
-        continue;
-      }
-      Observation o;
-      o.id = det.id;
-      o.detection_index = d;
-      const Mat3 R_mt = toMat3(tag->T_map_tag.R);
-      const Vec3 t_mt(tag->T_map_tag.t[0], tag->T_map_tag.t[1], tag->T_map_tag.t[2]);
-      const auto corners = tagCornersInTagFrame(tag->size);
-      for (size_t k = 0; k < 4; ++k) {
-        o.X[k] = R_mt * Vec3(corners[k][0], corners[k][1], corners[k][2]) + t_mt;
-        o.u[k] = Eigen::Vector2d(det.p[k].x, det.p[k].y);
-      }
-      o.centre = t_mt;
-      TagPose pose;
-      if (estimateTagPose(det, intrinsics, tag->size, PoseOptions(), &pose).ok()) {
-        // pose.h's tag frame -> apriltag_ros's (the map's), then T_map_camera = T_map_tag T_tag_camera.
-        const TagPose ros = toApriltagRosFrame(pose);
-        const std::array<std::array<double, 9>, 2> Rs = {ros.R, ros.R_alt};
-        const std::array<std::array<double, 3>, 2> ts = {ros.t, ros.t_alt};
-        for (size_t b = 0; b < 2; ++b) {
-          const Mat3 R_ct = toMat3(Rs[b]);
-          const Vec3 t_ct(ts[b][0], ts[b][1], ts[b][2]);
-          o.hypothesis[b].R = R_mt * R_ct.transpose();
-          o.hypothesis[b].t = t_mt - o.hypothesis[b].R * t_ct;
-        }
-        o.hypotheses = 2;
-      }
-      obs.push_back(o);
-    }
-    std::sort(res.tags_unknown.begin(), res.tags_unknown.end());
+    const Camera cam = cameraOf(intrinsics);
+    const std::vector<Observation> obs = observationsOf(detections, map_, intrinsics, &res.tags_unknown);
     if (obs.empty()) return invalid("Localizer::localize: no detection of a placed map tag");
-
     const size_t n = obs.size();
-    const double thr = options_.max_tag_rms_px;
-    std::vector<bool> all(n, true);
-    size_t h_obs = 0;
-    int h_branch = 0;
-    if (!bestHypothesis(obs, all, options_.init_gate_px, cam, &h_obs, &h_branch)) {
-      return invalid("Localizer::localize: no tag gave a single-tag pose");
-    }
 
-    // Outlier phase: decide which tags the fit uses (localizer.h step 4).
-    CameraPose p = obs[h_obs].hypothesis[static_cast<size_t>(h_branch)];
-    std::vector<double> rms = tagRms(obs, p, cam);
-    std::vector<bool> in(n, false);
-    for (size_t i = 0; i < n; ++i) in[i] = rms[i] < options_.init_gate_px;
-    in[h_obs] = true;
-    int iterations = std::max(0, refine(subset(obs, in), options_.max_iterations, cam, &p));
-    for (size_t round = 0; round < 2 * n + 2; ++round) {
-      rms = tagRms(obs, p, cam);
-      size_t worst = n;
-      bool readmit = false;
-      for (size_t i = 0; i < n; ++i) {
-        if (in[i] && !(rms[i] <= thr) && (worst == n || !(rms[i] <= rms[worst]))) worst = i;
-        if (!in[i] && rms[i] <= thr) readmit = true;
-      }
-      if (worst != n) {
-        in[worst] = false;
-      } else if (readmit) {
-        for (size_t i = 0; i < n; ++i) {
-          if (rms[i] <= thr) in[i] = true;
-        }
-      } else {
-        break;
-      }
-      if (std::none_of(in.begin(), in.end(), [](bool b) { return b; })) break;
-      iterations += std::max(0, refine(subset(obs, in), options_.max_iterations, cam, &p));
-    }
+    std::string why;
+    CameraPose p;
+    std::vector<bool> in;
+    int iterations = 0;
+    if (!selectInliers(obs, cam, options_, &p, &in, &iterations, &why)) return invalid(why);
     const std::vector<const Observation*> used = subset(obs, in);
-    rms = tagRms(obs, p, cam);
-    bool consistent = !used.empty();
-    for (size_t i = 0; i < n; ++i) {
-      if (in[i] && !(rms[i] <= thr)) consistent = false;
-    }
-    if (!consistent) {
-      return invalid("Localizer::localize: every map tag was rejected (no pose explains any tag within " +
-                     std::to_string(thr) + " px)");
-    }
 
-    // Final phase over the tags used: both branches of the best hypothesis among them (step 5).
     std::array<CameraPose, 2> minima;
-    std::array<double, 2> minima_rms = {kInf, kInf};
-    if (bestHypothesis(obs, in, options_.init_gate_px, cam, &h_obs, &h_branch)) {
-      for (size_t b = 0; b < 2; ++b) {
-        CameraPose q = obs[h_obs].hypothesis[b == 0 ? static_cast<size_t>(h_branch) : static_cast<size_t>(1 - h_branch)];
-        iterations += std::max(0, refine(used, options_.max_iterations, cam, &q));
-        const std::vector<double> q_rms = tagRms(obs, q, cam);
-        bool explains = true;
-        for (size_t i = 0; i < n; ++i) {
-          if (in[i] && !(q_rms[i] <= thr)) explains = false;
-        }
-        minima[b] = q;
-        minima_rms[b] = explains ? rmsOver(used, q, cam) : kInf;
-      }
-    }
-    // The outlier phase's pose competes too (the hypotheses may all have failed to refine).
-    const double p_rms = rmsOver(used, p, cam);
-    if (!(minima_rms[0] <= p_rms * (1.0 + 1e-9) + 1e-12)) {
-      minima[0] = p;
-      minima_rms[0] = p_rms;
-    }
-    if (minima_rms[1] < minima_rms[0]) {
-      std::swap(minima[0], minima[1]);
-      std::swap(minima_rms[0], minima_rms[1]);
-    }
+    std::array<double, 2> minima_rms;
+    finalMinima(obs, in, used, p, cam, options_, &minima, &minima_rms, &iterations);
     double range = 0;
     for (const Observation* o : used) range += (o->centre - minima[0].t).norm();
     range = std::max(range / static_cast<double>(used.size()), 1e-3);
@@ -379,73 +492,26 @@ Status Localizer::localize(const std::vector<Detection>& detections, const Camer
                           (rotationAngle(minima[0].R, minima[1].R) > kSameMinimumRad ||
                            (minima[0].t - minima[1].t).norm() > kSameMinimumRelative * range);
     int chosen = 0;
-    bool prior = has_previous_;
-    if (prior && options_.prior_max_age_s > 0 && std::isfinite(stamp_s)) {
-      prior = stamp_s >= previous_stamp_s_ && stamp_s - previous_stamp_s_ <= options_.prior_max_age_s;
-    }
     if (distinct) {
-      res.ambiguity = (minima_rms[0] + kAmbiguityEpsPx) / (minima_rms[1] + kAmbiguityEpsPx);
-      // Log-likelihood ratio of the two minima under Gaussian corner noise: sum r^2 / (2 sigma^2).
-      const double sigma2 = options_.corner_sigma_px * options_.corner_sigma_px;
-      const double corners = 4.0 * static_cast<double>(used.size());
-      const double llr = (minima_rms[1] * minima_rms[1] - minima_rms[0] * minima_rms[0]) * corners / (2.0 * sigma2);
-      const double cap = 2.0 * options_.branch_switch_evidence;
-      if (prior) {
-        // Which minimum continues the previous frame's branch (the poses move little between
-        // frames, the two branches are far apart)?
-        const Mat3 R_prev = toMat3(previous_.R);
-        const Vec3 t_prev(previous_.t[0], previous_.t[1], previous_.t[2]);
-        double dist[2];
-        for (size_t b = 0; b < 2; ++b) {
-          dist[b] = rotationAngle(minima[b].R, R_prev) + (minima[b].t - t_prev).norm() / range;
-        }
-        const int current = dist[1] < dist[0] ? 1 : 0;
-        // Evidence for the current branch: the decayed history plus this frame's ratio; switch
-        // only when it has turned clearly against it.
-        const double frame_llr = current == 0 ? llr : -llr;
-        evidence = std::max(-cap, std::min(cap, options_.branch_evidence_decay * branch_evidence_ + frame_llr));
-        chosen = current;
-        if (evidence < -options_.branch_switch_evidence) {
-          chosen = 1 - current;
-          evidence = -evidence;
-        }
-      } else {
-        evidence = std::min(cap, llr);
+      BranchPrior prior;
+      prior.valid = has_previous_;
+      if (prior.valid && options_.prior_max_age_s > 0 && std::isfinite(stamp_s)) {
+        prior.valid = stamp_s >= previous_stamp_s_ && stamp_s - previous_stamp_s_ <= options_.prior_max_age_s;
       }
+      prior.R = toMat3(previous_.R);
+      prior.t = Vec3(previous_.t[0], previous_.t[1], previous_.t[2]);
+      prior.evidence = branch_evidence_;
+      res.ambiguity = (minima_rms[0] + kAmbiguityEpsPx) / (minima_rms[1] + kAmbiguityEpsPx);
+      chosen = chooseBranch(minima, minima_rms, used.size(), range, prior, options_, &evidence);
       res.chosen_by_previous_pose = chosen != 0;
       const CameraPose& other = minima[static_cast<size_t>(1 - chosen)];
       res.R_alt = toArray(other.R);
       res.t_alt = {other.t.x(), other.t.y(), other.t.z()};
     }
     const CameraPose& best = minima[static_cast<size_t>(chosen)];
-
-    // Covariance: sigma^2 (J^T J)^-1 through the SVD of J (no squaring of its condition number).
-    Eigen::VectorXd r;
-    Eigen::MatrixXd J;
-    if (!residuals(used, best, cam, &r, &J)) return invalid("Localizer::localize: final pose not finite");
-    const Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeThinV);
-    const Eigen::VectorXd sv = svd.singularValues();
-    if (sv.size() != 6 || !sv.allFinite() || !(sv(5) > sv(0) * 1e-12)) {
-      return invalid("Localizer::localize: singular Jacobian");
-    }
-    double sigma = options_.corner_sigma_px;
-    if (options_.sigma_from_residual) {
-      const double nu0 = options_.sigma_prior_dof;
-      const double dof = nu0 + static_cast<double>(r.size()) - 6.0;
-      if (dof > 0) sigma = std::sqrt((nu0 * sigma * sigma + r.squaredNorm()) / dof);
-    }
-    res.sigma_px = sigma;
-    const Eigen::MatrixXd V = svd.matrixV();
-    const Mat6 cov = sigma * sigma * V * sv.cwiseAbs2().cwiseInverse().asDiagonal() * V.transpose();
-    for (int a = 0; a < 6; ++a) {
-      for (int b = 0; b < 6; ++b) res.covariance[static_cast<size_t>(6 * a + b)] = 0.5 * (cov(a, b) + cov(b, a));
-    }
-
-    res.R = toArray(best.R);
-    res.t = {best.t.x(), best.t.y(), best.t.z()};
-    res.rms_residual_px = std::sqrt(r.squaredNorm() / static_cast<double>(r.size() / 2));
+    if (!finishResult(used, best, cam, options_, &res, &why)) return invalid(why);
     res.iterations = iterations;
-    rms = tagRms(obs, best, cam);
+    const std::vector<double> rms = tagRms(obs, best, cam);
     for (size_t i = 0; i < n; ++i) {
       LocalizedTag t;
       t.id = obs[i].id;
