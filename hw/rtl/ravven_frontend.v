@@ -3,8 +3,10 @@
 // register page of docs/register_map.md and the frame-done interrupt. One clock (aclk), one
 // active-low synchronous reset (aresetn), as Xilinx IP.
 //
-// Stages 1-4 run here; the segment field of every word is the idle word 0xFFFF (the segmenter
-// and the segment-list writer are not part of this RTL yet, see hw/README.md).
+// Stages 1-4 run here, and stage 5 (one segmenter per direction) on the words as they leave: the
+// blobs come out on m_axis_seg (a stream of feature vectors with the direction in tdest). The
+// segment field of every word is the idle word 0xFFFF: the segment-list writer is not part of
+// this RTL yet (see hw/README.md).
 module ravven_frontend #(
   parameter        RGB = 0,                // 1: 24-bit RGB video in (R [7:0], G [15:8], B [23:16]); 0: 8-bit mono
   parameter [31:0] WIDTH = 752,
@@ -32,6 +34,14 @@ module ravven_frontend #(
   output wire [7:0]  dbg_codes,
   output wire [15:0] dbg_theta,
   output wire [15:0] dbg_mag,
+  // blobs of stage 5: the eight feature points and the pixel count (segmenter.v), the direction in
+  // tdest (0 N, 1 NW, 2 W, 3 SW); each direction's blobs in the model's order. dbg_seg_done: one
+  // clock per direction when its list of a frame is complete.
+  output wire [343:0] m_axis_seg_tdata,
+  output wire [1:0]  m_axis_seg_tdest,
+  output wire        m_axis_seg_tvalid,
+  input  wire        m_axis_seg_tready,
+  output wire [3:0]  dbg_seg_done,
   // register page
   input  wire [11:0] s_axil_awaddr,
   input  wire        s_axil_awvalid,
@@ -62,6 +72,7 @@ module ravven_frontend #(
   wire [30:0] min_pixels;
   wire [8:0]  sfloor, cfloor;
   wire [31:0] dropped;
+  wire        w_tvalid, w_tready;   // the words of stages 1-4, before stage 5 takes them too
   // the frame has left the core when its last line's last word is taken
   reg  [11:0] lines_out;
   wire        out_beat = m_axis_tvalid && m_axis_tready;
@@ -94,7 +105,36 @@ module ravven_frontend #(
     .frame_sof(frame_sof), .frame_start(frame_start), .frame_done(frame_done), .dropped_pixels(dropped),
     .s_axis_tdata(s_axis_video_tdata), .s_axis_tvalid(s_axis_video_tvalid), .s_axis_tready(s_axis_video_tready),
     .s_axis_tuser(s_axis_video_tuser), .s_axis_tlast(s_axis_video_tlast),
-    .m_axis_tdata(m_axis_tdata), .m_axis_tvalid(m_axis_tvalid), .m_axis_tready(m_axis_tready),
+    .m_axis_tdata(m_axis_tdata), .m_axis_tvalid(w_tvalid), .m_axis_tready(w_tready),
     .m_axis_tuser(m_axis_tuser), .m_axis_tlast(m_axis_tlast), .m_axis_codes(dbg_codes),
     .m_axis_theta(dbg_theta), .m_axis_mag(dbg_mag), .seg_field(16'hFFFF));
+
+  // Stage 5: the four segmenters take each word as it leaves (a word leaves when m_axis and all
+  // four take it). A frame's first word starts them (its options: the frame's size and
+  // MIN_PIXELS, the capacity 2048 of SEGMENT_CAPACITY).
+  wire [3:0]  seg_ready, seg_wait, seg_bvalid, seg_bready;
+  wire [343:0] seg_bf [0:3];
+  wire        seg_all = &seg_ready;
+  assign m_axis_tvalid = w_tvalid && seg_all;
+  assign w_tready = m_axis_tready && seg_all;
+  wire        seg_start = w_tvalid && m_axis_tuser && (&seg_wait);
+  genvar d;
+  generate
+    for (d = 0; d < 4; d = d + 1) begin : g_seg
+      segmenter u_seg (
+        .clk(aclk), .rst(rst), .frame_start(seg_start), .cfg_width_m1(wm1), .cfg_height_m1(hm1),
+        .cfg_min_pixels(min_pixels), .cfg_segment_capacity(16'd2048),
+        .px_valid(w_tvalid && m_axis_tready && seg_all), .px_ready(seg_ready[d]),
+        .px_value(dbg_codes[2 * d +: 2]), .px_theta(dbg_theta),
+        .blob_valid(seg_bvalid[d]), .blob_ready(seg_bready[d]), .blob_features(seg_bf[d]),
+        .frame_done(dbg_seg_done[d]), .segment_count(), .segment_overflow(), .cfg_error(), .busy(),
+        .wait_start(seg_wait[d]));
+    end
+  endgenerate
+  // blobs out: the lowest direction with a blob first
+  wire [1:0] grant = seg_bvalid[0] ? 2'd0 : seg_bvalid[1] ? 2'd1 : seg_bvalid[2] ? 2'd2 : 2'd3;
+  assign m_axis_seg_tvalid = |seg_bvalid;
+  assign m_axis_seg_tdest = grant;
+  assign m_axis_seg_tdata = seg_bf[grant];
+  assign seg_bready = m_axis_seg_tready ? (4'd1 << grant) : 4'd0;
 endmodule

@@ -52,7 +52,8 @@ module segmenter #(
   output reg  [15:0]  segment_count,     // blobs emitted for the frame (valid at frame_done)
   output reg  [15:0]  segment_overflow,  // blobs past the capacity (valid at frame_done)
   output reg          cfg_error,         // the frame's width needs more labels than LABELS
-  output wire         busy               // the labeller still works on a frame
+  output wire         busy,              // the labeller still works on a frame
+  output wire         wait_start         // the run encoder waits for a frame_start
 );
   localparam LABELS = 1 << LB;
   localparam RUNS = 1 << RB;
@@ -146,6 +147,7 @@ module segmenter #(
   reg        e_pend;        // a second run closed at a row end, pushed the clock after
   reg [EW-1:0] e_pend_data;
 
+  assign wait_start = !e_active && !e_cfg_pend;
   assign px_ready = e_active && !e_cfg_pend && !e_pend && (fifo_count <= FIFO - 2);
   wire take = px_valid && px_ready;
 

@@ -5,8 +5,12 @@
 // latched at the frame start only when CONFIG_COMMIT changed; a refused set (k_hi < k_lo, a gate
 // above pi/2, current-frame statistics without the capability, a floor of 0) sets ERROR_FLAGS bit
 // 2 and keeps the old options; ERROR_CLEAR; CONTROL reset (statistics forgotten); a disabled
-// device publishes nothing; FRAME_COUNTER, LAST_INDEX, BUFFER_FRAME[i], the interrupt.
+// device publishes nothing; FRAME_COUNTER, LAST_INDEX, BUFFER_FRAME[i], the interrupt. Stage 5:
+// every frame's blob list of each direction (m_axis_seg, under random back-pressure) equals the
+// model's FrontEndFrame::segments (MIN_PIXELS 5, 1 and 40 among the sets), and each frame's lists
+// are complete before the next frame's first word leaves.
 // Built with -GWIDTH=... -GHEIGHT=... (hw/sim/Makefile).
+#include <algorithm>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -20,6 +24,7 @@
 
 #include "ravven_tag/fpga/register_map.h"
 #include "ravven_tag/front_end.h"
+#include "ravven_tag/segmenter.h"
 
 using namespace ravven_tag;
 using namespace ravven_tag::fpga;
@@ -53,8 +58,42 @@ struct Tb {
   std::mt19937 rng{7};
   int irqs = 0;
   uint64_t clocks = 0;
+  // stage 5: the blobs of each direction, one list per frame once its dbg_seg_done came, the
+  // clock of each list's end and of each frame's first word
+  std::vector<BlobFeatures> seg_open[4];
+  std::vector<std::vector<BlobFeatures>> seg_lists[4];
+  std::vector<uint64_t> seg_done_clock[4];
+  std::vector<uint64_t> first_word_clock;
+  double p_seg = 0.7;  // m_axis_seg_tready
+  std::uniform_real_distribution<double> useg{0, 1};
+  static BlobFeatures decode(const VlWide<11>& w) {
+    auto bits = [&](int lsb, int n) {
+      uint32_t v = 0;
+      for (int i = 0; i < n; ++i) v |= ((w[(lsb + i) / 32] >> ((lsb + i) % 32)) & 1u) << i;
+      return v;
+    };
+    BlobFeatures f;
+    FeaturePoint* p[8] = {&f.min_x, &f.max_x, &f.min_y, &f.max_y, &f.min_sum, &f.max_sum, &f.min_diff, &f.max_diff};
+    for (int i = 0; i < 8; ++i) {
+      p[i]->x = static_cast<uint16_t>(bits(40 * i, 12));
+      p[i]->y = static_cast<uint16_t>(bits(40 * i + 12, 12));
+      p[i]->theta_q13 = static_cast<int16_t>(bits(40 * i + 24, 16));
+    }
+    f.pixel_count = bits(320, 24);
+    return f;
+  }
   void tick() {
     ++clocks;
+    t->m_axis_seg_tready = useg(rng) < p_seg;
+    t->eval();
+    if (t->m_axis_seg_tvalid && t->m_axis_seg_tready) seg_open[t->m_axis_seg_tdest].push_back(decode(t->m_axis_seg_tdata));
+    for (int d = 0; d < 4; ++d)
+      if ((t->dbg_seg_done >> d) & 1) {
+        seg_lists[d].push_back(std::move(seg_open[d]));
+        seg_open[d].clear();
+        seg_done_clock[d].push_back(clocks);
+      }
+    if (t->m_axis_tvalid && t->m_axis_tready && t->m_axis_tuser) first_word_clock.push_back(clocks);
     t->aclk = 1;
     t->eval();
     if (t->irq) ++irqs;
@@ -200,6 +239,10 @@ void writeOptions(Tb& tb, const FrontEndOptions& o) {
   for (const FrontEndRegisterField& f : kFrontEndRegisterFields) tb.write(f.offset, r.*(f.field));
 }
 
+Tb* g_tb = nullptr;
+std::size_t g_lists_compared = 0;
+std::size_t g_blobs = 0;
+
 int compare(const std::vector<uint8_t>& img, FrontEnd& model, const std::vector<uint64_t>& words,
             const std::vector<uint8_t>& codes) {
   FrontEndFrame f;
@@ -214,6 +257,23 @@ int compare(const std::vector<uint8_t>& img, FrontEnd& model, const std::vector<
       const std::size_t i = static_cast<std::size_t>(y) * TB_WIDTH + x;
       if (i >= words.size() || words[i] != w || codes[i] != c) ++bad;
     }
+  // stage 5: this frame's list of each direction (the next one not yet compared)
+  auto lists_in = [&] {
+    for (int d = 0; d < 4; ++d)
+      if (g_tb->seg_lists[d].size() <= g_lists_compared) return false;
+    return true;
+  };
+  for (int i = 0; i < 20000 && !lists_in(); ++i) g_tb->tick();
+  for (int d = 0; d < 4; ++d) {
+    if (g_tb->seg_lists[d].size() <= g_lists_compared) { ++bad; std::printf("  FAIL no segment list, direction %d\n", d); continue; }
+    const std::vector<BlobFeatures>& got = g_tb->seg_lists[d][g_lists_compared];
+    const std::vector<BlobFeatures>& want = f.segments[d].features;
+    bool same = got.size() == want.size();
+    for (std::size_t k = 0; same && k < got.size(); ++k) same = got[k] == want[k];
+    g_blobs += got.size();
+    if (!same) { ++bad; std::printf("  FAIL segment list of direction %d: %zu blobs, the model %zu\n", d, got.size(), want.size()); }
+  }
+  ++g_lists_compared;
   return bad;
 }
 
@@ -224,6 +284,7 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i)
     if (std::string(argv[i]) == "--junit" && i + 1 < argc) junit = argv[++i];
   Tb tb;
+  g_tb = &tb;
   tb.reset();
   std::mt19937 rng(3);
   CHECK(tb.read(kRegId) == kDeviceId, "ID %08x", tb.read(kRegId));
@@ -285,6 +346,7 @@ int main(int argc, char** argv) {
   opts.kirsch.symmetric = true;
   opts.binarize.orientation_gate_q13 = 6000;
   opts.binarize.k_lo_q8 = 512;
+  opts.segmenter.min_pixels = 1;  // MIN_PIXELS: the segmenters keep the dots too
   writeOptions(tb, opts);
   // not committed yet: the next frame keeps the old options
   {
@@ -292,6 +354,7 @@ int main(int argc, char** argv) {
     keep.kirsch.symmetric = false;
     keep.binarize.orientation_gate_q13 = 4289;
     keep.binarize.k_lo_q8 = 768;
+    keep.segmenter.min_pixels = 5;
     std::swap(keep, opts);
     run("fields written, no commit", true, 0.8, 0.8);
     std::swap(keep, opts);
@@ -324,6 +387,15 @@ int main(int argc, char** argv) {
   // interrupt off
   tb.write(kRegControl, kControlEnable);
   run("no interrupt", true, 1.0, 1.0);
+  // MIN_PIXELS 40: only the larger blobs reach the lists
+  opts.segmenter.min_pixels = 40;
+  writeOptions(tb, opts);
+  tb.write(kRegConfigCommit, ++commit);
+  run("min_pixels 40", true, 0.8, 0.8);
+  opts.segmenter.min_pixels = 5;
+  writeOptions(tb, opts);
+  tb.write(kRegConfigCommit, ++commit);
+  run("min_pixels 5 again", true, 0.8, 0.8);
 
   // Back to back under back-pressure: the publication queue (a frame starts before the one
   // before is published) keeps buffers, counters and words in order.
@@ -353,6 +425,23 @@ int main(int argc, char** argv) {
     }
   }
 
+  // the segment list of frame N complete before frame N+1's first word leaves
+  long long min_margin = -1;
+  for (std::size_t k = 1; k < tb.first_word_clock.size(); ++k) {
+    uint64_t done = 0;
+    bool have = true;
+    for (int d = 0; d < 4; ++d) {
+      if (tb.seg_done_clock[d].size() < k) { have = false; break; }
+      done = std::max(done, tb.seg_done_clock[d][k - 1]);
+    }
+    CHECK(have && done < tb.first_word_clock[k], "frame %zu's list ends at clock %llu, frame %zu's first word at %llu", k - 1,
+          static_cast<unsigned long long>(done), k, static_cast<unsigned long long>(tb.first_word_clock[k]));
+    const long long margin = static_cast<long long>(tb.first_word_clock[k]) - static_cast<long long>(done);
+    if (have && (min_margin < 0 || margin < min_margin)) min_margin = margin;
+  }
+  std::printf("tb_ravven_frontend: stage 5: %zu frames' lists of 4 directions compared with the model (%zu blobs); "
+              "each list complete before the next frame's first word (least margin %lld clocks)\n",
+              g_lists_compared, g_blobs, min_margin);
   std::printf("tb_ravven_frontend (%dx%d): %d frames compared word for word through the register page, %d differ; %d check failures: %s\n",
               TB_WIDTH, TB_HEIGHT, frames, frames_bad, g_fail, g_fail ? "FAIL" : "PASS");
   if (!junit.empty()) {
