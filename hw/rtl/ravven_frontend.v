@@ -63,6 +63,19 @@ module ravven_frontend #(
   output wire        irq
 );
   wire rst = !aresetn;
+  // stage 5's memories sized for WIDTH: 2 x ceil(WIDTH / 2) labels (no run ever lacks one, see
+  // segmenter.v), ceil(WIDTH / 2) runs a row, a FIFO of as many runs
+  function integer clog2;
+    input integer v;
+    integer r;
+    begin
+      r = 0;
+      while ((1 << r) < v) r = r + 1;
+      clog2 = r;
+    end
+  endfunction
+  localparam integer SEG_RB = clog2((WIDTH + 1) / 2);
+  localparam integer SEG_LB = clog2(2 * ((WIDTH + 1) / 2));
   wire        enable, stats_reset, frame_sof, frame_start, frame_done;
   wire [11:0] wm1, hm1;
   wire        bt601, split, symmetric;
@@ -121,7 +134,7 @@ module ravven_frontend #(
   genvar d;
   generate
     for (d = 0; d < 4; d = d + 1) begin : g_seg
-      segmenter u_seg (
+      segmenter #(.LB(SEG_LB), .RB(SEG_RB), .FB(SEG_RB)) u_seg (
         .clk(aclk), .rst(rst), .frame_start(seg_start), .cfg_width_m1(wm1), .cfg_height_m1(hm1),
         .cfg_min_pixels(min_pixels), .cfg_segment_capacity(16'd2048),
         .px_valid(w_tvalid && m_axis_tready && seg_all), .px_ready(seg_ready[d]),
