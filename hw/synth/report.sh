@@ -56,9 +56,10 @@ out.append('LUT counts every LUT1-LUT6, every INV (yosys leaves an inverter wher
            'LUT1 there), the LUTs of the LUT RAMs (RAM32M: 4, RAM128X1S: 2) and one per SRL.\n')
 out.append('The thesis design (Table 5.16) held the whole front end including its segmenter, whose CCA '
            'never produced correct segments on the board, with a 2-frame delay. This netlist has stages 1-4 '
-           '(preprocess, gradient + CORDIC, kirsch, binarize with its statistics engine), the register page '
-           'and the output FIFO; the segmenter and the segment-list writer are not in it yet '
-           '(hw/README.md), so the two columns do not hold the same work.\n')
+           '(preprocess, gradient + CORDIC, kirsch, binarize with its statistics engine), the register page, '
+           'the output FIFO and stage 5 (four `segmenter` instances, sized for the width: 1024 labels, 512 runs); '
+           'the segment-list writer is not in it yet (hw/README.md). The per-module table counts `segmenter` '
+           'once; the totals above count all four instances.\n')
 out.append('## Per module\n')
 out.append('| module | LUT (logic + INV) | LUT RAM + SRL (LUTs) | FF | RAMB36 / RAMB18 | DSP48E1 | CARRY4 |')
 out.append('|---|---|---|---|---|---|---|')
