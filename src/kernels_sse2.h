@@ -154,6 +154,36 @@ inline int differenceRow(const int16_t* up, const int16_t* mid, const int16_t* d
   return x;
 }
 
+// gaussVRowImpl (preprocess.cpp) on 8 lanes: the same 32-bit form, the tap products as shifts and
+// adds (SSE2 has no 32-bit multiply: 231 v = 33 (8v - v), 562 v = 33 (16v + v) + v), the two
+// terms added in 32 bits and packed once (every output <= 8192, so the saturating pack is exact).
+// Whole groups of 8; returns how many pixels it did.
+inline __m128i gaussV4(__m128i up, __m128i mid, __m128i dn) {
+  static_assert(kGaussTapOuterQ12 == 4 * 231 && kGaussTapCenterQ12 == 4 * 562, "shift-add form derived for these taps");
+  const __m128i o = _mm_add_epi32(up, dn);
+  const __m128i o7 = _mm_sub_epi32(_mm_slli_epi32(o, 3), o);
+  const __m128i c17 = _mm_add_epi32(_mm_slli_epi32(mid, 4), mid);
+  const __m128i t = _mm_add_epi32(o7, c17);
+  const __m128i sum = _mm_add_epi32(_mm_add_epi32(t, _mm_slli_epi32(t, 5)), mid);  // 231 (up + dn) + 562 mid
+  const __m128i low = _mm_add_epi32(_mm_slli_epi32(_mm_and_si128(sum, _mm_set1_epi32(0x7FFF)), 8),
+                                    _mm_add_epi32(_mm_set1_epi32(1 << 22), sum));
+  const __m128i fraction = _mm_srai_epi32(_mm_add_epi32(low, _mm_srai_epi32(sum, 8)), 23);
+  return _mm_add_epi32(_mm_srai_epi32(sum, 15), fraction);
+}
+inline int gaussVRow(const int32_t* up, const int32_t* mid, const int32_t* dn, int w, int16_t* out) {
+  int x = 0;
+  for (; x + 8 <= w; x += 8) {
+    const __m128i a = gaussV4(_mm_loadu_si128(reinterpret_cast<const __m128i*>(up + x)),
+                              _mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + x)),
+                              _mm_loadu_si128(reinterpret_cast<const __m128i*>(dn + x)));
+    const __m128i b = gaussV4(_mm_loadu_si128(reinterpret_cast<const __m128i*>(up + x + 4)),
+                              _mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + x + 4)),
+                              _mm_loadu_si128(reinterpret_cast<const __m128i*>(dn + x + 4)));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(out + x), _mm_packs_epi32(a, b));
+  }
+  return x;
+}
+
 // Unsigned 16-bit a > b (SSE2 compares signed): flip the sign bits.
 inline __m128i gtU16(__m128i a, __m128i b) {
   const __m128i bias = _mm_set1_epi16(static_cast<int16_t>(0x8000));

@@ -15,6 +15,9 @@
 #include "ravven_tag/fixed_point.h"
 #include "ravven_tag/parallel.h"
 #include "ravven_tag/preprocess.h"
+#if HWY_ARCH_X86_64
+#include "src/kernels_sse2.h"
+#endif
 
 HWY_BEFORE_NAMESPACE();
 namespace ravven_tag {
@@ -67,7 +70,13 @@ void gaussHRowImpl(const uint8_t* __restrict g, int w, int32_t* __restrict dst) 
 
 void gaussVRowImpl(const int32_t* __restrict up, const int32_t* __restrict mid, const int32_t* __restrict dn, int w,
                int16_t* __restrict out) {
-  for (int x = 0; x < w; ++x) {
+  int x0 = 0;
+#if HWY_TARGET == HWY_SCALAR && HWY_ARCH_X86_64
+  // Highway's x86 baseline is one lane wide, and GCC narrows the loop's 32-bit results to 16 bits
+  // with nine unpacks a vector: the SSE2 kernel (kernels_sse2.h) does the groups of 8.
+  x0 = sse2::gaussVRow(up, mid, dn, w, out);
+#endif
+  for (int x = x0; x < w; ++x) {
     const int32_t s = kGaussOuter4 * (up[x] + dn[x]) + kGaussCenter4 * mid[x];
     out[x] = static_cast<int16_t>((s >> 15) + ((((s & 0x7FFF) << 8) + (1 << 22) + s + (s >> 8)) >> 23));
   }
