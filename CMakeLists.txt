@@ -100,6 +100,9 @@ target_include_directories(ravven_tag_tools PUBLIC ${PROJECT_SOURCE_DIR}/include
                            ${PROJECT_SOURCE_DIR}/src/tools ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(ravven_tag_tools PUBLIC ravven_tag_core ravven_tag_backend ravven_tag_sim ${OpenCV_LIBS})
 set_target_properties(ravven_tag_tools PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# bench's default photos: the repository's test/data (the GPL-2 ViSP photo only from --visp)
+set_source_files_properties(${PROJECT_SOURCE_DIR}/src/tools/common/bench.cpp PROPERTIES
+                            COMPILE_DEFINITIONS RAVVEN_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/test/data")
 
 file(GLOB RAVVEN_TOOL_MAINS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/tools/*_main.cpp)
 foreach(main ${RAVVEN_TOOL_MAINS})

@@ -48,7 +48,14 @@ constexpr int kCallgrindFrames = 5;
 constexpr int kDefaultClutterFramesPerBin = 2, kQuickClutterFramesPerBin = 1;
 constexpr int kDefaultFamilyFramesPerBin = 1, kQuickFamilyFramesPerBin = 1;
 constexpr int kDefaultSmallSteepFramesPerBin = 4, kQuickSmallSteepFramesPerBin = 1;
-constexpr const char* kDefaultPeerDir = "../shared/peer-data";
+// The photos of the repository (test/data/*/*.jpg|png: AprilTag 3's regression photos). The ViSP
+// photo is GPL-2 and not in the repository: it is added only from --visp DIR or RAVVEN_VISP_DIR.
+#ifdef RAVVEN_TEST_DATA_DIR
+constexpr const char* kDefaultPeerDir = RAVVEN_TEST_DATA_DIR;
+#else
+constexpr const char* kDefaultPeerDir = "test/data";
+#endif
+constexpr const char* kVispEnv = "RAVVEN_VISP_DIR";
 // The test's population (test_synthetic_set): 0.3 .. 4 m, tilt below 60 degrees.
 constexpr double kCoreMaxDistanceM = 4.0;
 constexpr double kCoreMaxTiltDeg = 60.0;
@@ -431,6 +438,56 @@ bool inCore(const TagOutcome& o) {
   return o.distance_m < kCoreMaxDistanceM && o.tilt_deg < kCoreMaxTiltDeg;
 }
 
+// The further sets (clutter classes, families, small and steep tags), one row each: recall,
+// false positives and mean frame time of every detector on that set's frames.
+void printPerSet(const BenchResult& r, std::ostream& out) {
+  struct SetRow {
+    std::string name;
+    std::function<bool(const sim::DatasetFrame&)> in;
+  };
+  std::vector<SetRow> sets;
+  auto mainSet = [](const sim::DatasetFrame& f) {
+    return f.clutter == sim::Clutter::kNone && f.family == "tag36h11" && f.name.rfind("tags_", 0) == 0;
+  };
+  sets.push_back({"main set (tag36h11, no clutter)", mainSet});
+  for (int c = 1; c <= sim::kNumClutters; ++c) {
+    const sim::Clutter k = static_cast<sim::Clutter>(c);
+    sets.push_back({std::string("clutter ") + sim::clutterName(k), [k](const sim::DatasetFrame& f) { return f.clutter == k; }});
+  }
+  for (const std::string& fam : TagFamily::knownNames()) {
+    if (fam == "tag36h11") continue;
+    sets.push_back({"family " + fam, [fam](const sim::DatasetFrame& f) { return !f.distractor && f.family == fam; }});
+  }
+  sets.push_back({"small tags (6-8 m, 12-16 px)", [](const sim::DatasetFrame& f) { return f.name.rfind("small_", 0) == 0; }});
+  sets.push_back({"steep tags (75-85 deg)", [](const sim::DatasetFrame& f) { return f.name.rfind("steep_", 0) == 0; }});
+  bool header = false;
+  for (const SetRow& set : sets) {
+    std::vector<char> in(r.frames.size());
+    int frames = 0;
+    for (std::size_t i = 0; i < r.frames.size(); ++i) frames += (in[i] = set.in(r.frames[i])) ? 1 : 0;
+    if (frames == 0 || (set.name.rfind("main", 0) == 0 && frames == r.tag_frames)) continue;
+    if (!header) {
+      out << "\nper set: recall (found/counted), false positives, mean ms per frame\n  " << std::left
+          << std::setw(34) << "set" << std::right;
+      for (const DetectorRun& run : r.runs) out << std::setw(30) << displayName(run.name);
+      out << "\n";
+      header = true;
+    }
+    out << "  " << std::left << std::setw(34) << (set.name + " (" + std::to_string(frames) + ")") << std::right;
+    for (const DetectorRun& run : r.runs) {
+      const Summary sm = summarize(run, [&](const TagOutcome& o) { return in[static_cast<std::size_t>(o.frame)] != 0; });
+      int fps = 0;
+      for (const FalsePositive& fp : run.false_positives) fps += in[static_cast<std::size_t>(fp.frame)] ? 1 : 0;
+      double ms = 0;
+      for (std::size_t i = 0; i < run.frame_ms.size() && i < in.size(); ++i) ms += in[i] ? run.frame_ms[i] : 0;
+      out << std::setw(30)
+          << (std::to_string(sm.found) + "/" + std::to_string(sm.counted) + " " + std::to_string(fps) + " fp " +
+              fmt("%.2f", ms / frames) + " ms");
+    }
+    out << "\n";
+  }
+}
+
 void printSynthetic(const BenchConfig& cfg, const BenchResult& r, double wall_s,
                     std::ostream& out) {
   out << "== synthetic set: seed " << cfg.dataset.seed << ", " << cfg.dataset.frames_per_bin
@@ -514,53 +571,7 @@ void printSynthetic(const BenchConfig& cfg, const BenchResult& r, double wall_s,
       static_cast<int>(sim::angleBinEdges().size()) - 1,
       [](const TagOutcome& o) { return o.angle_bin; }, sim::angleBinLabel);
 
-  // The further sets (clutter classes, families, small and steep tags), one row each: recall,
-  // false positives and mean frame time of every detector on that set's frames.
-  struct SetRow {
-    std::string name;
-    std::function<bool(const sim::DatasetFrame&)> in;
-  };
-  std::vector<SetRow> sets;
-  auto mainSet = [](const sim::DatasetFrame& f) {
-    return f.clutter == sim::Clutter::kNone && f.family == "tag36h11" && f.name.rfind("tags_", 0) == 0;
-  };
-  sets.push_back({"main set (tag36h11, no clutter)", mainSet});
-  for (int c = 1; c <= sim::kNumClutters; ++c) {
-    const sim::Clutter k = static_cast<sim::Clutter>(c);
-    sets.push_back({std::string("clutter ") + sim::clutterName(k), [k](const sim::DatasetFrame& f) { return f.clutter == k; }});
-  }
-  for (const std::string& fam : TagFamily::knownNames()) {
-    if (fam == "tag36h11") continue;
-    sets.push_back({"family " + fam, [fam](const sim::DatasetFrame& f) { return !f.distractor && f.family == fam; }});
-  }
-  sets.push_back({"small tags (6-8 m, 12-16 px)", [](const sim::DatasetFrame& f) { return f.name.rfind("small_", 0) == 0; }});
-  sets.push_back({"steep tags (75-85 deg)", [](const sim::DatasetFrame& f) { return f.name.rfind("steep_", 0) == 0; }});
-  bool header = false;
-  for (const SetRow& set : sets) {
-    std::vector<char> in(r.frames.size());
-    int frames = 0;
-    for (std::size_t i = 0; i < r.frames.size(); ++i) frames += (in[i] = set.in(r.frames[i])) ? 1 : 0;
-    if (frames == 0 || (set.name.rfind("main", 0) == 0 && frames == r.tag_frames)) continue;
-    if (!header) {
-      out << "\nper set: recall (found/counted), false positives, mean ms per frame\n  " << std::left
-          << std::setw(34) << "set" << std::right;
-      for (const DetectorRun& run : r.runs) out << std::setw(30) << displayName(run.name);
-      out << "\n";
-      header = true;
-    }
-    out << "  " << std::left << std::setw(34) << (set.name + " (" + std::to_string(frames) + ")") << std::right;
-    for (const DetectorRun& run : r.runs) {
-      const Summary sm = summarize(run, [&](const TagOutcome& o) { return in[static_cast<std::size_t>(o.frame)] != 0; });
-      int fps = 0;
-      for (const FalsePositive& fp : run.false_positives) fps += in[static_cast<std::size_t>(fp.frame)] ? 1 : 0;
-      double ms = 0;
-      for (std::size_t i = 0; i < run.frame_ms.size() && i < in.size(); ++i) ms += in[i] ? run.frame_ms[i] : 0;
-      out << std::setw(30)
-          << (std::to_string(sm.found) + "/" + std::to_string(sm.counted) + " " + std::to_string(fps) + " fp " +
-              fmt("%.2f", ms / frames) + " ms");
-    }
-    out << "\n";
-  }
+  printPerSet(r, out);
 
   out << "\noverall (corners within " << kMatchTolerancePx
       << " px; pose from the detector's corners with "
@@ -734,23 +745,34 @@ bool createPhotoDetectors(const DetectorOptions& ravven_options, std::unique_ptr
   return st.ok();
 }
 
-bool runPeer(const std::string& dir, const DetectorOptions& ravven_options, std::vector<PeerImage>* images,
-             std::ostream& out, std::ostream& err) {
+// The .jpg and .png files directly in `folder`, appended to `paths`.
+void addPhotosOf(const fs::path& folder, std::vector<std::string>* paths) {
+  std::error_code ec;
+  for (const auto& f : fs::directory_iterator(folder, ec)) {
+    std::string ext = f.path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+    if (f.is_regular_file() && (ext == ".jpg" || ext == ".png")) paths->push_back(f.path().string());
+  }
+}
+
+// The photos DIR/*/*.jpg|png, and VISP_DIR/*.jpg|png when `visp_dir` is not empty.
+bool runPeer(const std::string& dir, const std::string& visp_dir, const DetectorOptions& ravven_options,
+             std::vector<PeerImage>* images, std::ostream& out, std::ostream& err) {
   std::vector<std::string> paths;
   std::error_code ec;
-  for (const auto& sub : fs::directory_iterator(dir, ec)) {
-    if (!sub.is_directory()) continue;
-    for (const auto& f : fs::directory_iterator(sub.path(), ec)) {
-      std::string ext = f.path().extension().string();
-      std::transform(ext.begin(), ext.end(), ext.begin(),
-                     [](unsigned char c) { return std::tolower(c); });
-      if (f.is_regular_file() && (ext == ".jpg" || ext == ".png"))
-        paths.push_back(f.path().string());
-    }
-  }
+  for (const auto& sub : fs::directory_iterator(dir, ec))
+    if (sub.is_directory()) addPhotosOf(sub.path(), &paths);
   std::sort(paths.begin(), paths.end());
-  out << "\n== peer photos in " << dir << ": " << paths.size()
-      << " images (gray; ravven without intrinsics)\n";
+  std::vector<std::string> visp_paths;
+  if (!visp_dir.empty()) addPhotosOf(visp_dir, &visp_paths);
+  std::sort(visp_paths.begin(), visp_paths.end());
+  paths.insert(paths.end(), visp_paths.begin(), visp_paths.end());
+  out << "\n== peer photos in " << dir << (visp_dir.empty() ? "" : " and " + visp_dir) << ": "
+      << paths.size() << " images (gray; ravven without intrinsics)\n";
+  if (visp_dir.empty()) {
+    out << "  the ViSP photo (GPL-2, not in the repository): skipped; --visp DIR or " << kVispEnv
+        << "=DIR (the folder of its AprilTag.png) adds it\n";
+  }
   if (paths.empty()) return true;
 
   std::unique_ptr<Detector> ravven;
@@ -1433,6 +1455,7 @@ struct Args {
   uint64_t seed = 1;
   std::string peer_dir;
   bool peer_given = false;
+  std::string visp_dir;  // --visp, else RAVVEN_VISP_DIR, else none
   bool no_peer = false;
   std::string out_dir;
   bool callgrind = false;
@@ -1445,6 +1468,7 @@ struct Args {
 void printUsage(std::ostream& os) {
   os << "usage: bench [--frames-per-bin N] [--distractors-per-kind N] [--seed S] [--peer DIR | "
         "--no-peer]\n"
+        "             [--visp DIR]\n"
         "             [--out DIR] [--callgrind] [--quick] [--symmetric-kirsch]\n"
         "Runs the fused ravven Detector and AprilTag 3 (decimate 1 and 2, one thread, refine_edges "
         "on) on\n"
@@ -1468,7 +1492,10 @@ void printUsage(std::ostream& os) {
         "  --seed S                 seed of the synthetic set (default 1)\n"
         "  --peer DIR               photos DIR/*/*.jpg|png (default "
      << kDefaultPeerDir
-     << " when present)\n"
+     << ", the repository's photos)\n"
+        "  --visp DIR               also the photos DIR/*.jpg|png (the ViSP photo, GPL-2, which the\n"
+        "                           repository does not hold; default: $"
+     << kVispEnv << ", else none)\n"
         "  --no-peer                skip the photos\n"
         "  --out DIR                write DIR/bench.png (figure) and DIR/bench.json (every "
         "number)\n"
@@ -1539,6 +1566,8 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* why) {
     } else if (arg == "--peer") {
       if (!value(&a->peer_dir)) return false;
       a->peer_given = true;
+    } else if (arg == "--visp") {
+      if (!value(&a->visp_dir)) return false;
     } else if (arg == "--no-peer") {
       a->no_peer = true;
     } else if (arg == "--out") {
@@ -1558,6 +1587,10 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* why) {
   }
   if (a->peer_given && a->no_peer) {
     *why = "--peer and --no-peer exclude each other";
+    return false;
+  }
+  if (!a->visp_dir.empty() && a->no_peer) {
+    *why = "--visp and --no-peer exclude each other";
     return false;
   }
   return true;
@@ -1581,6 +1614,14 @@ int runBenchTool(int argc, char** argv, std::ostream& out, std::ostream& err) {
     std::error_code ec;
     if (a.peer_given && !fs::is_directory(a.peer_dir, ec)) {
       err << kTool << ": --peer " << a.peer_dir << ": not a folder\n";
+      return 2;
+    }
+    const char* visp_env = std::getenv(kVispEnv);
+    const bool visp_from_env = a.visp_dir.empty() && visp_env != nullptr && *visp_env != 0;
+    if (visp_from_env) a.visp_dir = visp_env;
+    if (!a.visp_dir.empty() && !fs::is_directory(a.visp_dir, ec)) {
+      err << kTool << ": " << (visp_from_env ? std::string(kVispEnv) + "=" : std::string("--visp "))
+          << a.visp_dir << ": not a folder\n";
       return 2;
     }
     if (!a.out_dir.empty()) {
@@ -1622,7 +1663,7 @@ int runBenchTool(int argc, char** argv, std::ostream& out, std::ostream& err) {
     if (!a.no_peer) {
       const std::string dir = a.peer_given ? a.peer_dir : kDefaultPeerDir;
       if (fs::is_directory(dir, ec)) {
-        if (!runPeer(dir, cfg.ravven_options, &peer, out, err) ||
+        if (!runPeer(dir, a.visp_dir, cfg.ravven_options, &peer, out, err) ||
             !runPhotoVariants(dir, cfg.ravven_options, &peer, out, err))
           return 1;
       } else {

@@ -3,8 +3,9 @@
 //  * the seeded synthetic set of sim/dataset.h with exact ground truth: per-stage time table
 //    (as thesis Table 5.22), mean and p99 frame time, recall per distance and viewing-angle bin,
 //    false positives, corner RMS, pose error, and the ratios ravven / AprilTag 3;
-//  * the peer photos (../shared/peer-data/*/*.jpg|png): detections of each detector, and for
-//    apriltag-test/ the corner error against AprilTag 3's own expected files;
+//  * the peer photos (the repository's test/data/*/*.jpg|png, and the GPL-2 ViSP photo, which
+//    the repository does not hold, only from --visp DIR or RAVVEN_VISP_DIR): detections of each
+//    detector, and for apriltag-test/ the corner error against AprilTag 3's own expected files;
 //  * with --callgrind, instructions per frame of Detector::detect and apriltag_detector_detect
 //    (valgrind --tool=callgrind --toggle-collect=..., the tool re-executing itself per detector
 //    on 5 fixed frames);
@@ -12,7 +13,7 @@
 //    OpenCV) and DIR/bench.json (every number).
 //
 //   bench [--frames-per-bin N] [--distractors-per-kind N] [--seed S] [--peer DIR | --no-peer]
-//         [--out DIR] [--callgrind] [--quick]
+//         [--visp DIR] [--out DIR] [--callgrind] [--quick]
 //
 // Matching rule: a counted ground-truth tag (sim/dataset.h: not occluded, fully visible, not on
 // a distractor frame) is found when a detection of the same family and id has all 4 corners
