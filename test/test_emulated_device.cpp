@@ -19,6 +19,7 @@
 #include "ravven_tag/fpga/fpga_decoder.h"
 #include "ravven_tag/fpga/frame_source.h"
 #include "ravven_tag/sim/scene.h"
+#include "support/temp_dir.h"
 
 namespace ravven_tag {
 namespace fpga {
@@ -26,26 +27,10 @@ namespace {
 
 using Lists = std::array<SegmentList, kNumDirections>;
 
-class TempDir {
+// A temporary directory of its own, removed at the end of the test.
+class TempDir : public testing_support::TempDir {
  public:
-  TempDir() {
-    const char* t = std::getenv("TMPDIR");
-    std::string tmpl = std::string(t != nullptr ? t : "/tmp") + "/ravven_emu_XXXXXX";
-    std::vector<char> buf(tmpl.begin(), tmpl.end());
-    buf.push_back('\0');
-    path_ = ::mkdtemp(buf.data()) != nullptr ? std::string(buf.data()) : std::string();
-  }
-  ~TempDir() {
-    if (!path_.empty()) {
-      const std::string cmd = "rm -rf '" + path_ + "'";
-      const int ignored = std::system(cmd.c_str());
-      (void)ignored;
-    }
-  }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
+  TempDir() : testing_support::TempDir("ravven_emu_") {}
 };
 
 constexpr int kWidth = 320;
