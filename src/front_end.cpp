@@ -11,13 +11,6 @@ namespace ravven_tag {
 namespace {
 
 template <typename T, std::size_t N>
-std::array<ImageView<const T>, N> constViews(std::array<Image<T>, N>& images) {
-  std::array<ImageView<const T>, N> v;
-  for (std::size_t i = 0; i < N; ++i) v[i] = images[i].cview();
-  return v;
-}
-
-template <typename T, std::size_t N>
 std::array<ImageView<T>, N> views(std::array<Image<T>, N>& images) {
   std::array<ImageView<T>, N> v;
   for (std::size_t i = 0; i < N; ++i) v[i] = images[i].view();
@@ -33,6 +26,37 @@ Status checkFrontEndOptions(const FrontEndOptions& options) {
   Status st = checkBinarizeOptions(options.binarize);
   if (!st.ok()) return st;
   return checkSegmenterOptions(options.segmenter);
+}
+
+Status KirschBinarizeStages::runKirsch(ImageView<const uint8_t> gray, const KirschOptions& options, int threads,
+                                       const std::array<ImageView<uint16_t>, kNumDirections>* planes) {
+  have_sums_ = false;
+  kept_ = planes != nullptr;
+  Status st;
+  if (kept_) {
+    for (int d = 0; d < kNumDirections; ++d) planes_[d] = ImageView<const uint16_t>((*planes)[d]);
+    st = computeKirsch(gray, *planes, threads, options, &sums_);
+  } else {
+    st = kirschSums(gray, threads, options, &sums_);
+  }
+  have_sums_ = st.ok();
+  return st;
+}
+
+Status KirschBinarizeStages::runBinarize(ImageView<const uint8_t> gray, const KirschOptions& kirsch_options,
+                                         ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
+                                         const BinarizeOptions& options,
+                                         const std::array<ImageView<uint8_t>, kNumDirections>& bw, int threads) {
+  if (!have_sums_) {
+    return Status::Error(StatusCode::kInvalidArgument, "binarize: no Kirsch stage ran on this frame");
+  }
+  have_sums_ = false;
+  statistics_ = statisticsFromSums(sums_, gray.width, gray.height, gray);
+  thresholds_from_ = options.statistics_mode == StatisticsMode::kCurrentFrame ? statistics_ : previous_;
+  previous_ = statistics_;
+  return kept_ ? binarize(planes_, magnitude_q13, theta_q13, thresholds_from_, options, bw, threads)
+               : kirschBinarize(gray, kirsch_options, magnitude_q13, theta_q13, thresholds_from_, options, bw,
+                                threads);
 }
 
 Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontEndFrame* f) {
@@ -70,19 +94,15 @@ Status FrontEnd::process(ImageView<const uint8_t> in, PixelFormat format, FrontE
 
   // The Kirsch planes, or (not kept) only their sums for the statistics: binarize then computes
   // the rows again as it goes, which costs less than the planes' memory traffic.
-  KirschSums sums;
-  st = keep_kirsch ? computeKirsch(f->gray.cview(), views(f->kirsch), threads, options_.kirsch, &sums)
-                   : kirschSums(f->gray.cview(), threads, options_.kirsch, &sums);
+  const std::array<ImageView<uint16_t>, kNumDirections> kirsch = views(f->kirsch);
+  st = kirsch_binarize_.runKirsch(f->gray.cview(), options_.kirsch, threads, keep_kirsch ? &kirsch : nullptr);
   if (!st.ok()) return st;
   clock.stamp(kStageKirsch);
 
-  f->statistics = statisticsFromSums(sums, w, h, f->gray.cview());
-  f->thresholds_from = options_.binarize.statistics_mode == StatisticsMode::kCurrentFrame ? f->statistics : previous_;
-  previous_ = f->statistics;
-  st = keep_kirsch ? binarize(constViews(f->kirsch), f->magnitude_q13.cview(), f->theta_q13.cview(),
-                             f->thresholds_from, options_.binarize, views(f->binary), threads)
-                   : kirschBinarize(f->gray.cview(), options_.kirsch, f->magnitude_q13.cview(), f->theta_q13.cview(),
-                                    f->thresholds_from, options_.binarize, views(f->binary), threads);
+  st = kirsch_binarize_.runBinarize(f->gray.cview(), options_.kirsch, f->magnitude_q13.cview(), f->theta_q13.cview(),
+                                    options_.binarize, views(f->binary), threads);
+  f->statistics = kirsch_binarize_.statistics();
+  f->thresholds_from = kirsch_binarize_.thresholdsFrom();
   if (!st.ok()) return st;
   clock.stamp(kStageBinarize);
 

@@ -55,6 +55,38 @@ struct FrontEndFrame {
   double totalMs() const { return ravven_tag::totalMs(timings); }
 };
 
+// Stages 3 `kirsch` and 4 `binarize` in their one order of work, for FrontEnd::process and the
+// chain's KirschBinarize nodelet alike: runKirsch() takes the Kirsch planes into `planes` (kept),
+// or, with no planes, only their sums (binarize then computes each row again as it needs it: the
+// same bits without writing and reading back the planes); runBinarize() takes this frame's
+// statistics from those sums, thresholds with this frame's or the previous frame's statistics
+// (BinarizeOptions::statistics_mode; this frame's become the "previous" of the next whichever
+// mode thresholds this one), then binarizes, gated by the gradient's magnitude and theta. Holds
+// the previous frame's statistics, the one state that crosses frames. Call runKirsch, then
+// runBinarize on the same gray image with the same Kirsch options.
+class KirschBinarizeStages {
+ public:
+  Status runKirsch(ImageView<const uint8_t> gray, const KirschOptions& options, int threads,
+                   const std::array<ImageView<uint16_t>, kNumDirections>* planes);
+  Status runBinarize(ImageView<const uint8_t> gray, const KirschOptions& kirsch_options,
+                     ImageView<const int16_t> magnitude_q13, ImageView<const int16_t> theta_q13,
+                     const BinarizeOptions& options, const std::array<ImageView<uint8_t>, kNumDirections>& bw,
+                     int threads);
+  // The last runBinarize's: this frame's statistics and those it thresholded with.
+  const FrameStatistics& statistics() const { return statistics_; }
+  const FrameStatistics& thresholdsFrom() const { return thresholds_from_; }
+  // Forgets the previous frame's statistics (as a hardware reset).
+  void reset() { previous_ = FrameStatistics(); }
+
+ private:
+  FrameStatistics previous_;
+  FrameStatistics statistics_, thresholds_from_;
+  KirschSums sums_;
+  bool have_sums_ = false;
+  bool kept_ = false;
+  std::array<ImageView<const uint16_t>, kNumDirections> planes_;
+};
+
 // Runs stages 1-5. Holds the one piece of state that crosses frames (the previous frame's
 // statistics, for StatisticsMode::kPreviousFrame) and the segmenter's scratch memory; no globals,
 // one instance per thread or camera.
@@ -65,14 +97,14 @@ class FrontEnd {
   const FrontEndOptions& options() const { return options_; }
   void setOptions(const FrontEndOptions& options) { options_ = options; }
   // Forgets the previous frame's statistics (as a hardware reset).
-  void reset() { previous_ = FrameStatistics(); }
+  void reset() { kirsch_binarize_.reset(); }
 
   // `in` as for toGray(). On error `frame` is left in an unspecified but valid state.
   Status process(ImageView<const uint8_t> in, PixelFormat format, FrontEndFrame* frame);
 
  private:
   FrontEndOptions options_;
-  FrameStatistics previous_;
+  KirschBinarizeStages kirsch_binarize_;  // and with it the previous frame's statistics
   // One per direction, so that directions can be segmented on different threads.
   std::array<Segmenter, kNumDirections> segmenters_;
 };
