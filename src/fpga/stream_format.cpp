@@ -67,76 +67,123 @@ uint32_t saturatingAdd(uint32_t a, uint32_t b) {
 }
 
 // The one parser behind every decode entry point. WordAt(i) returns sub-stream word i < n; a
-// template so that the pixel-word variant reads bits 23..8 in place without a copy.
+// template so that the pixel-word variant reads bits 23..8 in place without a copy. One member
+// per part of the grammar (docs/stream_format.md section 3), in stream order; each advances `i`
+// and the CRC over the words it takes.
 template <typename WordAt>
-Status parseStream(const WordAt& word_at, std::size_t n, int width, int height,
-                   std::array<SegmentList, kNumDirections>* lists, DecodeReport* report) {
-  for (SegmentList& l : *lists) l.clear();
-  if (width < 1 || height < 1 || width > kMaxImageWidth || height > kMaxImageHeight) {
-    return Status::Error(StatusCode::kInvalidArgument,
-                         "decodeSegmentStream: frame size " + std::to_string(width) + "x" +
-                             std::to_string(height) + " outside 1..2048");
-  }
+class StreamParser {
+ public:
+  StreamParser(const WordAt& word_at, std::size_t n, int width, int height,
+               std::array<SegmentList, kNumDirections>* lists)
+      : word_at_(word_at), n_(n), width_(width), height_(height), lists_(lists) {}
 
-  uint16_t crc = kCrcInit;
-  std::size_t i = 0;
-  int current_dir = 0;
-  // ---- Format word: present only in the extended form, and then first.
-  SegmentRecordFormat format = SegmentRecordFormat::kBasic;
-  if (n > 0 && streamWordField(word_at(0)) == StreamField::kControl &&
-      streamWordSub(word_at(0)) == kFormatSub) {
-    const uint16_t w = word_at(0);
-    if (streamWordPayload(w) != kFormatWithFeatures) {
-      return corrupt(0, "unknown record format " + describeWord(w));
+  Status run(DecodeReport* report) {
+    for (SegmentList& l : *lists_) l.clear();
+    if (width_ < 1 || height_ < 1 || width_ > kMaxImageWidth || height_ > kMaxImageHeight) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           "decodeSegmentStream: frame size " + std::to_string(width_) + "x" +
+                               std::to_string(height_) + " outside 1..2048");
     }
-    format = SegmentRecordFormat::kWithFeatures;
-    crc = crc16CcittFalseUpdate(crc, w);
-    i = 1;
-  }
-  std::array<uint32_t, kNumDirections> records{};
-  // The first semantic error (coordinate outside the frame), reported only once structure and CRC
-  // are known good: with a bad CRC the coordinate is just a symptom of the corruption.
-  bool have_coord_error = false;
-  std::string coord_error;
-
-  // ---- Segment records, until the first f = 5 word.
-  while (true) {
-    if (i >= n) {
-      return corrupt(i, "stream ended where a segment record or the end record was expected "
-                        "(missing end record)");
-    }
-    const uint16_t first = word_at(i);
-    const StreamField f = streamWordField(first);
-    if (f == StreamField::kCount) break;
-    if (f != StreamField::kX0) {
-      std::string what = "expected f=0 (x0, start of a segment record) or f=5 (count, start of "
-                         "the end record), got " + describeWord(first);
-      if (f == StreamField::kControl) {
-        what += " (missing end record)";
-      } else if (f == StreamField::kOverflow) {
-        what += " (the end record starts with f=5)";
-      } else {
-        what += " (wrong field order)";
+    Status st = formatWord();
+    if (!st.ok()) return st;
+    st = records();
+    if (!st.ok()) return st;
+    st = endRecord();
+    if (!st.ok()) return st;
+    st = checkWords();
+    if (!st.ok()) return st;
+    st = semantics();
+    if (!st.ok()) return st;
+    const std::size_t list_words = i_;
+    for (; i_ < n_; ++i_) {
+      const uint16_t w = word_at_(i_);
+      if (w != kIdleWord) {
+        return corrupt(i_, "word after the check words is not idle (0xFFFF): " + describeWord(w));
       }
-      return corrupt(i, what);
     }
-    const int d = streamWordSub(first);
-    if (d < current_dir) {
-      return corrupt(i, std::string("segment record of direction ") + dirName(d) +
-                            " after direction " + dirName(current_dir) +
-                            " (directions out of order)");
+    for (int d = 0; d < kNumDirections; ++d) {
+      (*lists_)[d].segment_overflow = numbers_[d][1];
+      (*lists_)[d].dropped_pixels = numbers_[d][2];
     }
-    if (records[d] >= static_cast<uint32_t>(kMaxStreamSegmentsPerDirection)) {
-      return corrupt(i, std::string("more than 2048 segment records of direction ") + dirName(d));
+    if (report != nullptr) {
+      report->list_words = list_words;
+      report->idle_words = n_ - list_words;
+      report->format = format_;
     }
-    current_dir = d;
+    return Status::Ok();
+  }
+
+ private:
+  // Format word: present only in the extended form, and then first.
+  Status formatWord() {
+    if (n_ > 0 && streamWordField(word_at_(0)) == StreamField::kControl &&
+        streamWordSub(word_at_(0)) == kFormatSub) {
+      const uint16_t w = word_at_(0);
+      if (streamWordPayload(w) != kFormatWithFeatures) {
+        return corrupt(0, "unknown record format " + describeWord(w));
+      }
+      format_ = SegmentRecordFormat::kWithFeatures;
+      crc_ = crc16CcittFalseUpdate(crc_, w);
+      i_ = 1;
+    }
+    return Status::Ok();
+  }
+
+  // Segment records, until the first f = 5 word.
+  Status records() {
+    while (true) {
+      if (i_ >= n_) {
+        return corrupt(i_, "stream ended where a segment record or the end record was expected "
+                           "(missing end record)");
+      }
+      const uint16_t first = word_at_(i_);
+      const StreamField f = streamWordField(first);
+      if (f == StreamField::kCount) return Status::Ok();
+      if (f != StreamField::kX0) {
+        std::string what = "expected f=0 (x0, start of a segment record) or f=5 (count, start of "
+                           "the end record), got " + describeWord(first);
+        if (f == StreamField::kControl) {
+          what += " (missing end record)";
+        } else if (f == StreamField::kOverflow) {
+          what += " (the end record starts with f=5)";
+        } else {
+          what += " (wrong field order)";
+        }
+        return corrupt(i_, what);
+      }
+      const int d = streamWordSub(first);
+      if (d < current_dir_) {
+        return corrupt(i_, std::string("segment record of direction ") + dirName(d) +
+                               " after direction " + dirName(current_dir_) +
+                               " (directions out of order)");
+      }
+      if (records_[d] >= static_cast<uint32_t>(kMaxStreamSegmentsPerDirection)) {
+        return corrupt(i_, std::string("more than 2048 segment records of direction ") + dirName(d));
+      }
+      current_dir_ = d;
+      LineSegment s;
+      Status st = segmentRecord(d, &s);
+      if (!st.ok()) return st;
+      BlobFeatures features;
+      if (format_ == SegmentRecordFormat::kWithFeatures) {
+        st = featureWords(d, &features);
+        if (!st.ok()) return st;
+      }
+      (*lists_)[d].segments.push_back(s);
+      if (format_ == SegmentRecordFormat::kWithFeatures) (*lists_)[d].features.push_back(features);
+      ++records_[d];
+    }
+  }
+
+  // The five words of a segment record of direction d (f = 0..4).
+  Status segmentRecord(int d, LineSegment* s) {
     uint16_t payload[kSegmentRecordWords];
     for (int k = 0; k < kSegmentRecordWords; ++k) {
-      const std::size_t at = i + static_cast<std::size_t>(k);
-      if (at >= n) {
+      const std::size_t at = i_ + static_cast<std::size_t>(k);
+      if (at >= n_) {
         return corrupt(at, "stream ended inside a segment record (missing end record)");
       }
-      const uint16_t w = word_at(at);
+      const uint16_t w = word_at_(at);
       if (static_cast<int>(streamWordField(w)) != k) {
         return corrupt(at, std::string("expected f=") + std::to_string(k) + " (" + fieldName(k) +
                                ") of a segment record, got " + describeWord(w) +
@@ -148,153 +195,163 @@ Status parseStream(const WordAt& word_at, std::size_t n, int width, int height,
                                dirName(d) + ", got " + describeWord(w));
       }
       payload[k] = streamWordPayload(w);
-      crc = crc16CcittFalseUpdate(crc, w);
+      crc_ = crc16CcittFalseUpdate(crc_, w);
     }
-    if (!have_coord_error) {
+    if (!have_coord_error_) {
       for (int k = 0; k < 4; ++k) {
-        const int limit = (k % 2 == 0) ? width : height;
+        const int limit = (k % 2 == 0) ? width_ : height_;
         if (payload[k] >= limit) {
-          have_coord_error = true;
-          coord_error = "segment record at word " + std::to_string(i) + " (direction " +
-                        dirName(d) + "): " + fieldName(k) + " = " + std::to_string(payload[k]) +
-                        " outside the frame " + std::to_string(width) + "x" +
-                        std::to_string(height);
+          have_coord_error_ = true;
+          coord_error_ = "segment record at word " + std::to_string(i_) + " (direction " +
+                         dirName(d) + "): " + fieldName(k) + " = " + std::to_string(payload[k]) +
+                         " outside the frame " + std::to_string(width_) + "x" +
+                         std::to_string(height_);
           break;
         }
       }
     }
-    i += kSegmentRecordWords;
-    BlobFeatures features;
-    if (format == SegmentRecordFormat::kWithFeatures) {
-      // Eight (x, y) pairs, f = 0 / 1 as x0 / y0, then pixel_count lo, hi with f = 6.
-      uint16_t fp[kFeatureWords];
-      for (int k = 0; k < kFeatureWords; ++k) {
-        const std::size_t at = i + static_cast<std::size_t>(k);
-        const int expected_f = k < 2 * kNumFeaturePoints ? k % 2
-                                                         : static_cast<int>(StreamField::kOverflow);
-        if (at >= n) {
-          return corrupt(at, "stream ended inside the features of a segment record (missing end "
-                             "record)");
-        }
-        const uint16_t w = word_at(at);
-        if (static_cast<int>(streamWordField(w)) != expected_f || streamWordSub(w) != d) {
-          return corrupt(at, "feature word " + std::to_string(k) + " of a segment record: "
-                             "expected f=" + std::to_string(expected_f) + ", s=" +
-                                 std::to_string(d) + " (" + dirName(d) + "), got " +
-                                 describeWord(w) + " (wrong field order)");
-        }
-        fp[k] = streamWordPayload(w);
-        crc = crc16CcittFalseUpdate(crc, w);
-      }
-      for (int p = 0; p < kNumFeaturePoints; ++p) {
-        FeaturePoint& q = features.*kFeaturePointOrder[p];
-        q.x = fp[2 * p];
-        q.y = fp[2 * p + 1];
-        if (!have_coord_error && (q.x >= width || q.y >= height)) {
-          have_coord_error = true;
-          coord_error = "segment record at word " + std::to_string(i - kSegmentRecordWords) +
-                        " (direction " + dirName(d) + "): feature point " + std::to_string(p) +
-                        " (" + std::to_string(q.x) + ", " + std::to_string(q.y) +
-                        ") outside the frame " + std::to_string(width) + "x" +
-                        std::to_string(height);
-        }
-      }
-      features.pixel_count =
-          fp[2 * kNumFeaturePoints] |
-          (static_cast<uint32_t>(fp[2 * kNumFeaturePoints + 1]) << kStreamPayloadBits);
-      i += kFeatureWords;
-    }
-    LineSegment s;
-    s.x0 = payload[0];
-    s.y0 = payload[1];
-    s.x1 = payload[2];
-    s.y1 = payload[3];
-    s.theta_q13 = static_cast<int16_t>(theta11ToThetaQ13(signExtend11(payload[4])));
-    s.direction = static_cast<Direction>(d);
-    (*lists)[d].segments.push_back(s);
-    if (format == SegmentRecordFormat::kWithFeatures) (*lists)[d].features.push_back(features);
-    ++records[d];
+    i_ += kSegmentRecordWords;
+    s->x0 = payload[0];
+    s->y0 = payload[1];
+    s->x1 = payload[2];
+    s->y1 = payload[3];
+    s->theta_q13 = static_cast<int16_t>(theta11ToThetaQ13(signExtend11(payload[4])));
+    s->direction = static_cast<Direction>(d);
+    return Status::Ok();
   }
 
-  // ---- End record: per direction two count words (f=5) and four overflow words (f=6).
-  std::array<std::array<uint32_t, 3>, kNumDirections> numbers{};  // count, overflow, dropped
-  for (int d = 0; d < kNumDirections; ++d) {
-    for (int k = 0; k < kEndWordsPerDirection; ++k) {
-      const int expected_f = k < 2 ? static_cast<int>(StreamField::kCount)
-                                   : static_cast<int>(StreamField::kOverflow);
-      if (i >= n) return corrupt(i, "stream ended inside the end record");
-      const uint16_t w = word_at(i);
+  // Extended form: eight (x, y) pairs, f = 0 / 1 as x0 / y0, then pixel_count lo, hi with f = 6.
+  Status featureWords(int d, BlobFeatures* features) {
+    uint16_t fp[kFeatureWords];
+    for (int k = 0; k < kFeatureWords; ++k) {
+      const std::size_t at = i_ + static_cast<std::size_t>(k);
+      const int expected_f = k < 2 * kNumFeaturePoints ? k % 2
+                                                       : static_cast<int>(StreamField::kOverflow);
+      if (at >= n_) {
+        return corrupt(at, "stream ended inside the features of a segment record (missing end "
+                           "record)");
+      }
+      const uint16_t w = word_at_(at);
       if (static_cast<int>(streamWordField(w)) != expected_f || streamWordSub(w) != d) {
-        return corrupt(i, "end record word " + std::to_string(d * kEndWordsPerDirection + k) +
-                              ": expected f=" + std::to_string(expected_f) + " (" +
-                              fieldName(expected_f) + "), s=" + std::to_string(d) + " (" +
-                              dirName(d) + "), got " + describeWord(w));
+        return corrupt(at, "feature word " + std::to_string(k) + " of a segment record: "
+                           "expected f=" + std::to_string(expected_f) + ", s=" +
+                               std::to_string(d) + " (" + dirName(d) + "), got " +
+                               describeWord(w) + " (wrong field order)");
       }
-      // Word k: value k / 2, low half for even k.
-      const uint32_t part = streamWordPayload(w);
-      numbers[d][k / 2] |= (k % 2 == 0) ? part : (part << kStreamPayloadBits);
-      crc = crc16CcittFalseUpdate(crc, w);
-      ++i;
+      fp[k] = streamWordPayload(w);
+      crc_ = crc16CcittFalseUpdate(crc_, w);
     }
+    for (int p = 0; p < kNumFeaturePoints; ++p) {
+      FeaturePoint& q = features->*kFeaturePointOrder[p];
+      q.x = fp[2 * p];
+      q.y = fp[2 * p + 1];
+      if (!have_coord_error_ && (q.x >= width_ || q.y >= height_)) {
+        have_coord_error_ = true;
+        coord_error_ = "segment record at word " + std::to_string(i_ - kSegmentRecordWords) +
+                       " (direction " + dirName(d) + "): feature point " + std::to_string(p) +
+                       " (" + std::to_string(q.x) + ", " + std::to_string(q.y) +
+                       ") outside the frame " + std::to_string(width_) + "x" +
+                       std::to_string(height_);
+      }
+    }
+    features->pixel_count =
+        fp[2 * kNumFeaturePoints] |
+        (static_cast<uint32_t>(fp[2 * kNumFeaturePoints + 1]) << kStreamPayloadBits);
+    i_ += kFeatureWords;
+    return Status::Ok();
   }
 
-  // ---- Check words.
-  if (i >= n) return corrupt(i, "stream ended before check word 0");
-  const uint16_t c0 = word_at(i);
-  if (streamWordField(c0) != StreamField::kControl || streamWordSub(c0) != kCheckSubLo) {
-    return corrupt(i, "expected check word 0 (f=7, s=0), got " + describeWord(c0));
-  }
-  ++i;
-  if (i >= n) return corrupt(i, "stream ended before check word 1");
-  const uint16_t c1 = word_at(i);
-  if (streamWordField(c1) != StreamField::kControl || streamWordSub(c1) != kCheckSubHi ||
-      (streamWordPayload(c1) & ~kCheckHiPayloadMask) != 0) {
-    return corrupt(i, "expected check word 1 (f=7, s=1, payload bits 10..5 zero), got " +
-                          describeWord(c1));
-  }
-  ++i;
-  const uint16_t crc_rx = static_cast<uint16_t>(
-      streamWordPayload(c0) | (static_cast<uint32_t>(streamWordPayload(c1)) << kStreamPayloadBits));
-  if (crc_rx != crc) {
-    char buf[96];
-    std::snprintf(buf, sizeof(buf),
-                  "CRC mismatch: check words say 0x%04X, the %zu words give 0x%04X", crc_rx,
-                  i - kCheckWords, crc);
-    return corruptList(buf);
+  // End record: per direction two count words (f=5) and four overflow words (f=6).
+  Status endRecord() {
+    for (int d = 0; d < kNumDirections; ++d) {
+      for (int k = 0; k < kEndWordsPerDirection; ++k) {
+        const int expected_f = k < 2 ? static_cast<int>(StreamField::kCount)
+                                     : static_cast<int>(StreamField::kOverflow);
+        if (i_ >= n_) return corrupt(i_, "stream ended inside the end record");
+        const uint16_t w = word_at_(i_);
+        if (static_cast<int>(streamWordField(w)) != expected_f || streamWordSub(w) != d) {
+          return corrupt(i_, "end record word " + std::to_string(d * kEndWordsPerDirection + k) +
+                                 ": expected f=" + std::to_string(expected_f) + " (" +
+                                 fieldName(expected_f) + "), s=" + std::to_string(d) + " (" +
+                                 dirName(d) + "), got " + describeWord(w));
+        }
+        // Word k: value k / 2, low half for even k.
+        const uint32_t part = streamWordPayload(w);
+        numbers_[d][k / 2] |= (k % 2 == 0) ? part : (part << kStreamPayloadBits);
+        crc_ = crc16CcittFalseUpdate(crc_, w);
+        ++i_;
+      }
+    }
+    return Status::Ok();
   }
 
-  // ---- Semantics, now that the words are known to be those that were sent.
-  for (int d = 0; d < kNumDirections; ++d) {
-    const uint32_t count = numbers[d][0];
-    if (count > static_cast<uint32_t>(kMaxStreamSegmentsPerDirection)) {
-      return corruptList(std::string("direction ") + dirName(d) + ": count " +
-                         std::to_string(count) + " exceeds 2048");
+  // The two check words (the CRC over everything before them).
+  Status checkWords() {
+    if (i_ >= n_) return corrupt(i_, "stream ended before check word 0");
+    const uint16_t c0 = word_at_(i_);
+    if (streamWordField(c0) != StreamField::kControl || streamWordSub(c0) != kCheckSubLo) {
+      return corrupt(i_, "expected check word 0 (f=7, s=0), got " + describeWord(c0));
     }
-    if (count != records[d]) {
-      return corruptList(std::string("direction ") + dirName(d) +
-                         ": count mismatch: end record says " + std::to_string(count) +
-                         " segments, the stream carries " + std::to_string(records[d]));
+    ++i_;
+    if (i_ >= n_) return corrupt(i_, "stream ended before check word 1");
+    const uint16_t c1 = word_at_(i_);
+    if (streamWordField(c1) != StreamField::kControl || streamWordSub(c1) != kCheckSubHi ||
+        (streamWordPayload(c1) & ~kCheckHiPayloadMask) != 0) {
+      return corrupt(i_, "expected check word 1 (f=7, s=1, payload bits 10..5 zero), got " +
+                             describeWord(c1));
     }
-  }
-  if (have_coord_error) return corruptList(coord_error);
-  const std::size_t list_words = i;
-  for (; i < n; ++i) {
-    const uint16_t w = word_at(i);
-    if (w != kIdleWord) {
-      return corrupt(i, "word after the check words is not idle (0xFFFF): " + describeWord(w));
+    ++i_;
+    const uint16_t crc_rx = static_cast<uint16_t>(
+        streamWordPayload(c0) | (static_cast<uint32_t>(streamWordPayload(c1)) << kStreamPayloadBits));
+    if (crc_rx != crc_) {
+      char buf[96];
+      std::snprintf(buf, sizeof(buf),
+                    "CRC mismatch: check words say 0x%04X, the %zu words give 0x%04X", crc_rx,
+                    i_ - kCheckWords, crc_);
+      return corruptList(buf);
     }
+    return Status::Ok();
   }
 
-  for (int d = 0; d < kNumDirections; ++d) {
-    (*lists)[d].segment_overflow = numbers[d][1];
-    (*lists)[d].dropped_pixels = numbers[d][2];
+  // Semantics, now that the words are known to be those that were sent: the counts, then the
+  // first coordinate outside the frame (with a bad CRC it would only be a symptom).
+  Status semantics() {
+    for (int d = 0; d < kNumDirections; ++d) {
+      const uint32_t count = numbers_[d][0];
+      if (count > static_cast<uint32_t>(kMaxStreamSegmentsPerDirection)) {
+        return corruptList(std::string("direction ") + dirName(d) + ": count " +
+                           std::to_string(count) + " exceeds 2048");
+      }
+      if (count != records_[d]) {
+        return corruptList(std::string("direction ") + dirName(d) +
+                           ": count mismatch: end record says " + std::to_string(count) +
+                           " segments, the stream carries " + std::to_string(records_[d]));
+      }
+    }
+    if (have_coord_error_) return corruptList(coord_error_);
+    return Status::Ok();
   }
-  if (report != nullptr) {
-    report->list_words = list_words;
-    report->idle_words = n - list_words;
-    report->format = format;
-  }
-  return Status::Ok();
+
+  const WordAt& word_at_;
+  const std::size_t n_;
+  const int width_, height_;
+  std::array<SegmentList, kNumDirections>* lists_;
+  uint16_t crc_ = kCrcInit;
+  std::size_t i_ = 0;
+  int current_dir_ = 0;
+  SegmentRecordFormat format_ = SegmentRecordFormat::kBasic;
+  std::array<uint32_t, kNumDirections> records_{};
+  std::array<std::array<uint32_t, 3>, kNumDirections> numbers_{};  // count, overflow, dropped
+  // The first semantic error (coordinate outside the frame), reported only once structure and
+  // CRC are known good.
+  bool have_coord_error_ = false;
+  std::string coord_error_;
+};
+
+template <typename WordAt>
+Status parseStream(const WordAt& word_at, std::size_t n, int width, int height,
+                   std::array<SegmentList, kNumDirections>* lists, DecodeReport* report) {
+  return StreamParser<WordAt>(word_at, n, width, height, lists).run(report);
 }
 
 // On error the parser may have filled part of the lists; leave them empty instead.
