@@ -18,6 +18,9 @@ shift 5 || shift $#
 harnesses=("$@")
 if [ ${#harnesses[@]} -eq 0 ]; then
   for f in "$root"/test/fuzz/fuzz_*.cpp; do n=$(basename "$f" .cpp); harnesses+=("${n#fuzz_}"); done
+  # test/fuzz/ros/: the ROS message conversions, built where Debian's ROS message headers are
+  # (test/fuzz/CMakeLists.txt); configured without them, they are left out with a line saying so.
+  for f in "$root"/test/fuzz/ros/fuzz_*.cpp; do n=$(basename "$f" .cpp); harnesses+=("${n#fuzz_}"); done
 fi
 cxx=${FUZZ_CXX:-clang++-14}; cc=${FUZZ_CC:-clang-14}
 # A build that fails is a failed test too (JUnit), so that `make test` counts it.
@@ -35,6 +38,12 @@ if [ ! -f "$build/CMakeCache.txt" ]; then
   cmake -S "$root" -B "$build" -DRAVVEN_CORE_ONLY=ON -DRAVVEN_SANITIZE=ON -DRAVVEN_FUZZ=ON \
     -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_C_COMPILER="$cc" "-DCMAKE_CXX_FLAGS=-O1 -gline-tables-only" \
     -DCMAKE_BUILD_TYPE=None > "$build/configure.log" 2>&1 || { cat "$build/configure.log"; fail_build "configure FAILED"; }
+fi
+if [ -f "$build/Makefile" ] && ! grep -q 'fuzz_ros_conversions' "$build/Makefile" 2>/dev/null; then
+  kept=(); for h in "${harnesses[@]}"; do
+    if [ "$h" = ros_conversions ]; then echo "[fuzz] ros_conversions: not built here (no ROS message headers or gencpp; see $build/configure.log)"
+    else kept+=("$h"); fi
+  done; harnesses=("${kept[@]}")
 fi
 targets=(); for h in "${harnesses[@]}"; do targets+=("fuzz_$h"); done
 cmake --build "$build" -j"${JOBS:-$(nproc)}" --target "${targets[@]}" > "$build/build.log" 2>&1 \
