@@ -50,7 +50,8 @@ module segmenter #(
   // end of a frame's list (one clock, after its last blob has been taken)
   output reg          frame_done,
   output reg  [15:0]  segment_count,     // blobs emitted for the frame (valid at frame_done)
-  output reg  [15:0]  segment_overflow,  // blobs past the capacity (valid at frame_done)
+  output reg  [21:0]  segment_overflow,  // blobs past the capacity (valid at frame_done; saturates
+                                         // at 2^22 - 1 as the stream's counters, above W x H / 2)
   output reg          cfg_error,         // the frame's width needs more labels than LABELS
   output wire         busy,              // the labeller still works on a frame
   output wire         wait_start         // the run encoder waits for a frame_start
@@ -365,7 +366,7 @@ wf <= feat_init(r_b, y, r_tb);
             order_cnt <= 24'd0;
             merged <= 1'b0;
             segment_count <= 16'd0;
-            segment_overflow <= 16'd0;
+            segment_overflow <= 22'd0;
             st <= L_FETCH;
           end else begin
             r_eor <= fifo_head[59];
@@ -521,7 +522,7 @@ wf <= feat_init(r_b, y, r_tb);
           if (feat_q[320 +: 24] < minpix) begin
             st <= L_WALK;
           end else if (segment_count >= cap) begin
-            segment_overflow <= segment_overflow + 1'b1;
+            if (segment_overflow != 22'h3FFFFF) segment_overflow <= segment_overflow + 1'b1;
             st <= L_WALK;
           end else if (!blob_valid) begin
             blob_valid <= 1'b1;
