@@ -54,7 +54,10 @@ module segmenter #(
                                          // at 2^22 - 1 as the stream's counters, above W x H / 2)
   output reg          cfg_error,         // the frame's width needs more labels than LABELS
   output wire         busy,              // the labeller still works on a frame
-  output wire         wait_start         // the run encoder waits for a frame_start
+  output wire         wait_start,        // the run encoder waits for a frame_start
+  // the frame's peaks (verification, valid at frame_done): open labels, runs in the FIFO
+  output reg  [LB:0]  peak_open,
+  output reg  [FB:0]  peak_fifo
 );
   localparam LABELS = 1 << LB;
   localparam RUNS = 1 << RB;
@@ -367,6 +370,8 @@ wf <= feat_init(r_b, y, r_tb);
             merged <= 1'b0;
             segment_count <= 16'd0;
             segment_overflow <= 22'd0;
+            peak_open <= 0;
+            peak_fifo <= 0;
             st <= L_FETCH;
           end else begin
             r_eor <= fifo_head[59];
@@ -541,6 +546,10 @@ wf <= feat_init(r_b, y, r_tb);
         end
         default: st <= L_IDLE;
       endcase
+      if (!(st == L_IDLE || st == L_FETCH) || fifo_empty || fifo_head[61:60] != 2'd2) begin
+        if (open_count > peak_open) peak_open <= open_count;
+        if (fifo_count > peak_fifo) peak_fifo <= fifo_count;
+      end
     end
     if (par_we) parent[par_wa] <= par_wd;
     if (oq_we) open_q[oq_wa] <= oq_wd;

@@ -100,6 +100,7 @@ struct Result {
   uint64_t clocks = 0;
   uint64_t stalls = 0;  // clocks a pixel was offered and not taken
   uint64_t tail = 0;    // clocks from the last pixel taken to the end of the list
+  unsigned peak_open = 0, peak_fifo = 0;
 };
 
 Result runPlane(Dut& d, const Plane& p, const SegmenterOptions& o, double p_in, double p_out, std::mt19937& rng) {
@@ -133,6 +134,8 @@ Result runPlane(Dut& d, const Plane& p, const SegmenterOptions& o, double p_in, 
     if (done) {
       r.count = t->segment_count;
       r.overflow = t->segment_overflow;
+      r.peak_open = t->peak_open;
+      r.peak_fifo = t->peak_fifo;
     }
     d.tick();
     if (took) ++i;
@@ -309,6 +312,8 @@ int main(int argc, char** argv) {
   // the clocks from the last pixel to the end of the list
   double real_worst_cpp = 0;
   uint64_t real_stalls = 0, real_worst_tail = 0, real_runs = 0;
+  unsigned real_peak_open = 0, real_peak_fifo = 0;  // over the real planes, any option set
+  std::string real_peak_open_name;
   std::string real_worst_tail_name;
   for (std::size_t oi = 0; oi < opts.size(); ++oi) {
     int bad = 0, count = 0;
@@ -336,6 +341,10 @@ int main(int argc, char** argv) {
       pixels_total += static_cast<uint64_t>(p.w) * p.h;
       clocks_total += r.clocks;
       blobs_total += r.blobs.size();
+      if (real) {
+        if (r.peak_open > real_peak_open) { real_peak_open = r.peak_open; real_peak_open_name = p.name; }
+        real_peak_fifo = std::max(real_peak_fifo, r.peak_fifo);
+      }
       if (g == 0 && real) {
         ++real_runs;
         real_stalls += r.stalls;
@@ -382,6 +391,9 @@ int main(int argc, char** argv) {
                 "%llu input stalls in all, longest tail after the last pixel %llu clocks (%s)\n",
                 static_cast<unsigned long long>(real_runs), real_worst_cpp, static_cast<unsigned long long>(real_stalls),
                 static_cast<unsigned long long>(real_worst_tail), real_worst_tail_name.c_str());
+  if (real_runs)
+    std::printf("tb_segmenter: real planes: at most %u labels open at once (%s), at most %u runs waiting in the FIFO\n",
+                real_peak_open, real_peak_open_name.c_str(), real_peak_fifo);
   if (!junit.empty()) {
     FILE* j = std::fopen(junit.c_str(), "w");
     if (j) {
