@@ -108,7 +108,7 @@ namespace hn = hwy::HWY_NAMESPACE;
 using binarize_detail::CodeParams;
 using binarize_detail::RowThresholds;
 
-#if HWY_TARGET != HWY_SCALAR
+#if HWY_TARGET != HWY_SCALAR && !RAVVEN_SSE2_KERNELS
 // thresholdPixels on uint16 lanes, one vector of pixels from the given pointers (lo: one per
 // pixel with kStride 1, else lo_v). The same operations as planeCode and thresholdPixels, lane
 // for lane: compares give masks, the codes 1 / 2 come from the masks.
@@ -188,9 +188,9 @@ HWY_INLINE void thresholdLanes(const uint16_t* k0, const uint16_t* k1, const uin
   for (int d = 0; d < kNumDirections; ++d)
     for (int i = 0; i < rest; ++i) dst[d][x + i] = bo[d][i];
 }
-#elif HWY_ARCH_X86_64
-// Highway's x86 baseline is one lane wide: the SSE2 kernel (kernels_sse2.h) does the groups of 8,
-// the plain form the rest.
+#elif RAVVEN_SSE2_KERNELS
+// Highway's x86 baseline is one lane wide, and its SSSE3 / SSE4 code is slower: the SSE2 kernel
+// (kernels_sse2.h) does the groups of 8, the plain form the rest.
 template <int kStride, bool kCodes>
 HWY_INLINE void thresholdLanes(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, const uint16_t* k3,
                                const int16_t* m, const int16_t* th, int n, const RowThresholds& t, int16_t t_mag,
@@ -203,7 +203,7 @@ HWY_INLINE void thresholdLanes(const uint16_t* k0, const uint16_t* k1, const uin
   binarize_detail::thresholdPixels<kStride, kCodes>(k0 + x, k1 + x, k2 + x, k3 + x, m + x, kCodes ? th + x : th, n - x,
                                                     rest, t_mag, p, o0 + x, o1 + x, o2 + x, o3 + x);
 }
-#endif  // HWY_TARGET != HWY_SCALAR
+#endif  // HWY_TARGET != HWY_SCALAR && !RAVVEN_SSE2_KERNELS
 
 // with_codes: the codes of `p` applied (theta's row `th` read); otherwise th may be null.
 void thresholdRowImpl(const uint16_t* k0, const uint16_t* k1, const uint16_t* k2, const uint16_t* k3,

@@ -87,8 +87,9 @@ void cordicRowImpl(const int32_t* HWY_RESTRICT ix_q13, const int32_t* HWY_RESTRI
   const int lanes = static_cast<int>(hn::Lanes(d));
   using V = hn::Vec<decltype(d)>;
   int i = 0;
-#if HWY_TARGET == HWY_SCALAR && HWY_ARCH_X86_64
-  // Highway's x86 baseline is one lane wide: the SSE2 kernel (kernels_sse2.h) does the groups of 4.
+#if RAVVEN_SSE2_KERNELS
+  // Highway's x86 baseline is one lane wide, and its SSSE3 / SSE4 code is slower than the SSE2
+  // kernel (kernels_sse2.h), which does the groups of 4 there.
   i = sse2::cordicRow(ix_q13, iy_q13, n, magnitude_q13, theta_q13, cordic_detail::lutSum());
 #endif
   for (; i + lanes <= n; i += lanes) {

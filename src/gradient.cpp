@@ -31,7 +31,7 @@ int32_t differenceRowImpl(const int16_t* __restrict up, const int16_t* __restric
                       int n, int32_t* __restrict dx_row, int32_t* __restrict dy_row) {
   int32_t max_abs = 0;
   int x0 = 0;
-#if HWY_TARGET == HWY_SCALAR && HWY_ARCH_X86_64
+#if RAVVEN_SSE2_KERNELS
   // Highway's x86 baseline is one lane wide, and GCC's SSE2 code for this loop emulates the 32-bit
   // abs and max: the 16-bit SSE2 kernel (kernels_sse2.h) does the groups of 8.
   x0 = sse2::differenceRow<false>(up, mid, dn, n, dx_row, dy_row, nullptr, nullptr, &max_abs);
@@ -56,7 +56,7 @@ int32_t differenceRowStoreImpl(const int16_t* __restrict up, const int16_t* __re
                            int32_t* __restrict dy_row, int16_t* __restrict gx, int16_t* __restrict gy) {
   int32_t max_abs = 0;
   int x0 = 0;
-#if HWY_TARGET == HWY_SCALAR && HWY_ARCH_X86_64
+#if RAVVEN_SSE2_KERNELS
   x0 = sse2::differenceRow<true>(up, mid, dn, n, dx_row, dy_row, gx, gy, &max_abs);
   if (max_abs >= 32767) x0 = max_abs = 0;
 #endif

@@ -17,6 +17,14 @@
 
 #include "ravven_tag/fixed_point.h"
 
+// Where the kernels of this file run: the x86-64 baseline (Highway's HWY_SCALAR there), and also
+// Highway's SSSE3 and SSE4 targets, whose 128-bit code for these kernels is slower than this
+// (SSSE3 has no 32-bit multiply, min / max or per-lane shift, SSE4 no per-lane shift: callgrind,
+// built-in scene, front end 54.2 M instructions a frame on SSSE3 and 45.2 M on SSE4 against
+// 43.6 M on SSE2 before they used these). Evaluated in each target's copy of a kernel file.
+#define RAVVEN_SSE2_KERNELS \
+  (HWY_ARCH_X86_64 && (HWY_TARGET == HWY_SCALAR || HWY_TARGET == HWY_SSSE3 || HWY_TARGET == HWY_SSE4))
+
 namespace ravven_tag {
 namespace sse2 {
 

@@ -4,8 +4,10 @@
 // Highway attains with this compiler (x86-64: SSSE3, SSE4, AVX2, AVX3 and the baseline; ARMv7 /
 // AArch64: NEON and the baseline) and the best target the CPU supports is picked at the first
 // call (runtime dispatch). The baseline is Highway's HWY_SCALAR; on x86-64 it is reported as
-// "SSE2", because there the two heaviest kernels are hand-written SSE2 (src/kernels_sse2.h: Highway
-// 1.0.3 has no SSE2 target) and the plain loops vectorize for SSE2. `-DHWY_COMPILE_ONLY_STATIC` compiles only the target of the
+// "SSE2", because there the heaviest kernels (cordicRow, thresholdRow, the difference and vertical
+// Gaussian rows) are hand-written SSE2 (src/kernels_sse2.h: Highway 1.0.3 has no SSE2 target) and
+// the plain loops vectorize for SSE2. Highway's SSSE3 and SSE4 targets run the same SSE2 kernels
+// for cordicRow, thresholdRow and the difference rows (faster there than Highway's code for them). `-DHWY_COMPILE_ONLY_STATIC` compiles only the target of the
 // compiler flags (-march=...): one build, no dispatch. The kernels use integer operations only,
 // so every target gives the same bits; the kernel tests run once per compiled target
 // (test/support/simd_targets.h). Why Highway and not hand-written intrinsics: one source per
