@@ -141,7 +141,7 @@ module ravven_frontend #(
         .px_value(dbg_codes[2 * d +: 2]), .px_theta(dbg_theta),
         .blob_valid(seg_bvalid[d]), .blob_ready(seg_bready[d]), .blob_features(seg_bf[d]),
         .frame_done(dbg_seg_done[d]), .segment_count(), .segment_overflow(), .cfg_error(), .busy(),
-        .wait_start(seg_wait[d]));
+        .wait_start(seg_wait[d]), .peak_open(), .peak_fifo());
     end
   endgenerate
   // blobs out: the lowest direction with a blob first
