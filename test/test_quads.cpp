@@ -173,3 +173,57 @@ TEST(Quads, OrientationPutsDarkOnTheLeft) {
   ASSERT_EQ(out.size(), 1u);
   EXPECT_GT(out[0].end.x, out[0].start.x);  // walking +x, left of travel (screen) is up = dark
 }
+
+namespace {
+
+// A grid of n x n cells `pitch` px apart, lines `line` px wide, lines dark (40) on light cells
+// (200) or the other way round, on a mid-gray (128) 752x480 frame, blurred (sigma 0.8), rotated by
+// 20 degrees about the frame's centre (so that no edge lies along a Kirsch axis).
+cv::Mat drawGrid(int n, int pitch, int line, bool dark_lines) {
+  const int side = n * pitch + line;
+  cv::Mat grid(side, side, CV_8UC1, cv::Scalar(dark_lines ? 200 : 40));
+  for (int k = 0; k <= n; ++k) {
+    const cv::Scalar ink(dark_lines ? 40 : 200);
+    cv::rectangle(grid, cv::Rect(k * pitch, 0, line, side), ink, cv::FILLED);
+    cv::rectangle(grid, cv::Rect(0, k * pitch, side, line), ink, cv::FILLED);
+  }
+  cv::Mat frame(480, 752, CV_8UC1, cv::Scalar(128));
+  const cv::Mat rot = cv::getRotationMatrix2D(cv::Point2f(0.5f * side, 0.5f * side), 20, 1.0);
+  cv::Mat m = rot.clone();
+  m.at<double>(0, 2) += 376 - 0.5 * side;
+  m.at<double>(1, 2) += 240 - 0.5 * side;
+  cv::warpAffine(grid, frame, m, frame.size(), cv::INTER_LINEAR, cv::BORDER_TRANSPARENT);
+  cv::GaussianBlur(frame, frame, cv::Size(0, 0), 0.8);
+  return frame;
+}
+
+QuadCounters gridCounters(int n, int pitch, bool dark_lines) {
+  const cv::Mat img = drawGrid(n, pitch, 3, dark_lines);
+  FrontEnd fe{FrontEndOptions()};
+  FrontEndFrame f;
+  QuadCounters c;
+  EXPECT_TRUE(fe.process(ImageView<const uint8_t>(img.data, img.cols, img.rows, img.step), PixelFormat::kMono8, &f).ok());
+  std::vector<Quad> quads;
+  EXPECT_TRUE(findQuads(f.segments, f.gray.cview(), QuadOptions(), &quads, &c).ok());
+  return c;
+}
+
+}  // namespace
+
+// The candidates of a grid (loops and three-side completions) grow with its cells: a bound per
+// cell that holds at 36 and at 144 cells. Collinear pieces are merged only across a gap that
+// shows their edge, a corner that both segments run on past (two lines crossing) closes no loop,
+// and a quad with two sides whose contrast ring lies in the cells is cut. Without these, a grid
+// of dark lines gave 72 (36 cells) and 66 (144 cells) candidates a cell, one of light lines 58 and
+// 83; with them 46 and 35, 30 and 36.
+TEST(Quads, GridCandidatesGrowWithItsCells) {
+  for (bool dark_lines : {true, false}) {
+    for (int n : {6, 12}) {
+      const QuadCounters c = gridCounters(n, 18, dark_lines);
+      const double per_cell = static_cast<double>(c.loops + c.completed) / (n * n);
+      std::printf("[grid] %s lines, %dx%d cells: %u loops %u completions (%.1f a cell), %u quads, %u dropped\n",
+                  dark_lines ? "dark" : "light", n, n, c.loops, c.completed, per_cell, c.quads, c.dropped);
+      EXPECT_LE(per_cell, 50.0);
+    }
+  }
+}

@@ -221,6 +221,10 @@ class SegmentGrid {
   std::vector<int> entries_;
 };
 
+// How far past a corner both segments must run for cornerFits to take it for a crossing, pixels:
+// more than the blur of a tag's corner draws a segment on past it.
+constexpr double kCrossingPx = 3.0;
+
 // Where a corner between segment a (ending there) and b (starting there) may lie: on a's line
 // past a's middle and at most `gap` beyond its end; on b's line at most `gap` before b's start
 // and before b's middle. Either segment may overshoot the corner (an edge of the tag that runs on
@@ -231,7 +235,12 @@ bool cornerFits(const Point2d& corner, const OrientedSegment& a, double len_a, c
   const Point2d ub{(b.end.x - b.start.x) / len_b, (b.end.y - b.start.y) / len_b};
   const double ta = (corner.x - a.start.x) * ua.x + (corner.y - a.start.y) * ua.y;
   const double tb = (corner.x - b.start.x) * ub.x + (corner.y - b.start.y) * ub.y;
-  return ta >= (1 - overshoot) * len_a && ta <= len_a + gap && tb >= -gap && tb <= overshoot * len_b;
+  if (!(ta >= (1 - overshoot) * len_a && ta <= len_a + gap && tb >= -gap && tb <= overshoot * len_b)) return false;
+  // Not both: a corner that both segments run on past is where two lines cross (a grid, a tiled
+  // floor, a window's bars), not a corner of a tag, whose sides end there or, at most one of
+  // them, run on along a straight edge beside it (the box edge, a row of tags). Through the
+  // crossings of a grid every pair of its lines with every other closes a loop.
+  return !(len_a - ta > kCrossingPx && tb > kCrossingPx);
 }
 
 // Bilinear sample of the gray image; false outside.
@@ -500,6 +509,46 @@ bool sameQuad(const Quad& a, const Quad& b, double tol) {
   return false;
 }
 
+// The quads output so far by the cell of their corners' centroid, for the near-copy test of the
+// output (sameQuad within kNearCopyPx: the centroids are then that close too, so a quad's copies
+// lie in its cell or a neighbour). A scan over the whole output instead grew with the square of
+// the quads of a busy frame.
+constexpr double kNearCopyPx = 0.5;
+class OutputIndex {
+ public:
+  explicit OutputIndex(const std::vector<Quad>* out) : out_(out) {
+    for (std::size_t i = 0; i < out->size(); ++i) add(static_cast<int>(i));
+  }
+  // Adds (*out)[i].
+  void add(int i) { cells_[key(cellOf((*out_)[static_cast<std::size_t>(i)]))].push_back(i); }
+  // True when an indexed quad has q's corners (within kNearCopyPx).
+  bool holdsCopy(const Quad& q) const {
+    const std::pair<long, long> c = cellOf(q);
+    for (long dx = -1; dx <= 1; ++dx) {
+      for (long dy = -1; dy <= 1; ++dy) {
+        const auto it = cells_.find(key({c.first + dx, c.second + dy}));
+        if (it == cells_.end()) continue;
+        for (int i : it->second)
+          if (sameQuad((*out_)[static_cast<std::size_t>(i)], q, kNearCopyPx)) return true;
+      }
+    }
+    return false;
+  }
+
+ private:
+  static constexpr double kCell = 4.0;  // > 2 kNearCopyPx
+  static std::pair<long, long> cellOf(const Quad& q) {
+    const double mx = 0.25 * (q.p[0].x + q.p[1].x + q.p[2].x + q.p[3].x);
+    const double my = 0.25 * (q.p[0].y + q.p[1].y + q.p[2].y + q.p[3].y);
+    return {static_cast<long>(std::floor(mx / kCell)), static_cast<long>(std::floor(my / kCell))};
+  }
+  static uint64_t key(std::pair<long, long> c) {
+    return (static_cast<uint64_t>(static_cast<uint32_t>(c.first)) << 32) | static_cast<uint32_t>(c.second);
+  }
+  const std::vector<Quad>* out_;
+  std::unordered_map<uint64_t, std::vector<int>> cells_;
+};
+
 }  // namespace
 
 namespace {
@@ -659,6 +708,9 @@ void orientList(const SegmentList& list, std::size_t first, std::size_t end, Ima
   }
 }
 
+// Gaps of the collinear merge longer than this (pixels) must show the pieces' edge.
+constexpr double kMergeGapCheckPx = 1.5;
+
 void orientSegments(const std::array<SegmentList, kNumDirections>& segments, ImageView<const uint8_t> gray,
                     const QuadOptions& o, std::vector<OrientedSegment>* out, QuadCounters* counters) {
   out->clear();
@@ -711,6 +763,14 @@ void orientSegments(const std::array<SegmentList, kNumDirections>& segments, Ima
         const double across = std::fabs(cross(la.u, gap));
         if (along < -3.0 || across > 2.0) return;
         const double dd = norm(gap);
+        // Across a gap of more than a pixel or two the gray image must show the same edge (the
+        // pieces' contrast, dark on the left): an edge broken by noise or a threshold does, the
+        // edges of a row of dark cells with light lines between them (or of a line broken by the
+        // lines crossing it) do not, and merged they become long lines through a grid.
+        if (!gray.empty() && along > kMergeGapCheckPx &&
+            !(sideContrast(gray, raw[i].end, raw[j].start, o.min_contrast) > 0 ||
+              sideContrastAt(gray, raw[i].end, raw[j].start, o.min_contrast, 3.0) > 0))
+          return;
         if (dd <= best_d) best_d = dd, best = j;
       });
       successor[i] = best;
@@ -786,6 +846,10 @@ double groupTolerance(const Quad& q) {
   return std::max(2.0, 0.12 * shortest);
 }
 
+// Depth of the contrast ring below which interiorHasTwoTones cannot tell a quad without the
+// border's contrast from a small blurred one, pixels.
+constexpr double kRingUndecidedPx = 2.0;
+
 // min_interior_range_fraction's test (quads.h): true when the quad has two tones inside, or
 // when its edge contrast is too low to tell.
 bool interiorHasTwoTones(const ImageView<const uint8_t>& g, const Quad& q, double fraction, double min_contrast) {
@@ -803,22 +867,38 @@ bool interiorHasTwoTones(const ImageView<const uint8_t>& g, const Quad& q, doubl
     double x = 0, y = 0;
     return toImage(u, v, &x, &y) && sampleGray(g, x, y, out);
   };
-  // Contrast across the edges: a ring a sixteenth of the side outside against one inside.
+  // Contrast across the edges: a ring a sixteenth of the side outside against one inside, three
+  // samples per side. On a side whose ring lies within kRingUndecidedPx of the unrefined edge (a
+  // small or foreshortened quad: the ring is on the edge's blur) the contrast cannot tell; a side
+  // whose ring lies deeper lies inside the border band (an eighth of the side) and shows the
+  // border's contrast on a tag of these layouts. A quad with two sides without it is cut (one
+  // may lack it on a tag: a tag cut by the image border): the rectangles of a grid or a tiled
+  // floor bounded by the outer edges of its lines, whose rings lie in the cells (on a line grid,
+  // every strip of cells between two lines with every other: nearly all of a frame's candidates
+  // and its refinement time).
   double out_sum = 0, in_sum = 0;
   int n = 0;
+  std::array<double, 4> side_out{}, side_in{};
+  std::array<bool, 4> decided{};
   for (double t : {0.25, 0.5, 0.75}) {
     const double ring[4][4] = {{t, -0.0625, t, 0.0625}, {1.0625, t, 0.9375, t}, {t, 1.0625, t, 0.9375},
                                {-0.0625, t, 0.0625, t}};
-    for (const auto& r : ring) {
+    for (int k = 0; k < 4; ++k) {
+      const auto& r = ring[k];
       double o = 0, i = 0, xo = 0, yo = 0, xi = 0, yi = 0;
       if (!toImage(r[0], r[1], &xo, &yo) || !toImage(r[2], r[3], &xi, &yi) ||
           !sampleGrayPair(g, xo, yo, xi, yi, &o, &i))
         return true;
       out_sum += o, in_sum += i, ++n;
+      side_out[k] += o, side_in[k] += i;
+      if (t == 0.5) decided[k] = 0.5 * std::hypot(xo - xi, yo - yi) >= kRingUndecidedPx;
     }
   }
+  int without = 0;
+  for (int k = 0; k < 4; ++k) without += decided[k] && !((side_out[k] - side_in[k]) / 3 > min_contrast);
+  if (without >= 2) return false;
   const double contrast = (out_sum - in_sum) / n;
-  if (!(contrast > min_contrast)) return true;
+  if (!(contrast > min_contrast)) return true;  // too low to tell (every side undecided or weak)
   // The range only grows, and a sample outside the image also answers true: so the first
   // sample that makes the range wide enough ends the test with the answer of all 36 (on a tag,
   // within the first few data cells).
@@ -1128,18 +1208,18 @@ void quadsOfPolarity(const std::vector<OrientedSegment>& segs, ImageView<const u
   // read as tags. Whether a quad is kept depends only on the quads output before it, so the
   // visits need not come between the outputs.
   std::vector<Quad> batch;
+  OutputIndex output_index(out);
   auto emitAll = [&](const std::vector<Quad>& quads, const std::vector<int>& list, std::vector<QuadShape>* tags) {
     batch.clear();
     for (int qi : list) {
       const Quad& q = quads[static_cast<std::size_t>(qi)];
-      bool dup = false;
-      for (const Quad& e : *out) dup = dup || sameQuad(e, q, 0.5);
-      if (dup) {
+      if (output_index.holdsCopy(q)) {
         ++c.rejected;
       } else if (static_cast<int>(out->size()) >= o.max_quads) {
         ++c.dropped;
       } else {
         out->push_back(q);
+        output_index.add(static_cast<int>(out->size()) - 1);
         batch.push_back(q);
       }
     }
