@@ -1,8 +1,8 @@
 // ravven_tag/KirschBinarize: stages 3 `kirsch` and 4 `binarize` (thesis 4.3.4.1, 4.3.4.2, 5.4.1,
-// 5.4.2), as FrontEnd::process runs them (src/front_end.cpp): Kirsch on the gray image, this
-// frame's statistics, thresholds from this frame's or the previous frame's statistics (the mode),
-// then the hysteresis binarization gated by the gradient's magnitude and theta. Holds the previous
-// frame's statistics (the one state that crosses frames).
+// 5.4.2) through KirschBinarizeStages (front_end.h), the order of work FrontEnd::process runs:
+// Kirsch on the gray image, this frame's statistics, thresholds from this frame's or the previous
+// frame's statistics (the mode), then the hysteresis binarization gated by the gradient's
+// magnitude and theta. The stages object holds the previous frame's statistics.
 //   preprocess/gray + gradient/planes (exact time) -> binarize/planes (mono8, 4 planes N NW W SW),
 //   kirsch/debug, binarize/debug
 #include <dynamic_reconfigure/server.h>
@@ -19,6 +19,7 @@
 #include "common/ros_conversions.h"
 #include "common/stage_nodelet.h"
 #include "ravven_tag/KirschBinarizeConfig.h"
+#include "ravven_tag/front_end.h"
 #include "ravven_tag/stage_names.h"
 
 namespace ravven_tag {
@@ -89,41 +90,28 @@ class KirschBinarizeNodelet : public StageNodelet {
     std::vector<StageTiming> timings;
     StageClock clock(&timings);
     // The Kirsch planes are kept only while a debug topic shows them; otherwise only their sums
-    // are taken here and binarize computes each row again as it needs it (kirschBinarize: the
-    // same planes, without writing and reading back 2.9 MB a 752x480 frame), as FrontEnd::process.
+    // are taken here and binarize computes each row again as it needs it (KirschBinarizeStages,
+    // front_end.h: the order of work of FrontEnd::process, in two steps).
     const bool keep_kirsch = debug_.anyWanted();
-    std::array<ImageView<const uint16_t>, kNumDirections> kirsch_const;
-    KirschSums sums;
+    const KirschOptions kirsch_options = kirschFromConfig(config);
+    std::array<ImageView<uint16_t>, kNumDirections> kirsch;
     if (keep_kirsch) {
-      std::array<ImageView<uint16_t>, kNumDirections> kirsch;
       for (int d = 0; d < kNumDirections; ++d) {
         kirsch_[d].resize(gray.width, gray.height);
         kirsch[d] = kirsch_[d].view();
-        kirsch_const[d] = kirsch_[d].cview();
       }
-      st = computeKirsch(gray, kirsch, threads(), kirschFromConfig(config), &sums);
-    } else {
-      st = kirschSums(gray, threads(), kirschFromConfig(config), &sums);
     }
+    st = stages_.runKirsch(gray, kirsch_options, threads(), keep_kirsch ? &kirsch : nullptr);
     if (!st.ok()) return dropFrame("kirsch: " + st.message);
     clock.stamp(kStageKirsch);
 
-    // The same order as FrontEnd::process: this frame's statistics are computed first and become
-    // the "previous" ones of the next frame whichever mode thresholds this one.
-    const FrameStatistics stats = statisticsFromSums(sums, gray.width, gray.height, gray);
-    const FrameStatistics thresholds_from =
-        options.statistics_mode == StatisticsMode::kCurrentFrame ? stats : previous_;
-    previous_ = stats;
     sensor_msgs::Image::Ptr out =
         pool_.acquire(static_cast<std::size_t>(gray.width) * gray.height * kNumDirections);
     allocatePlanes<uint8_t>(gray_msg->header, gray.width, gray.height, kNumDirections, out.get());
     std::array<ImageView<uint8_t>, kNumDirections> bw;
     for (int d = 0; d < kNumDirections && st.ok(); ++d)
       st = planeView(*out, kNumDirections, d, &bw[d]);
-    if (st.ok())
-      st = keep_kirsch ? binarize(kirsch_const, magnitude, theta, thresholds_from, options, bw, threads())
-                       : kirschBinarize(gray, kirschFromConfig(config), magnitude, theta, thresholds_from, options,
-                                        bw, threads());
+    if (st.ok()) st = stages_.runBinarize(gray, kirsch_options, magnitude, theta, options, bw, threads());
     if (!st.ok()) return dropFrame("binarize: " + st.message);
     clock.stamp(kStageBinarize);
 
@@ -135,11 +123,11 @@ class KirschBinarizeNodelet : public StageNodelet {
       copyPlane(magnitude, &debug_frame_.magnitude_q13);
       copyPlane(theta, &debug_frame_.theta_q13);
       for (int d = 0; d < kNumDirections; ++d) {
-        copyPlane(kirsch_const[d], &debug_frame_.kirsch[d]);
+        copyPlane(kirsch_[d].cview(), &debug_frame_.kirsch[d]);
         copyPlane(ImageView<const uint8_t>(bw[d]), &debug_frame_.binary[d]);
       }
-      debug_frame_.statistics = stats;
-      debug_frame_.thresholds_from = thresholds_from;
+      debug_frame_.statistics = stages_.statistics();
+      debug_frame_.thresholds_from = stages_.thresholdsFrom();
       debug_.publish(debug_frame_, gray_msg->header);
     }
     frameDone(gray_msg->header);
@@ -157,7 +145,7 @@ class KirschBinarizeNodelet : public StageNodelet {
   FrontEndFrame debug_frame_;
 
   std::array<Image<uint16_t>, kNumDirections> kirsch_;
-  FrameStatistics previous_;
+  KirschBinarizeStages stages_;  // and with it the previous frame's statistics
 };
 
 }  // namespace ravven_tag
