@@ -71,6 +71,7 @@ class DetectorNodelet : public StageNodelet {
       dropped += result_.counters.dropped_pixels[d];
     }
     setSegmentCounters(overflow, dropped);
+    setQuadsDropped(result_.counters.quads.dropped);
     const FrontEndFrame& frame = detector_->lastFrame();
     output_.publish(result_, msg->header, detector_->lastGray());  // the input's size
     publishTimings(result_.timings, msg->header);

@@ -89,6 +89,7 @@ class QuadDecodePoseNodelet : public StageNodelet {
         output_.camera(camera_info_, gray.width, gray.height, &storage);
     st = detector_->detectFromSegments(lists_, gray, camera, &result_);
     if (!st.ok()) return dropFrame("detector: " + st.message);
+    setQuadsDropped(result_.counters.quads.dropped);
     output_.publish(result_, gray_msg->header, gray);
     publishTimings(result_.timings, gray_msg->header);
     frameDone(gray_msg->header);

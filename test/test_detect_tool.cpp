@@ -195,3 +195,29 @@ TEST_F(DetectToolTest, LargePhotosAreDetected) {
     }
   }
 }
+
+// A frame that fills a capacity says so on stderr (a note, exit 0): here max_quads on a grid of
+// dark lines, and no note on the demo scene.
+TEST_F(DetectToolTest, CapacityReachedGivesANote) {
+  const int pitch = 18, n = 12, side = n * pitch + 3;
+  cv::Mat cells(side, side, CV_8UC1, cv::Scalar(200));
+  for (int k = 0; k <= n; ++k) {
+    cv::rectangle(cells, cv::Rect(k * pitch, 0, 3, side), cv::Scalar(40), cv::FILLED);
+    cv::rectangle(cells, cv::Rect(0, k * pitch, side, 3), cv::Scalar(40), cv::FILLED);
+  }
+  cv::Mat m = cv::getRotationMatrix2D(cv::Point2f(0.5f * side, 0.5f * side), 20, 1.0);
+  m.at<double>(0, 2) += 376 - 0.5 * side;
+  m.at<double>(1, 2) += 240 - 0.5 * side;
+  cv::Mat grid(480, 752, CV_8UC1, cv::Scalar(128));
+  cv::warpAffine(cells, grid, m, grid.size(), cv::INTER_LINEAR, cv::BORDER_TRANSPARENT);
+  cv::GaussianBlur(grid, grid, cv::Size(0, 0), 0.8);
+  const std::string path = (dir_ / "grid.png").string();
+  ASSERT_TRUE(cv::imwrite(path, grid));
+  const ToolRun busy = runTool({"--max-quads", "16", path});
+  EXPECT_EQ(busy.code, 0) << busy.err;
+  EXPECT_NE(busy.err.find("quads beyond max_quads dropped"), std::string::npos) << busy.err;
+  const ToolRun plain = runTool({scene_path_});
+  EXPECT_EQ(plain.code, 0);
+  EXPECT_EQ(plain.err.find("note:"), std::string::npos) << plain.err;
+  EXPECT_NE(runTool({"--max-quads", "-1", scene_path_}).code, 0);
+}

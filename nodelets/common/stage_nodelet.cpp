@@ -183,6 +183,11 @@ void StageNodelet::setSegmentCounters(uint64_t segment_overflow, uint64_t droppe
   dropped_pixels_ = dropped_pixels;
 }
 
+void StageNodelet::setQuadsDropped(uint64_t quads_dropped) {
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  quads_dropped_ = quads_dropped;
+}
+
 void StageNodelet::publishTimings(const std::vector<StageTiming>& timings,
                                   const std_msgs::Header& header) {
   if (!wanted(timings_pub_)) return;
@@ -207,6 +212,7 @@ void StageNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat) {
   if (segment_overflow_ > 0 || dropped_pixels_ > 0) {
     warnings += std::string(warnings.empty() ? "" : "; ") + "segment capacity exceeded";
   }
+  if (quads_dropped_ > 0) warnings += std::string(warnings.empty() ? "" : "; ") + "max_quads reached";
   if (!config_error_.empty()) {
     stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR, config_error_);
   } else if (new_errors) {
@@ -230,6 +236,7 @@ void StageNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat) {
   stat.add("warnings", warnings);
   stat.add("segment overflow", segment_overflow_);
   stat.add("dropped pixels", dropped_pixels_);
+  stat.add("quads dropped (max_quads)", quads_dropped_);
   for (const auto& b : in_buffers_) stat.add("in " + b.first + " buffer", hexAddress(b.second));
   for (const auto& b : out_buffers_) stat.add("out " + b.first + " buffer", hexAddress(b.second));
 }

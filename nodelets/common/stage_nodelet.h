@@ -124,6 +124,8 @@ class StageNodelet : public nodelet::Nodelet {
   void setConfigError(const std::string& text);
   // Segment capacity counters of the last frame.
   void setSegmentCounters(uint64_t segment_overflow, uint64_t dropped_pixels);
+  // Quads of the last frame beyond QuadOptions::max_quads (QuadCounters::dropped).
+  void setQuadsDropped(uint64_t quads_dropped);
 
   // Publishes this nodelet's stage timings on `stage_timings` when somebody listens.
   void publishTimings(const std::vector<StageTiming>& timings, const std_msgs::Header& header);
@@ -188,7 +190,7 @@ class StageNodelet : public nodelet::Nodelet {
   uint64_t frames_at_report_ = 0, errors_at_report_ = 0;
   ros::WallTime report_time_;
   double last_latency_ms_ = 0;
-  uint64_t segment_overflow_ = 0, dropped_pixels_ = 0;
+  uint64_t segment_overflow_ = 0, dropped_pixels_ = 0, quads_dropped_ = 0;
   std::string last_error_;
   ros::Time last_error_time_;
   std::string config_error_;

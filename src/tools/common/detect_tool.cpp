@@ -38,6 +38,7 @@ struct Args {
   int decimate = -1;  // --decimate N; -1: each backend's default
   bool symmetric_kirsch = false;
   int threshold_cap_q8 = 0;  // --threshold-cap F, Q8
+  int max_quads = -1;        // --max-quads N; -1: QuadOptions' default
   bool json = false;
   bool help = false;
   std::string annotate_dir;  // --annotate DIR: a picture of the detections per image
@@ -46,7 +47,7 @@ struct Args {
 void printUsage(std::ostream& os) {
   os << "usage: detect [--family F]... [--backend ravven|apriltag3] [--camera fx,fy,cx,cy[,k1,k2,p1,p2,k3]]\n"
         "              [--tag-size M] [--max-hamming N] [--repeat N] [--threads N] [--decimate N] [--json]\n"
-        "              [--annotate DIR] [--symmetric-kirsch] [--threshold-cap F]\n"
+        "              [--annotate DIR] [--symmetric-kirsch] [--threshold-cap F] [--max-quads N]\n"
         "              IMAGE...\n"
         "  One line per detection: FILE ID HAMMING MARGIN x0 y0 x1 y1 x2 y2 x3 y3 [tx ty tz qx qy qz qw]\n"
         "  (corners as AprilTag 3's p[0..3]: pixel centres at +0.5; pose with --camera and --tag-size).\n"
@@ -60,6 +61,8 @@ void printUsage(std::ostream& os) {
         "  --threshold-cap F: ravven's binarize thresholds at most F (0..0.5) of a step edge's response\n"
         "  over the frame's gray range (BinarizeOptions::threshold_cap_q8): for frames full of edges\n"
         "  (checkerboard or tiled floors, grids, fine texture); 0 (default) = off.\n"
+        "  --max-quads N: ravven's most quads a frame (QuadOptions::max_quads, default 1024). A frame\n"
+        "  that reaches it, or the segment or label capacity, gets a note on stderr.\n"
         "  Families: ";
   const auto names = TagFamily::knownNames();
   for (std::size_t i = 0; i < names.size(); ++i) os << (i ? ", " : "") << names[i];
@@ -135,6 +138,15 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* error) {
         return false;
       }
       a->threads = static_cast<int>(n);
+    } else if (opt == "--max-quads") {
+      if (!value(&v)) return false;
+      char* end = nullptr;
+      const long n = std::strtol(v.c_str(), &end, 10);
+      if (v.empty() || *end != '\0' || n < 0 || n > 1000000) {
+        *error = "--max-quads takes 0..1000000, got '" + v + "'";
+        return false;
+      }
+      a->max_quads = static_cast<int>(n);
     } else if (opt == "--symmetric-kirsch") {
       a->symmetric_kirsch = true;
     } else if (opt == "--threshold-cap") {
@@ -173,6 +185,19 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* error) {
   }
   if (a->families.empty()) a->families.push_back("tag36h11");
   return true;
+}
+
+// What a frame lost to a capacity (segments per direction, labels, max_quads), for a note on
+// stderr: the tags there may be among it. Empty when nothing was lost.
+std::string capacityNote(const DetectorCounters& c) {
+  uint64_t overflow = 0, pixels = 0;
+  for (int d = 0; d < kNumDirections; ++d) overflow += c.segment_overflow[d], pixels += c.dropped_pixels[d];
+  std::string note;
+  auto add = [&](const std::string& s) { note += (note.empty() ? "" : "; ") + s; };
+  if (overflow > 0) add(std::to_string(overflow) + " segments beyond the segment capacity dropped");
+  if (pixels > 0) add(std::to_string(pixels) + " pixels without a free label dropped");
+  if (c.quads.dropped > 0) add(std::to_string(c.quads.dropped) + " quads beyond max_quads dropped (nested and three-side candidates go last)");
+  return note;
 }
 
 // A JSON string literal (file names may hold anything).
@@ -282,6 +307,7 @@ int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
     if (a.decimate >= 0) o.decimate = a.decimate;
     o.front_end.kirsch.symmetric = a.symmetric_kirsch;
     o.front_end.binarize.threshold_cap_q8 = static_cast<uint16_t>(a.threshold_cap_q8);
+    if (a.max_quads >= 0) o.quads.max_quads = a.max_quads;
     st = Detector::create(o, &ravven);
   } else {
     AprilTag3Options o;
@@ -318,12 +344,14 @@ int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
     std::vector<Detection> dets;
     std::vector<TagPose> poses;
     std::vector<Status> pose_status;
+    std::string capacity_note;  // ravven's caps reached on this image (the first run's)
     bool ok = true;
     for (int rep = 0; rep < a.repeat && ok; ++rep) {
       const auto t0 = std::chrono::steady_clock::now();
       if (ravven) {
         DetectionResult r;
         st = ravven->detect(view, img.format, want_pose ? &a.camera : nullptr, &r);
+        if (rep == 0 && st.ok()) capacity_note = capacityNote(r.counters);
         dets = std::move(r.detections);
         poses = std::move(r.poses);
         pose_status = std::move(r.pose_status);
@@ -347,6 +375,7 @@ int run(int argc, char** argv, std::ostream& out, std::ostream& err) {
       ++failed;
       continue;
     }
+    if (!capacity_note.empty()) err << kTool << ": " << file << ": note: " << capacity_note << "\n";
     for (std::size_t i = 0; i < dets.size(); ++i) {
       const bool has_pose = want_pose && i < poses.size() && pose_status[i].ok();
       printDetection(out, a, file, dets[i], has_pose ? &poses[i] : nullptr);
