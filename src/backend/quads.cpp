@@ -1004,13 +1004,18 @@ Status findQuads(const std::array<SegmentList, kNumDirections>& segments, ImageV
 
 namespace {
 
-// Steps 4-7 of findQuads for one polarity of the border (Quad::light_inside): `segs` are
-// oriented with the quad's inside on their left. Appends to *out, adds to *counters.
-void quadsOfPolarity(const std::vector<OrientedSegment>& segs, ImageView<const uint8_t> gray, const QuadOptions& o,
-                     bool light, std::vector<Quad>* out, QuadCounters* counters, const QuadVisitor* visit) {
-  QuadCounters& c = *counters;
-  // Contrast across a side, right minus left, is positive when the inside (left) is dark.
-  const double sign = light ? -1.0 : 1.0;
+// Candidate states of quadsOfPolarity's cuts.
+enum : uint8_t { kCut = 0, kPending = 1 };
+
+// The key of grid cell (cx, cy) in a map of cells.
+uint64_t cellKey(long cx, long cy) {
+  return (static_cast<uint64_t>(static_cast<uint32_t>(cx)) << 32) | static_cast<uint32_t>(cy);
+}
+
+// Steps 4-5 for one polarity (quadsOfPolarity): the candidates in the order found, the loops
+// first, then the three-side completions; returns the number of loops. Counts into `c`.
+std::size_t findCandidates(const std::vector<OrientedSegment>& segs, const QuadOptions& o, bool light,
+                           std::vector<Quad>* candidates, QuadCounters& c) {
   const std::size_t n = segs.size();
   std::vector<double> len(n);
   std::vector<Line> lines(n);
@@ -1084,7 +1089,7 @@ void quadsOfPolarity(const std::vector<OrientedSegment>& segs, ImageView<const u
   // Every three consecutive sides of a loop are remembered with the loop's quad, so that the
   // completion below does not refine the same quad again from each of its four three-side chains
   // (it still tries a chain whose closing side differs from the loop's fourth side).
-  std::vector<Quad> quads;
+  std::vector<Quad>& quads = *candidates;
   // (key, quad) of every three consecutive sides of a loop, in the order found; sorted by key
   // (stably: the first loop of a chain is the one looked up) before the completions.
   std::vector<std::pair<uint64_t, int>> in_loop;
@@ -1182,6 +1187,284 @@ void quadsOfPolarity(const std::vector<OrientedSegment>& segs, ImageView<const u
     });
     join(nullptr);
   }
+  return complete_quads;
+}
+
+// The cuts 1 and 2 before refinement (quadsOfPolarity): a candidate that fails one gets kCut.
+void cutCandidates(const std::vector<Quad>& quads, std::size_t complete_quads, ImageView<const uint8_t> gray,
+                   const QuadOptions& o, double sign, std::vector<uint8_t>* state_out, QuadCounters& c) {
+  std::vector<uint8_t>& state = *state_out;
+  const int nq = static_cast<int>(quads.size());
+  std::atomic<uint32_t> no_contrast{0}, flat{0};
+  forChunks(nq, o.threads, 8 * o.threads, [&](int begin, int end) {
+    for (int qi = begin; qi < end; ++qi) {
+      // A loop's four sides are segments, each with the border's contrast when it was oriented;
+      // at the loop's corners (unrefined: lines may sit a pixel or two off the edge) each must
+      // still show it, sampled 2, 1.25 or 3 px each side. A completion is not tested here:
+      // its closing side is a guess, and refinement confirms it.
+      if (!plausibleShape(quads[qi])) {
+        state[qi] = kCut;
+        ++no_contrast;
+        continue;
+      }
+      bool edges = true;
+      for (int k = 0; k < 4 && edges && static_cast<std::size_t>(qi) < complete_quads; ++k) {
+        const Point2d& p0 = quads[qi].p[k];
+        const Point2d& p1 = quads[qi].p[(k + 1) % 4];
+        edges = sign * sideContrast(gray, p0, p1, o.min_contrast) > 0 ||
+                sign * sideContrastAt(gray, p0, p1, o.min_contrast, 3.0) > 0;
+      }
+      if (!edges) {
+        state[qi] = kCut;
+        ++no_contrast;
+      } else if (o.min_interior_range_fraction > 0 &&
+                 !interiorHasTwoTones(gray, quads[qi], o.min_interior_range_fraction, o.min_contrast)) {
+        state[qi] = kCut;
+        ++flat;
+      }
+    }
+  });
+  c.no_contrast += no_contrast;
+  c.flat_interior += flat;
+}
+
+// Cut 3's groups of the candidates not cut: group[qi] for each (-1 for a cut one), numbered in
+// the order their leaders came; returns the number of groups.
+int groupCandidates(const std::vector<Quad>& quads, const std::vector<uint8_t>& state, ImageView<const uint8_t> gray,
+                    std::vector<int>* group_out) {
+  const int nq = static_cast<int>(quads.size());
+  // Groups: a grid of corner centroids (cells of 8 px; a match within 8 px of every corner has
+  // its centroid in this cell or a neighbour; larger tolerances group less, never wrongly).
+  // A cell's leaders in the order they came: first_leader / last_leader per cell, next_leader
+  // per candidate (a list threaded through the candidates, no vector per cell). The cells over
+  // the image and a margin of 8 cells are an array; a centroid beyond it (a quad mostly off the
+  // image) has its cell in a map: the same cells either way (the map for all of them cost a
+  // tenth of this stage on frames of 30 tags).
+  std::vector<int>& group = *group_out;
+  group.assign(quads.size(), -1);
+  std::vector<int> next_leader(quads.size(), -1);
+  int groups = 0;
+  constexpr long kGroupCell = 8, kGroupMargin = 8;
+  const long grid_w = (gray.width + kGroupCell - 1) / kGroupCell + 2 * kGroupMargin;
+  const long grid_h = (gray.height + kGroupCell - 1) / kGroupCell + 2 * kGroupMargin;
+  std::vector<std::pair<int, int>> dense_cells(static_cast<std::size_t>(grid_w * grid_h), {-1, -1});
+  std::unordered_map<uint64_t, std::pair<int, int>> far_cells;
+  // Cell (cx, cy)'s (first, last) leader; nullptr when it has none, unless `create`.
+  auto cellAt = [&](long cx, long cy, bool create) -> std::pair<int, int>* {
+    const long ix = cx + kGroupMargin, iy = cy + kGroupMargin;
+    if (ix >= 0 && ix < grid_w && iy >= 0 && iy < grid_h) {
+      std::pair<int, int>* e = &dense_cells[static_cast<std::size_t>(iy * grid_w + ix)];
+      return create || e->first >= 0 ? e : nullptr;
+    }
+    if (create) return &far_cells.emplace(cellKey(cx, cy), std::make_pair(-1, -1)).first->second;
+    const auto it = far_cells.find(cellKey(cx, cy));
+    return it == far_cells.end() ? nullptr : &it->second;
+  };
+  for (int qi = 0; qi < nq; ++qi) {
+    if (state[qi] == kCut) continue;
+    const Quad& q = quads[qi];
+    const double mx = 0.25 * (q.p[0].x + q.p[1].x + q.p[2].x + q.p[3].x);
+    const double my = 0.25 * (q.p[0].y + q.p[1].y + q.p[2].y + q.p[3].y);
+    const long cx = static_cast<long>(std::floor(mx / kGroupCell)), cy = static_cast<long>(std::floor(my / kGroupCell));
+    for (long dx = -1; dx <= 1 && group[qi] < 0; ++dx) {
+      for (long dy = -1; dy <= 1 && group[qi] < 0; ++dy) {
+        const std::pair<int, int>* e = cellAt(cx + dx, cy + dy, false);
+        if (e == nullptr) continue;
+        for (int leader = e->first; leader >= 0; leader = next_leader[leader]) {
+          if (sameQuad(quads[leader], q, groupTolerance(quads[leader]))) {
+            group[qi] = group[leader];
+            break;
+          }
+        }
+      }
+    }
+    if (group[qi] < 0) {
+      group[qi] = groups++;
+      std::pair<int, int>* e = cellAt(cx, cy, true);
+      if (e->first < 0) {
+        *e = {qi, qi};
+      } else {
+        next_leader[e->second] = qi;
+        e->second = qi;
+      }
+    }
+  }
+  return groups;
+}
+
+// The last step of every quad output: near-copies dropped, max_quads, the visitor.
+// Only near-copies (0.5 px) are dropped here. Two loops of one tag that refine to corners a
+// pixel or two apart both go to the decoder, whose de-duplication keeps the better read
+// (hamming, then margin), i.e. the better-placed quad: on a small tag whose edge runs beside
+// a bright one (the lit edge of its box) one loop's line can start on the bright edge and
+// refine there, while another's starts on the tag's edge. At 2 px the first in order was kept.
+// quads[list[0]], quads[list[1]] .. are output in turn; those kept then go to the visitor as
+// one batch (its prepare, then a visit each, in order); `tags` (unless null) gets those it
+// read as tags. Whether a quad is kept depends only on the quads output before it, so the
+// visits need not come between the outputs.
+class QuadEmitter {
+ public:
+  QuadEmitter(std::vector<Quad>* out, const QuadVisitor* visit, int max_quads, QuadCounters* c)
+      : out_(out), visit_(visit), max_quads_(max_quads), c_(*c), index_(out) {}
+  void emit(const std::vector<Quad>& quads, const std::vector<int>& list, std::vector<QuadShape>* tags) {
+    batch_.clear();
+    for (int qi : list) {
+      const Quad& q = quads[static_cast<std::size_t>(qi)];
+      if (index_.holdsCopy(q)) {
+        ++c_.rejected;
+      } else if (static_cast<int>(out_->size()) >= max_quads_) {
+        ++c_.dropped;
+      } else {
+        out_->push_back(q);
+        index_.add(static_cast<int>(out_->size()) - 1);
+        batch_.push_back(q);
+      }
+    }
+    if (visit_ == nullptr || !visit_->visit || batch_.empty()) return;
+    if (visit_->prepare) visit_->prepare(batch_);
+    for (std::size_t k = 0; k < batch_.size(); ++k)
+      if (visit_->visit(batch_[k], static_cast<int>(k)) && tags != nullptr) tags->emplace_back(batch_[k]);
+  }
+
+ private:
+  std::vector<Quad>* out_;
+  const QuadVisitor* visit_;
+  int max_quads_;
+  QuadCounters& c_;
+  OutputIndex index_;
+  std::vector<Quad> batch_;
+};
+
+// Steps 6-7 with refinement on (quadsOfPolarity): the cuts, the groups, the waves, refinement
+// and the output through `emitter`.
+void refineAndEmit(const std::vector<Quad>& quads, std::size_t complete_quads, ImageView<const uint8_t> gray,
+                   const QuadOptions& o, double sign, const QuadVisitor* visit, QuadEmitter& emitter, QuadCounters& c) {
+  std::vector<uint8_t> state(quads.size(), kPending);
+  std::vector<Quad> refined = quads;
+  cutCandidates(quads, complete_quads, gray, o, sign, &state, c);
+  std::vector<int> group;
+  const int groups = groupCandidates(quads, state, gray, &group);
+  // Each group's members in candidate order, flat (member_begin / member_list).
+  std::vector<int> member_begin, member_list;
+  bucketIndices(group, groups, &member_begin, &member_list);
+  const auto members = [&](int gi) { return rowOf(member_begin, member_list, static_cast<std::size_t>(gi)); };
+  c.duplicates += static_cast<uint32_t>(std::count_if(state.begin(), state.end(), [](uint8_t v) { return v != kCut; })) -
+                 static_cast<uint32_t>(groups);
+  // Waves (with a visitor): a group whose leader lies inside a larger group's leader waits
+  // for the second wave (findQuads in quads.h). Leaders are found through a grid of their
+  // bounding boxes (cells of 32 px), queried at the smaller one's centroid.
+  std::vector<QuadShape> shape;
+  std::vector<int> wave1, wave2;
+  if (visit == nullptr) {
+    for (int gi = 0; gi < groups; ++gi) wave1.push_back(gi);
+  } else {
+    shape.reserve(static_cast<std::size_t>(groups));
+    for (int gi = 0; gi < groups; ++gi) shape.emplace_back(quads[*members(gi).begin()]);
+    constexpr double kCell = 32;
+    // (cell, group) for every cell each leader's box touches, sorted by cell (stably: a cell's
+    // groups in group order).
+    std::vector<std::pair<uint64_t, int>> boxes;
+    for (int gi = 0; gi < groups; ++gi) {
+      const QuadShape& m = shape[gi];
+      for (long cx = static_cast<long>(std::floor(m.x0 / kCell)); cx <= static_cast<long>(std::floor(m.x1 / kCell)); ++cx)
+        for (long cy = static_cast<long>(std::floor(m.y0 / kCell)); cy <= static_cast<long>(std::floor(m.y1 / kCell)); ++cy)
+          boxes.emplace_back(cellKey(cx, cy), gi);
+    }
+    std::stable_sort(boxes.begin(), boxes.end(), byKey);
+    for (int gi = 0; gi < groups; ++gi) {
+      const QuadShape& l = shape[gi];
+      bool inner = false;
+      const std::pair<uint64_t, int> cell{
+          cellKey(static_cast<long>(std::floor(l.cx / kCell)), static_cast<long>(std::floor(l.cy / kCell))), 0};
+      const auto range = std::equal_range(boxes.begin(), boxes.end(), cell, byKey);
+      for (auto it = range.first; it != range.second && !inner; ++it) inner = it->second != gi && shape[it->second].holds(l);
+      (inner ? wave2 : wave1).push_back(gi);
+    }
+  }
+  std::vector<int> winner(static_cast<std::size_t>(groups), -1);
+  // Refines each listed group's members in order until one refines (its winner); a group none
+  // of whose members refined: a loop (four segments) stands unrefined, a completion needed the
+  // confirmation and is dropped.
+  auto refineGroups = [&](const std::vector<int>& list) {
+    forChunks(static_cast<int>(list.size()), o.threads, 8 * o.threads, [&](int begin, int end) {
+      for (int li = begin; li < end; ++li) {
+        const int gi = list[static_cast<std::size_t>(li)];
+        for (int qi : members(gi)) {
+          Quad r = quads[qi];
+          // A completion's closing side (p[3] -> p[0]) first: it is the edge most often absent
+          // (most completions are chains that do not close on a tag), and the order of the
+          // edges does not change the result.
+          const int first = static_cast<std::size_t>(qi) < complete_quads ? 0 : 3;
+          if (refineQuad(gray, o.refine_search_px, &r, first) && convexCcw(r, o.min_area_px2)) {
+            refined[qi] = r;
+            winner[static_cast<std::size_t>(gi)] = qi;
+            break;
+          }
+        }
+      }
+    });
+    std::vector<int> kept;
+    for (int gi : list) {
+      if (winner[static_cast<std::size_t>(gi)] < 0) {
+        for (int qi : members(gi)) {
+          if (static_cast<std::size_t>(qi) < complete_quads) {
+            winner[static_cast<std::size_t>(gi)] = qi;
+            break;
+          }
+        }
+      }
+      if (winner[static_cast<std::size_t>(gi)] >= 0) kept.push_back(winner[static_cast<std::size_t>(gi)]);
+    }
+    std::sort(kept.begin(), kept.end());  // output in candidate order
+    return kept;
+  };
+  std::vector<QuadShape> tags;  // the first wave's quads the visitor read as tags
+  // The first wave in two steps. Loops come before completions in candidate order (and so in
+  // the output), and a group led by a loop lists its loops first: the groups led by loops are
+  // refined first and their winners that are loops output. Then the completions: the winners
+  // of those groups that are completions, and the groups led by completions less those that a
+  // tag read from a loop covers (QuadShape::covers). On a floor of tags most completions are
+  // the tag its loop has read with a corner or two elsewhere (an open end), refined to its
+  // corners and dropped as near-copies (QuadEmitter): a third of a busy frame's refinements.
+  // What is skipped can only be that tag or a piece of it (classic layouts: tags are a margin
+  // apart), as in the second wave.
+  // The groups of `list` that no tag read so far covers (`whole`: QuadShape::covers) or holds
+  // as a piece (QuadShape::holds); the others are counted in inside_tag.
+  auto awayFromTags = [&](const std::vector<int>& list, bool whole) {
+    std::vector<int> away;
+    for (int gi : list) {
+      bool on_tag = false;
+      for (const QuadShape& t : tags) on_tag = on_tag || (whole ? t.covers(shape[gi]) : t.holds(shape[gi]));
+      if (on_tag) {
+        ++c.inside_tag;
+      } else {
+        away.push_back(gi);
+      }
+    }
+    return away;
+  };
+  std::vector<int> loop_led, completion_led;
+  for (int gi : wave1)
+    (*members(gi).begin() < static_cast<int>(complete_quads) ? loop_led : completion_led).push_back(gi);
+  std::vector<int> loop_winners, completion_winners;
+  for (int qi : refineGroups(loop_led))
+    (qi < static_cast<int>(complete_quads) ? loop_winners : completion_winners).push_back(qi);
+  emitter.emit(refined, loop_winners, &tags);
+  for (int qi : refineGroups(awayFromTags(completion_led, true))) completion_winners.push_back(qi);
+  std::sort(completion_winners.begin(), completion_winners.end());
+  emitter.emit(refined, completion_winners, &tags);
+  if (!wave2.empty()) emitter.emit(refined, refineGroups(awayFromTags(wave2, false)), nullptr);
+}
+
+// Steps 4-7 of findQuads for one polarity of the border (Quad::light_inside): `segs` are
+// oriented with the quad's inside on their left. Appends to *out, adds to *counters.
+void quadsOfPolarity(const std::vector<OrientedSegment>& segs, ImageView<const uint8_t> gray, const QuadOptions& o,
+                     bool light, std::vector<Quad>* out, QuadCounters* counters, const QuadVisitor* visit) {
+  QuadCounters& c = *counters;
+  // Contrast across a side, right minus left, is positive when the inside (left) is dark.
+  const double sign = light ? -1.0 : 1.0;
+  std::vector<Quad> quads;
+  const std::size_t complete_quads = findCandidates(segs, o, light, &quads, c);
   // Refinement is most of this stage's time and each quad's is independent: bands of quads on
   // o.threads threads; the de-duplication after it stays in order.
   // Before refinement, which is most of this stage's time, three cheap cuts:
@@ -1193,245 +1476,13 @@ void quadsOfPolarity(const std::vector<OrientedSegment>& segs, ImageView<const u
   //     refines stands for its group, the next is tried only if it fails.
   // Each candidate's cuts and refinement are independent: bands of candidates on o.threads
   // threads; grouping and the de-duplication after refinement stay in order.
-  const int nq = static_cast<int>(quads.size());
-  enum : uint8_t { kCut = 0, kPending = 1 };
-  std::vector<uint8_t> state(quads.size(), kPending);
-  std::vector<Quad> refined = quads;
-  // The last step of every quad output: near-copies dropped, max_quads, the visitor.
-  // Only near-copies (0.5 px) are dropped here. Two loops of one tag that refine to corners a
-  // pixel or two apart both go to the decoder, whose de-duplication keeps the better read
-  // (hamming, then margin), i.e. the better-placed quad: on a small tag whose edge runs beside
-  // a bright one (the lit edge of its box) one loop's line can start on the bright edge and
-  // refine there, while another's starts on the tag's edge. At 2 px the first in order was kept.
-  // quads[list[0]], quads[list[1]] .. are output in turn; those kept then go to the visitor as
-  // one batch (its prepare, then a visit each, in order); `tags` (unless null) gets those it
-  // read as tags. Whether a quad is kept depends only on the quads output before it, so the
-  // visits need not come between the outputs.
-  std::vector<Quad> batch;
-  OutputIndex output_index(out);
-  auto emitAll = [&](const std::vector<Quad>& quads, const std::vector<int>& list, std::vector<QuadShape>* tags) {
-    batch.clear();
-    for (int qi : list) {
-      const Quad& q = quads[static_cast<std::size_t>(qi)];
-      if (output_index.holdsCopy(q)) {
-        ++c.rejected;
-      } else if (static_cast<int>(out->size()) >= o.max_quads) {
-        ++c.dropped;
-      } else {
-        out->push_back(q);
-        output_index.add(static_cast<int>(out->size()) - 1);
-        batch.push_back(q);
-      }
-    }
-    if (visit == nullptr || !visit->visit || batch.empty()) return;
-    if (visit->prepare) visit->prepare(batch);
-    for (std::size_t k = 0; k < batch.size(); ++k)
-      if (visit->visit(batch[k], static_cast<int>(k)) && tags != nullptr) tags->emplace_back(batch[k]);
-  };
+  QuadEmitter emitter(out, visit, o.max_quads, &c);
   if (o.refine_edges) {
-    std::atomic<uint32_t> no_contrast{0}, flat{0};
-    forChunks(nq, o.threads, 8 * o.threads, [&](int begin, int end) {
-      for (int qi = begin; qi < end; ++qi) {
-        // A loop's four sides are segments, each with the border's contrast when it was oriented;
-        // at the loop's corners (unrefined: lines may sit a pixel or two off the edge) each must
-        // still show it, sampled 2, 1.25 or 3 px each side. A completion is not tested here:
-        // its closing side is a guess, and refinement confirms it.
-        if (!plausibleShape(quads[qi])) {
-          state[qi] = kCut;
-          ++no_contrast;
-          continue;
-        }
-        bool edges = true;
-        for (int k = 0; k < 4 && edges && static_cast<std::size_t>(qi) < complete_quads; ++k) {
-          const Point2d& p0 = quads[qi].p[k];
-          const Point2d& p1 = quads[qi].p[(k + 1) % 4];
-          edges = sign * sideContrast(gray, p0, p1, o.min_contrast) > 0 ||
-                  sign * sideContrastAt(gray, p0, p1, o.min_contrast, 3.0) > 0;
-        }
-        if (!edges) {
-          state[qi] = kCut;
-          ++no_contrast;
-        } else if (o.min_interior_range_fraction > 0 &&
-                   !interiorHasTwoTones(gray, quads[qi], o.min_interior_range_fraction, o.min_contrast)) {
-          state[qi] = kCut;
-          ++flat;
-        }
-      }
-    });
-    c.no_contrast += no_contrast;
-    c.flat_interior += flat;
-    // Groups: a grid of corner centroids (cells of 8 px; a match within 8 px of every corner has
-    // its centroid in this cell or a neighbour; larger tolerances group less, never wrongly).
-    // A cell's leaders in the order they came: first_leader / last_leader per cell, next_leader
-    // per candidate (a list threaded through the candidates, no vector per cell). The cells over
-    // the image and a margin of 8 cells are an array; a centroid beyond it (a quad mostly off the
-    // image) has its cell in a map: the same cells either way (the map for all of them cost a
-    // tenth of this stage on frames of 30 tags).
-    std::vector<int> group(quads.size(), -1), next_leader(quads.size(), -1);
-    int groups = 0;
-    auto cellKey = [](long cx, long cy) {
-      return (static_cast<uint64_t>(static_cast<uint32_t>(cx)) << 32) | static_cast<uint32_t>(cy);
-    };
-    constexpr long kGroupCell = 8, kGroupMargin = 8;
-    const long grid_w = (gray.width + kGroupCell - 1) / kGroupCell + 2 * kGroupMargin;
-    const long grid_h = (gray.height + kGroupCell - 1) / kGroupCell + 2 * kGroupMargin;
-    std::vector<std::pair<int, int>> dense_cells(static_cast<std::size_t>(grid_w * grid_h), {-1, -1});
-    std::unordered_map<uint64_t, std::pair<int, int>> far_cells;
-    // Cell (cx, cy)'s (first, last) leader; nullptr when it has none, unless `create`.
-    auto cellAt = [&](long cx, long cy, bool create) -> std::pair<int, int>* {
-      const long ix = cx + kGroupMargin, iy = cy + kGroupMargin;
-      if (ix >= 0 && ix < grid_w && iy >= 0 && iy < grid_h) {
-        std::pair<int, int>* e = &dense_cells[static_cast<std::size_t>(iy * grid_w + ix)];
-        return create || e->first >= 0 ? e : nullptr;
-      }
-      if (create) return &far_cells.emplace(cellKey(cx, cy), std::make_pair(-1, -1)).first->second;
-      const auto it = far_cells.find(cellKey(cx, cy));
-      return it == far_cells.end() ? nullptr : &it->second;
-    };
-    for (int qi = 0; qi < nq; ++qi) {
-      if (state[qi] == kCut) continue;
-      const Quad& q = quads[qi];
-      const double mx = 0.25 * (q.p[0].x + q.p[1].x + q.p[2].x + q.p[3].x);
-      const double my = 0.25 * (q.p[0].y + q.p[1].y + q.p[2].y + q.p[3].y);
-      const long cx = static_cast<long>(std::floor(mx / kGroupCell)), cy = static_cast<long>(std::floor(my / kGroupCell));
-      for (long dx = -1; dx <= 1 && group[qi] < 0; ++dx) {
-        for (long dy = -1; dy <= 1 && group[qi] < 0; ++dy) {
-          const std::pair<int, int>* e = cellAt(cx + dx, cy + dy, false);
-          if (e == nullptr) continue;
-          for (int leader = e->first; leader >= 0; leader = next_leader[leader]) {
-            if (sameQuad(quads[leader], q, groupTolerance(quads[leader]))) {
-              group[qi] = group[leader];
-              break;
-            }
-          }
-        }
-      }
-      if (group[qi] < 0) {
-        group[qi] = groups++;
-        std::pair<int, int>* e = cellAt(cx, cy, true);
-        if (e->first < 0) {
-          *e = {qi, qi};
-        } else {
-          next_leader[e->second] = qi;
-          e->second = qi;
-        }
-      }
-    }
-    // Each group's members in candidate order, flat (member_begin / member_list).
-    std::vector<int> member_begin, member_list;
-    bucketIndices(group, groups, &member_begin, &member_list);
-    const auto members = [&](int gi) { return rowOf(member_begin, member_list, static_cast<std::size_t>(gi)); };
-    c.duplicates += static_cast<uint32_t>(std::count_if(state.begin(), state.end(), [](uint8_t v) { return v != kCut; })) -
-                   static_cast<uint32_t>(groups);
-    // Waves (with a visitor): a group whose leader lies inside a larger group's leader waits
-    // for the second wave (findQuads in quads.h). Leaders are found through a grid of their
-    // bounding boxes (cells of 32 px), queried at the smaller one's centroid.
-    std::vector<QuadShape> shape;
-    std::vector<int> wave1, wave2;
-    if (visit == nullptr) {
-      for (int gi = 0; gi < groups; ++gi) wave1.push_back(gi);
-    } else {
-      shape.reserve(static_cast<std::size_t>(groups));
-      for (int gi = 0; gi < groups; ++gi) shape.emplace_back(quads[*members(gi).begin()]);
-      constexpr double kCell = 32;
-      // (cell, group) for every cell each leader's box touches, sorted by cell (stably: a cell's
-      // groups in group order).
-      std::vector<std::pair<uint64_t, int>> boxes;
-      for (int gi = 0; gi < groups; ++gi) {
-        const QuadShape& m = shape[gi];
-        for (long cx = static_cast<long>(std::floor(m.x0 / kCell)); cx <= static_cast<long>(std::floor(m.x1 / kCell)); ++cx)
-          for (long cy = static_cast<long>(std::floor(m.y0 / kCell)); cy <= static_cast<long>(std::floor(m.y1 / kCell)); ++cy)
-            boxes.emplace_back(cellKey(cx, cy), gi);
-      }
-      std::stable_sort(boxes.begin(), boxes.end(), byKey);
-      for (int gi = 0; gi < groups; ++gi) {
-        const QuadShape& l = shape[gi];
-        bool inner = false;
-        const std::pair<uint64_t, int> cell{
-            cellKey(static_cast<long>(std::floor(l.cx / kCell)), static_cast<long>(std::floor(l.cy / kCell))), 0};
-        const auto range = std::equal_range(boxes.begin(), boxes.end(), cell, byKey);
-        for (auto it = range.first; it != range.second && !inner; ++it) inner = it->second != gi && shape[it->second].holds(l);
-        (inner ? wave2 : wave1).push_back(gi);
-      }
-    }
-    std::vector<int> winner(static_cast<std::size_t>(groups), -1);
-    // Refines each listed group's members in order until one refines (its winner); a group none
-    // of whose members refined: a loop (four segments) stands unrefined, a completion needed the
-    // confirmation and is dropped.
-    auto refineGroups = [&](const std::vector<int>& list) {
-      forChunks(static_cast<int>(list.size()), o.threads, 8 * o.threads, [&](int begin, int end) {
-        for (int li = begin; li < end; ++li) {
-          const int gi = list[static_cast<std::size_t>(li)];
-          for (int qi : members(gi)) {
-            Quad r = quads[qi];
-            // A completion's closing side (p[3] -> p[0]) first: it is the edge most often absent
-            // (most completions are chains that do not close on a tag), and the order of the
-            // edges does not change the result.
-            const int first = static_cast<std::size_t>(qi) < complete_quads ? 0 : 3;
-            if (refineQuad(gray, o.refine_search_px, &r, first) && convexCcw(r, o.min_area_px2)) {
-              refined[qi] = r;
-              winner[static_cast<std::size_t>(gi)] = qi;
-              break;
-            }
-          }
-        }
-      });
-      std::vector<int> kept;
-      for (int gi : list) {
-        if (winner[static_cast<std::size_t>(gi)] < 0) {
-          for (int qi : members(gi)) {
-            if (static_cast<std::size_t>(qi) < complete_quads) {
-              winner[static_cast<std::size_t>(gi)] = qi;
-              break;
-            }
-          }
-        }
-        if (winner[static_cast<std::size_t>(gi)] >= 0) kept.push_back(winner[static_cast<std::size_t>(gi)]);
-      }
-      std::sort(kept.begin(), kept.end());  // output in candidate order
-      return kept;
-    };
-    std::vector<QuadShape> tags;  // the first wave's quads the visitor read as tags
-    // The first wave in two steps. Loops come before completions in candidate order (and so in
-    // the output), and a group led by a loop lists its loops first: the groups led by loops are
-    // refined first and their winners that are loops output. Then the completions: the winners
-    // of those groups that are completions, and the groups led by completions less those that a
-    // tag read from a loop covers (QuadShape::covers). On a floor of tags most completions are
-    // the tag its loop has read with a corner or two elsewhere (an open end), refined to its
-    // corners and dropped as near-copies (emitAll): a third of a busy frame's refinements.
-    // What is skipped can only be that tag or a piece of it (classic layouts: tags are a margin
-    // apart), as in the second wave.
-    // The groups of `list` that no tag read so far covers (`whole`: QuadShape::covers) or holds
-    // as a piece (QuadShape::holds); the others are counted in inside_tag.
-    auto awayFromTags = [&](const std::vector<int>& list, bool whole) {
-      std::vector<int> away;
-      for (int gi : list) {
-        bool on_tag = false;
-        for (const QuadShape& t : tags) on_tag = on_tag || (whole ? t.covers(shape[gi]) : t.holds(shape[gi]));
-        if (on_tag) {
-          ++c.inside_tag;
-        } else {
-          away.push_back(gi);
-        }
-      }
-      return away;
-    };
-    std::vector<int> loop_led, completion_led;
-    for (int gi : wave1)
-      (*members(gi).begin() < static_cast<int>(complete_quads) ? loop_led : completion_led).push_back(gi);
-    std::vector<int> loop_winners, completion_winners;
-    for (int qi : refineGroups(loop_led))
-      (qi < static_cast<int>(complete_quads) ? loop_winners : completion_winners).push_back(qi);
-    emitAll(refined, loop_winners, &tags);
-    for (int qi : refineGroups(awayFromTags(completion_led, true))) completion_winners.push_back(qi);
-    std::sort(completion_winners.begin(), completion_winners.end());
-    emitAll(refined, completion_winners, &tags);
-    if (!wave2.empty()) emitAll(refined, refineGroups(awayFromTags(wave2, false)), nullptr);
+    refineAndEmit(quads, complete_quads, gray, o, sign, visit, emitter, c);
   } else {
-    std::vector<int> kept;
-    for (int qi = 0; qi < nq; ++qi)
-      if (state[qi] != kCut) kept.push_back(qi);
-    emitAll(quads, kept, nullptr);
+    std::vector<int> kept(quads.size());
+    for (std::size_t qi = 0; qi < quads.size(); ++qi) kept[qi] = static_cast<int>(qi);
+    emitter.emit(quads, kept, nullptr);
   }
 }
 
