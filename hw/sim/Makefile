@@ -54,7 +54,7 @@ $(BUILD)/tb_frontend_pixels/Vfrontend_pixels: $(RTL) tb_frontend_pixels.cpp $(CO
 TOP_W := 64
 TOP_H := 48
 TOP_N := 3
-$(BUILD)/tb_ravven_frontend/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp $(CORE_LIB)
+$(BUILD)/tb_ravven_frontend/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp tb_blob.h $(CORE_LIB)
 	@mkdir -p $(BUILD)
 	@verilator $(VFLAGS) --top-module ravven_frontend -Mdir $(BUILD)/tb_ravven_frontend \
 	  -GWIDTH=$(TOP_W) -GHEIGHT=$(TOP_H) -GNUM_BUFFERS=$(TOP_N) -GSTRIDE_BYTES=$$(( $(TOP_W) * 8 )) \
@@ -65,7 +65,7 @@ $(BUILD)/tb_ravven_frontend/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp $(CO
 	  || { tail -40 $(BUILD)/tb_ravven_frontend.build.log; exit 1; }
 
 # The segmenter (stage 5) alone, on adversarial planes and the planes of the frames below.
-$(BUILD)/tb_segmenter/Vsegmenter: $(ROOT)/hw/rtl/segmenter.v tb_segmenter.cpp $(CORE_LIB)
+$(BUILD)/tb_segmenter/Vsegmenter: $(ROOT)/hw/rtl/segmenter.v tb_segmenter.cpp tb_blob.h $(CORE_LIB)
 	@mkdir -p $(BUILD)
 	@verilator $(VFLAGS) --top-module segmenter -Mdir $(BUILD)/tb_segmenter \
 	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include $(OPENCV_CFLAGS) $(OPENCV_DEF)" \

@@ -25,6 +25,7 @@
 #include "ravven_tag/fpga/register_map.h"
 #include "ravven_tag/front_end.h"
 #include "ravven_tag/segmenter.h"
+#include "tb_blob.h"
 
 using namespace ravven_tag;
 using namespace ravven_tag::fpga;
@@ -66,27 +67,11 @@ struct Tb {
   std::vector<uint64_t> first_word_clock;
   double p_seg = 0.7;  // m_axis_seg_tready
   std::uniform_real_distribution<double> useg{0, 1};
-  static BlobFeatures decode(const VlWide<11>& w) {
-    auto bits = [&](int lsb, int n) {
-      uint32_t v = 0;
-      for (int i = 0; i < n; ++i) v |= ((w[(lsb + i) / 32] >> ((lsb + i) % 32)) & 1u) << i;
-      return v;
-    };
-    BlobFeatures f;
-    FeaturePoint* p[8] = {&f.min_x, &f.max_x, &f.min_y, &f.max_y, &f.min_sum, &f.max_sum, &f.min_diff, &f.max_diff};
-    for (int i = 0; i < 8; ++i) {
-      p[i]->x = static_cast<uint16_t>(bits(40 * i, 12));
-      p[i]->y = static_cast<uint16_t>(bits(40 * i + 12, 12));
-      p[i]->theta_q13 = static_cast<int16_t>(bits(40 * i + 24, 16));
-    }
-    f.pixel_count = bits(320, 24);
-    return f;
-  }
   void tick() {
     ++clocks;
     t->m_axis_seg_tready = useg(rng) < p_seg;
     t->eval();
-    if (t->m_axis_seg_tvalid && t->m_axis_seg_tready) seg_open[t->m_axis_seg_tdest].push_back(decode(t->m_axis_seg_tdata));
+    if (t->m_axis_seg_tvalid && t->m_axis_seg_tready) seg_open[t->m_axis_seg_tdest].push_back(tbDecodeBlob(t->m_axis_seg_tdata));
     for (int d = 0; d < 4; ++d)
       if ((t->dbg_seg_done >> d) & 1) {
         seg_lists[d].push_back(std::move(seg_open[d]));

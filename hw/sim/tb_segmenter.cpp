@@ -26,6 +26,7 @@
 
 #include "ravven_tag/front_end.h"
 #include "ravven_tag/segmenter.h"
+#include "tb_blob.h"
 
 #ifdef RVT_WITH_OPENCV
 #include <opencv2/imgcodecs.hpp>
@@ -65,24 +66,6 @@ struct Dut {
     tick();
   }
 };
-
-uint32_t bits(const VlWide<11>& w, int lsb, int n) {
-  uint64_t v = 0;
-  for (int i = 0; i < n; ++i) v |= static_cast<uint64_t>((w[(lsb + i) / 32] >> ((lsb + i) % 32)) & 1u) << i;
-  return static_cast<uint32_t>(v);
-}
-
-BlobFeatures decode(const VlWide<11>& w) {
-  BlobFeatures f;
-  FeaturePoint* p[8] = {&f.min_x, &f.max_x, &f.min_y, &f.max_y, &f.min_sum, &f.max_sum, &f.min_diff, &f.max_diff};
-  for (int i = 0; i < 8; ++i) {
-    p[i]->x = static_cast<uint16_t>(bits(w, 40 * i, 12));
-    p[i]->y = static_cast<uint16_t>(bits(w, 40 * i + 12, 12));
-    p[i]->theta_q13 = static_cast<int16_t>(bits(w, 40 * i + 24, 16));
-  }
-  f.pixel_count = bits(w, 320, 24);
-  return f;
-}
 
 std::string str(const BlobFeatures& f) {
   char b[512];
@@ -129,7 +112,7 @@ Result runPlane(Dut& d, const Plane& p, const SegmenterOptions& o, double p_in, 
     const bool took = t->px_valid && t->px_ready;
     if (t->px_valid && !t->px_ready && i > 0) ++r.stalls;
     if (took && i + 1 == n) r.tail = d.cycles;
-    if (t->blob_valid && t->blob_ready) r.blobs.push_back(decode(t->blob_features));
+    if (t->blob_valid && t->blob_ready) r.blobs.push_back(tbDecodeBlob(t->blob_features));
     const bool done = t->frame_done;
     if (done) {
       r.count = t->segment_count;
