@@ -27,11 +27,7 @@ namespace {
 
 using Lists = std::array<SegmentList, kNumDirections>;
 
-// A temporary directory of its own, removed at the end of the test.
-class TempDir : public testing_support::TempDir {
- public:
-  TempDir() : testing_support::TempDir("ravven_emu_") {}
-};
+using testing_support::TempDir;  // removed with its files at the end of the test
 
 constexpr int kWidth = 320;
 constexpr int kHeight = 240;

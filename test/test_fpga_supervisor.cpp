@@ -25,11 +25,7 @@ namespace {
 constexpr int kW = 64;
 constexpr int kH = 48;
 
-// A temporary directory of its own, removed at the end of the test.
-class TempDir : public testing_support::TempDir {
- public:
-  TempDir() : testing_support::TempDir("ravven_sup_") {}
-};
+using testing_support::TempDir;  // removed with its files at the end of the test
 
 // Time that moves only when told to (and by the supervisor's own sleeps).
 class ManualClock : public SupervisorClock {

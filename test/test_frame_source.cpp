@@ -31,11 +31,7 @@ namespace {
 constexpr int kW = 64;
 constexpr int kH = 48;
 
-// A temporary directory of its own, removed at the end of the test.
-class TempDir : public testing_support::TempDir {
- public:
-  TempDir() : testing_support::TempDir("ravven_fs_") {}
-};
+using testing_support::TempDir;  // removed with its files at the end of the test
 
 void writeText(const std::string& path, const std::string& text) {
   std::ofstream out(path);
