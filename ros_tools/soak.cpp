@@ -153,6 +153,142 @@ ProcessSample sampleProcess(long frame) {
   return s;
 }
 
+// The pinhole camera_info the soak publishes beside each image (no distortion).
+sensor_msgs::CameraInfo cameraInfo(int width, int height, double fx, double fy, double cx, double cy) {
+  sensor_msgs::CameraInfo info;
+  info.width = width;
+  info.height = height;
+  info.header.frame_id = "camera";
+  info.distortion_model = "plumb_bob";
+  info.D.assign(5, 0.0);
+  info.K = {fx, 0, cx, 0, fy, cy, 0, 0, 1};
+  info.P = {fx, 0, cx, 0, 0, fy, cy, 0, 0, 0, 1, 0};
+  return info;
+}
+
+// Connected: every image topic has its subscriber, every output its publisher; false after
+// timeout_s without.
+bool waitConnected(const std::vector<std::unique_ptr<Backend>>& backends, double timeout_s) {
+  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(timeout_s);
+  for (;;) {
+    bool all = true;
+    for (auto& b : backends)
+      all = all && b->sub.getNumPublishers() > 0 && (b->name == "fpga" || b->image_pub.getNumSubscribers() > 0);
+    if (all) return true;
+    if (ros::WallTime::now() > deadline) return false;
+    ros::WallDuration(0.05).sleep();
+  }
+}
+
+// Sets up and loads backend `name` (for "fpga", also the emulated device at device_path); false
+// with the reason in `failure`.
+bool addBackend(const std::string& name, const SoakOptions& opt, ros::NodeHandle& nh, nodelet::Loader& loader,
+                const std::string& device_path, int width, int height, int n,
+                std::unique_ptr<fpga::EmulatedDevice>* device, std::vector<std::unique_ptr<Backend>>* backends,
+                std::string* failure) {
+  auto b = std::make_unique<Backend>();
+  b->name = name;
+  b->ns = "/soak/" + name;
+  b->nodelets = flight::backendNodelets(name);
+  if (b->nodelets.empty()) {
+    *failure = "unknown backend " + name;
+    return false;
+  }
+  const std::string det = b->ns + "/" + b->nodelets.back().name;
+  nh.setParam(det + "/families", opt.families);
+  nh.setParam(det + "/tag_size", opt.tag_size);
+  nh.setParam(det + "/publish_tf", false);
+  for (const flight::NodeletSpec& s : b->nodelets) {
+    nh.setParam(b->ns + "/" + s.name + "/threads", opt.threads);
+    nh.setParam(b->ns + "/" + s.name + "/inline_input", s.inline_input);
+    nh.setParam(b->ns + "/" + s.name + "/queue_size", 20);
+  }
+  if (name == "fpga") {
+    fpga::EmulatedDeviceOptions dopt;
+    dopt.initial.binarize.statistics_mode = StatisticsMode::kCurrentFrame;  // each frame on its own
+    const Status st = fpga::EmulatedDevice::create(device_path, width, height, 4, device, dopt);
+    if (!st.ok()) {
+      *failure = "emulated device: " + st.message;
+      return false;
+    }
+    const std::string fe = b->ns + "/" + b->nodelets.front().name;
+    nh.setParam(fe + "/source", std::string("file"));
+    nh.setParam(fe + "/device", device_path);
+    nh.setParam(fe + "/statistics_mode", 1);
+  }
+  b->image_pub = nh.advertise<sensor_msgs::Image>(b->ns + "/image", 20);
+  b->info_pub = nh.advertise<sensor_msgs::CameraInfo>(b->ns + "/camera_info", 20);
+  Backend* raw = b.get();
+  b->sub = nh.subscribe<TagDetectionArray>(b->ns + "/tag_detections", 100,
+                                           [raw](const TagDetectionArray::ConstPtr& m) { raw->onDetections(m); });
+  for (const flight::NodeletSpec& s : b->nodelets) {
+    const std::string full = b->ns + "/" + s.name;
+    if (!loader.load(full, s.type, nodelet::M_string(), nodelet::V_string())) {
+      *failure = "cannot load " + std::string(s.type);
+      return false;
+    }
+    b->loaded.push_back(full);
+  }
+  b->first_loop.assign(n, "");
+  b->have_first.assign(n, false);
+  backends->push_back(std::move(b));
+  return true;
+}
+
+// The report's totals and checks after the run: answers, the nodelets' diagnostics against the
+// faults injected, and the growth of memory, descriptors and threads.
+void finishReport(const SoakOptions& opt, Diagnostics& diagnostics,
+                  const std::vector<std::unique_ptr<Backend>>& backends, SoakReport* rep) {
+  rep->samples.push_back(sampleProcess(rep->frames));
+  for (auto& b : backends) {
+    rep->compared += b->compared;
+    rep->mismatched += b->mismatched;
+    rep->missed += b->missed;
+    if (b->mismatched > 0)
+      rep->failures.push_back(b->name + ": " + std::to_string(b->mismatched) + " frames differ from the first loop's");
+    if (b->missed > 0) rep->failures.push_back(b->name + ": " + std::to_string(b->missed) + " frames not answered");
+    // Status names are "<nodelet name>: <task>", the name with or without its leading slash.
+    const std::string at = b->ns.substr(1) + "/";
+    if (b->name == "fused") rep->dropped_fused = diagnostics.value(at + "detector", "frames dropped");
+    if (b->name == "chain") rep->dropped_chain = diagnostics.value(at + "preprocess", "frames dropped");
+    if (b->name == "fpga") rep->corrupt_fpga = diagnostics.value(at + "fpga_frontend", "corrupt frames");
+  }
+  if (rep->dropped_fused < 0 && rep->dropped_chain < 0 && rep->corrupt_fpga < 0)
+    rep->failures.push_back("no diagnostics of the nodelets (seen: " + diagnostics.names() + ")");
+  for (auto& b : backends) {
+    if (b->name == "fused" && rep->dropped_fused != rep->bad_messages)
+      rep->failures.push_back("fused: " + std::to_string(rep->dropped_fused) + " frames dropped for " +
+                             std::to_string(rep->bad_messages) + " bad messages");
+    if (b->name == "chain" && rep->dropped_chain != rep->bad_messages)
+      rep->failures.push_back("chain: " + std::to_string(rep->dropped_chain) + " frames dropped for " +
+                             std::to_string(rep->bad_messages) + " bad messages");
+    if (b->name == "fpga" && rep->corrupt_fpga != rep->list_faults)
+      rep->failures.push_back("fpga: " + std::to_string(rep->corrupt_fpga) + " corrupt frames for " +
+                             std::to_string(rep->list_faults) + " damaged lists");
+  }
+  // Growth from the first report on (the start is before the first frames' allocations).
+  if (rep->samples.size() >= 3) {
+    const ProcessSample& base = rep->samples[1];
+    for (std::size_t i = 2; i < rep->samples.size(); ++i) {
+      const ProcessSample& s = rep->samples[i];
+      if (s.rss_mb - base.rss_mb > opt.max_rss_growth_mb) {
+        char buf[160];
+        std::snprintf(buf, sizeof(buf), "memory grew %.1f MB from frame %ld to frame %ld", s.rss_mb - base.rss_mb,
+                      base.frame, s.frame);
+        rep->failures.push_back(buf);
+        break;
+      }
+    }
+    const ProcessSample& last = rep->samples.back();
+    if (last.fds > base.fds)
+      rep->failures.push_back("open descriptors grew from " + std::to_string(base.fds) + " to " + std::to_string(last.fds));
+    if (last.threads > base.threads)
+      rep->failures.push_back("threads grew from " + std::to_string(base.threads) + " to " + std::to_string(last.threads));
+  } else {
+    rep->failures.push_back("fewer than two reports: raise frames or lower report_every");
+  }
+}
+
 SoakReport runSoak(const SoakOptions& opt, const std::vector<sensor_msgs::ImageConstPtr>& frames, double fx,
                    double fy, double cx, double cy) {
   SoakReport rep;
@@ -172,52 +308,11 @@ SoakReport runSoak(const SoakOptions& opt, const std::vector<sensor_msgs::ImageC
   const std::string device_path = "/tmp/ravven_soak_fpga_" + std::to_string(::getpid());
   std::vector<std::unique_ptr<Backend>> backends;
   for (const std::string& name : opt.backends) {
-    auto b = std::make_unique<Backend>();
-    b->name = name;
-    b->ns = "/soak/" + name;
-    b->nodelets = flight::backendNodelets(name);
-    if (b->nodelets.empty()) {
-      rep.failures.push_back("unknown backend " + name);
+    std::string failure;
+    if (!addBackend(name, opt, nh, loader, device_path, width, height, n, &device, &backends, &failure)) {
+      rep.failures.push_back(failure);
       return rep;
     }
-    const std::string det = b->ns + "/" + b->nodelets.back().name;
-    nh.setParam(det + "/families", opt.families);
-    nh.setParam(det + "/tag_size", opt.tag_size);
-    nh.setParam(det + "/publish_tf", false);
-    for (const flight::NodeletSpec& s : b->nodelets) {
-      nh.setParam(b->ns + "/" + s.name + "/threads", opt.threads);
-      nh.setParam(b->ns + "/" + s.name + "/inline_input", s.inline_input);
-      nh.setParam(b->ns + "/" + s.name + "/queue_size", 20);
-    }
-    if (name == "fpga") {
-      fpga::EmulatedDeviceOptions dopt;
-      dopt.initial.binarize.statistics_mode = StatisticsMode::kCurrentFrame;  // each frame on its own
-      const Status st = fpga::EmulatedDevice::create(device_path, width, height, 4, &device, dopt);
-      if (!st.ok()) {
-        rep.failures.push_back("emulated device: " + st.message);
-        return rep;
-      }
-      const std::string fe = b->ns + "/" + b->nodelets.front().name;
-      nh.setParam(fe + "/source", std::string("file"));
-      nh.setParam(fe + "/device", device_path);
-      nh.setParam(fe + "/statistics_mode", 1);
-    }
-    b->image_pub = nh.advertise<sensor_msgs::Image>(b->ns + "/image", 20);
-    b->info_pub = nh.advertise<sensor_msgs::CameraInfo>(b->ns + "/camera_info", 20);
-    Backend* raw = b.get();
-    b->sub = nh.subscribe<TagDetectionArray>(b->ns + "/tag_detections", 100,
-                                             [raw](const TagDetectionArray::ConstPtr& m) { raw->onDetections(m); });
-    for (const flight::NodeletSpec& s : b->nodelets) {
-      const std::string full = b->ns + "/" + s.name;
-      if (!loader.load(full, s.type, nodelet::M_string(), nodelet::V_string())) {
-        rep.failures.push_back("cannot load " + std::string(s.type));
-        return rep;
-      }
-      b->loaded.push_back(full);
-    }
-    b->first_loop.assign(n, "");
-    b->have_first.assign(n, false);
-    backends.push_back(std::move(b));
   }
   struct Cleanup {
     nodelet::Loader* loader;
@@ -229,28 +324,12 @@ SoakReport runSoak(const SoakOptions& opt, const std::vector<sensor_msgs::ImageC
       std::remove(path.c_str());
     }
   } cleanup{&loader, &backends, device_path};
-  // Connected: every image topic has its subscriber, every output its publisher.
-  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(30);
-  for (;;) {
-    bool all = true;
-    for (auto& b : backends)
-      all = all && b->sub.getNumPublishers() > 0 && (b->name == "fpga" || b->image_pub.getNumSubscribers() > 0);
-    if (all) break;
-    if (ros::WallTime::now() > deadline) {
-      rep.failures.push_back("the nodelets did not connect within 30 s");
-      return rep;
-    }
-    ros::WallDuration(0.05).sleep();
+  if (!waitConnected(backends, 30.0)) {
+    rep.failures.push_back("the nodelets did not connect within 30 s");
+    return rep;
   }
 
-  sensor_msgs::CameraInfo info;
-  info.width = width;
-  info.height = height;
-  info.header.frame_id = "camera";
-  info.distortion_model = "plumb_bob";
-  info.D.assign(5, 0.0);
-  info.K = {fx, 0, cx, 0, fy, cy, 0, 0, 1};
-  info.P = {fx, 0, cx, 0, 0, fy, cy, 0, 0, 0, 1, 0};
+  const sensor_msgs::CameraInfo info = cameraInfo(width, height, fx, fy, cx, cy);
   ros::Time stamp = ros::Time::now();
   auto nextStamp = [&stamp] {
     stamp += ros::Duration(0.001);
@@ -398,54 +477,7 @@ SoakReport runSoak(const SoakOptions& opt, const std::vector<sensor_msgs::ImageC
   }
   // Diagnostics are published about once a second.
   ros::WallDuration(2.5).sleep();
-  rep.samples.push_back(sampleProcess(rep.frames));
-  for (auto& b : backends) {
-    rep.compared += b->compared;
-    rep.mismatched += b->mismatched;
-    rep.missed += b->missed;
-    if (b->mismatched > 0)
-      rep.failures.push_back(b->name + ": " + std::to_string(b->mismatched) + " frames differ from the first loop's");
-    if (b->missed > 0) rep.failures.push_back(b->name + ": " + std::to_string(b->missed) + " frames not answered");
-    // Status names are "<nodelet name>: <task>", the name with or without its leading slash.
-    const std::string at = b->ns.substr(1) + "/";
-    if (b->name == "fused") rep.dropped_fused = diagnostics.value(at + "detector", "frames dropped");
-    if (b->name == "chain") rep.dropped_chain = diagnostics.value(at + "preprocess", "frames dropped");
-    if (b->name == "fpga") rep.corrupt_fpga = diagnostics.value(at + "fpga_frontend", "corrupt frames");
-  }
-  if (rep.dropped_fused < 0 && rep.dropped_chain < 0 && rep.corrupt_fpga < 0)
-    rep.failures.push_back("no diagnostics of the nodelets (seen: " + diagnostics.names() + ")");
-  for (auto& b : backends) {
-    if (b->name == "fused" && rep.dropped_fused != rep.bad_messages)
-      rep.failures.push_back("fused: " + std::to_string(rep.dropped_fused) + " frames dropped for " +
-                             std::to_string(rep.bad_messages) + " bad messages");
-    if (b->name == "chain" && rep.dropped_chain != rep.bad_messages)
-      rep.failures.push_back("chain: " + std::to_string(rep.dropped_chain) + " frames dropped for " +
-                             std::to_string(rep.bad_messages) + " bad messages");
-    if (b->name == "fpga" && rep.corrupt_fpga != rep.list_faults)
-      rep.failures.push_back("fpga: " + std::to_string(rep.corrupt_fpga) + " corrupt frames for " +
-                             std::to_string(rep.list_faults) + " damaged lists");
-  }
-  // Growth from the first report on (the start is before the first frames' allocations).
-  if (rep.samples.size() >= 3) {
-    const ProcessSample& base = rep.samples[1];
-    for (std::size_t i = 2; i < rep.samples.size(); ++i) {
-      const ProcessSample& s = rep.samples[i];
-      if (s.rss_mb - base.rss_mb > opt.max_rss_growth_mb) {
-        char buf[160];
-        std::snprintf(buf, sizeof(buf), "memory grew %.1f MB from frame %ld to frame %ld", s.rss_mb - base.rss_mb,
-                      base.frame, s.frame);
-        rep.failures.push_back(buf);
-        break;
-      }
-    }
-    const ProcessSample& last = rep.samples.back();
-    if (last.fds > base.fds)
-      rep.failures.push_back("open descriptors grew from " + std::to_string(base.fds) + " to " + std::to_string(last.fds));
-    if (last.threads > base.threads)
-      rep.failures.push_back("threads grew from " + std::to_string(base.threads) + " to " + std::to_string(last.threads));
-  } else {
-    rep.failures.push_back("fewer than two reports: raise frames or lower report_every");
-  }
+  finishReport(opt, diagnostics, backends, &rep);
   spinner.stop();
   return rep;
 }
