@@ -22,8 +22,8 @@ namespace ravven_tag {
 namespace fpga {
 namespace {
 
-constexpr int kW = 64;
-constexpr int kH = 48;
+constexpr int kW = 80;  // a small frame: the stall logic, not the pixels, is under test
+constexpr int kH = 60;
 
 using testing_support::TempDir;  // removed with its files at the end of the test
 
