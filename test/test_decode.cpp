@@ -254,6 +254,20 @@ int bruteForceNearest(const apriltag_family_t* f, uint64_t word, int max_hamming
   return best;
 }
 
+// Each family corrects at most one bit less than half its minimum distance: tag16h5 (h = 5) 1,
+// tagCircle21h7 (h = 7) 2, the others 2 at max_hamming 2 and 3 at 3 (h >= 9).
+TEST(Decode, FamilyHammingLimit) {
+  const std::vector<std::pair<std::string, int>> want_at_3 = {
+      {"tag16h5", 1}, {"tagCircle21h7", 2}, {"tag25h9", 3}, {"tag36h11", 3}, {"tagStandard41h12", 3}};
+  for (const auto& w : want_at_3) {
+    Decoder d = makeDecoder({w.first}, DecoderOptions());
+    ASSERT_TRUE(d.status().ok()) << w.first;
+    EXPECT_EQ(familyHammingLimit(d.families()[0], 3), w.second) << w.first;
+    EXPECT_EQ(familyHammingLimit(d.families()[0], 2), std::min(2, w.second)) << w.first;
+    EXPECT_EQ(familyHammingLimit(d.families()[0], 0), 0) << w.first;
+  }
+}
+
 TEST(Decode, PigeonholeLookupEqualsBruteForce) {
   std::mt19937_64 rng(7);
   for (const std::string& name :
@@ -285,7 +299,8 @@ TEST(Decode, PigeonholeLookupEqualsBruteForce) {
           for (int k = 0; k < flips; ++k) word ^= uint64_t{1} << (rng() % f->nbits);
         }
         int want_h = -1, got_id = -1, got_h = -1;
-        const int want = bruteForceNearest(f, word, mh, &want_h);
+        // The lookup corrects at most familyHammingLimit() bits (tag16h5: 1).
+        const int want = bruteForceNearest(f, word, familyHammingLimit(d.families()[0], mh), &want_h);
         const bool found = d.matchCode(0, word, &got_id, &got_h);
         ++checked;
         ASSERT_EQ(found, want >= 0) << name << " mh " << mh << " word " << word;

@@ -110,6 +110,7 @@ class TagFamily {
 struct DecoderOptions {
   // Bits the Hamming lookup may correct, 0..3. 2 is AprilTag 3's default; 3 is cheap here (see
   // the top of this file) but raises false positives, and for tag16h5 (h = 5) it is ambiguous.
+  // Each family corrects at most familyHammingLimit() of it.
   int max_hamming = 2;
   // AprilTag 3's decode_sharpening (default 0.25): weight of the Laplacian added to the bit
   // values, 0 = off. Helps small, blurred tags; raise to ~0.5 for very soft images.
@@ -125,6 +126,13 @@ struct DecoderOptions {
   // cell, and rejects random texture, where about half are wrong.
   double max_border_error_fraction = 0.25;
 };
+
+// The bits decode corrects in `family`: max_hamming, but at most one less than the (h - 1) / 2
+// that the family's minimum distance h can correct at all. At that limit a random word reads as
+// a code too often: tag16h5 (h = 5, 30 codes) at 2 takes one word of texture in four (30 codes x
+// 4 rotations x 137 words within 2 bits of each / 2^16), AprilTag 3 found 253 false tags on the
+// synthetic tag16h5 frames so, and at 1 one in thirty. The other families (h >= 7) keep 2.
+int familyHammingLimit(const TagFamily& family, int max_hamming);
 
 class Decoder {
  public:

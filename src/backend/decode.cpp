@@ -585,6 +585,13 @@ bool decodeFamily(const Decoder::FamilyTable& t, const DecoderOptions& opt,
 
 // ---- Decoder -----------------------------------------------------------------------------------
 
+int familyHammingLimit(const TagFamily& family, int max_hamming) {
+  const apriltag_family_t* f = family.get();
+  if (f == nullptr) return max_hamming;
+  const int h = static_cast<int>(f->h);
+  return std::max(0, std::min(max_hamming, (h - 1) / 2 - 1));
+}
+
 Decoder::Decoder(std::vector<TagFamily> families, DecoderOptions options)
     : families_(std::move(families)), options_(options) {
   const DecoderOptions& o = options_;
@@ -606,7 +613,7 @@ Decoder::Decoder(std::vector<TagFamily> families, DecoderOptions options)
       status_ =
           Status::Error(StatusCode::kInvalidArgument, "family " + std::to_string(i) + " is empty");
     } else {
-      status_ = buildTable(families_[i], o.max_hamming, &tables_[i]);
+      status_ = buildTable(families_[i], familyHammingLimit(families_[i], o.max_hamming), &tables_[i]);
     }
     if (!status_.ok()) {
       tables_.clear();
