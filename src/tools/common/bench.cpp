@@ -1461,6 +1461,7 @@ struct Args {
   bool callgrind = false;
   bool quick = false;
   bool symmetric_kirsch = false;
+  int threshold_cap_q8 = 0;  // --threshold-cap F
   bool help = false;
   std::string child_run, child_dir;
 };
@@ -1469,7 +1470,7 @@ void printUsage(std::ostream& os) {
   os << "usage: bench [--frames-per-bin N] [--distractors-per-kind N] [--seed S] [--peer DIR | "
         "--no-peer]\n"
         "             [--visp DIR]\n"
-        "             [--out DIR] [--callgrind] [--quick] [--symmetric-kirsch]\n"
+        "             [--out DIR] [--callgrind] [--quick] [--symmetric-kirsch] [--threshold-cap F]\n"
         "Runs the fused ravven Detector and AprilTag 3 (decimate 1 and 2, one thread, refine_edges "
         "on) on\n"
         "the same frames: the seeded synthetic set with ground truth (sim/dataset.h), then the "
@@ -1505,7 +1506,11 @@ void printUsage(std::ostream& os) {
      << kQuickFramesPerBin << " frames per cell, " << kQuickDistractorsPerKind
      << " per distractor kind, one frame per cell of the further sets), about a minute\n"
         "  --symmetric-kirsch       ravven with KirschOptions::symmetric (each plane the larger of its\n"
-        "                           mask and the opposite one)\n";
+        "                           mask and the opposite one)\n"
+        "  --threshold-cap F        ravven with BinarizeOptions::threshold_cap_q8 = F x 256 (0..0.5:\n"
+        "                           the binarize thresholds at most F of a step edge's response over\n"
+        "                           the frame's gray range; for floors, grids and fine texture)\n"
+        "  (--callgrind counts the default options)\n";
 }
 
 bool parseInt(const std::string& s, int lo, int hi, int* v) {
@@ -1578,6 +1583,16 @@ bool parseArgs(int argc, char** argv, Args* a, std::string* why) {
       a->quick = true;
     } else if (arg == "--symmetric-kirsch") {
       a->symmetric_kirsch = true;
+    } else if (arg == "--threshold-cap") {
+      std::string v;
+      if (!value(&v)) return false;
+      char* end = nullptr;
+      const double f = std::strtod(v.c_str(), &end);
+      if (v.empty() || *end != '\0' || !(f >= 0 && f <= 0.5)) {
+        *why = "--threshold-cap takes a fraction 0..0.5, got '" + v + "'";
+        return false;
+      }
+      a->threshold_cap_q8 = static_cast<int>(std::lround(f * 256));
     } else if (arg == "--callgrind-child") {
       if (!value(&a->child_run) || !value(&a->child_dir)) return false;
     } else {
@@ -1635,6 +1650,7 @@ int runBenchTool(int argc, char** argv, std::ostream& out, std::ostream& err) {
     BenchConfig cfg;
     cfg.dataset.seed = a.seed;
     cfg.ravven_options.front_end.kirsch.symmetric = a.symmetric_kirsch;
+    cfg.ravven_options.front_end.binarize.threshold_cap_q8 = static_cast<uint16_t>(a.threshold_cap_q8);
     cfg.dataset.frames_per_bin = a.frames_per_bin > 0
                                      ? a.frames_per_bin
                                      : (a.quick ? kQuickFramesPerBin : kDefaultFramesPerBin);
