@@ -16,8 +16,10 @@ CORE_LINK := $(CORE_LIB) $(if $(filter %.so,$(CORE_LIB)),-Wl$(comma)-rpath$(comm
 OPENCV_CFLAGS := $(shell pkg-config --cflags opencv4 2>/dev/null)
 OPENCV_LIBS   := $(if $(OPENCV_CFLAGS),$(shell pkg-config --libs-only-L opencv4) -lopencv_imgcodecs -lopencv_imgproc -lopencv_core)
 OPENCV_DEF    := $(if $(OPENCV_CFLAGS),-DRVT_WITH_OPENCV)
+# The AprilTag photos from the repository's test/data; the ViSP photo (GPL-2, kept out of the
+# repository) when the peer data lies beside the checkout.
 PEER   ?= $(ROOT)/../shared/peer-data
-IMAGES ?= $(wildcard $(PEER)/apriltag-test/*.jpg $(PEER)/visp-apriltag/*.png)
+IMAGES ?= $(wildcard $(ROOT)/test/data/apriltag-test/*.jpg $(PEER)/visp-apriltag/*.png)
 # Frames rendered by dump_frames: a slice of the flight bag around its busiest frame, and frames of
 # the synthetic set. FRAMES=0 skips them.
 FLIGHT_FRAMES ?= $(if $(FULL),120,44)
