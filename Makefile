@@ -154,7 +154,7 @@ rtl-test: deps
 	  $(if $(RTL_CORE),CORE_LIB=$(RTL_CORE)) $(if $(RTL_FULL),FULL=1) $(if $(RTL_JUNIT),JUNIT=$(RTL_JUNIT)) \
 	  || { if [ -n "$(RTL_JUNIT)" ] && [ ! -f "$(RTL_JUNIT)" ]; then mkdir -p $(dir $(RTL_JUNIT)); \
 	       echo '<testsuite name="rtl"><testcase classname="rtl" name="build"><failure message="rtl-test failed"/></testcase></testsuite>' \
-	       > $(RTL_JUNIT); fi; echo "[rtl-test] FAILED"; exit 1; }
+	       > "$(RTL_JUNIT)"; fi; echo "[rtl-test] FAILED"; exit 1; }
 
 # yosys synth_xilinx of the top for the xc7z020: cell counts and logic levels into hw/synth/report.md.
 synth: deps
