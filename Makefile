@@ -61,7 +61,7 @@ test: build
 	@$(MAKE) --no-print-directory rtl-test RTL_CORE=$(WS)/devel/lib/libravven_tag_core.so \
 	  RTL_JUNIT=$(WS)/build/test_results/rtl/rtl.xml || true
 	@rm -rf $(WS)/fuzz-ci; $(MAKE) --no-print-directory fuzz FUZZ_SECONDS=$(CI_FUZZ_SECONDS) FUZZ_RUNS= \
-	  FUZZ_CORPUS=$(WS)/fuzz-ci FUZZ_JUNIT=$(WS)/build/test_results/fuzz FUZZ_HARNESS= || true
+	  FUZZ_TIMEOUT=$(CI_FUZZ_TIMEOUT) FUZZ_CORPUS=$(WS)/fuzz-ci FUZZ_JUNIT=$(WS)/build/test_results/fuzz FUZZ_HARNESS= || true
 	@bash $(ROOT)/scripts/test_summary.sh $(WS)/build/test_results $(ASAN_DIR)/ctest.log $(ARM_BUILD)/ctest.log
 
 unit: build
@@ -95,6 +95,9 @@ FUZZ_HARNESS ?=
 FUZZ_JUNIT ?=
 FUZZ_TIMEOUT ?= 1
 CI_FUZZ_SECONDS ?= 15
+# make test's hang limit: libFuzzer's -timeout is wall time, and on a loaded machine an input of
+# 80 ms was once held past 1 s; a real hang still shows at 10 s.
+CI_FUZZ_TIMEOUT ?= 10
 fuzz: deps
 	@JOBS=$(JOBS) FUZZ_TIMEOUT=$(FUZZ_TIMEOUT) bash $(ROOT)/scripts/fuzz.sh $(FUZZ_BUILD) $(FUZZ_CORPUS) $(FUZZ_SECONDS) "$(FUZZ_RUNS)" "$(FUZZ_JUNIT)" $(FUZZ_HARNESS)
 
