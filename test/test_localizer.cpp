@@ -21,6 +21,30 @@
 namespace ravven_tag {
 namespace {
 
+// Uniform and Gaussian draws from the raw 64-bit words of mt19937_64, the same numbers on every
+// platform: libstdc++'s distributions go through generate_canonical, which works in long double
+// (80 bits on x86, 64 on ARM), so the noise they gave differed between the two.
+double unitDraw(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }  // [0, 1)
+class PortableUniform {
+ public:
+  PortableUniform(double lo, double hi) : lo_(lo), hi_(hi) {}
+  double operator()(std::mt19937_64& rng) const { return lo_ + (hi_ - lo_) * unitDraw(rng); }
+
+ private:
+  double lo_, hi_;
+};
+class PortableNormal {  // Box-Muller, one value per pair of words
+ public:
+  PortableNormal(double mean, double sigma) : mean_(mean), sigma_(sigma) {}
+  double operator()(std::mt19937_64& rng) const {
+    const double u1 = 1.0 - unitDraw(rng), u2 = unitDraw(rng);  // u1 in (0, 1]
+    return mean_ + sigma_ * std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
+  }
+
+ private:
+  double mean_, sigma_;
+};
+
 using Mat3 = Eigen::Matrix3d;
 using Vec3 = Eigen::Vector3d;
 
@@ -159,7 +183,7 @@ struct Frame {
 
 Frame renderFrame(const TagMap& map, const Pose& cam_pose, const CameraIntrinsics& cam, double noise_px,
                   std::mt19937_64& rng, double min_range = 1.0, double max_range = 4.0) {
-  std::normal_distribution<double> noise(0.0, noise_px);
+  PortableNormal noise(0.0, noise_px);
   Frame f;
   for (const MapTag& t : map.tags) {
     std::array<cv::Point2d, 4> c;
@@ -202,7 +226,7 @@ std::unique_ptr<Localizer> makeLocalizer(const TagMap& map, LocalizerOptions opt
 
 // A random pose in the room looking at a wall or down at the floor.
 Pose randomCamera(std::mt19937_64& rng) {
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  PortableUniform u(-1.0, 1.0);
   const Vec3 position(2.0 * u(rng), 2.0 * u(rng), 1.5 + 0.5 * u(rng));
   const double yaw = kPi * u(rng);
   const double pitch = u(rng) > 0.6 ? -(50 + 30 * std::fabs(u(rng))) * kDeg : (-10 + 15 * u(rng)) * kDeg;
@@ -427,7 +451,7 @@ TEST(Localizer, MovedTagIsRejected) {
                             .toRotationMatrix();
     std::array<cv::Point2d, 4> c;
     ASSERT_TRUE(projectTag(*t, moved, truth, cam, 0.1, 10.0, &c));
-    std::normal_distribution<double> noise(0.0, kNoisePx);
+    PortableNormal noise(0.0, kNoisePx);
     for (size_t k = 0; k < 4; ++k) victim.p[k] = {c[k].x + noise(rng), c[k].y + noise(rng)};
     auto loc = makeLocalizer(map, opt);
     LocalizerResult r;
@@ -536,7 +560,7 @@ FlipStats singleTagSequence(double range, double off_normal_deg, double noise_px
   opt.corner_sigma_px = noise_px;
   auto loc = makeLocalizer(map, opt);
   std::mt19937_64 rng(seed);
-  std::normal_distribution<double> noise(0.0, noise_px);
+  PortableNormal noise(0.0, noise_px);
   auto dist = [](const Mat3& a, const Mat3& b) { return so3Log(a * b.transpose()).norm(); };
   FlipStats st;
   bool prev_side = false, prev_base_side = false;
