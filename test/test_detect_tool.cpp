@@ -17,6 +17,7 @@
 
 #include "common/detect_tool.h"
 #include "ravven_tag/sim/scene.h"
+#include "support/grid_image.h"
 
 using namespace ravven_tag;
 namespace fs = std::filesystem;
@@ -199,18 +200,7 @@ TEST_F(DetectToolTest, LargePhotosAreDetected) {
 // A frame that fills a capacity says so on stderr (a note, exit 0): here max_quads on a grid of
 // dark lines, and no note on the demo scene.
 TEST_F(DetectToolTest, CapacityReachedGivesANote) {
-  const int pitch = 18, n = 12, side = n * pitch + 3;
-  cv::Mat cells(side, side, CV_8UC1, cv::Scalar(200));
-  for (int k = 0; k <= n; ++k) {
-    cv::rectangle(cells, cv::Rect(k * pitch, 0, 3, side), cv::Scalar(40), cv::FILLED);
-    cv::rectangle(cells, cv::Rect(0, k * pitch, side, 3), cv::Scalar(40), cv::FILLED);
-  }
-  cv::Mat m = cv::getRotationMatrix2D(cv::Point2f(0.5f * side, 0.5f * side), 20, 1.0);
-  m.at<double>(0, 2) += 376 - 0.5 * side;
-  m.at<double>(1, 2) += 240 - 0.5 * side;
-  cv::Mat grid(480, 752, CV_8UC1, cv::Scalar(128));
-  cv::warpAffine(cells, grid, m, grid.size(), cv::INTER_LINEAR, cv::BORDER_TRANSPARENT);
-  cv::GaussianBlur(grid, grid, cv::Size(0, 0), 0.8);
+  const cv::Mat grid = test::drawGrid(12, 18, 3, true);
   const std::string path = (dir_ / "grid.png").string();
   ASSERT_TRUE(cv::imwrite(path, grid));
   const ToolRun busy = runTool({"--max-quads", "16", path});

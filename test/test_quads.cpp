@@ -8,6 +8,7 @@
 #include "ravven_tag/front_end.h"
 #include "ravven_tag/quads.h"
 #include "ravven_tag/sim/scene.h"
+#include "support/grid_image.h"
 #include <cstdlib>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -176,29 +177,8 @@ TEST(Quads, OrientationPutsDarkOnTheLeft) {
 
 namespace {
 
-// A grid of n x n cells `pitch` px apart, lines `line` px wide, lines dark (40) on light cells
-// (200) or the other way round, on a mid-gray (128) 752x480 frame, blurred (sigma 0.8), rotated by
-// 20 degrees about the frame's centre (so that no edge lies along a Kirsch axis).
-cv::Mat drawGrid(int n, int pitch, int line, bool dark_lines) {
-  const int side = n * pitch + line;
-  cv::Mat grid(side, side, CV_8UC1, cv::Scalar(dark_lines ? 200 : 40));
-  for (int k = 0; k <= n; ++k) {
-    const cv::Scalar ink(dark_lines ? 40 : 200);
-    cv::rectangle(grid, cv::Rect(k * pitch, 0, line, side), ink, cv::FILLED);
-    cv::rectangle(grid, cv::Rect(0, k * pitch, side, line), ink, cv::FILLED);
-  }
-  cv::Mat frame(480, 752, CV_8UC1, cv::Scalar(128));
-  const cv::Mat rot = cv::getRotationMatrix2D(cv::Point2f(0.5f * side, 0.5f * side), 20, 1.0);
-  cv::Mat m = rot.clone();
-  m.at<double>(0, 2) += 376 - 0.5 * side;
-  m.at<double>(1, 2) += 240 - 0.5 * side;
-  cv::warpAffine(grid, frame, m, frame.size(), cv::INTER_LINEAR, cv::BORDER_TRANSPARENT);
-  cv::GaussianBlur(frame, frame, cv::Size(0, 0), 0.8);
-  return frame;
-}
-
 QuadCounters gridCounters(int n, int pitch, bool dark_lines) {
-  const cv::Mat img = drawGrid(n, pitch, 3, dark_lines);
+  const cv::Mat img = test::drawGrid(n, pitch, 3, dark_lines);
   FrontEnd fe{FrontEndOptions()};
   FrontEndFrame f;
   QuadCounters c;

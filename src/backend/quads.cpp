@@ -509,6 +509,16 @@ bool sameQuad(const Quad& a, const Quad& b, double tol) {
   return false;
 }
 
+// The key of grid cell (cx, cy) in a map of cells.
+uint64_t cellKey(long cx, long cy) {
+  return (static_cast<uint64_t>(static_cast<uint32_t>(cx)) << 32) | static_cast<uint32_t>(cy);
+}
+
+// The centroid of a quad's corners.
+Point2d centroidOf(const Quad& q) {
+  return {0.25 * (q.p[0].x + q.p[1].x + q.p[2].x + q.p[3].x), 0.25 * (q.p[0].y + q.p[1].y + q.p[2].y + q.p[3].y)};
+}
+
 // The quads output so far by the cell of their corners' centroid, for the near-copy test of the
 // output (sameQuad within kNearCopyPx: the centroids are then that close too, so a quad's copies
 // lie in its cell or a neighbour). A scan over the whole output instead grew with the square of
@@ -520,13 +530,16 @@ class OutputIndex {
     for (std::size_t i = 0; i < out->size(); ++i) add(static_cast<int>(i));
   }
   // Adds (*out)[i].
-  void add(int i) { cells_[key(cellOf((*out_)[static_cast<std::size_t>(i)]))].push_back(i); }
+  void add(int i) {
+    const std::pair<long, long> c = cellOf((*out_)[static_cast<std::size_t>(i)]);
+    cells_[cellKey(c.first, c.second)].push_back(i);
+  }
   // True when an indexed quad has q's corners (within kNearCopyPx).
   bool holdsCopy(const Quad& q) const {
     const std::pair<long, long> c = cellOf(q);
     for (long dx = -1; dx <= 1; ++dx) {
       for (long dy = -1; dy <= 1; ++dy) {
-        const auto it = cells_.find(key({c.first + dx, c.second + dy}));
+        const auto it = cells_.find(cellKey(c.first + dx, c.second + dy));
         if (it == cells_.end()) continue;
         for (int i : it->second)
           if (sameQuad((*out_)[static_cast<std::size_t>(i)], q, kNearCopyPx)) return true;
@@ -538,12 +551,8 @@ class OutputIndex {
  private:
   static constexpr double kCell = 4.0;  // > 2 kNearCopyPx
   static std::pair<long, long> cellOf(const Quad& q) {
-    const double mx = 0.25 * (q.p[0].x + q.p[1].x + q.p[2].x + q.p[3].x);
-    const double my = 0.25 * (q.p[0].y + q.p[1].y + q.p[2].y + q.p[3].y);
-    return {static_cast<long>(std::floor(mx / kCell)), static_cast<long>(std::floor(my / kCell))};
-  }
-  static uint64_t key(std::pair<long, long> c) {
-    return (static_cast<uint64_t>(static_cast<uint32_t>(c.first)) << 32) | static_cast<uint32_t>(c.second);
+    const Point2d m = centroidOf(q);
+    return {static_cast<long>(std::floor(m.x / kCell)), static_cast<long>(std::floor(m.y / kCell))};
   }
   const std::vector<Quad>* out_;
   std::unordered_map<uint64_t, std::vector<int>> cells_;
@@ -1007,11 +1016,6 @@ namespace {
 // Candidate states of quadsOfPolarity's cuts.
 enum : uint8_t { kCut = 0, kPending = 1 };
 
-// The key of grid cell (cx, cy) in a map of cells.
-uint64_t cellKey(long cx, long cy) {
-  return (static_cast<uint64_t>(static_cast<uint32_t>(cx)) << 32) | static_cast<uint32_t>(cy);
-}
-
 // Steps 4-5 for one polarity (quadsOfPolarity): the candidates in the order found, the loops
 // first, then the three-side completions; returns the number of loops. Counts into `c`.
 std::size_t findCandidates(const std::vector<OrientedSegment>& segs, const QuadOptions& o, bool light,
@@ -1263,9 +1267,8 @@ int groupCandidates(const std::vector<Quad>& quads, const std::vector<uint8_t>& 
   for (int qi = 0; qi < nq; ++qi) {
     if (state[qi] == kCut) continue;
     const Quad& q = quads[qi];
-    const double mx = 0.25 * (q.p[0].x + q.p[1].x + q.p[2].x + q.p[3].x);
-    const double my = 0.25 * (q.p[0].y + q.p[1].y + q.p[2].y + q.p[3].y);
-    const long cx = static_cast<long>(std::floor(mx / kGroupCell)), cy = static_cast<long>(std::floor(my / kGroupCell));
+    const Point2d m = centroidOf(q);
+    const long cx = static_cast<long>(std::floor(m.x / kGroupCell)), cy = static_cast<long>(std::floor(m.y / kGroupCell));
     for (long dx = -1; dx <= 1 && group[qi] < 0; ++dx) {
       for (long dy = -1; dy <= 1 && group[qi] < 0; ++dy) {
         const std::pair<int, int>* e = cellAt(cx + dx, cy + dy, false);
