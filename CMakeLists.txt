@@ -25,6 +25,10 @@ endif()
 option(RAVVEN_FUZZ "Build the libFuzzer harnesses of test/fuzz (clang)" OFF)
 if(RAVVEN_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link)
+  # The front end's row kernels keep their edge counters but not the comparison hooks: one hook
+  # call per compare per pixel was half of a frame's time, and a pixel loop parses nothing.
+  set_source_files_properties(src/preprocess.cpp src/gradient.cpp src/kirsch.cpp src/binarize.cpp
+                              PROPERTIES COMPILE_OPTIONS -fno-sanitize-coverage=trace-cmp)
 endif()
 
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
