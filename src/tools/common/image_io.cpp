@@ -209,6 +209,14 @@ bool toEightBit(const cv::Mat& in, InputImage* out, std::string* reason) {
 bool loadImage(const std::string& path, InputImage* img, std::string* reason) {
   std::vector<uchar> bytes;
   if (!readFileBytes(path, &bytes, reason)) return false;
+  return decodeImage(bytes, img, reason);
+}
+
+bool decodeImage(const std::vector<uchar>& bytes, InputImage* img, std::string* reason) {
+  if (bytes.empty()) {
+    *reason = "empty (0 bytes), not an image";
+    return false;
+  }
   uint64_t w = 0, h = 0;
   if (declaredSize(bytes, &w, &h) && w * h > kMaxImagePixels) {
     *reason = "declares " + std::to_string(w) + "x" + std::to_string(h) + " pixels, above the " +

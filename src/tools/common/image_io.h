@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 #include <opencv2/core/utils/logger.hpp>
@@ -27,6 +28,10 @@ constexpr uint64_t kMaxImagePixels = uint64_t(1) << 25;
 // Reads and decodes `path`; false with a one-line `reason` (missing, a directory, empty, not an
 // image, truncated, declares more than kMaxImagePixels, unsupported channels).
 bool loadImage(const std::string& path, InputImage* img, std::string* reason);
+
+// The same for the bytes of an image file already in memory (loadImage reads the file, then
+// decodes here): false with a one-line `reason` (empty, not an image, truncated, too large ...).
+bool decodeImage(const std::vector<uchar>& bytes, InputImage* img, std::string* reason);
 
 // Any decoded image -> 8-bit mono or BGR (16-bit scaled, alpha dropped ...).
 bool toEightBit(const cv::Mat& in, InputImage* out, std::string* reason);
