@@ -354,6 +354,28 @@ TEST_F(EmulatedDeviceTest, ControlRegistersChangeTheOutput) {
   EXPECT_TRUE(changed) << "k_hi 7 -> 9 left the stream unchanged";
   EXPECT_EQ(totalSegments(very_high), 0u);
 
+  // THRESHOLD_CAP_Q8 (version 1.5): latched, read back and honoured. 0.24 (the cap of cluttered
+  // frames) and a cap low enough to bound this plain scene's thresholds (so the lists change).
+  o = deviceResetOptions();
+  o.binarize.statistics_mode = StatisticsMode::kCurrentFrame;
+  Lists capped, capped_low;
+  o.binarize.threshold_cap_q8 = 61;
+  listsWith(o, &capped);
+  EXPECT_EQ(dev_->activeOptions().binarize.threshold_cap_q8, 61);
+  uint32_t cap_reg = 0;
+  ASSERT_TRUE(source_->readRegister(kRegThresholdCapQ8, &cap_reg).ok());
+  EXPECT_EQ(cap_reg, 61u);
+  FrontEndOptions read_back;
+  ASSERT_TRUE(readFrontEndOptions(*source_, &read_back).ok());
+  EXPECT_EQ(read_back.binarize.threshold_cap_q8, 61);
+  o.binarize.threshold_cap_q8 = 4;
+  listsWith(o, &capped_low);
+  bool cap_changed = false;
+  for (int d = 0; d < kNumDirections; ++d) {
+    cap_changed = cap_changed || !(defaults[d].segments == capped_low[d].segments);
+  }
+  EXPECT_TRUE(cap_changed) << "a threshold cap of 4/256 left the stream unchanged";
+
   // A commit that fails the option checks is refused: old options kept, error flag set.
   const FrontEndOptions before = dev_->activeOptions();
   ASSERT_TRUE(source_->writeRegister(kRegKLoQ8, 5000).ok());

@@ -22,6 +22,7 @@ bool sameOptions(const FrontEndOptions& a, const FrontEndOptions& b) {
          a.binarize.orientation_gate_q13 == b.binarize.orientation_gate_q13 &&
          a.binarize.shadow_floor_q8 == b.binarize.shadow_floor_q8 &&
          a.binarize.contrast_floor_q8 == b.binarize.contrast_floor_q8 && a.kirsch.symmetric == b.kirsch.symmetric &&
+         a.binarize.threshold_cap_q8 == b.binarize.threshold_cap_q8 &&
          a.segmenter.label_capacity == b.segmenter.label_capacity &&
          a.segmenter.segment_capacity == b.segmenter.segment_capacity &&
          a.segmenter.min_pixels == b.segmenter.min_pixels;
@@ -41,6 +42,7 @@ FrontEndOptions randomValidOptions(std::mt19937_64& rng) {
   o.binarize.shadow_floor_q8 = static_cast<uint16_t>(1 + rng() % 256);
   o.binarize.contrast_floor_q8 = static_cast<uint16_t>(1 + rng() % 256);
   o.kirsch.symmetric = rng() % 2 == 0;
+  o.binarize.threshold_cap_q8 = static_cast<uint16_t>(rng() % 2 == 0 ? 0 : rng() % 129);
   o.segmenter.min_pixels = static_cast<int>(rng() % 0x80000000ull);
   return o;
 }
@@ -145,6 +147,7 @@ TEST(RegisterMap, InvalidRegisterValuesAreRefused) {
       {"contrast floor 0", &FrontEndRegisters::contrast_floor_q8, 0},
       {"contrast floor above 1", &FrontEndRegisters::contrast_floor_q8, 257},
       {"kirsch mode 2", &FrontEndRegisters::kirsch_mode, 2},
+      {"threshold cap above 0.5", &FrontEndRegisters::threshold_cap_q8, 129},
   };
   for (const Case& c : cases) {
     FrontEndRegisters r = good;
@@ -177,6 +180,12 @@ TEST(RegisterMap, InvalidOptionsHaveNoRegisters) {
   o = FrontEndOptions();
   o.preprocess.gray_mode = static_cast<GrayMode>(9);
   EXPECT_EQ(frontEndRegistersFromOptions(o, &r).code, StatusCode::kInvalidArgument);
+  o = FrontEndOptions();
+  o.binarize.threshold_cap_q8 = 129;
+  EXPECT_EQ(frontEndRegistersFromOptions(o, &r).code, StatusCode::kInvalidArgument);
+  o.binarize.threshold_cap_q8 = 61;  // the cap of cluttered frames (0.24) has a register
+  ASSERT_TRUE(frontEndRegistersFromOptions(o, &r).ok());
+  EXPECT_EQ(r.threshold_cap_q8, 61u);
   EXPECT_EQ(frontEndRegistersFromOptions(FrontEndOptions(), nullptr).code, StatusCode::kInvalidArgument);
 }
 

@@ -26,6 +26,7 @@ module binarize (
   input  wire [13:0] cfg_gate,
   input  wire [8:0]  cfg_shadow_floor,
   input  wire [8:0]  cfg_contrast_floor,
+  input  wire [7:0]  cfg_cap,      // threshold_cap_q8, 0 .. 128 (0 = off)
   // setup handshake
   input  wire        setup_go,
   output reg         setup_done,
@@ -200,6 +201,11 @@ module binarize (
   reg [16:0] tq0, tdmr, tr0, tr, tq;  // the scale table's recurrence
   reg        tc;
   reg [8:0]  tw;
+  reg [14:0] cap_q4;           // the threshold cap, Q4
+  reg        cap_on;
+  wire [7:0]  grange = gmax_p - gmin_p;
+  wire [23:0] tlo_raw = mean_q[23:0] + klo_prod[31:8];
+  wire [15:0] thi16 = thr_sum[31:20] != 12'd0 ? 16'hFFFF : thr_sum[19:4];
   wire [11:0] wm2 = width_m1 - 12'd1;   // W - 2
   wire [11:0] hm2 = height_m1 - 12'd1;  // H - 2
   wire [20:0] slice = {1'b0, ea[19:0]} + {1'b0, esub ? ~eb[19:0] : eb[19:0]} + {20'd0, ec};
@@ -333,43 +339,46 @@ module binarize (
         case (pc)
           6'd0: mul({68'd0, wm2}, {28'd0, hm2}, 7'd12);                       // n = (W-2)(H-2)
           6'd1: begin n <= ea[21:0]; mul({58'd0, ea[21:0]}, {18'd0, ea[21:0]}, 7'd22); end  // n^2
-          6'd2: nn <= ea[43:0];
+          // the threshold cap: (15 range << 4) cap_q8 >> 8, at most 30600 (15 bits)
+          6'd2: begin nn <= ea[43:0]; mul({64'd0, grange, 8'd0} - {68'd0, grange, 4'd0}, {32'd0, cfg_cap}, 7'd8); end
+          6'd3: begin cap_q4 <= ea[22:8]; cap_on <= cfg_cap != 8'd0 && gmax_p > gmin_p; end
           // per direction dd: mean = (16 sum + n/2) / n
-          6'd3: alu({42'd0, sums_p[dd], 4'd0}, {59'd0, n[21:1]}, 1'b0, E_IDLE);
-          6'd4: div(80'd0, er[39:0], {58'd0, n}, 7'd40);
-          6'd5: begin mean_q <= eq; mul({34'd0, sq_p[dd]}, {18'd0, n}, 7'd22); end   // n sumsq
-          6'd6: begin p1 <= ea[67:0]; mul({46'd0, sums_p[dd]}, {6'd0, sums_p[dd]}, 7'd34); end  // sum^2
-          6'd7: alu({12'd0, p1}, ea, 1'b1, E_IDLE);                            // n sumsq - sum^2
+          6'd4: alu({42'd0, sums_p[dd], 4'd0}, {59'd0, n[21:1]}, 1'b0, E_IDLE);
+          6'd5: div(80'd0, er[39:0], {58'd0, n}, 7'd40);
+          6'd6: begin mean_q <= eq; mul({34'd0, sq_p[dd]}, {18'd0, n}, 7'd22); end   // n sumsq
+          6'd7: begin p1 <= ea[67:0]; mul({46'd0, sums_p[dd]}, {6'd0, sums_p[dd]}, 7'd34); end  // sum^2
+          6'd8: alu({12'd0, p1}, ea, 1'b1, E_IDLE);                            // n sumsq - sum^2
           // 256 var = (num << 8) / n^2 < 2^32: the top 44 bits of num << 8 are below n^2
-          6'd8: div({36'd0, er[67:24]}, {er[23:0], 8'd0, 8'd0}, {36'd0, nn}, 7'd32);
-          6'd9: begin sv <= eq; sres <= 32'd0; sbit <= 32'h4000_0000; est <= E_SQRT; end
-          6'd10: begin sigma <= sres; mul({48'd0, sres}, {24'd0, cfg_k_lo}, 7'd16); end
-          6'd11: begin klo_prod <= ea[31:0] + 32'd128; mul({48'd0, sigma}, {24'd0, cfg_k_hi}, 7'd16); end
-          6'd12: begin
+          6'd9: div({36'd0, er[67:24]}, {er[23:0], 8'd0, 8'd0}, {36'd0, nn}, 7'd32);
+          6'd10: begin sv <= eq; sres <= 32'd0; sbit <= 32'h4000_0000; est <= E_SQRT; end
+          6'd11: begin sigma <= sres; mul({48'd0, sres}, {24'd0, cfg_k_lo}, 7'd16); end
+          6'd12: begin klo_prod <= ea[31:0] + 32'd128; mul({48'd0, sigma}, {24'd0, cfg_k_hi}, 7'd16); end
+          6'd13: begin
                    tsum <= ea[31:0] + 32'd128;                                // k_hi sigma + 128
-                   t_lo[dd] <= mean_q[23:0] + klo_prod[31:8];                  // thresholdQ4 (k_lo)
+                   t_lo[dd] <= (cap_on && tlo_raw > {9'd0, cap_q4}) ? {9'd0, cap_q4} : tlo_raw;  // thresholdQ4 (k_lo), capped
                  end
-          6'd13: thr_sum <= mean_q + {8'd0, tsum[31:8]};                       // thresholdQ4 (k_hi)
-          6'd14: begin
-                   hi16[dd] <= !have_prev ? 16'hFFFF : (thr_sum[31:20] != 12'd0 ? 16'hFFFF : thr_sum[19:4]);
+          6'd14: thr_sum <= mean_q + {8'd0, tsum[31:8]};                       // thresholdQ4 (k_hi)
+          6'd15: begin
+                   // min(t_hi, 2 cap) >> 4 = min(t_hi >> 4, cap >> 3)
+                   hi16[dd] <= !have_prev ? 16'hFFFF : (cap_on && thi16 > {4'd0, cap_q4[14:3]}) ? {4'd0, cap_q4[14:3]} : thi16;
                    if (dd != 2'd3) begin
                      dd <= dd + 2'd1;
-                     pc <= 6'd3;
+                     pc <= 6'd4;
                    end
                  end
           // contrast: (range << 16) / (255 * 230), clamped to [floor, 256]
-          6'd15: div(80'd0, {gmax_p - gmin_p, 16'd0, 16'd0}, 80'd58650, 7'd24);
-          6'd16: begin
+          6'd16: div(80'd0, {gmax_p - gmin_p, 16'd0, 16'd0}, 80'd58650, 7'd24);
+          6'd17: begin
                    if (cfg_contrast_floor[8] || gmax_p == 8'd0 || gmax_p < gmin_p) cscale <= 9'd256;
                    else if (eq[31:9] != 23'd0 || (eq[8] && eq[7:0] != 8'd0)) cscale <= 9'd256;  // eq > 256
                    else cscale <= (eq[8:0] < cfg_contrast_floor) ? cfg_contrast_floor : eq[8:0];
                  end
-          6'd17: mul({71'd0, cscale}, {25'd0, cfg_t_mag}, 7'd15);
-          6'd18: begin
+          6'd18: mul({71'd0, cscale}, {25'd0, cfg_t_mag}, 7'd15);
+          6'd19: begin
                    tmag_eff <= ea[23:8];
                    mul({72'd0, tiles_y_m1 + 8'd1}, {31'd0, tiles_x}, 7'd9);
                  end
-          6'd19: begin
+          6'd20: begin
                    dsh <= {gmax_p, 8'd0} - {gmax_p, 4'd0};                      // 240 gmax, then - 10 gmax
                    tsum <= {21'd0, gmax_p, 3'd0} + {23'd0, gmax_p, 1'd0};
                    shadow_on <= have_prev && !cfg_shadow_floor[8] && gmax_p != 8'd0;
@@ -378,11 +387,11 @@ module binarize (
                    wbase0 <= (rbase0 == 15'd0) ? ea[14:0] : rbase0 - {6'd0, tiles_x};
                    wslot0 <= (rslot0 == 8'd0) ? tiles_y_m1 + 8'd1 : rslot0 - 8'd1;
                  end
-          6'd20: dsh <= dsh - tsum[15:0];                                        // 230 gmax
+          6'd21: dsh <= dsh - tsum[15:0];                                        // 230 gmax
           // The shadow scale of every tile white w: q(w) = floor(65536 w / dsh), built as
           // q(w + 1) = q(w) + Q0 + [r(w) + R0 >= dsh] with 65536 = Q0 dsh + R0, then clamped.
-          6'd21: div(80'd0, {17'h10000, 23'd0}, {64'd0, dsh}, 7'd17);
-          6'd22: begin
+          6'd22: div(80'd0, {17'h10000, 23'd0}, {64'd0, dsh}, 7'd17);
+          6'd23: begin
                    tq0 <= eq[16:0];
                    tdmr <= {1'b0, dsh} - ea[16:0];                                // dsh - R0
                    tr0 <= ea[16:0];

@@ -26,6 +26,7 @@ module frontend_pixels (
   input  wire [8:0]  cfg_shadow_floor,
   input  wire [8:0]  cfg_contrast_floor,
   input  wire        cfg_symmetric,
+  input  wire [7:0]  cfg_cap,          // THRESHOLD_CAP_Q8, 0 .. 128 (0 = off)
   output wire        frame_sof,     // a frame's tuser pixel is seen: options are latched next clock
   output wire        frame_start,   // options latched, statistics engine started (one clock)
   output reg         frame_done,    // the frame's last word entered the output FIFO (one clock)
@@ -56,6 +57,7 @@ module frontend_pixels (
   reg        split;
   reg [13:0] gate;
   reg [8:0]  sfloor, cfloor;
+  reg [7:0]  tcap;
   reg [11:0] cx, cy;
   reg        first_pending;
   reg        setup_go;
@@ -90,7 +92,7 @@ module frontend_pixels (
             wm1 <= cfg_width_m1; hm1 <= cfg_height_m1; rgb <= cfg_rgb; bt601 <= cfg_bt601;
             k_lo <= cfg_k_lo; k_hi <= cfg_k_hi; t_mag <= cfg_t_mag; split <= cfg_split;
             gate <= cfg_gate; sfloor <= cfg_shadow_floor; cfloor <= cfg_contrast_floor;
-            symmetric <= cfg_symmetric;
+            symmetric <= cfg_symmetric; tcap <= cfg_cap;
             setup_go <= 1'b1;
             state <= S_SETUP;
           end
@@ -167,7 +169,7 @@ module frontend_pixels (
   binarize u_binarize (
     .clk(clk), .rst(rst || stats_reset), .width_m1(wm1), .height_m1(hm1), .cfg_k_lo(k_lo), .cfg_k_hi(k_hi),
     .cfg_t_mag(t_mag), .cfg_split(split), .cfg_gate(gate), .cfg_shadow_floor(sfloor),
-    .cfg_contrast_floor(cfloor), .setup_go(setup_go), .setup_done(setup_done),
+    .cfg_contrast_floor(cfloor), .cfg_cap(tcap), .setup_go(setup_go), .setup_done(setup_done),
     .frame_end(frame_done), .ce(ce), .g_first(g_first), .g_pixel(g_pixel),
     .k_valid(k_valid), .k_resp(k_resp), .p_valid(q_valid), .p_first(q_first), .p_x(q_x),
     .p_y(q_y), .p_kirsch(q_p[47:0]), .p_mag(q_mag), .p_theta(q_theta), .p_gray(q_p[55:48]),

@@ -84,6 +84,7 @@ module ravven_frontend #(
   wire [13:0] gate;
   wire [30:0] min_pixels;
   wire [8:0]  sfloor, cfloor;
+  wire [7:0]  tcap;
   wire [31:0] dropped;
   wire        w_tvalid, w_tready;   // the words of stages 1-4, before stage 5 takes them too
   // the frame has left the core when its last line's last word is taken
@@ -108,13 +109,13 @@ module ravven_frontend #(
     .frame_sof(frame_sof), .frame_written(frame_written), .enable(enable), .stats_reset(stats_reset),
     .opt_width_m1(wm1), .opt_height_m1(hm1), .opt_bt601(bt601), .opt_k_lo(k_lo), .opt_k_hi(k_hi),
     .opt_t_mag(t_mag), .opt_split(split), .opt_gate(gate), .opt_min_pixels(min_pixels),
-    .opt_shadow_floor(sfloor), .opt_contrast_floor(cfloor), .opt_symmetric(symmetric), .irq(irq));
+    .opt_shadow_floor(sfloor), .opt_contrast_floor(cfloor), .opt_symmetric(symmetric), .opt_cap(tcap), .irq(irq));
 
   frontend_pixels u_pixels (
     .clk(aclk), .rst(rst), .enable(enable), .stats_reset(stats_reset),
     .cfg_width_m1(wm1), .cfg_height_m1(hm1), .cfg_rgb(RGB != 0), .cfg_bt601(bt601),
     .cfg_k_lo(k_lo), .cfg_k_hi(k_hi), .cfg_t_mag(t_mag), .cfg_split(split), .cfg_gate(gate),
-    .cfg_shadow_floor(sfloor), .cfg_contrast_floor(cfloor), .cfg_symmetric(symmetric),
+    .cfg_shadow_floor(sfloor), .cfg_contrast_floor(cfloor), .cfg_symmetric(symmetric), .cfg_cap(tcap),
     .frame_sof(frame_sof), .frame_start(frame_start), .frame_done(frame_done), .dropped_pixels(dropped),
     .s_axis_tdata(s_axis_video_tdata), .s_axis_tvalid(s_axis_video_tvalid), .s_axis_tready(s_axis_video_tready),
     .s_axis_tuser(s_axis_video_tuser), .s_axis_tlast(s_axis_video_tlast),

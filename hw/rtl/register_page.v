@@ -49,12 +49,13 @@ module register_page #(
   output reg  [8:0]  opt_shadow_floor,
   output reg  [8:0]  opt_contrast_floor,
   output reg         opt_symmetric,
+  output reg  [7:0]  opt_cap,
   output reg         irq
 );
-  localparam [31:0] ID = 32'h52565447, VERSION = 32'h0001_0004, CAPS = 32'd6;  // BT.601, interrupt
+  localparam [31:0] ID = 32'h52565447, VERSION = 32'h0001_0005, CAPS = 32'd6;  // BT.601, interrupt
   // control block
   reg [31:0] control, commit, err_clear;
-  reg [31:0] r_gray, r_klo, r_khi, r_tmag, r_smode, r_flags, r_gate, r_minpix, r_sfloor, r_cfloor, r_kmode;
+  reg [31:0] r_gray, r_klo, r_khi, r_tmag, r_smode, r_flags, r_gate, r_minpix, r_sfloor, r_cfloor, r_kmode, r_cap;
   // status
   reg [31:0] frame_counter, last_index, error_flags, applied;
   reg [63:0] stamp_end;
@@ -81,7 +82,8 @@ module register_page #(
   wire cfg_ok_now = r_gray <= 32'd1 && r_klo <= 32'hFFFF && r_khi <= 32'hFFFF && r_tmag <= 32'h7FFF &&
                 r_smode == 32'd0 && (r_flags & ~32'd1) == 32'd0 && r_gate <= 32'd12868 &&
                 r_minpix <= 32'h7FFF_FFFF && r_sfloor >= 32'd1 && r_sfloor <= 32'd256 &&
-                r_cfloor >= 32'd1 && r_cfloor <= 32'd256 && r_kmode <= 32'd1 && r_khi >= r_klo;
+                r_cfloor >= 32'd1 && r_cfloor <= 32'd256 && r_kmode <= 32'd1 && r_khi >= r_klo &&
+                r_cap <= 32'd128;
   always @(posedge clk) cfg_ok <= cfg_ok_now;
   assign enable = control[0];
 
@@ -105,10 +107,10 @@ module register_page #(
       aw_h <= 1'b0; w_h <= 1'b0;
       control <= 32'd0; commit <= 32'd0; err_clear <= 32'd0;
       r_gray <= 0; r_klo <= 768; r_khi <= 1792; r_tmag <= 655; r_smode <= 0; r_flags <= 1;
-      r_gate <= 4289; r_minpix <= 1; r_sfloor <= 128; r_cfloor <= 64; r_kmode <= 0;
+      r_gate <= 4289; r_minpix <= 1; r_sfloor <= 128; r_cfloor <= 64; r_kmode <= 0; r_cap <= 0;
       opt_bt601 <= 1'b0; opt_k_lo <= 16'd768; opt_k_hi <= 16'd1792; opt_t_mag <= 15'd655;
       opt_split <= 1'b1; opt_gate <= 14'd4289; opt_min_pixels <= 31'd5; opt_shadow_floor <= 9'd128;
-      opt_contrast_floor <= 9'd64; opt_symmetric <= 1'b0;
+      opt_contrast_floor <= 9'd64; opt_symmetric <= 1'b0; opt_cap <= 8'd0;
       opt_width_m1 <= WIDTH[11:0] - 12'd1; opt_height_m1 <= HEIGHT[11:0] - 12'd1;
       frame_counter <= 32'd0; last_index <= 32'hFFFF_FFFF; error_flags <= 32'd0; applied <= 32'd0;
       now_lo <= 32'd0; now_hi <= 32'd0; now_c <= 1'b0; irq <= 1'b0;
@@ -141,6 +143,7 @@ module register_page #(
           12'h0B0: r_sfloor <= w_d;
           12'h0B4: r_cfloor <= w_d;
           12'h0B8: r_kmode <= w_d;
+          12'h0BC: r_cap <= w_d;
           default: ;
         endcase
       end
@@ -159,6 +162,7 @@ module register_page #(
             opt_t_mag <= r_tmag[14:0]; opt_split <= r_flags[0]; opt_gate <= r_gate[13:0];
             opt_min_pixels <= r_minpix[30:0]; opt_shadow_floor <= r_sfloor[8:0];
             opt_contrast_floor <= r_cfloor[8:0]; opt_symmetric <= r_kmode[0];
+            opt_cap <= r_cap[7:0];
           end else begin
             error_flags <= ((err_clear != 32'd0) ? (error_flags & ~err_clear) : error_flags) | 32'd4;
           end
@@ -242,6 +246,7 @@ module register_page #(
       12'h0B0: rd = r_sfloor;
       12'h0B4: rd = r_cfloor;
       12'h0B8: rd = r_kmode;
+      12'h0BC: rd = r_cap;
       default: begin
         if (ra >= 12'h100 && ra < 12'h140) rd = buffer_valid[ra[5:2]] ? buffer_frame[ra[5:2]] : 32'd0;
         else if (ra >= 12'h140 && ra < 12'h1C0)

@@ -9,7 +9,7 @@
 // Usage: tb_frontend_pixels [--full] [--seed N] [--junit FILE] [--images FILES...]
 //                           [--sequence DIR]... [--sequence-sets 0,7]
 //   default: the CI slice (small and medium frames); --full adds the largest sizes. --images: each
-//   image twice (a sequence of two) under option sets 0 and 1; --sequence: the PGM frames of DIR in
+//   image twice (a sequence of two) under option sets 0, 1 and 8 (the threshold cap); --sequence: the PGM frames of DIR in
 //   name order as one sequence (the flight bag's slice) under the listed option sets. --only-set N:
 //   that option set alone.
 #include <algorithm>
@@ -167,6 +167,7 @@ struct Dut {
     top->cfg_shadow_floor = s.o.binarize.shadow_floor_q8;
     top->cfg_contrast_floor = s.o.binarize.contrast_floor_q8;
     top->cfg_symmetric = s.o.kirsch.symmetric;
+    top->cfg_cap = s.o.binarize.threshold_cap_q8;
     top->seg_field = 0xFFFF;
     top->enable = 1;
     top->stats_reset = 0;
@@ -282,6 +283,7 @@ std::vector<OptionSet> optionSets() {
   { OptionSet s{"k max, t_mag max", false, base()}; s.o.binarize.k_lo_q8 = 65535; s.o.binarize.k_hi_q8 = 65535; s.o.binarize.t_mag_q13 = 32767; v.push_back(s); }
   { OptionSet s{"floors 1, gate 1000, t_mag 2000, gate-only", false, base()}; s.o.binarize.shadow_floor_q8 = 1; s.o.binarize.contrast_floor_q8 = 1; s.o.binarize.orientation_gate_q13 = 1000; s.o.binarize.t_mag_q13 = 2000; s.o.binarize.split_polarity = false; v.push_back(s); }
   { OptionSet s{"symmetric, k 1.0/2.0, gate 6000, split", false, base()}; s.o.kirsch.symmetric = true; s.o.binarize.k_lo_q8 = 256; s.o.binarize.k_hi_q8 = 512; s.o.binarize.orientation_gate_q13 = 6000; v.push_back(s); }
+  { OptionSet s{"threshold cap 0.24 (q8 61)", false, base()}; s.o.binarize.threshold_cap_q8 = 61; v.push_back(s); }
   return v;
 }
 
@@ -343,7 +345,7 @@ int main(int argc, char** argv) {
       seqs.push_back(q);
     }
 #ifdef RVT_WITH_OPENCV
-    if (!images.empty() && (si == 0 || si == 1)) {
+    if (!images.empty() && (si == 0 || si == 1 || s.o.binarize.threshold_cap_q8 != 0)) {
       for (const std::string& path : images) {
         cv::Mat m = cv::imread(path, cv::IMREAD_COLOR);
         if (m.empty()) continue;
@@ -383,17 +385,29 @@ int main(int argc, char** argv) {
       }
     }
 #endif
-    int set_bad = 0, set_frames = 0;
+    int set_bad = 0, set_frames = 0, cap_bound = 0;
     g_set_pixels = 0;
+    // With a threshold cap: the model without it beside, to count the frames the cap changed.
+    FrontEndOptions uncapped_o = s.o;
+    uncapped_o.binarize.threshold_cap_q8 = 0;
+    const bool capped = s.o.binarize.threshold_cap_q8 != 0;
     for (const Seq& q : seqs) {
       dut.reset();
-      FrontEnd model(s.o);
-      FrontEndFrame mf;
+      FrontEnd model(s.o), uncapped(uncapped_o);
+      FrontEndFrame mf, uf;
       for (const Frame& f : q.frames) {
         const PixelFormat fmt = f.rgb ? PixelFormat::kRgb8 : PixelFormat::kMono8;
         ImageView<const uint8_t> in(f.data.data(), f.w, f.h, f.rgb ? 3 * f.w : f.w);
         const Status st = model.process(in, fmt, &mf);
         if (!st.ok()) { std::printf("model error %s\n", st.toString().c_str()); return 2; }
+        if (capped && uncapped.process(in, fmt, &uf).ok()) {
+          bool differs = false;
+          for (int d = 0; d < 4 && !differs; ++d) {
+            for (int y = 0; y < f.h && !differs; ++y)
+              for (int x = 0; x < f.w && !differs; ++x) differs = mf.binary[d].at(x, y) != uf.binary[d].at(x, y);
+          }
+          if (differs) ++cap_bound;
+        }
         dut.configure(s, f.w, f.h, f.rgb);
         std::vector<Out> out;
         const bool done = runFrame(dut, f, q.p_in, q.p_out, rng, &out);
@@ -405,6 +419,7 @@ int main(int argc, char** argv) {
     }
     std::printf("option set %zu (%s): %d frames, %d with differences (%lld set plane pixels)\n", si, s.name.c_str(),
                 set_frames, set_bad, g_set_pixels);
+    if (capped) std::printf("  the cap changed the model's planes on %d of these frames\n", cap_bound);
     std::fflush(stdout);
     cases += "  <testcase classname=\"rtl.frontend_pixels\" name=\"option_set_" + std::to_string(si) + "\">";
     if (set_bad) cases += "<failure message=\"" + std::to_string(set_bad) + " frames differ\"/>";

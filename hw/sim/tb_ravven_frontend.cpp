@@ -332,6 +332,7 @@ int main(int argc, char** argv) {
   opts.binarize.orientation_gate_q13 = 6000;
   opts.binarize.k_lo_q8 = 512;
   opts.segmenter.min_pixels = 1;  // MIN_PIXELS: the segmenters keep the dots too
+  opts.binarize.threshold_cap_q8 = 61;  // THRESHOLD_CAP_Q8 0.24
   writeOptions(tb, opts);
   // not committed yet: the next frame keeps the old options
   {
@@ -340,6 +341,7 @@ int main(int argc, char** argv) {
     keep.binarize.orientation_gate_q13 = 4289;
     keep.binarize.k_lo_q8 = 768;
     keep.segmenter.min_pixels = 5;
+    keep.binarize.threshold_cap_q8 = 0;
     std::swap(keep, opts);
     run("fields written, no commit", true, 0.8, 0.8);
     std::swap(keep, opts);
@@ -350,7 +352,8 @@ int main(int argc, char** argv) {
   CHECK((tb.read(kRegErrorFlags) & kErrorBadConfig) == 0, "no bad config yet");
   // Refused sets: each keeps the old options and sets bit 2.
   const uint32_t refused[][2] = {{kRegKHiQ8, 100}, {kRegOrientationGateQ13, 12869}, {kRegStatisticsMode, 1},
-                                 {kRegShadowFloorQ8, 0}, {kRegBinarizeFlags, 2}, {kRegKirschMode, 2}};
+                                 {kRegShadowFloorQ8, 0}, {kRegBinarizeFlags, 2}, {kRegKirschMode, 2},
+                                 {kRegThresholdCapQ8, 129}};
   for (const auto& r : refused) {
     const uint32_t old = tb.read(r[0]);
     tb.write(r[0], r[1]);

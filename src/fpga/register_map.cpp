@@ -31,10 +31,6 @@ Status frontEndRegistersFromOptions(const FrontEndOptions& options, FrontEndRegi
   if (mode > static_cast<uint32_t>(StatisticsMode::kCurrentFrame)) {
     return Status::Error(StatusCode::kInvalidArgument, "statistics_mode has no register encoding");
   }
-  if (options.binarize.threshold_cap_q8 != 0) {
-    return Status::Error(StatusCode::kInvalidArgument,
-                         "threshold_cap_q8 has no register: the device's thresholds are mean + k sigma (0 = off)");
-  }
   FrontEndRegisters r;
   r.gray_mode = gray;
   r.k_lo_q8 = options.binarize.k_lo_q8;
@@ -47,6 +43,7 @@ Status frontEndRegistersFromOptions(const FrontEndOptions& options, FrontEndRegi
   r.shadow_floor_q8 = options.binarize.shadow_floor_q8;
   r.contrast_floor_q8 = options.binarize.contrast_floor_q8;
   r.kirsch_mode = options.kirsch.symmetric ? 1u : 0u;
+  r.threshold_cap_q8 = options.binarize.threshold_cap_q8;  // 0 .. 128: checked above
   *out = r;
   return Status::Ok();
 }
@@ -79,6 +76,7 @@ Status frontEndOptionsFromRegisters(const FrontEndRegisters& r, uint32_t label_c
     return badRegister("CONTRAST_FLOOR_Q8", r.contrast_floor_q8, "not 1 .. 256");
   }
   if (r.kirsch_mode > 1) return badRegister("KIRSCH_MODE", r.kirsch_mode, "not 0 (thesis) or 1 (symmetric)");
+  if (r.threshold_cap_q8 > 128) return badRegister("THRESHOLD_CAP_Q8", r.threshold_cap_q8, "above 128 (0.5)");
   if (label_capacity > 0x7FFFFFFFu || segment_capacity > 0x7FFFFFFFu) {
     return Status::Error(StatusCode::kInvalidArgument, "segmenter capacity above 2^31 - 1");
   }
@@ -94,6 +92,7 @@ Status frontEndOptionsFromRegisters(const FrontEndRegisters& r, uint32_t label_c
   o.binarize.shadow_floor_q8 = static_cast<uint16_t>(r.shadow_floor_q8);
   o.binarize.contrast_floor_q8 = static_cast<uint16_t>(r.contrast_floor_q8);
   o.kirsch.symmetric = r.kirsch_mode == 1;
+  o.binarize.threshold_cap_q8 = static_cast<uint16_t>(r.threshold_cap_q8);
   o.segmenter.label_capacity = static_cast<int>(label_capacity);
   o.segmenter.segment_capacity = static_cast<int>(segment_capacity);
   Status st = checkBinarizeOptions(o.binarize);

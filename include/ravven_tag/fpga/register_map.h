@@ -20,7 +20,7 @@
 //   buffer; after using the buffer, BUFFER_FRAME[i] == n proves the device did not overwrite it
 //   meanwhile (the ring gives the CPU num_buffers - 1 frame times).
 //
-// Configuration protocol: the device latches the control registers GRAY_MODE .. KIRSCH_MODE at the
+// Configuration protocol: the device latches the control registers GRAY_MODE .. THRESHOLD_CAP_Q8 at the
 // start of a frame only when CONFIG_COMMIT differs from the status register CONFIG_APPLIED; it
 // then copies CONFIG_COMMIT into CONFIG_APPLIED. A set of values that does not pass the option
 // checks (e.g. k_hi < k_lo) is not latched: the old configuration stays, ERROR_FLAGS gets
@@ -42,7 +42,7 @@ constexpr std::size_t kRegisterPageBytes = 4096;
 // ---- Identification ----------------------------------------------------------------------------
 constexpr uint32_t kDeviceId = 0x52565447;  // "RVTG"
 constexpr uint32_t kVersionMajor = 1;       // incompatible layout changes
-constexpr uint32_t kVersionMinor = 4;       // compatible additions (1: the stamp table, 2: SHADOW_FLOOR_Q8, 3: CONTRAST_FLOOR_Q8, 4: KIRSCH_MODE)
+constexpr uint32_t kVersionMinor = 5;       // compatible additions (1: the stamp table, 2: SHADOW_FLOOR_Q8, 3: CONTRAST_FLOOR_Q8, 4: KIRSCH_MODE, 5: THRESHOLD_CAP_Q8)
 constexpr uint32_t kVersionWord = (kVersionMajor << 16) | kVersionMinor;
 constexpr uint32_t versionMajor(uint32_t version_word) { return version_word >> 16; }
 
@@ -90,6 +90,7 @@ constexpr uint32_t kRegMinPixels = 0x0AC;      // SegmenterOptions::min_pixels, 
 constexpr uint32_t kRegShadowFloorQ8 = 0x0B0;  // BinarizeOptions::shadow_floor_q8, 1 .. 256 (256 = off)
 constexpr uint32_t kRegContrastFloorQ8 = 0x0B4;  // BinarizeOptions::contrast_floor_q8, 1 .. 256 (256 = off)
 constexpr uint32_t kRegKirschMode = 0x0B8;       // KirschOptions::symmetric: 0 the thesis's |mask|, 1 symmetric
+constexpr uint32_t kRegThresholdCapQ8 = 0x0BC;   // BinarizeOptions::threshold_cap_q8, 0 .. 128 (0 = off), version 1.5
 constexpr uint32_t kControlBlockEnd = 0x100;
 
 // ---- Buffer table (read-only) ------------------------------------------------------------------
@@ -143,12 +144,14 @@ struct FrontEndRegisters {
   uint32_t shadow_floor_q8 = 0;
   uint32_t contrast_floor_q8 = 0;
   uint32_t kirsch_mode = 0;
+  uint32_t threshold_cap_q8 = 0;
   bool operator==(const FrontEndRegisters& o) const {
     return gray_mode == o.gray_mode && k_lo_q8 == o.k_lo_q8 && k_hi_q8 == o.k_hi_q8 &&
            t_mag_q13 == o.t_mag_q13 && statistics_mode == o.statistics_mode &&
            binarize_flags == o.binarize_flags && orientation_gate_q13 == o.orientation_gate_q13 &&
            min_pixels == o.min_pixels && shadow_floor_q8 == o.shadow_floor_q8 &&
-           contrast_floor_q8 == o.contrast_floor_q8 && kirsch_mode == o.kirsch_mode;
+           contrast_floor_q8 == o.contrast_floor_q8 && kirsch_mode == o.kirsch_mode &&
+           threshold_cap_q8 == o.threshold_cap_q8;
   }
 };
 
@@ -169,6 +172,7 @@ constexpr FrontEndRegisterField kFrontEndRegisterFields[] = {
     {kRegShadowFloorQ8, &FrontEndRegisters::shadow_floor_q8},
     {kRegContrastFloorQ8, &FrontEndRegisters::contrast_floor_q8},
     {kRegKirschMode, &FrontEndRegisters::kirsch_mode},
+    {kRegThresholdCapQ8, &FrontEndRegisters::threshold_cap_q8},
 };
 
 // Options -> registers. kInvalidArgument when an option fails checkBinarizeOptions /
