@@ -379,6 +379,7 @@ TEST(Detector, ThresholdCapFindsMoreTagsOverACheckerboardFloor) {
               found_plain, found_capped, false_positives);
   EXPECT_GT(found_capped, found_plain);
   EXPECT_EQ(false_positives, 0);
+  // The device has the cap too (THRESHOLD_CAP_Q8): the FPGA backend takes the same options.
   fpga::FrontEndRegisters regs;
-  EXPECT_FALSE(fpga::frontEndRegistersFromOptions(capped.front_end, &regs).ok());
+  EXPECT_TRUE(fpga::frontEndRegistersFromOptions(capped.front_end, &regs).ok());
 }

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <functional>
 #include <cstdlib>
+#include <cstring>
 #include <unordered_map>
 #include <vector>
 
@@ -270,14 +271,20 @@ inline __m128d sampleGrayInside2(const ImageView<const uint8_t>& g, __m128d x, _
   const __m128d fx = _mm_sub_pd(x, _mm_cvtepi32_pd(ix)), fy = _mm_sub_pd(y, _mm_cvtepi32_pd(iy));
   const int x0 = _mm_cvtsi128_si32(ix), x1 = _mm_cvtsi128_si32(_mm_shuffle_epi32(ix, 1));
   const int y0 = _mm_cvtsi128_si32(iy), y1 = _mm_cvtsi128_si32(_mm_shuffle_epi32(iy, 1));
-  const uint8_t* a0 = g.row(y0) + x0;
-  const uint8_t* b0 = g.row(y0 + 1) + x0;
-  const uint8_t* a1 = g.row(y1) + x1;
-  const uint8_t* b1 = g.row(y1 + 1) + x1;
-  const __m128d v00 = _mm_cvtepi32_pd(_mm_set_epi32(0, 0, a1[0], a0[0]));
-  const __m128d v01 = _mm_cvtepi32_pd(_mm_set_epi32(0, 0, a1[1], a0[1]));
-  const __m128d v10 = _mm_cvtepi32_pd(_mm_set_epi32(0, 0, b1[0], b0[0]));
-  const __m128d v11 = _mm_cvtepi32_pd(_mm_set_epi32(0, 0, b1[1], b0[1]));
+  // Each point's two pixel pairs (this row's and the next's) as one 32-bit word; the bytes of
+  // both words interleaved and widened: 32-bit lanes (a0[0], a1[0], a0[1], a1[1]) and
+  // (b0[0], b1[0], b0[1], b1[1]).
+  auto pairsAt = [&](int x, int y) {
+    uint16_t top, bottom;
+    std::memcpy(&top, g.row(y) + x, 2);
+    std::memcpy(&bottom, g.row(y + 1) + x, 2);
+    return _mm_cvtsi32_si128(static_cast<int>(top | (static_cast<uint32_t>(bottom) << 16)));
+  };
+  const __m128i zero = _mm_setzero_si128();
+  const __m128i words = _mm_unpacklo_epi8(_mm_unpacklo_epi8(pairsAt(x0, y0), pairsAt(x1, y1)), zero);
+  const __m128i upper = _mm_unpacklo_epi16(words, zero), lower = _mm_unpackhi_epi16(words, zero);
+  const __m128d v00 = _mm_cvtepi32_pd(upper), v01 = _mm_cvtepi32_pd(_mm_shuffle_epi32(upper, 0xEE));
+  const __m128d v10 = _mm_cvtepi32_pd(lower), v11 = _mm_cvtepi32_pd(_mm_shuffle_epi32(lower, 0xEE));
   const __m128d one = _mm_set1_pd(1.0);
   const __m128d gx = _mm_sub_pd(one, fx), gy = _mm_sub_pd(one, fy);
   const __m128d top = _mm_add_pd(_mm_mul_pd(gx, v00), _mm_mul_pd(fx, v01));
@@ -324,8 +331,18 @@ inline void sampleLineInside(const ImageView<const uint8_t>& g, const Point2d& p
 
 // Locates one edge of the quad (from a to b, its inside on the left) to sub-pixel precision.
 // `sign` is +1 when the inside is the dark side, -1 when it is the light side (Quad::light_inside).
+// refineEdge's scratch, kept from call to call (eight calls per candidate quad, hundreds of
+// candidates a frame: fresh vectors each were a tenth of the stage's instructions).
+struct EdgePoint {
+  double x, y, w;
+};
+struct EdgeScratch {
+  std::vector<double> profile, rise;
+  std::vector<EdgePoint> pts;
+};
+
 bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double search,
-                double extent, double sign, Line* out) {
+                double extent, double sign, EdgeScratch* scratch, Line* out) {
   const Point2d d = sub(b, a);
   const double len = norm(d);
   if (len < 4) return false;
@@ -338,23 +355,19 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
   // search range, the ramp it sits on may run on beyond it.
   const int wide = std::max(steps, static_cast<int>(extent / kStep));
   const int lo = wide - steps;  // first index of the search range (profile index of s = -search - 0.5)
-  struct EdgePoint {
-    double x, y, w;
-  };
-  // Scratch of this thread, kept from call to call: eight calls per candidate quad, hundreds of
-  // candidates a frame, and three fresh vectors each were a tenth of this stage's instructions.
-  // Contents as fresh ones (zeros, empty), so the result is the same.
-  thread_local std::vector<double> profile, rise;
-  thread_local std::vector<EdgePoint> pts;
-  profile.assign(static_cast<std::size_t>(2 * wide + 3), 0.0);
-  rise.assign(profile.size(), 0.0);
+  // Every entry of profile and rise that is read was written before for this sample point, so
+  // the scratch needs no clearing (its sizes only grow).
+  std::vector<double>& profile = scratch->profile;
+  std::vector<double>& rise = scratch->rise;
+  std::vector<EdgePoint>& pts = scratch->pts;
+  const std::size_t profile_size = static_cast<std::size_t>(2 * wide + 3);
+  if (profile.size() < profile_size) profile.resize(profile_size), rise.resize(profile_size);
   pts.clear();
-  pts.reserve(static_cast<std::size_t>(samples));
   for (int k = 0; k < samples; ++k) {
     // Skip the ends: near a corner the profile sees the other edge too.
     const double t = 0.12 + 0.76 * (k + 0.5) / samples;
     const Point2d p{a.x + t * d.x, a.y + t * d.y};
-    const int np = static_cast<int>(profile.size());
+    const int np = static_cast<int>(profile_size);
     // Profile index i samples the normal at s = (i - wide - 1) * kStep.
     auto posAt = [&](int i) {
       const double s = (i - wide - 1) * kStep;
@@ -371,13 +384,17 @@ bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point
     // sampling each point and stopping at the first outside would do).
     const Point2d e0 = posAt(s_lo), e1 = posAt(s_hi);
     if (!insideForSampling(g, e0.x, e0.y) || !insideForSampling(g, e1.x, e1.y)) continue;
-    sampleLineInside(g, p, n_out, wide + 1, kStep, s_lo, s_hi, profile.data());
-    for (int i = s_lo + 1; i < s_hi; ++i) rise[i] = sign * (profile[i + 1] - profile[i - 1]);
-    // The strongest rise from the inside's tone to the outside's within the search range.
+    double* const prof = profile.data();
+    double* const rs = rise.data();
+    sampleLineInside(g, p, n_out, wide + 1, kStep, s_lo, s_hi, prof);
+    // The rise over the search range (s_lo = lo, s_hi = np - 1 - lo here) and its strongest
+    // point, from the inside's tone to the outside's.
     int best = -1;
     double best_v = 0;
-    for (int i = lo + 1; i + 1 < np - lo; ++i) {
-      if (rise[i] > best_v) best_v = rise[i], best = i;
+    for (int i = s_lo + 1; i < s_hi; ++i) {
+      const double v = sign * (prof[i + 1] - prof[i - 1]);
+      rs[i] = v;
+      if (v > best_v) best_v = v, best = i;
     }
     if (best < lo + 2 || best > np - lo - 3 || best_v < 4.0) continue;
     // The edge is the centre of the rise around that peak: the centroid of the rise above half
@@ -940,6 +957,7 @@ Status checkQuadOptions(const QuadOptions& q) {
 constexpr double kMaxRampHalfWidthPx = 6.0;
 
 bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad, int first_edge) {
+  thread_local EdgeScratch scratch;
   Quad q = *quad;
   // Across edge i the search stays within a sixth of the two sides next to it: the black border
   // is an eighth of the tag wide (tag36h11 and the other standard families) and the next edge
@@ -964,7 +982,7 @@ bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad, int
       // The rise around the peak may be followed for up to a border cell (an eighth of the tag)
       // each side: a smeared edge's ramp, but not on into the data cells.
       const double extent = std::clamp(0.75 * cap[i], s, kMaxRampHalfWidthPx);
-      if (!refineEdge(gray, q.p[i], q.p[(i + 1) % 4], s, extent, q.light_inside ? -1.0 : 1.0, &lines[i]))
+      if (!refineEdge(gray, q.p[i], q.p[(i + 1) % 4], s, extent, q.light_inside ? -1.0 : 1.0, &scratch, &lines[i]))
         return false;
     }
     Quad r = q;
