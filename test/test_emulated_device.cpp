@@ -425,6 +425,108 @@ TEST_F(EmulatedDeviceTest, ResetAndEnableBehaveAsTheHardware) {
   EXPECT_EQ(source_->waitFrame(std::chrono::milliseconds(5), &ref).code, StatusCode::kTimeout);
 }
 
+// The same device with the lists after the pixel words (ListLayout::kAfterPixels): each buffer
+// carries its own frame's lists, so nothing is held for a frame.
+class EmulatedDeviceAfterPixelsTest : public EmulatedDeviceTest {
+ protected:
+  void SetUp() override {
+    ASSERT_FALSE(tmp_.path().empty());
+    EmulatedDeviceOptions o;
+    o.stride_words = kWidth + 5;
+    o.list_layout = ListLayout::kAfterPixels;
+    o.initial.segmenter.segment_capacity = 4096;  // the regions hold 4096 records a direction
+    ASSERT_TRUE(EmulatedDevice::create(tmp_.path() + "/fpga", kWidth, kHeight, 3, &dev_, o).ok());
+    FrameSourceConfig cfg;
+    cfg.kind = FrameSourceKind::kFile;
+    cfg.path = dev_->path();
+    ASSERT_TRUE(openFrameSource(cfg, &source_).ok());
+    FpgaDecoderOptions d;
+    d.stall_timeout_ms = 150;
+    decoder_.reset(new FpgaFrameDecoder(source_.get(), d));
+    for (int i = 0; i < 5; ++i) frames_.push_back(sceneFrame(i));
+  }
+};
+
+TEST_F(EmulatedDeviceAfterPixelsTest, EachBufferCarriesTheListOfItsOwnFrame) {
+  uint32_t layout = 0, offset = 0, region = 0, buffer = 0;
+  ASSERT_TRUE(source_->readRegister(kRegListLayout, &layout).ok());
+  ASSERT_TRUE(source_->readRegister(kRegListOffsetBytes, &offset).ok());
+  ASSERT_TRUE(source_->readRegister(kRegListDirectionBytes, &region).ok());
+  ASSERT_TRUE(source_->readRegister(kRegBufferBytes, &buffer).ok());
+  EXPECT_EQ(layout, 1u);
+  EXPECT_EQ(offset, static_cast<uint32_t>((kWidth + 5) * kHeight * 8));
+  EXPECT_EQ(region, directionRegionBytes(4096));
+  EXPECT_GE(buffer, offset + 4 * region);
+  FrontEnd reference(deviceResetOptions());
+  FrontEndFrame ref_frame;
+  std::size_t segments_seen = 0;
+  for (int round = 0; round < 2; ++round) {  // the second round over buffers holding older lists
+    for (int i = 0; i < static_cast<int>(frames_.size()); ++i) {
+      EmulatedFrameReport rep;
+      ASSERT_TRUE(dev_->writeFrame(frames_[i].cview(), PixelFormat::kMono8, &rep).ok());
+      FpgaFrame got;
+      const Status st = decoder_->nextFrame(&got);
+      ASSERT_TRUE(st.ok()) << st.toString();
+      EXPECT_TRUE(got.decoded.list_of_this_frame);
+      ASSERT_TRUE(reference.process(frames_[i].cview(), PixelFormat::kMono8, &ref_frame).ok());
+      for (int y = 0; y < kHeight; y += 7) {
+        for (int x = 0; x < kWidth; ++x) ASSERT_EQ(got.decoded.gray.at(x, y), frames_[i].at(x, y));
+      }
+      expectSameLists(expectedFromStream(ref_frame.segments), got.decoded.segments,
+                      "round " + std::to_string(round) + " frame " + std::to_string(i));
+      segments_seen += totalSegments(got.decoded.segments);
+      for (int d = 0; d < kNumDirections; ++d) {
+        uint32_t count = 0;
+        ASSERT_TRUE(source_->readRegister(regSegmentCount(d), &count).ok());
+        EXPECT_EQ(count, got.decoded.segments[d].segments.size());
+      }
+    }
+  }
+  EXPECT_GT(segments_seen, 40u);
+  EXPECT_EQ(decoder_->counters().corrupt_frames, 0u);
+}
+
+TEST_F(EmulatedDeviceAfterPixelsTest, FlippedBitsAndTruncatedListsAreRejected) {
+  FpgaFrame got;
+  ASSERT_TRUE(dev_->writeFrame(frames_[0].cview()).ok());
+  ASSERT_TRUE(decoder_->nextFrame(&got).ok());
+  int frame = 1, crc = 0, corrupt = 0;
+  for (uint64_t seed = 1; seed <= 12; ++seed) {
+    dev_->flipBitsInNextList(1 + static_cast<int>(seed % 3), seed,
+                             seed <= 8 ? BitFlipTarget::kListPayload : BitFlipTarget::kListAnyBit);
+    ASSERT_TRUE(dev_->writeFrame(frames_[frame++ % 5].cview()).ok());
+    const Status st = decoder_->nextFrame(&got);
+    EXPECT_EQ(st.code, StatusCode::kCorruptStream) << "seed " << seed;
+    if (st.message.find("CRC mismatch") != std::string::npos) ++crc;
+    ++corrupt;
+  }
+  EXPECT_GE(crc, 6);  // payload flips are what the check words are for
+  EmulatedFrameReport rep;
+  for (std::size_t keep : {std::size_t{0}, std::size_t{3}, std::size_t{40}, std::size_t{200}}) {
+    dev_->truncateNextList(keep);
+    ASSERT_TRUE(dev_->writeFrame(frames_[frame++ % 5].cview(), PixelFormat::kMono8, &rep).ok());
+    if (keep >= rep.encode.list_words) continue;
+    EXPECT_EQ(decoder_->nextFrame(&got).code, StatusCode::kCorruptStream) << "kept " << keep;
+    ++corrupt;
+  }
+  EXPECT_EQ(decoder_->counters().corrupt_frames, static_cast<uint64_t>(corrupt));
+  ASSERT_TRUE(dev_->writeFrame(frames_[0].cview()).ok());
+  EXPECT_TRUE(decoder_->nextFrame(&got).ok());
+}
+
+TEST(EmulatedDevice, ListsAfterThePixelWordsNeedACapacity) {
+  TempDir tmp;
+  std::unique_ptr<EmulatedDevice> dev;
+  EmulatedDeviceOptions o;
+  o.list_layout = ListLayout::kAfterPixels;
+  o.initial.segmenter.segment_capacity = 0;
+  EXPECT_EQ(EmulatedDevice::create(tmp.path() + "/a", 64, 48, 2, &dev, o).code, StatusCode::kInvalidArgument);
+  o.initial.segmenter.segment_capacity = 70000;
+  EXPECT_NE(EmulatedDevice::create(tmp.path() + "/b", 64, 48, 2, &dev, o).code, StatusCode::kOk);
+  o.initial.segmenter.segment_capacity = 1;  // one record a direction: the rest counted as overflow
+  ASSERT_TRUE(EmulatedDevice::create(tmp.path() + "/c", 64, 48, 2, &dev, o).ok());
+}
+
 TEST(EmulatedDevice, RefusesBadArguments) {
   TempDir tmp;
   std::unique_ptr<EmulatedDevice> dev;

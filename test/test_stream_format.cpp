@@ -1112,6 +1112,129 @@ TEST(ExtendedFrame, RoundTripVgaAndDecodeFrame) {
             StatusCode::kInvalidArgument);
 }
 
+// ---- Layout 1: one extended list per direction, after the pixel words ---------------------------
+
+static_assert(directionListWords(0) == 27 && directionListWords(4096) == 23u * 4096u + 27u, "direction list sizes");
+static_assert(directionRegionBytes(2048) == 94264 && directionRegionBytes(2048) % 8 == 0, "region of 2048 records");
+
+TEST(DirectionList, RoundTripUpToACapacityOf4096) {
+  std::mt19937_64 rng(41);
+  for (int d = 0; d < kNumDirections; ++d) {
+    std::array<int, kNumDirections> counts{};
+    counts[d] = d == 2 ? 4096 : 100 * d + 3;
+    Lists in = randomExtendedLists(rng, 2048, 2048, counts);
+    in[d].segment_overflow = 7;
+    in[d].dropped_pixels = 9;
+    std::vector<uint16_t> w;
+    EncodeReport rep;
+    ASSERT_TRUE(encodeDirectionList(in[d], d, 4096, &w, &rep).ok());
+    EXPECT_EQ(w.size(), directionListWords(static_cast<std::size_t>(counts[d])));
+    EXPECT_EQ(rep.segments_written[d], static_cast<uint32_t>(counts[d]));
+    // Whatever follows the list in its region is not read (older frames' words).
+    const std::size_t list_words = w.size();
+    for (int k = 0; k < 50; ++k) w.push_back(static_cast<uint16_t>(rng()));
+    SegmentList got;
+    DecodeReport drep;
+    const Status st = decodeDirectionList(w.data(), w.size(), d, 4096, 2048, 2048, &got, &drep);
+    ASSERT_TRUE(st.ok()) << st.toString();
+    EXPECT_EQ(drep.list_words, list_words);
+    Lists got_all;
+    got_all[d] = got;
+    expectExtendedListsEqual(expectedExtendedDecode(in, rep), got_all);
+    // The same region read with the 2048 of a smaller bitstream is refused, not cut.
+    if (counts[d] > 2048) {
+      const Status small = decodeDirectionList(w.data(), w.size(), d, 2048, 2048, 2048, &got, nullptr);
+      EXPECT_EQ(small.code, StatusCode::kCorruptStream);
+      EXPECT_NE(small.message.find("more than 2048"), std::string::npos) << small.message;
+      EXPECT_TRUE(got.segments.empty());
+    }
+  }
+}
+
+TEST(DirectionList, CapacityCountsTheRestAsOverflow) {
+  std::mt19937_64 rng(42);
+  Lists in = randomExtendedLists(rng, 640, 480, {0, 10, 0, 0});
+  std::vector<uint16_t> w;
+  EncodeReport rep;
+  ASSERT_TRUE(encodeDirectionList(in[1], 1, 4, &w, &rep).ok());
+  EXPECT_EQ(rep.segments_written[1], 4u);
+  EXPECT_EQ(rep.segments_dropped[1], 6u);
+  SegmentList got;
+  ASSERT_TRUE(decodeDirectionList(w.data(), w.size(), 1, 4, 640, 480, &got).ok());
+  EXPECT_EQ(got.segments.size(), 4u);
+  EXPECT_EQ(got.segment_overflow, 6u);
+}
+
+TEST(DirectionList, ErrorsNameTheDirection) {
+  std::mt19937_64 rng(43);
+  Lists in = randomExtendedLists(rng, 640, 480, {0, 5, 0, 0});
+  std::vector<uint16_t> w;
+  ASSERT_TRUE(encodeDirectionList(in[1], 1, 2048, &w).ok());
+  SegmentList got;
+  // Read as the region of another direction.
+  Status st = decodeDirectionList(w.data(), w.size(), 2, 2048, 640, 480, &got);
+  EXPECT_EQ(st.code, StatusCode::kCorruptStream);
+  EXPECT_NE(st.message.find("in the list of direction W"), std::string::npos) << st.message;
+  // The empty list of direction 0 with counters of direction 3 (CRC recomputed).
+  std::vector<uint16_t> e;
+  ASSERT_TRUE(encodeDirectionList(SegmentList(), 0, 2048, &e).ok());
+  e[1 + 3 * kEndWordsPerDirection + 2] = makeStreamWord(StreamField::kOverflow, 3, 1);
+  e.resize(e.size() - kCheckWords);
+  const uint16_t crc = crc16CcittFalse(e.data(), e.size());
+  e.push_back(makeStreamWord(StreamField::kControl, kCheckSubLo, crc));
+  e.push_back(makeStreamWord(StreamField::kControl, kCheckSubHi, crc >> kStreamPayloadBits));
+  st = decodeDirectionList(e.data(), e.size(), 0, 2048, 640, 480, &got);
+  EXPECT_EQ(st.code, StatusCode::kCorruptStream);
+  EXPECT_NE(st.message.find("nonzero counters"), std::string::npos) << st.message;
+  // Every single bit flip of a small list, and every truncation, is refused.
+  for (std::size_t b = 0; b < 16 * w.size(); ++b) {
+    std::vector<uint16_t> f = w;
+    f[b / 16] = static_cast<uint16_t>(f[b / 16] ^ (1u << (b % 16)));
+    EXPECT_FALSE(decodeDirectionList(f.data(), f.size(), 1, 2048, 640, 480, &got).ok()) << "bit " << b;
+  }
+  for (std::size_t n = 0; n < w.size(); ++n) {
+    EXPECT_FALSE(decodeDirectionList(w.data(), n, 1, 2048, 640, 480, &got).ok()) << n << " words";
+  }
+  EXPECT_EQ(decodeDirectionList(w.data(), w.size(), 1, 0, 640, 480, &got).code, StatusCode::kInvalidArgument);
+  EXPECT_EQ(encodeDirectionList(in[1], 4, 2048, &w).code, StatusCode::kInvalidArgument);
+  EXPECT_EQ(encodeDirectionList(in[1], 0, 2048, &w).code, StatusCode::kInvalidArgument);  // segments of NW
+}
+
+TEST(DirectionList, FrameAfterPixels) {
+  std::mt19937_64 rng(44);
+  const FrontEndFrame frame = randomFrame(rng, 64, 48);
+  const Lists in = randomExtendedLists(rng, 64, 48, {3, 0, 12, 1});
+  const uint32_t cap = 16;
+  const std::size_t region_words = directionRegionBytes(cap) / 2;
+  std::vector<uint16_t> regions(4 * region_words, 0x1234);  // stale words of earlier frames
+  Lists expected;
+  for (int d = 0; d < kNumDirections; ++d) {
+    std::vector<uint16_t> w;
+    EncodeReport rep;
+    ASSERT_TRUE(encodeDirectionList(in[d], d, cap, &w, &rep).ok());
+    std::copy(w.begin(), w.end(), regions.begin() + static_cast<std::ptrdiff_t>(d * region_words));
+    Lists one;
+    one[d] = in[d];
+    expected[d] = expectedExtendedDecode(one, rep)[d];
+  }
+  std::vector<uint64_t> words;
+  ASSERT_TRUE(encodePixelWords(frame, &words).ok());
+  for (uint64_t w : words) ASSERT_EQ(pixelWordSegmentField(w), kIdleWord);
+  DecodedFrame out;
+  const ImageView<const uint64_t> view(words.data(), 64, 48, 64);
+  Status st = decodeFrameAfterPixels(view, regions.data(), region_words, cap, &out);
+  ASSERT_TRUE(st.ok()) << st.toString();
+  EXPECT_TRUE(out.list_of_this_frame);
+  expectExtendedListsEqual(expected, out.segments);
+  EXPECT_EQ(out.gray.at(5, 7), frame.gray.at(5, 7));
+  // A segment field that is not idle: the device wrote the other layout.
+  words[100] &= ~(0xFFFFull << kPixelSegmentShift);
+  st = decodeFrameAfterPixels(view, regions.data(), region_words, cap, &out);
+  EXPECT_EQ(st.code, StatusCode::kCorruptStream);
+  EXPECT_NE(st.message.find("must be idle"), std::string::npos) << st.message;
+  EXPECT_EQ(decodeFrameAfterPixels(view, nullptr, region_words, cap, &out).code, StatusCode::kInvalidArgument);
+}
+
 }  // namespace
 }  // namespace fpga
 }  // namespace ravven_tag

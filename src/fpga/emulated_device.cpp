@@ -50,6 +50,16 @@ Status EmulatedDevice::create(const std::string& path, int width, int height, in
       options.record_format != SegmentRecordFormat::kWithFeatures) {
     return Status::Error(StatusCode::kInvalidArgument, "EmulatedDevice: unknown record format");
   }
+  const bool after_pixels = options.list_layout == ListLayout::kAfterPixels;
+  if (options.list_layout != ListLayout::kInFields && !after_pixels) {
+    return Status::Error(StatusCode::kInvalidArgument, "EmulatedDevice: unknown list layout");
+  }
+  const int capacity = options.initial.segmenter.segment_capacity;
+  if (after_pixels && (capacity < 1 || static_cast<uint32_t>(capacity) > kMaxListCapacity)) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "EmulatedDevice: lists after the pixel words need a segment capacity of 1 .. " +
+                             std::to_string(kMaxListCapacity));
+  }
   FrontEndRegisters initial_regs;
   st = frontEndRegistersFromOptions(options.initial, &initial_regs);
   if (!st.ok()) return st;
@@ -67,7 +77,14 @@ Status EmulatedDevice::create(const std::string& path, int width, int height, in
   dev->capabilities_ = options.capabilities;
   dev->record_format_ = options.record_format;
   const std::size_t page = static_cast<std::size_t>(sysconf(_SC_PAGESIZE) > 0 ? sysconf(_SC_PAGESIZE) : 4096);
-  dev->buffer_bytes_ = roundUp(static_cast<std::size_t>(stride) * height * sizeof(uint64_t), page);
+  dev->list_layout_ = options.list_layout;
+  const std::size_t frame_bytes = static_cast<std::size_t>(stride) * height * sizeof(uint64_t);
+  if (after_pixels) {
+    dev->list_capacity_ = static_cast<uint32_t>(capacity);
+    dev->list_offset_bytes_ = frame_bytes;
+    dev->region_bytes_ = directionRegionBytes(dev->list_capacity_);
+  }
+  dev->buffer_bytes_ = roundUp(frame_bytes + kNumDirections * dev->region_bytes_, page);
   const std::size_t ring_offset = emulatedRingOffset();
   dev->file_bytes_ = ring_offset + dev->buffer_bytes_ * static_cast<std::size_t>(buffers);
 
@@ -98,6 +115,9 @@ Status EmulatedDevice::create(const std::string& path, int width, int height, in
   dev->writeRegister(kRegBufferBytes, static_cast<uint32_t>(dev->buffer_bytes_));
   dev->writeRegister(kRegLabelCapacity, static_cast<uint32_t>(options.initial.segmenter.label_capacity));
   dev->writeRegister(kRegSegmentCapacity, static_cast<uint32_t>(options.initial.segmenter.segment_capacity));
+  dev->writeRegister(kRegListLayout, after_pixels ? 1u : 0u);
+  dev->writeRegister(kRegListOffsetBytes, static_cast<uint32_t>(dev->list_offset_bytes_));
+  dev->writeRegister(kRegListDirectionBytes, static_cast<uint32_t>(dev->region_bytes_));
   for (const FrontEndRegisterField& f : kFrontEndRegisterFields) {
     dev->writeRegister(f.offset, initial_regs.*(f.field));
   }
@@ -190,6 +210,37 @@ void EmulatedDevice::applyFaults(std::size_t list_words, EmulatedFrameReport* re
   truncate_ = false;
 }
 
+void EmulatedDevice::applyListFaults(EmulatedFrameReport* report) {
+  if (flip_count_ > 0) {
+    // Bit positions 16 * word + bit over the four lists back to back (the payload target leaves
+    // out each list's two check words).
+    std::vector<std::size_t> candidates;
+    for (int d = 0; d < kNumDirections; ++d) {
+      const std::size_t end = flip_target_ == BitFlipTarget::kListPayload ? list_starts_[d + 1] - kCheckWords
+                                                                          : list_starts_[d + 1];
+      for (std::size_t w = list_starts_[d]; w < end; ++w) {
+        const int bits = flip_target_ == BitFlipTarget::kListPayload ? kStreamPayloadBits : 16;
+        for (int b = 0; b < bits; ++b) candidates.push_back(16 * w + static_cast<std::size_t>(b));
+      }
+    }
+    std::mt19937_64 rng(flip_seed_);
+    const std::size_t n = std::min(candidates.size(), static_cast<std::size_t>(flip_count_));
+    for (std::size_t i = 0; i < n; ++i) {
+      std::uniform_int_distribution<std::size_t> pick(i, candidates.size() - 1);
+      std::swap(candidates[i], candidates[pick(rng)]);
+      const std::size_t bit = candidates[i];
+      lists_[bit / 16] = static_cast<uint16_t>(lists_[bit / 16] ^ (1u << (bit % 16)));
+      report->flipped_bits.push_back(bit);
+    }
+  }
+  if (truncate_ && truncate_keep_ < lists_.size()) {
+    std::fill(lists_.begin() + static_cast<std::ptrdiff_t>(truncate_keep_), lists_.end(), kIdleWord);
+    report->truncated_to = truncate_keep_;
+  }
+  flip_count_ = 0;
+  truncate_ = false;
+}
+
 Status EmulatedDevice::writeFrame(ImageView<const uint8_t> in, PixelFormat format,
                                   EmulatedFrameReport* report, uint64_t capture_stamp_ns) {
   EmulatedFrameReport local;
@@ -220,9 +271,32 @@ Status EmulatedDevice::writeFrame(ImageView<const uint8_t> in, PixelFormat forma
 
   Status st = front_end_.process(in, format, &frame_);
   if (!st.ok()) return st;
-  st = encodeFrame(frame_, pending_, &words_, &rep.encode, record_format_);
-  if (!st.ok()) return st;
-  applyFaults(rep.encode.list_words, &rep);
+  // The list this buffer carries: the previous frame's in the segment fields (layout 0), or this
+  // frame's after the pixel words (layout 1).
+  const bool after_pixels = list_layout_ == ListLayout::kAfterPixels;
+  const std::array<SegmentList, kNumDirections>& carried = after_pixels ? frame_.segments : pending_;
+  if (after_pixels) {
+    st = encodePixelWords(frame_, &words_);
+    if (!st.ok()) return st;
+    lists_.clear();
+    std::vector<uint16_t> one;
+    for (int d = 0; d < kNumDirections; ++d) {
+      EncodeReport r;
+      st = encodeDirectionList(frame_.segments[d], d, list_capacity_, &one, &r);
+      if (!st.ok()) return st;
+      list_starts_[d] = lists_.size();
+      lists_.insert(lists_.end(), one.begin(), one.end());
+      rep.encode.segments_written[d] = r.segments_written[d];
+      rep.encode.segments_dropped[d] = r.segments_dropped[d];
+    }
+    list_starts_[kNumDirections] = lists_.size();
+    rep.encode.list_words = lists_.size();
+    applyListFaults(&rep);
+  } else {
+    st = encodeFrame(frame_, pending_, &words_, &rep.encode, record_format_);
+    if (!st.ok()) return st;
+    applyFaults(rep.encode.list_words, &rep);
+  }
 
   const uint32_t last = readRegister(kRegLastIndex);
   const int index = last < static_cast<uint32_t>(buffers_) ? static_cast<int>((last + 1) % buffers_) : 0;
@@ -236,15 +310,24 @@ Status EmulatedDevice::writeFrame(ImageView<const uint8_t> in, PixelFormat forma
     std::memcpy(row, words_.data() + static_cast<std::size_t>(y) * width_, sizeof(uint64_t) * width_);
     std::fill(row + width_, row + stride_words_, 0ull);
   }
+  if (after_pixels) {
+    // Region d: list d, 16-bit words little-endian (the host's order on x86 and ARM); the rest of
+    // the region keeps what earlier frames left, as in the hardware.
+    uint8_t* regions = reinterpret_cast<uint8_t*>(dst) + list_offset_bytes_;
+    for (int d = 0; d < kNumDirections; ++d) {
+      std::memcpy(regions + static_cast<std::size_t>(d) * region_bytes_, lists_.data() + list_starts_[d],
+                  sizeof(uint16_t) * (list_starts_[d + 1] - list_starts_[d]));
+    }
+  }
   writeRegister(regBufferStampLo(index), static_cast<uint32_t>(capture_stamp_ns));
   writeRegister(regBufferStampHi(index), static_cast<uint32_t>(capture_stamp_ns >> 32));
 
   // Status of the carried list, then publication (register_map.h order).
   uint32_t errors = readRegister(kRegErrorFlags);
   for (int d = 0; d < kNumDirections; ++d) {
-    const uint64_t ovf = static_cast<uint64_t>(pending_[d].segment_overflow) + rep.encode.segments_dropped[d];
+    const uint64_t ovf = static_cast<uint64_t>(carried[d].segment_overflow) + rep.encode.segments_dropped[d];
     const uint32_t overflow = static_cast<uint32_t>(std::min<uint64_t>(ovf, kStreamCounterMax));
-    const uint32_t dropped = std::min(pending_[d].dropped_pixels, kStreamCounterMax);
+    const uint32_t dropped = std::min(carried[d].dropped_pixels, kStreamCounterMax);
     writeRegister(regSegmentOverflow(d), overflow);
     writeRegister(regDroppedPixels(d), dropped);
     writeRegister(regSegmentCount(d), rep.encode.segments_written[d]);

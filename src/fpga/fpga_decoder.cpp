@@ -17,7 +17,10 @@ Status FpgaFrameDecoder::decodeFrame(const FrameRef& ref, FpgaFrame* out) {
     return Status::Error(StatusCode::kInvalidArgument, "FpgaFrameDecoder: frame reference does not describe a buffer");
   }
   const std::string which = "frame " + std::to_string(ref.frame_counter) + ": ";
-  Status st = fpga::decodeFrame(ref.view(), &out->decoded);
+  Status st = ref.list_layout == 1
+                  ? fpga::decodeFrameAfterPixels(ref.view(), ref.lists, ref.list_region_words,
+                                                 ref.list_capacity, &out->decoded)
+                  : fpga::decodeFrame(ref.view(), &out->decoded);
   // The device may have started rewriting the buffer while we read it; then whatever failed or
   // passed is meaningless, so this is checked first and reported as its own cause.
   if (!source_->isCurrent(ref)) {

@@ -1,6 +1,7 @@
 // FrameSource and its three sources (frame_source.h; docs/design.md "FPGA backend"). POSIX only:
 // open / mmap / poll / read; no ROS, no OpenCV, no logging.
 #include "ravven_tag/fpga/frame_source.h"
+#include "ravven_tag/fpga/stream_format.h"
 
 #include <fcntl.h>
 #include <poll.h>
@@ -259,6 +260,32 @@ Status FrameSource::describe(uint32_t counter, uint32_t index, FrameRef* out) co
   if (st.ok()) st = checkWindowAccess(ring_size_, static_cast<uint64_t>(buffer_bytes) * index, frame_bytes);
   if (!st.ok()) return Status::Error(st.code, "frame-buffer ring: " + st.message);
   FrameRef r;
+  const uint32_t layout = loadRegister(regs_, kRegListLayout);
+  if (layout > 1) return bad("LIST_LAYOUT " + std::to_string(layout));
+  if (layout == 1) {
+    // The four list regions after the pixel words, inside this buffer.
+    const uint32_t list_offset = loadRegister(regs_, kRegListOffsetBytes);
+    const uint32_t region_bytes = loadRegister(regs_, kRegListDirectionBytes);
+    const uint32_t capacity = loadRegister(regs_, kRegSegmentCapacity);
+    if (capacity < 1 || capacity > kMaxListCapacity) {
+      return bad("SEGMENT_CAPACITY " + std::to_string(capacity) + " for lists after the pixel words");
+    }
+    if (list_offset % 8 != 0 || list_offset < frame_bytes || region_bytes % 8 != 0 ||
+        region_bytes < directionRegionBytes(capacity) ||
+        static_cast<uint64_t>(list_offset) + 4ull * region_bytes > buffer_bytes) {
+      return bad("list regions at " + std::to_string(list_offset) + ", " + std::to_string(region_bytes) +
+                 " bytes each (capacity " + std::to_string(capacity) + "), in a buffer of " +
+                 std::to_string(buffer_bytes) + " bytes after " + std::to_string(frame_bytes) +
+                 " bytes of pixel words");
+    }
+    st = checkWindowAccess(ring_size_, static_cast<uint64_t>(buffer_bytes) * index + list_offset,
+                           4ull * region_bytes);
+    if (!st.ok()) return Status::Error(st.code, "frame-buffer ring: " + st.message);
+    r.list_layout = 1;
+    r.lists = reinterpret_cast<const uint16_t*>(ring_ + static_cast<std::size_t>(buffer_bytes) * index + list_offset);
+    r.list_region_words = region_bytes / 2;
+    r.list_capacity = capacity;
+  }
   r.index = static_cast<int>(index);
   r.frame_counter = counter;
   r.words = reinterpret_cast<const uint64_t*>(ring_ + static_cast<std::size_t>(buffer_bytes) * index);

@@ -73,9 +73,13 @@ uint32_t saturatingAdd(uint32_t a, uint32_t b) {
 template <typename WordAt>
 class StreamParser {
  public:
+  // only_dir >= 0: a direction list of layout 1 (records of that direction only, the other
+  // end-record numbers 0, nothing checked after the check words); max_records per direction.
   StreamParser(const WordAt& word_at, std::size_t n, int width, int height,
-               std::array<SegmentList, kNumDirections>* lists)
-      : word_at_(word_at), n_(n), width_(width), height_(height), lists_(lists) {}
+               std::array<SegmentList, kNumDirections>* lists, int only_dir = -1,
+               uint32_t max_records = kMaxStreamSegmentsPerDirection)
+      : word_at_(word_at), n_(n), width_(width), height_(height), lists_(lists), only_dir_(only_dir),
+        max_records_(max_records) {}
 
   Status run(DecodeReport* report) {
     for (SegmentList& l : *lists_) l.clear();
@@ -95,7 +99,7 @@ class StreamParser {
     st = semantics();
     if (!st.ok()) return st;
     const std::size_t list_words = i_;
-    for (; i_ < n_; ++i_) {
+    for (; only_dir_ < 0 && i_ < n_; ++i_) {
       const uint16_t w = word_at_(i_);
       if (w != kIdleWord) {
         return corrupt(i_, "word after the check words is not idle (0xFFFF): " + describeWord(w));
@@ -107,7 +111,7 @@ class StreamParser {
     }
     if (report != nullptr) {
       report->list_words = list_words;
-      report->idle_words = n_ - list_words;
+      report->idle_words = only_dir_ < 0 ? n_ - list_words : 0;
       report->format = format_;
     }
     return Status::Ok();
@@ -157,8 +161,13 @@ class StreamParser {
                                " after direction " + dirName(current_dir_) +
                                " (directions out of order)");
       }
-      if (records_[d] >= static_cast<uint32_t>(kMaxStreamSegmentsPerDirection)) {
-        return corrupt(i_, std::string("more than 2048 segment records of direction ") + dirName(d));
+      if (only_dir_ >= 0 && d != only_dir_) {
+        return corrupt(i_, std::string("segment record of direction ") + dirName(d) +
+                               " in the list of direction " + dirName(only_dir_));
+      }
+      if (records_[d] >= max_records_) {
+        return corrupt(i_, "more than " + std::to_string(max_records_) +
+                               " segment records of direction " + dirName(d));
       }
       current_dir_ = d;
       LineSegment s;
@@ -318,9 +327,13 @@ class StreamParser {
   Status semantics() {
     for (int d = 0; d < kNumDirections; ++d) {
       const uint32_t count = numbers_[d][0];
-      if (count > static_cast<uint32_t>(kMaxStreamSegmentsPerDirection)) {
+      if (count > max_records_) {
         return corruptList(std::string("direction ") + dirName(d) + ": count " +
-                           std::to_string(count) + " exceeds 2048");
+                           std::to_string(count) + " exceeds " + std::to_string(max_records_));
+      }
+      if (only_dir_ >= 0 && d != only_dir_ && (numbers_[d][1] != 0 || numbers_[d][2] != 0)) {
+        return corruptList(std::string("direction ") + dirName(d) +
+                           ": nonzero counters in the list of direction " + dirName(only_dir_));
       }
       if (count != records_[d]) {
         return corruptList(std::string("direction ") + dirName(d) +
@@ -336,6 +349,8 @@ class StreamParser {
   const std::size_t n_;
   const int width_, height_;
   std::array<SegmentList, kNumDirections>* lists_;
+  const int only_dir_;
+  const uint32_t max_records_;
   uint16_t crc_ = kCrcInit;
   std::size_t i_ = 0;
   int current_dir_ = 0;
@@ -373,9 +388,26 @@ uint16_t crc16CcittFalse(const uint16_t* words, std::size_t n) {
   return crc;
 }
 
+namespace {
+
+// encodeSegmentStream with at most max_per_direction records a direction.
+Status encodeStream(const std::array<SegmentList, kNumDirections>& lists, std::size_t capacity_words,
+                    std::vector<uint16_t>* out, EncodeReport* report, SegmentRecordFormat format,
+                    uint32_t max_per_direction);
+
+}  // namespace
+
 Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
                            std::size_t capacity_words, std::vector<uint16_t>* out,
                            EncodeReport* report, SegmentRecordFormat format) {
+  return encodeStream(lists, capacity_words, out, report, format, kMaxStreamSegmentsPerDirection);
+}
+
+namespace {
+
+Status encodeStream(const std::array<SegmentList, kNumDirections>& lists, std::size_t capacity_words,
+                    std::vector<uint16_t>* out, EncodeReport* report, SegmentRecordFormat format,
+                    uint32_t max_per_direction) {
   if (out == nullptr) {
     return Status::Error(StatusCode::kInvalidArgument, "encodeSegmentStream: null output");
   }
@@ -440,8 +472,7 @@ Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
   std::size_t total = 0;
   for (int d = 0; d < kNumDirections; ++d) {
     const std::size_t available = lists[d].segments.size();
-    const std::size_t capped =
-        std::min(available, static_cast<std::size_t>(kMaxStreamSegmentsPerDirection));
+    const std::size_t capped = std::min(available, static_cast<std::size_t>(max_per_direction));
     const std::size_t kept = std::min(capped, budget);
     budget -= kept;
     written[d] = static_cast<uint32_t>(kept);
@@ -496,6 +527,34 @@ Status encodeSegmentStream(const std::array<SegmentList, kNumDirections>& lists,
   return Status::Ok();
 }
 
+}  // namespace
+
+namespace {
+
+// The frame's words, segment field i = stream[i] (idle past its end); sizes checked by the caller.
+void packPixels(const FrontEndFrame& frame_n, const std::vector<uint16_t>& stream,
+                std::vector<uint64_t>* words) {
+  const int width = frame_n.gray.width();
+  const int height = frame_n.gray.height();
+  words->resize(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
+  uint64_t* w = words->data();
+  std::size_t i = 0;
+  for (int y = 0; y < height; ++y) {
+    const uint8_t* g = &frame_n.gray.at(0, y);
+    const uint16_t* k0 = &frame_n.kirsch[0].at(0, y);
+    const uint16_t* k1 = &frame_n.kirsch[1].at(0, y);
+    const uint16_t* k2 = &frame_n.kirsch[2].at(0, y);
+    const uint16_t* k3 = &frame_n.kirsch[3].at(0, y);
+    for (int x = 0; x < width; ++x, ++i) {
+      const uint16_t seg = i < stream.size() ? stream[i] : kIdleWord;
+      w[i] = packPixelWord(g[x], kirschByte(k0[x]), kirschByte(k1[x]), kirschByte(k2[x]),
+                           kirschByte(k3[x]), seg);
+    }
+  }
+}
+
+}  // namespace
+
 Status encodeFrame(const FrontEndFrame& frame_n,
                    const std::array<SegmentList, kNumDirections>& segments_of_previous_frame,
                    std::vector<uint64_t>* words, EncodeReport* report,
@@ -548,21 +607,7 @@ Status encodeFrame(const FrontEndFrame& frame_n,
   Status st = encodeSegmentStream(segments_of_previous_frame, n, &stream, report, format);
   if (!st.ok()) return st;
 
-  words->resize(n);
-  uint64_t* w = words->data();
-  std::size_t i = 0;
-  for (int y = 0; y < height; ++y) {
-    const uint8_t* g = &frame_n.gray.at(0, y);
-    const uint16_t* k0 = &frame_n.kirsch[0].at(0, y);
-    const uint16_t* k1 = &frame_n.kirsch[1].at(0, y);
-    const uint16_t* k2 = &frame_n.kirsch[2].at(0, y);
-    const uint16_t* k3 = &frame_n.kirsch[3].at(0, y);
-    for (int x = 0; x < width; ++x, ++i) {
-      const uint16_t seg = i < stream.size() ? stream[i] : kIdleWord;
-      w[i] = packPixelWord(g[x], kirschByte(k0[x]), kirschByte(k1[x]), kirschByte(k2[x]),
-                           kirschByte(k3[x]), seg);
-    }
-  }
+  packPixels(frame_n, stream, words);
   return Status::Ok();
 }
 
@@ -595,10 +640,11 @@ Status decodeSegmentStreamFromPixels(const uint64_t* pixel_words, std::size_t n,
       height, lists, report);
 }
 
-Status decodeFrame(ImageView<const uint64_t> words, DecodedFrame* out) {
-  if (out == nullptr) {
-    return Status::Error(StatusCode::kInvalidArgument, "decodeFrame: null output");
-  }
+namespace {
+
+// The gray and Kirsch bytes of a frame of pixel words, and its segment fields into
+// out->segment_fields.
+Status unpackPixels(ImageView<const uint64_t> words, DecodedFrame* out) {
   const int width = words.width;
   const int height = words.height;
   if (words.data == nullptr || width < 1 || height < 1 || width > kMaxImageWidth ||
@@ -637,12 +683,119 @@ Status decodeFrame(ImageView<const uint64_t> words, DecodedFrame* out) {
       out->segment_fields[i] = pixelWordSegmentField(w);
     }
   }
-  return decodeSegmentStream(out->segment_fields.data(), n, width, height, &out->segments,
-                             &out->stream);
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status decodeFrame(ImageView<const uint64_t> words, DecodedFrame* out) {
+  if (out == nullptr) {
+    return Status::Error(StatusCode::kInvalidArgument, "decodeFrame: null output");
+  }
+  out->list_of_this_frame = false;
+  const Status st = unpackPixels(words, out);
+  if (!st.ok()) return st;
+  return decodeSegmentStream(out->segment_fields.data(), out->segment_fields.size(), words.width,
+                             words.height, &out->segments, &out->stream);
 }
 
 Status decodeFrame(const uint64_t* words, int width, int height, DecodedFrame* out) {
   return decodeFrame(ImageView<const uint64_t>(words, width, height, width), out);
+}
+
+// ---- List layout 1 -------------------------------------------------------------------------------
+
+Status encodeDirectionList(const SegmentList& list, int d, uint32_t capacity, std::vector<uint16_t>* out,
+                           EncodeReport* report) {
+  if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "encodeDirectionList: null output");
+  out->clear();
+  if (d < 0 || d >= kNumDirections || capacity < 1 || capacity > kMaxListCapacity) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "encodeDirectionList: direction " + std::to_string(d) + ", capacity " +
+                             std::to_string(capacity) + " (0..3, 1.." + std::to_string(kMaxListCapacity) + ")");
+  }
+  std::array<SegmentList, kNumDirections> lists;
+  lists[d] = list;
+  return encodeStream(lists, directionListWords(capacity), out, report,
+                      SegmentRecordFormat::kWithFeatures, capacity);
+}
+
+Status decodeDirectionList(const uint16_t* words, std::size_t n, int d, uint32_t capacity, int width,
+                           int height, SegmentList* list, DecodeReport* report) {
+  if (list == nullptr) return Status::Error(StatusCode::kInvalidArgument, "decodeDirectionList: null output");
+  list->clear();
+  if ((words == nullptr && n != 0) || d < 0 || d >= kNumDirections || capacity < 1 ||
+      capacity > kMaxListCapacity) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "decodeDirectionList: null words, direction " + std::to_string(d) +
+                             " or capacity " + std::to_string(capacity) + " out of range");
+  }
+  std::array<SegmentList, kNumDirections> lists;
+  const auto at = [words](std::size_t i) { return words[i]; };
+  Status st = StreamParser<decltype(at)>(at, n, width, height, &lists, d, capacity).run(report);
+  if (!st.ok()) {
+    return Status::Error(st.code, std::string("list of direction ") + dirName(d) + ": " + st.message);
+  }
+  *list = std::move(lists[d]);
+  return Status::Ok();
+}
+
+Status encodePixelWords(const FrontEndFrame& frame_n, std::vector<uint64_t>* words) {
+  if (words == nullptr) return Status::Error(StatusCode::kInvalidArgument, "encodePixelWords: null output");
+  const int width = frame_n.gray.width();
+  const int height = frame_n.gray.height();
+  if (width < 1 || height < 1 || width > kMaxImageWidth || height > kMaxImageHeight) {
+    return Status::Error(StatusCode::kInvalidArgument, "encodePixelWords: gray image of " +
+                                                           std::to_string(width) + "x" +
+                                                           std::to_string(height) + " (1..2048 a side)");
+  }
+  for (int d = 0; d < kNumDirections; ++d) {
+    if (frame_n.kirsch[d].width() != width || frame_n.kirsch[d].height() != height) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           std::string("encodePixelWords: Kirsch ") + dirName(d) + " plane size differs from gray");
+    }
+  }
+  packPixels(frame_n, std::vector<uint16_t>(), words);
+  return Status::Ok();
+}
+
+Status decodeFrameAfterPixels(ImageView<const uint64_t> words, const uint16_t* lists,
+                              std::size_t region_words, uint32_t capacity, DecodedFrame* out) {
+  if (out == nullptr) return Status::Error(StatusCode::kInvalidArgument, "decodeFrameAfterPixels: null output");
+  out->list_of_this_frame = true;
+  for (SegmentList& l : out->segments) l.clear();
+  if (lists == nullptr || region_words < directionListWords(0)) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "decodeFrameAfterPixels: no list regions, or regions below an empty list");
+  }
+  Status st = unpackPixels(words, out);
+  if (!st.ok()) return st;
+  for (std::size_t i = 0; i < out->segment_fields.size(); ++i) {
+    if (out->segment_fields[i] != kIdleWord) {
+      char buf[160];
+      std::snprintf(buf, sizeof(buf),
+                    "decodeFrame: pixel (%zu, %zu) has segment field 0x%04X: the lists follow the "
+                    "pixel words (layout 1), every field must be idle",
+                    i % static_cast<std::size_t>(words.width), i / static_cast<std::size_t>(words.width),
+                    out->segment_fields[i]);
+      return Status::Error(StatusCode::kCorruptStream, buf);
+    }
+  }
+  DecodeReport total;
+  total.format = SegmentRecordFormat::kWithFeatures;
+  for (int d = 0; d < kNumDirections; ++d) {
+    DecodeReport r;
+    st = decodeDirectionList(lists + static_cast<std::size_t>(d) * region_words, region_words, d,
+                             capacity, words.width, words.height, &out->segments[d], &r);
+    if (!st.ok()) {
+      for (SegmentList& l : out->segments) l.clear();
+      return st;
+    }
+    total.list_words += r.list_words;
+    if (r.format != SegmentRecordFormat::kWithFeatures) total.format = r.format;
+  }
+  out->stream = total;
+  return Status::Ok();
 }
 
 }  // namespace fpga

@@ -238,6 +238,12 @@ void FpgaSupervisor::handleFrame(const FrameRef& ref) {
   noteFrameArrived();
   checkCommit();
 
+  // Layout 1: the frame brings its own list, nothing to hold.
+  if (frame.decoded.list_of_this_frame) {
+    listener_->onPair(frame, frame.decoded.segments, stamp_ns);
+    have_held_ = false;
+    return;
+  }
   // Pair: this frame carries the list of the frame before it, which must be the held one.
   const bool consecutive =
       have_held_ && ref.frames_skipped == 0 && nextFrameCounter(held_counter_) == ref.frame_counter;

@@ -6,8 +6,9 @@
 //  * the control registers are latched at the start of a frame when CONFIG_COMMIT changed (and
 //    refused, kErrorBadConfig, when they do not pass the option checks);
 //  * frame N's buffer carries frame N's gray and Kirsch bytes and, in the segment fields, frame
-//    N-1's segment list (the results BRAM is read out during the next frame); the statistics mode
-//    after reset is the hardware's previous-frame mode;
+//    N-1's segment list (layout 0, the results BRAM read out during the next frame), or after the
+//    pixel words frame N's own lists (layout 1, EmulatedDeviceOptions::list_layout); the statistics
+//    mode after reset is the hardware's previous-frame mode;
 //  * publication follows register_map.h (BUFFER_FRAME, LAST_INDEX, FRAME_COUNTER, release order);
 //  * CONTROL.enable = 0 writes nothing, CONTROL.reset forgets statistics and the pending list.
 // Fault injection for tests: stall (frames are swallowed), bit flips in the next list, a truncated
@@ -46,6 +47,11 @@ struct EmulatedDeviceOptions {
   // Segment records with the blob features (stream_format.h extended form), so that the back end
   // on decoded lists gives the CPU chain's detections; kBasic emulates a thesis-only bitstream.
   SegmentRecordFormat record_format = SegmentRecordFormat::kWithFeatures;
+  // Where the lists go (LIST_LAYOUT, stream_format.h): kInFields, frame N's list in frame N+1's
+  // segment fields (record_format as above); kAfterPixels, frame N's list after frame N's pixel
+  // words, one extended list per direction in regions sized for initial.segmenter.segment_capacity
+  // (1 .. kMaxListCapacity) records; record_format is then not used.
+  ListLayout list_layout = ListLayout::kInFields;
 };
 
 // Where the bits of a bit-flip fault go.
@@ -104,7 +110,8 @@ class EmulatedDevice {
   // While stalled, writeFrame swallows frames: nothing is written or published.
   void setStalled(bool stalled) { stalled_ = stalled; }
   // The next written frame gets `count` distinct bits of its segment list flipped (after the CRC
-  // was computed), chosen by `seed`. count is clipped to the bits available.
+  // was computed), chosen by `seed`. count is clipped to the bits available. Layout 1: over the
+  // four direction lists back to back (bit 16 w + b of their concatenation).
   void flipBitsInNextList(int count, uint64_t seed, BitFlipTarget target = BitFlipTarget::kListPayload);
   // The next written frame's list is cut after `keep_words` words (the rest idle), as a readout
   // that stopped early. keep_words >= the list's length leaves it whole.
@@ -118,6 +125,7 @@ class EmulatedDevice {
   EmulatedDevice() = default;
   void latchConfiguration(EmulatedFrameReport* report);
   void applyFaults(std::size_t list_words, EmulatedFrameReport* report);
+  void applyListFaults(EmulatedFrameReport* report);  // layout 1: on lists_
 
   std::string path_;
   int fd_ = -1;
@@ -132,6 +140,12 @@ class EmulatedDevice {
   std::size_t buffer_bytes_ = 0;
   uint32_t capabilities_ = 0;
   SegmentRecordFormat record_format_ = SegmentRecordFormat::kWithFeatures;
+  ListLayout list_layout_ = ListLayout::kInFields;
+  uint32_t list_capacity_ = 0;        // layout 1: records a direction region holds
+  std::size_t list_offset_bytes_ = 0;  // layout 1: region 0 from the buffer start
+  std::size_t region_bytes_ = 0;       // layout 1: bytes between regions
+  std::vector<uint16_t> lists_;        // layout 1 scratch: the four lists back to back
+  std::array<std::size_t, kNumDirections + 1> list_starts_{};  // where list d starts in lists_
 
   FrontEnd front_end_;
   FrontEndFrame frame_;

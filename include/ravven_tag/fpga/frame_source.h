@@ -86,6 +86,13 @@ struct FrameRef {
   std::ptrdiff_t stride_words = 0;  // words between line starts
   // Frames published since the previous waitFrame() that it never returned (0 on the first).
   uint32_t frames_skipped = 0;
+  // Where the segment lists are (LIST_LAYOUT): 0 in the segment fields (the previous frame's),
+  // 1 after the pixel words (this frame's): four regions of list_region_words 16-bit words from
+  // `lists`, each for at most list_capacity records (SEGMENT_CAPACITY).
+  int list_layout = 0;
+  const uint16_t* lists = nullptr;
+  std::size_t list_region_words = 0;
+  uint32_t list_capacity = 0;
 
   ImageView<const uint64_t> view() const {
     return ImageView<const uint64_t>(words, width, height, stride_words);

@@ -42,7 +42,7 @@ constexpr std::size_t kRegisterPageBytes = 4096;
 // ---- Identification ----------------------------------------------------------------------------
 constexpr uint32_t kDeviceId = 0x52565447;  // "RVTG"
 constexpr uint32_t kVersionMajor = 1;       // incompatible layout changes
-constexpr uint32_t kVersionMinor = 5;       // compatible additions (1: the stamp table, 2: SHADOW_FLOOR_Q8, 3: CONTRAST_FLOOR_Q8, 4: KIRSCH_MODE, 5: THRESHOLD_CAP_Q8)
+constexpr uint32_t kVersionMinor = 6;       // compatible additions (1: the stamp table, 2: SHADOW_FLOOR_Q8, 3: CONTRAST_FLOOR_Q8, 4: KIRSCH_MODE, 5: THRESHOLD_CAP_Q8, 6: the list layout registers)
 constexpr uint32_t kVersionWord = (kVersionMajor << 16) | kVersionMinor;
 constexpr uint32_t versionMajor(uint32_t version_word) { return version_word >> 16; }
 
@@ -68,6 +68,11 @@ constexpr uint32_t kRegLabelCapacity = 0x060;    // SegmenterOptions::label_capa
 constexpr uint32_t kRegSegmentCapacity = 0x064;  // SegmenterOptions::segment_capacity (fixed)
 constexpr uint32_t kRegTimestampLo = 0x068;      // end of the last frame, device clock, ns
 constexpr uint32_t kRegTimestampHi = 0x06C;
+// Version 1.6: where the segment lists are (stream_format.h ListLayout). A 1.5 device reads 0
+// here: layout 0, the list of frame N in the segment fields of frame N+1.
+constexpr uint32_t kRegListLayout = 0x070;         // 0 in the segment fields, 1 after the pixel words
+constexpr uint32_t kRegListOffsetBytes = 0x074;    // layout 1: region 0 from the buffer start, >= STRIDE * HEIGHT
+constexpr uint32_t kRegListDirectionBytes = 0x078; // layout 1: bytes between the regions of d and d + 1
 constexpr uint32_t kStatusBlockEnd = 0x080;
 
 constexpr uint32_t regSegmentOverflow(int d) { return kRegSegmentOverflowBase + 4u * d; }

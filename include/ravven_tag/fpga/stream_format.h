@@ -324,9 +324,12 @@ Status decodeSegmentStreamFromPixels(const uint64_t* pixel_words, std::size_t n,
 struct DecodedFrame {
   Image<uint8_t> gray;
   std::array<Image<uint8_t>, kNumDirections> kirsch;  // the bytes of the word (response >> 4)
-  std::array<SegmentList, kNumDirections> segments;   // the list of the previous frame
+  std::array<SegmentList, kNumDirections> segments;   // the list of the previous frame (layout 0)
   DecodeReport stream;
   std::vector<uint16_t> segment_fields;  // scratch: the frame's sub-stream, reused frame to frame
+  // false: `segments` is the previous frame's list (layout 0, in the segment fields); true: this
+  // frame's own (layout 1, after the pixel words).
+  bool list_of_this_frame = false;
 };
 
 // Unpacks a frame of pixel words. `words` is width x height with a stride in words (a VDMA frame
@@ -337,6 +340,52 @@ struct DecodedFrame {
 Status decodeFrame(ImageView<const uint64_t> words, DecodedFrame* out);
 // Dense buffer of width * height words.
 Status decodeFrame(const uint64_t* words, int width, int height, DecodedFrame* out);
+
+// ---- List layout 1: the lists after the pixel words (docs/stream_format.md section 11) ---------
+// The device writes each segment record to DDR as the segment closes, into the buffer of the same
+// frame: after the STRIDE_BYTES * HEIGHT bytes of pixel words (whose segment fields are then all
+// idle), one region per direction, LIST_DIRECTION_BYTES apart (register_map.h). Region d holds an
+// extended list (format word, records, end record, check words) of direction d alone: its end
+// record gives the other three directions zeros. Words are 16 bits little-endian, word k at byte
+// 2 k of the region (four to a 64-bit beat, word 4 j in bits 15..0 of beat j). What follows the
+// check words is not part of the list (earlier frames' words; the hardware does not clear it).
+// The list of frame N is complete when frame N is published: no frame of delay, and the records
+// a direction can carry are bounded by the region (SEGMENT_CAPACITY), not by an on-chip buffer.
+enum class ListLayout : uint8_t {
+  kInFields = 0,     // the segment fields of frame N+1 carry frame N's list (sections 1-10)
+  kAfterPixels = 1,  // frame N's lists follow frame N's pixel words (section 11)
+};
+constexpr uint32_t kMaxListCapacity = 65535;  // records a direction region may be sized for
+// Words of a direction list with n records (extended form).
+constexpr std::size_t directionListWords(std::size_t records) {
+  return static_cast<std::size_t>(kExtendedRecordWords) * records + kListOverheadWords + 1;
+}
+// Bytes of a direction region sized for `capacity` records: the largest list, rounded up to 8.
+constexpr std::size_t directionRegionBytes(uint32_t capacity) {
+  return (2 * directionListWords(capacity) + 7) / 8 * 8;
+}
+
+// The extended list of direction d alone (segments of `list` must have direction d), at most
+// `capacity` records (1 .. kMaxListCapacity; the rest counted into segment_overflow as in
+// section 6). *out is replaced.
+Status encodeDirectionList(const SegmentList& list, int d, uint32_t capacity, std::vector<uint16_t>* out,
+                           EncodeReport* report = nullptr);
+
+// Parses the direction list at the start of `words` (n readable words; the list may be shorter,
+// what follows it is ignored): every check of decodeSegmentStream, and records of direction d only,
+// at most `capacity`, the other directions' end-record numbers 0. On error *list is cleared.
+Status decodeDirectionList(const uint16_t* words, std::size_t n, int d, uint32_t capacity, int width,
+                           int height, SegmentList* list, DecodeReport* report = nullptr);
+
+// The pixel words of a layout 1 frame: gray and Kirsch bytes of frame_n, every segment field idle.
+Status encodePixelWords(const FrontEndFrame& frame_n, std::vector<uint64_t>* words);
+
+// A layout 1 frame: the pixel words as decodeFrame (every segment field must be idle), and the
+// four direction regions at `lists` (region d at lists + d * region_words, region_words 16-bit
+// words each) with `capacity` records at most. out->segments is then this frame's list
+// (out->list_of_this_frame).
+Status decodeFrameAfterPixels(ImageView<const uint64_t> words, const uint16_t* lists,
+                              std::size_t region_words, uint32_t capacity, DecodedFrame* out);
 
 }  // namespace fpga
 }  // namespace ravven_tag

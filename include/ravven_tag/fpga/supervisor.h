@@ -4,7 +4,8 @@
 // configuration, waits one short slice for a frame, decodes it and pairs it with the frame before:
 // the segment list of frame N rides in frame N+1 (the results BRAM is read out during the next
 // frame), so frame N is held for one frame and handed on with the list frame N+1 brought, when the
-// two are consecutive (frame counters, nothing skipped). It also
+// two are consecutive (frame counters, nothing skipped); a device with the lists after the pixel
+// words (LIST_LAYOUT 1) brings each frame's own list, and that frame is handed on at once. It also
 //  * detects stalls: no frame within the stall timeout. A timeout > 0 is fixed; <= 0 follows the
 //    camera: kStallPeriods times the longest of the last kStallIntervals frame intervals, within
 //    [kMinAutoStallTimeoutS, kMaxAutoStallTimeoutS], and kStartupStallTimeoutS until two frames
