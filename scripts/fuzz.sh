@@ -34,9 +34,13 @@ fail_build() {
 }
 command -v "$cxx" >/dev/null || fail_build "$cxx not found (make deps installs clang-14)"
 mkdir -p "$build" "$corpus"
-if [ ! -f "$build/CMakeCache.txt" ]; then
+# -O2 with every sanitizer check still in (with the options below and in-memory harnesses the
+# fuzzers ran 2-3.5x more inputs per CPU second than at -O1). A build configured with other
+# flags (an older -O1 one) is configured again.
+flags="-O2 -gline-tables-only"
+if [ ! -f "$build/CMakeCache.txt" ] || ! grep -qx "CMAKE_CXX_FLAGS:STRING=$flags" "$build/CMakeCache.txt"; then
   cmake -S "$root" -B "$build" -DRAVVEN_CORE_ONLY=ON -DRAVVEN_SANITIZE=ON -DRAVVEN_FUZZ=ON \
-    -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_C_COMPILER="$cc" "-DCMAKE_CXX_FLAGS=-O1 -gline-tables-only" \
+    -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_C_COMPILER="$cc" "-DCMAKE_CXX_FLAGS=$flags" \
     -DCMAKE_BUILD_TYPE=None > "$build/configure.log" 2>&1 || { cat "$build/configure.log"; fail_build "configure FAILED"; }
 fi
 if [ -f "$build/Makefile" ] && ! grep -q 'fuzz_ros_conversions' "$build/Makefile" 2>/dev/null; then
@@ -49,6 +53,11 @@ targets=(); for h in "${harnesses[@]}"; do targets+=("fuzz_$h"); done
 cmake --build "$build" -j"${JOBS:-$(nproc)}" --target "${targets[@]}" > "$build/build.log" 2>&1 \
   || { tail -40 "$build/build.log"; fail_build "build FAILED (log: $build/build.log)"; }
 
+# ASan and UBSan fully on, leaks too; a 16 MB quarantine (use after free is caught while the block
+# is among the last 16 MB freed: an input frees far less) and 5 frames per allocation's stack
+# (enough to name the allocating code) instead of 64 MB and 20: each malloc's unwinding and the
+# recycling of the quarantine were 5-10% of tag_map's time (yaml-cpp allocates a lot).
+asan_options=${FUZZ_ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:quarantine_size_mb=16:malloc_context_size=5}
 status=0
 [ -n "$junit" ] && mkdir -p "$junit" && rm -f "$junit/fuzz_build.xml"
 for h in "${harnesses[@]}"; do
@@ -64,7 +73,7 @@ for h in "${harnesses[@]}"; do
   seeds=("$root/test/fuzz/corpus/$h"); [ -d "$root/test/fuzz/regressions/$h" ] && seeds+=("$root/test/fuzz/regressions/$h")
   before=$(ls "$findings" | wc -l)
   t0=$(date +%s)
-  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:quarantine_size_mb=64:malloc_context_size=20 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+  ASAN_OPTIONS=$asan_options UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
     "$bin" "${args[@]}" "$out" "${seeds[@]}" > "$log" 2>&1
   rc=$?
   t=$(( $(date +%s) - t0 ))

@@ -11,7 +11,7 @@
 //   * A stride shorter than a row must be refused.
 //   * Each input runs a fixed 16x16 frame first (the previous-frame statistics start the same
 //     for every input), then the frame, then optionally the frame again at another size (the
-//     statistics of one size used for the next).
+//     statistics of one size used for the next; that size biased small).
 #include <cstdint>
 #include <cstring>
 #include <map>
@@ -109,6 +109,13 @@ QuadOptions quadOptions(FuzzInput* in) {
   return o;
 }
 
+// A side of the second frame, 0 .. 1023, biased small: bits 12-14 of the word say how many of its
+// ten low bits count (3 .. 10), so that the second frame costs little on average.
+int smallSide(FuzzInput* in) {
+  const uint16_t v = in->u16();
+  return (v & 1023) >> (7 - ((v >> 12) & 7));
+}
+
 void runFrame(Detector* det, const uint8_t* pixels, int width, int height, std::ptrdiff_t stride,
               int bpp, PixelFormat format, const CameraIntrinsics* camera) {
   DetectionResult result;
@@ -166,7 +173,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
   if (fmt & 0x80) height = -height;
   const int stride_delta = static_cast<int8_t>(in.u8());
   const bool second_size = (fmt & 0x20) != 0;
-  const int width2 = in.range(0, 1023), height2 = in.range(0, 1023);
+  const int width2 = smallSide(&in), height2 = smallSide(&in);
 
   // First a fixed frame, so that every input starts from the same previous-frame statistics.
   {
@@ -184,7 +191,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
     const std::size_t need = static_cast<std::size_t>(height - 1) * static_cast<std::size_t>(stride) +
                              static_cast<std::size_t>(row);
     if (need <= kMaxFrameBytes) {
-      std::vector<uint8_t> frame(need);
+      static std::vector<uint8_t> frame;  // reused; tile() fills it whole
+      frame.resize(need);
       fuzz::tile(pixels, npix, frame.data(), frame.size());
       runFrame(det, frame.data(), width, height, stride, bpp, format, with_camera ? &camera : nullptr);
     } else if (width > 8 * kMaxImageWidth || height > 8 * kMaxImageHeight) {
@@ -203,7 +211,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
       __builtin_trap();
   }
   if (second_size && width2 > 0 && height2 > 0) {
-    std::vector<uint8_t> frame(static_cast<std::size_t>(width2) * height2 * bpp);
+    static std::vector<uint8_t> frame;
+    frame.resize(static_cast<std::size_t>(width2) * height2 * bpp);
     fuzz::tile(pixels, npix, frame.data(), frame.size());
     runFrame(det, frame.data(), width2, height2, static_cast<std::ptrdiff_t>(width2) * bpp, bpp, format,
              with_camera ? &camera : nullptr);

@@ -58,14 +58,17 @@ bool writeAll(int fd, const void* data, std::size_t n, off_t at) {
   return true;
 }
 
+// A directory of the process's own, made once (in memory where /dev/shm is).
 void uioAttributes(const std::string& text) {
   static const std::string root = [] {
-    char tmpl[] = "/tmp/ravven_fuzz_uio_XXXXXX";
-    const char* d = ::mkdtemp(tmpl);
-    return std::string(d ? d : "/tmp");
+    std::string tmpl = std::string(::access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp") + "/ravven_fuzz_uio_XXXXXX";
+    const char* d = ::mkdtemp(&tmpl[0]);
+    const std::string r = d ? d : "/tmp";
+    std::error_code ec;
+    std::filesystem::create_directories(r + "/uio0/maps/map1/", ec);
+    return r;
   }();
   const std::string dir = root + "/uio0/maps/map1/";
-  std::filesystem::create_directories(dir);
   std::size_t start = 0;
   const char* names[] = {"addr", "size", "offset"};
   for (const char* name : names) {
@@ -125,7 +128,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
   const int fd = ::memfd_create("ravven_fuzz_device", 0);
   if (fd < 0) return 0;
   const std::size_t ring_offset = emulatedRingOffset();
-  std::vector<uint8_t> ring(ring_bytes);
+  static std::vector<uint8_t> ring;  // reused: filled whole below
+  ring.resize(ring_bytes);
   fuzz::tile(reinterpret_cast<const uint8_t*>(rest.data()), rest.size(), ring.data(), ring.size());
   bool ok = writeAll(fd, page.data(), page.size(), 0) && ::ftruncate(fd, static_cast<off_t>(ring_offset + ring_bytes)) == 0 &&
             (ring.empty() || writeAll(fd, ring.data(), ring.size(), static_cast<off_t>(ring_offset)));

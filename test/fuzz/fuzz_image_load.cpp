@@ -1,17 +1,20 @@
 // Fuzz harness: the tools' image loading path (src/tools/common/image_io.h): a file of any
-// bytes -> loadImage (OpenCV's decoders behind one reason string) -> the 8-bit conversion, and
-// then what detect and stages do with a loaded image: the Detector on it. A bad file must give
+// bytes -> decodeImage / loadImage (OpenCV's decoders behind one reason string) -> the 8-bit
+// conversion, and then what detect and stages do with a loaded image: the Detector on it. A bad file must give
 // false and a one-line reason, never an exception, a crash or a decoder's message.
 #include <unistd.h>
 
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
 #include "common/image_io.h"
+#include "fuzz_input.h"
 #include "ravven_tag/detector.h"
 
 // Only in a sanitizer build (RAVVEN_SANITIZE defines RAVVEN_SANITIZED): elsewhere the header may
@@ -35,23 +38,43 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
   return 0;
 }
 
+namespace {
+
+bool sameImage(const tools::InputImage& a, const tools::InputImage& b) {
+  if (a.format != b.format || a.pixels.size() != b.pixels.size() || a.pixels.type() != b.pixels.type()) return false;
+  for (int y = 0; y < a.pixels.rows; ++y)
+    if (std::memcmp(a.pixels.ptr(y), b.pixels.ptr(y), a.pixels.cols * a.pixels.elemSize()) != 0) return false;
+  return true;
+}
+
+}  // namespace
+
+// The bytes are an image file: decoded in memory (decodeImage); one input in 32 (by its length)
+// is also written to a file and read back through loadImage, which must give the same answer.
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
-  static const std::string path = "/tmp/ravven_fuzz_image_" + std::to_string(::getpid());
+  static const std::string path = fuzz::scratchDir() + "/ravven_fuzz_image_" + std::to_string(::getpid());
   static std::unique_ptr<Detector> detector = [] {
     std::unique_ptr<Detector> d;
     Detector::create(DetectorOptions(), &d);
     return d;
   }();
   static const tools::ScopedOpenCvLogLevel quiet(cv::utils::logging::LOG_LEVEL_SILENT);
-  if (std::FILE* f = std::fopen(path.c_str(), "wb")) {
-    if (size > 0) std::fwrite(data, 1, size, f);
-    std::fclose(f);
-  } else {
-    return 0;
-  }
+  const std::vector<uchar> bytes(data, data + size);
   tools::InputImage img;
   std::string reason;
-  if (!tools::loadImage(path, &img, &reason)) {
+  const bool loaded = tools::decodeImage(bytes, &img, &reason);
+  if (size % 32 == 1) {
+    std::FILE* f = std::fopen(path.c_str(), "wb");
+    if (f == nullptr) return 0;
+    if (size > 0) std::fwrite(data, 1, size, f);
+    std::fclose(f);
+    tools::InputImage from_file;
+    std::string file_reason;
+    const bool file_loaded = tools::loadImage(path, &from_file, &file_reason);
+    if (file_loaded != loaded || (loaded && !sameImage(img, from_file))) __builtin_trap();
+    if (!file_loaded && (file_reason.empty() || file_reason.find('\n') != std::string::npos)) __builtin_trap();
+  }
+  if (!loaded) {
     if (reason.empty() || reason.find('\n') != std::string::npos) __builtin_trap();
     return 0;
   }

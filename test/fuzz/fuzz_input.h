@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
+#include <unistd.h>
 #include <string>
 #include <vector>
 
@@ -62,6 +63,9 @@ class FuzzInput {
   std::size_t size_;
   std::size_t pos_ = 0;
 };
+
+// Where a harness writes its scratch file: /dev/shm (memory) when it is writable, else /tmp.
+inline std::string scratchDir() { return ::access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp"; }
 
 // Fills n bytes by repeating `data` (zeros when it is empty): a frame of any declared size from a
 // short input.

@@ -125,7 +125,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
       if (width < 1 || height < 1 || static_cast<long>(width) * height > 128L * 1024L) return 0;
       const int pad = (mode >> 5) & 3;
       const std::ptrdiff_t stride = width + pad;
-      std::vector<uint64_t> frame(static_cast<std::size_t>(stride) * height, 0);
+      static std::vector<uint64_t> frame;  // reused (no page faults per input), zeroed each time
+      frame.assign(static_cast<std::size_t>(stride) * height, 0);
       std::size_t i = 0;
       for (int y = 0; y < height; ++y) {
         for (int x = 0; x < width; ++x, ++i) {

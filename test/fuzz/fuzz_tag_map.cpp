@@ -2,7 +2,8 @@
 // standalone_tags / tag_bundles and the native format, mixed or broken in any way. A file is
 // either refused with a Status naming the problem or gives a map that keeps the loader's
 // promises: tags sorted by id and unique, sizes finite and > 0, poses finite with a rotation.
-// With the first byte odd, the text is also written to a file and read through loadTagMap.
+// With the first byte's low five bits 00001 (one input in 32), the text is also written to a
+// file and read through loadTagMap, which must give the same answer as parseTagMap.
 #include <unistd.h>
 
 #include <cmath>
@@ -10,6 +11,7 @@
 #include <cstdio>
 #include <string>
 
+#include "fuzz_input.h"
 #include "ravven_tag/tag_map.h"
 
 using namespace ravven_tag;
@@ -41,14 +43,18 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
   if (size == 0) return 0;
   const std::string text(reinterpret_cast<const char*>(data) + 1, size - 1);
   TagMap map;
-  if (parseTagMap(text, "fuzz.yaml", &map).ok()) checkMap(map);
-  if (data[0] & 1) {
-    static const std::string path = "/tmp/ravven_fuzz_tag_map_" + std::to_string(::getpid()) + ".yaml";
+  const bool parsed = parseTagMap(text, "fuzz.yaml", &map).ok();
+  if (parsed) checkMap(map);
+  if ((data[0] & 31) == 1) {
+    static const std::string path =
+        fuzz::scratchDir() + "/ravven_fuzz_tag_map_" + std::to_string(::getpid()) + ".yaml";
     if (std::FILE* f = std::fopen(path.c_str(), "wb")) {
       std::fwrite(text.data(), 1, text.size(), f);
       std::fclose(f);
       TagMap from_file;
-      if (loadTagMap(path, &from_file).ok()) checkMap(from_file);
+      const bool loaded = loadTagMap(path, &from_file).ok();
+      if (loaded != parsed) __builtin_trap();  // the file and the text: the same answer
+      if (loaded) checkMap(from_file);
     }
   }
   return 0;
