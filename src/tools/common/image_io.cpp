@@ -98,7 +98,8 @@ bool declaredSize(const std::vector<uchar>& b, uint64_t* w, uint64_t* h) {
       }
       const uchar m = b[i + 1];
       if (m == 0xFF) { ++i; continue; }
-      if (m == 0xD8 || m == 0x01 || (m >= 0xD0 && m <= 0xD7)) { i += 2; continue; }
+      // FF 00 is a stuffed zero, not a marker: libjpeg skips it as garbage and looks further.
+      if (m == 0x00 || m == 0xD8 || m == 0x01 || (m >= 0xD0 && m <= 0xD7)) { i += 2; continue; }
       if (m == 0xD9 || m == 0xDA) return false;  // end, or the scan before any frame header
       const std::size_t len = be16(&b[i + 2]);
       if (m >= 0xC0 && m <= 0xCF && m != 0xC4 && m != 0xC8 && m != 0xCC) {
