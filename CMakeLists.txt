@@ -27,7 +27,7 @@ if(RAVVEN_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link)
   # The front end's row kernels keep their edge counters but not the comparison hooks: one hook
   # call per compare per pixel was half of a frame's time, and a pixel loop parses nothing.
-  set_source_files_properties(src/preprocess.cpp src/gradient.cpp src/kirsch.cpp src/binarize.cpp
+  set_source_files_properties(src/preprocess.cpp src/gradient.cpp src/kirsch.cpp src/binarize.cpp src/cordic.cpp
                               PROPERTIES COMPILE_OPTIONS -fno-sanitize-coverage=trace-cmp)
 endif()
 
