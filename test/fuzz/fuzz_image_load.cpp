@@ -81,7 +81,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
   const cv::Mat& m = img.pixels;
   if (m.depth() != CV_8U || (m.channels() != 1 && m.channels() != 3)) __builtin_trap();
   if ((m.channels() == 1) != (img.format == PixelFormat::kMono8)) __builtin_trap();
-  if (detector && static_cast<long>(m.cols) * m.rows <= 2048L * 2048L) {
+  // The Detector on what was loaded: always on images up to 320x240 pixels, on larger ones (up to
+  // 2048x2048) for one input in 8 (by its length): the frames themselves are the detector
+  // harness's; here the views of decoded images of every shape, at a cost the decoding sets.
+  const long pixels = static_cast<long>(m.cols) * m.rows;
+  if (detector && (pixels <= 320L * 240L || (size % 8 == 3 && pixels <= 2048L * 2048L))) {
     DetectionResult r;
     detector->detect(ImageView<const uint8_t>(m.data, m.cols, m.rows, static_cast<std::ptrdiff_t>(m.step)),
                      img.format, nullptr, &r);

@@ -2,6 +2,7 @@
 #include "common/image_io.h"
 
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <unistd.h>
 
 #include <cctype>
@@ -23,28 +24,44 @@ namespace fs = std::filesystem;
 namespace {
 
 // Decoders (libpng, libjpeg) print their own complaints straight to file descriptor 2; the tool
-// promises exactly one line per bad file, so they are muted while a file is decoded.
-class ScopedStderrSilence {
+// promises exactly one line per bad file, so they are kept off stderr while a file is decoded, in
+// an in-memory file (/dev/null where there is none), and the first line is kept for the reason.
+class ScopedStderrCapture {
  public:
-  ScopedStderrSilence() {
+  ScopedStderrCapture() {
     std::fflush(stderr);
     saved_ = ::dup(STDERR_FILENO);
-    const int null_fd = ::open("/dev/null", O_WRONLY);
-    if (saved_ >= 0 && null_fd >= 0) ::dup2(null_fd, STDERR_FILENO);
-    if (null_fd >= 0) ::close(null_fd);
+    capture_ = ::memfd_create("ravven_decoder_messages", 0);
+    const int target = capture_ >= 0 ? capture_ : ::open("/dev/null", O_WRONLY);
+    if (saved_ >= 0 && target >= 0) ::dup2(target, STDERR_FILENO);
+    if (target >= 0 && target != capture_) ::close(target);
   }
-  ~ScopedStderrSilence() {
+  ~ScopedStderrCapture() { restore(); }
+  // Restores stderr; the decoder's first line (empty when it said nothing).
+  std::string restore() {
     std::fflush(stderr);
     if (saved_ >= 0) {
       ::dup2(saved_, STDERR_FILENO);
       ::close(saved_);
+      saved_ = -1;
     }
+    std::string first;
+    if (capture_ >= 0) {
+      char buf[256];
+      const ssize_t n = ::pread(capture_, buf, sizeof(buf), 0);
+      if (n > 0) first.assign(buf, static_cast<std::size_t>(n));
+      first = first.substr(0, first.find('\n'));
+      ::close(capture_);
+      capture_ = -1;
+    }
+    return first;
   }
-  ScopedStderrSilence(const ScopedStderrSilence&) = delete;
-  ScopedStderrSilence& operator=(const ScopedStderrSilence&) = delete;
+  ScopedStderrCapture(const ScopedStderrCapture&) = delete;
+  ScopedStderrCapture& operator=(const ScopedStderrCapture&) = delete;
 
  private:
   int saved_ = -1;
+  int capture_ = -1;
 };
 
 bool readFileBytes(const std::string& path, std::vector<uchar>* bytes, std::string* reason) {
@@ -225,9 +242,18 @@ bool decodeImage(const std::vector<uchar>& bytes, InputImage* img, std::string* 
     return false;
   }
   cv::Mat decoded;
+  std::string said;
   {
-    ScopedStderrSilence silence;
+    ScopedStderrCapture capture;
     decoded = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
+    said = capture.restore();
+  }
+  // libjpeg decodes a JPEG with corrupt or missing data anyway, and such an image may hold
+  // uninitialised memory (a component whose scan was garbled: other pixels at every decode).
+  if (!decoded.empty() && bytes.size() >= 2 && bytes[0] == 0xFF && bytes[1] == 0xD8 &&
+      (said.rfind("Corrupt JPEG data", 0) == 0 || said.rfind("Premature end of JPEG file", 0) == 0)) {
+    *reason = "corrupt JPEG (" + said + ")";
+    return false;
   }
   if (decoded.empty()) {
     *reason = "cannot decode: not an image, or a truncated or corrupt file";
