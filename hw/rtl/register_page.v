@@ -8,8 +8,11 @@ module register_page #(
   parameter [31:0] HEIGHT = 480,
   parameter [31:0] STRIDE_BYTES = 752 * 8,
   parameter [31:0] NUM_BUFFERS = 4,
-  parameter [31:0] BUFFER_BYTES = 2887680,
-  parameter [31:0] NS_PER_CLOCK = 7       // the stamp counter's step (ns per clock, rounded)
+  parameter [31:0] BUFFER_BYTES = 3264736,      // 752 x 480 x 8 pixel bytes + 4 list regions of 2048 records
+  parameter [31:0] NS_PER_CLOCK = 7,      // the stamp counter's step (ns per clock, rounded)
+  parameter [31:0] SEGMENT_CAPACITY = 2048,
+  parameter [31:0] LIST_OFFSET = 752 * 8 * 480,  // list layout 1: the regions after the pixel words
+  parameter [31:0] LIST_REGION = 94264
 ) (
   input  wire        clk,
   input  wire        rst,
@@ -33,7 +36,7 @@ module register_page #(
   input  wire        s_axil_rready,
   // frame events from the pipeline
   input  wire        frame_sof,       // a frame's first pixel is being taken: latch now
-  input  wire        frame_written,   // the frame's last word has left the core
+  input  wire        frame_written,   // the frame's last word and its lists have left the core
   // the options in force (for the next frame after frame_sof)
   output wire        enable,
   output reg         stats_reset,     // CONTROL bit 1, at the frame start
@@ -52,7 +55,7 @@ module register_page #(
   output reg  [7:0]  opt_cap,
   output reg         irq
 );
-  localparam [31:0] ID = 32'h52565447, VERSION = 32'h0001_0005, CAPS = 32'd6;  // BT.601, interrupt
+  localparam [31:0] ID = 32'h52565447, VERSION = 32'h0001_0006, CAPS = 32'd6;  // BT.601, interrupt
   // control block
   reg [31:0] control, commit, err_clear;
   reg [31:0] r_gray, r_klo, r_khi, r_tmag, r_smode, r_flags, r_gate, r_minpix, r_sfloor, r_cfloor, r_kmode, r_cap;
@@ -229,9 +232,12 @@ module register_page #(
       12'h028: rd = error_flags;
       12'h02C: rd = applied;
       12'h060: rd = 32'd2048;
-      12'h064: rd = 32'd2048;
+      12'h064: rd = SEGMENT_CAPACITY;
       12'h068: rd = stamp_end[31:0];
       12'h06C: rd = stamp_end[63:32];
+      12'h070: rd = 32'd1;   // LIST_LAYOUT: the lists after the pixel words
+      12'h074: rd = LIST_OFFSET;
+      12'h078: rd = LIST_REGION;
       12'h080: rd = control;
       12'h084: rd = commit;
       12'h088: rd = err_clear;

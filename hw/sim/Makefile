@@ -60,7 +60,7 @@ $(BUILD)/tb_ravven_frontend/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp tb_b
 	@mkdir -p $(BUILD)
 	@verilator $(VFLAGS) --top-module ravven_frontend -Mdir $(BUILD)/tb_ravven_frontend \
 	  -GWIDTH=$(TOP_W) -GHEIGHT=$(TOP_H) -GNUM_BUFFERS=$(TOP_N) -GSTRIDE_BYTES=$$(( $(TOP_W) * 8 )) \
-	  -GBUFFER_BYTES=$$(( $(TOP_W) * $(TOP_H) * 8 )) \
+	  -GBUFFER_BYTES=$$(( $(TOP_W) * $(TOP_H) * 8 + 4 * 94264 )) \
 	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include -DTB_WIDTH=$(TOP_W) -DTB_HEIGHT=$(TOP_H) -DTB_BUFFERS=$(TOP_N)" \
 	  -LDFLAGS "$(CORE_LINK) -lpthread" \
 	  $(RTL) $(abspath tb_ravven_frontend.cpp) -o Vravven_frontend > $(BUILD)/tb_ravven_frontend.build.log 2>&1 \

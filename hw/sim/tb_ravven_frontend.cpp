@@ -5,10 +5,12 @@
 // latched at the frame start only when CONFIG_COMMIT changed; a refused set (k_hi < k_lo, a gate
 // above pi/2, current-frame statistics without the capability, a floor of 0) sets ERROR_FLAGS bit
 // 2 and keeps the old options; ERROR_CLEAR; CONTROL reset (statistics forgotten); a disabled
-// device publishes nothing; FRAME_COUNTER, LAST_INDEX, BUFFER_FRAME[i], the interrupt. Stage 5:
-// every frame's blob list of each direction (m_axis_seg, under random back-pressure) equals the
-// model's FrontEndFrame::segments (MIN_PIXELS 5, 1 and 40 among the sets), and each frame's lists
-// are complete before the next frame's first word leaves.
+// device publishes nothing; FRAME_COUNTER, LAST_INDEX, BUFFER_FRAME[i], the interrupt; the list
+// layout registers. Stage 5 and the list writers: every frame's list of each direction, as the
+// beats of m_axis_list (under random back-pressure) write it into its region of the frame's buffer,
+// equals word for word encodeDirectionList of the model's FrontEndFrame::segments (MIN_PIXELS 5, 1
+// and 40 among the sets) and decodes; each frame's lists are complete before the next frame's first
+// word leaves, and the frame is published only after them.
 // Built with -GWIDTH=... -GHEIGHT=... (hw/sim/Makefile).
 #include <algorithm>
 #include <cstdint>
@@ -23,6 +25,7 @@
 #include "verilated.h"
 
 #include "ravven_tag/fpga/register_map.h"
+#include "ravven_tag/fpga/stream_format.h"
 #include "ravven_tag/front_end.h"
 #include "ravven_tag/segmenter.h"
 #include "tb_blob.h"
@@ -59,25 +62,45 @@ struct Tb {
   std::mt19937 rng{7};
   int irqs = 0;
   uint64_t clocks = 0;
-  // stage 5: the blobs of each direction, one list per frame once its dbg_seg_done came, the
-  // clock of each list's end and of each frame's first word
-  std::vector<BlobFeatures> seg_open[4];
-  std::vector<std::vector<BlobFeatures>> seg_lists[4];
+  // stage 5: the list words of each direction (layout 1) as m_axis_list writes them into the
+  // region, one list per frame once its last beat (tlast) came, with the buffer (tid) and the
+  // clock of that beat; the clock of each frame's first word. beat_errors: a beat outside its
+  // region or with byte enables that are not the low 2, 4, 6 or 8 bytes.
+  std::vector<uint16_t> seg_open[4];
+  std::vector<std::vector<uint16_t>> seg_lists[4];
+  std::vector<int> seg_buffer[4];
   std::vector<uint64_t> seg_done_clock[4];
   std::vector<uint64_t> first_word_clock;
-  double p_seg = 0.7;  // m_axis_seg_tready
+  int beat_errors = 0;
+  double p_seg = 0.7;  // m_axis_list_tready
   std::uniform_real_distribution<double> useg{0, 1};
   void tick() {
     ++clocks;
-    t->m_axis_seg_tready = useg(rng) < p_seg;
+    t->m_axis_list_tready = useg(rng) < p_seg;
     t->eval();
-    if (t->m_axis_seg_tvalid && t->m_axis_seg_tready) seg_open[t->m_axis_seg_tdest].push_back(tbDecodeBlob(t->m_axis_seg_tdata));
-    for (int d = 0; d < 4; ++d)
-      if ((t->dbg_seg_done >> d) & 1) {
+    if (t->m_axis_list_tvalid && t->m_axis_list_tready) {
+      const int d = t->m_axis_list_tdest;
+      const uint64_t base = uint64_t{TB_WIDTH} * 8 * TB_HEIGHT + uint64_t(d) * directionRegionBytes(2048);
+      const uint64_t off = t->m_axis_list_tuser;
+      const unsigned keep = t->m_axis_list_tkeep;
+      if (off < base || off + 8 > base + directionRegionBytes(2048) || off % 8 != 0 ||
+          !(keep == 0x03 || keep == 0x0F || keep == 0x3F || keep == 0xFF)) {
+        ++beat_errors;
+      } else {
+        const std::size_t w0 = static_cast<std::size_t>((off - base) / 2);
+        for (int q = 0; q < 4; ++q) {
+          if (!((keep >> (2 * q)) & 1)) continue;
+          if (seg_open[d].size() < w0 + q + 1) seg_open[d].resize(w0 + q + 1, 0xDEAD);
+          seg_open[d][w0 + q] = static_cast<uint16_t>(t->m_axis_list_tdata >> (16 * q));
+        }
+      }
+      if (t->m_axis_list_tlast) {
         seg_lists[d].push_back(std::move(seg_open[d]));
         seg_open[d].clear();
+        seg_buffer[d].push_back(t->m_axis_list_tid);
         seg_done_clock[d].push_back(clocks);
       }
+    }
     if (t->m_axis_tvalid && t->m_axis_tready && t->m_axis_tuser) first_word_clock.push_back(clocks);
     t->aclk = 1;
     t->eval();
@@ -231,7 +254,11 @@ std::size_t g_blobs = 0;
 int compare(const std::vector<uint8_t>& img, FrontEnd& model, const std::vector<uint64_t>& words,
             const std::vector<uint8_t>& codes) {
   FrontEndFrame f;
-  model.process(ImageView<const uint8_t>(img.data(), TB_WIDTH, TB_HEIGHT, TB_WIDTH), PixelFormat::kMono8, &f);
+  const Status pst = model.process(ImageView<const uint8_t>(img.data(), TB_WIDTH, TB_HEIGHT, TB_WIDTH), PixelFormat::kMono8, &f);
+  if (!pst.ok()) {
+    std::printf("  FAIL the model: %s\n", pst.toString().c_str());
+    return 1;
+  }
   int bad = 0;
   for (int y = 0; y < TB_HEIGHT; ++y)
     for (int x = 0; x < TB_WIDTH; ++x) {
@@ -240,9 +267,10 @@ int compare(const std::vector<uint8_t>& img, FrontEnd& model, const std::vector<
       uint8_t c = 0;
       for (int d = 0; d < 4; ++d) c |= static_cast<uint8_t>(f.binary[d].at(x, y) << (2 * d));
       const std::size_t i = static_cast<std::size_t>(y) * TB_WIDTH + x;
-      if (i >= words.size() || words[i] != w || codes[i] != c) ++bad;
+      if (i >= words.size() || words[i] != w || codes[i] != c) { if (bad < 3 && i < words.size()) std::printf("    pixel (%d, %d): word %016llx want %016llx, codes %02x want %02x\n", x, y, (unsigned long long)words[i], (unsigned long long)w, codes[i], c); ++bad; }
     }
-  // stage 5: this frame's list of each direction (the next one not yet compared)
+  // stage 5: this frame's list of each direction (the next one not yet compared), word for word
+  // the encoder's (encodeDirectionList) of the model's list, in the frame's buffer
   auto lists_in = [&] {
     for (int d = 0; d < 4; ++d)
       if (g_tb->seg_lists[d].size() <= g_lists_compared) return false;
@@ -251,12 +279,26 @@ int compare(const std::vector<uint8_t>& img, FrontEnd& model, const std::vector<
   for (int i = 0; i < 20000 && !lists_in(); ++i) g_tb->tick();
   for (int d = 0; d < 4; ++d) {
     if (g_tb->seg_lists[d].size() <= g_lists_compared) { ++bad; std::printf("  FAIL no segment list, direction %d\n", d); continue; }
-    const std::vector<BlobFeatures>& got = g_tb->seg_lists[d][g_lists_compared];
-    const std::vector<BlobFeatures>& want = f.segments[d].features;
-    bool same = got.size() == want.size();
-    for (std::size_t k = 0; same && k < got.size(); ++k) same = got[k] == want[k];
-    g_blobs += got.size();
-    if (!same) { ++bad; std::printf("  FAIL segment list of direction %d: %zu blobs, the model %zu\n", d, got.size(), want.size()); }
+    const std::vector<uint16_t>& got = g_tb->seg_lists[d][g_lists_compared];
+    std::vector<uint16_t> want;
+    const Status st = encodeDirectionList(f.segments[d], d, 2048, &want);
+    std::size_t first_diff = 0;
+    while (first_diff < got.size() && first_diff < want.size() && got[first_diff] == want[first_diff]) ++first_diff;
+    g_blobs += f.segments[d].segments.size();
+    if (!st.ok() || got != want) {
+      ++bad;
+      std::printf("  FAIL list of direction %d: %zu words, the model %zu, first difference at word %zu\n", d,
+                  got.size(), want.size(), first_diff);
+      for (std::size_t k = first_diff >= 3 ? first_diff - 3 : 0; k < first_diff + 6 && k < got.size() && k < want.size(); ++k)
+        std::printf("    word %zu: got %04X want %04X\n", k, got[k], want[k]);
+    }
+    SegmentList back;
+    if (got == want && !decodeDirectionList(got.data(), got.size(), d, 2048, TB_WIDTH, TB_HEIGHT, &back).ok()) ++bad;
+    const int buffer = g_tb->seg_buffer[d][g_lists_compared];
+    if (buffer != static_cast<int>(g_lists_compared % TB_BUFFERS)) {
+      ++bad;
+      std::printf("  FAIL list of direction %d in buffer %d, want %zu\n", d, buffer, g_lists_compared % TB_BUFFERS);
+    }
   }
   ++g_lists_compared;
   return bad;
@@ -280,6 +322,10 @@ int main(int argc, char** argv) {
   CHECK(tb.read(kRegNumBuffers) == TB_BUFFERS, "NUM_BUFFERS");
   CHECK(tb.read(kRegFrameCounter) == 0 && tb.read(kRegLastIndex) == kNoBuffer, "before the first frame");
   CHECK(tb.read(kRegLabelCapacity) == 2048 && tb.read(kRegSegmentCapacity) == 2048, "capacities");
+  CHECK(tb.read(kRegListLayout) == 1 && tb.read(kRegListOffsetBytes) == TB_WIDTH * 8 * TB_HEIGHT &&
+            tb.read(kRegListDirectionBytes) == directionRegionBytes(2048) &&
+            tb.read(kRegBufferBytes) >= tb.read(kRegListOffsetBytes) + 4 * tb.read(kRegListDirectionBytes),
+        "list layout registers");
   CHECK(tb.read(0x0FC) == 0 && tb.read(0x400) == 0, "unlisted offsets read 0");
 
   FrontEndOptions opts = deviceResetOptions();
@@ -427,8 +473,9 @@ int main(int argc, char** argv) {
     const long long margin = static_cast<long long>(tb.first_word_clock[k]) - static_cast<long long>(done);
     if (have && (min_margin < 0 || margin < min_margin)) min_margin = margin;
   }
-  std::printf("tb_ravven_frontend: stage 5: %zu frames' lists of 4 directions compared with the model (%zu blobs); "
-              "each list complete before the next frame's first word (least margin %lld clocks)\n",
+  CHECK(tb.beat_errors == 0, "%d list beats outside their region or with other byte enables", tb.beat_errors);
+  std::printf("tb_ravven_frontend: stage 5: %zu frames' lists of 4 directions compared word for word with the model's "
+              "(encodeDirectionList, %zu segments); each list complete before the next frame's first word (least margin %lld clocks)\n",
               g_lists_compared, g_blobs, min_margin);
   std::printf("tb_ravven_frontend (%dx%d): %d frames compared word for word through the register page, %d differ; %d check failures: %s\n",
               TB_WIDTH, TB_HEIGHT, frames, frames_bad, g_fail, g_fail ? "FAIL" : "PASS");
