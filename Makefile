@@ -125,7 +125,7 @@ ARM_SYSROOT ?= $(HOME)/.cache/ravven_tag/armhf-sysroot
 ARM_BUILD ?= $(WS)/arm
 ARM_TESTS ?=
 CI_ARM_TESTS ?= ^test_(simd|cordic|binarize|kirsch|gradient|preprocess|front_end)\b
-CI_ARM_GTEST_FILTER ?= -Cordic.ExhaustiveOverGradientDomain:Cordic.RowKernelBitIdenticalOverGradientDomain
+CI_ARM_GTEST_FILTER ?= -Cordic.ExhaustiveOverGradientDomain:Cordic.RowKernelBitIdenticalOverGradientDomain:Cordic.RowKernelIterationRanges
 .PHONY: arm-test
 arm-test:
 	@JOBS=$(JOBS) bash $(ROOT)/scripts/arm/arm_test.sh $(ARM_SYSROOT) $(ARM_BUILD) "$(ARM_TESTS)"

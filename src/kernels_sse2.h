@@ -62,15 +62,19 @@ inline __m128i mulPositive32(__m128i a, __m128i b) {
 //    in both (mag is an integer);
 //  * the angle clamp and the zero case after the 16-bit pack (packssdw saturates, and the clamp to
 //    +-pi after it is the clamp before it), magnitude and angle in one register.
-inline void cordic4(__m128i x_in, __m128i y_in, __m128i* mag_angle_out, int32_t lut_sum) {
+// The setup and the first kIters iterations on 4 int32 lanes: xo, yo, the sign mask so of yo,
+// nz, the lanes whose input is not (0, 0) and 2^-s for the back shift.
+template <int kIters>
+inline void cordicHead4(__m128i x_in, __m128i y_in, int32_t lut_sum, __m128i* xo_out, __m128i* yo_out,
+                        __m128i* so_out, __m128i* nz_out, __m128i* nonzero_out, __m128* inv_out) {
   const __m128 fx = _mm_cvtepi32_ps(x_in);
   const __m128 fy = _mm_cvtepi32_ps(y_in);
   const __m128 abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7FFFFFFF));
   const __m128 fm = _mm_max_ps(_mm_and_ps(fx, abs_mask), _mm_and_ps(fy, abs_mask));
-  const __m128i nonzero = _mm_castps_si128(_mm_cmpneq_ps(fm, _mm_setzero_ps()));
+  *nonzero_out = _mm_castps_si128(_mm_cmpneq_ps(fm, _mm_setzero_ps()));
   const __m128i e = _mm_and_si128(_mm_castps_si128(_mm_max_ps(fm, _mm_set1_ps(1.0f))), _mm_set1_epi32(0x7F800000));
   const __m128 scale = _mm_castsi128_ps(_mm_sub_epi32(_mm_set1_epi32(static_cast<int32_t>((kCordicNormBits - 1u + 2u * 127u) << 23)), e));
-  const __m128 inv = _mm_castsi128_ps(_mm_sub_epi32(e, _mm_set1_epi32((kCordicNormBits - 1) << 23)));
+  *inv_out = _mm_castsi128_ps(_mm_sub_epi32(e, _mm_set1_epi32((kCordicNormBits - 1) << 23)));
   const __m128i x = _mm_cvttps_epi32(_mm_mul_ps(fx, scale));
   const __m128i y = _mm_cvttps_epi32(_mm_mul_ps(fy, scale));
   // Setup (pre-rotation by -+90 degrees): xo = |y|, yo = -negIf(x, sy), and the negated angle
@@ -83,7 +87,7 @@ inline void cordic4(__m128i x_in, __m128i y_in, __m128i* mag_angle_out, int32_t 
   __m128i so = _mm_srai_epi32(yo, 31);
   nz = _mm_sub_epi32(nz, _mm_and_si128(so, _mm_set1_epi32(2 * kCordicLutQ13[2])));
 #pragma GCC unroll 10
-  for (int it = 3; it < 3 + kCordicIterations; ++it) {
+  for (int it = 3; it < 3 + kIters; ++it) {
     const int sh = it - 3;
     const __m128i xn = _mm_sub_epi32(_mm_add_epi32(xo, _mm_xor_si128(_mm_srai_epi32(yo, sh), so)), so);
     const __m128i yn = _mm_sub_epi32(_mm_add_epi32(yo, so), _mm_xor_si128(_mm_srai_epi32(xo, sh), so));
@@ -92,22 +96,208 @@ inline void cordic4(__m128i x_in, __m128i y_in, __m128i* mag_angle_out, int32_t 
     xo = xn;
     yo = yn;
   }
+  *xo_out = xo;
+  *yo_out = yo;
+  *so_out = so;
+  *nz_out = nz;
+}
+
+// The magnitude from the last xo (int32 lanes): K, then the back shift by s.
+inline __m128i cordicMagnitude4(__m128i xo, __m128 inv) {
   // K: xo >= 0 and xo * K < 2^36, split as floor((256 A + B) / 2^17) = floor((A + floor(B / 256)) / 2^9).
   const __m128i gain = _mm_set1_epi32(kCordicGainQ17);
   const __m128i a = mulPositive32(_mm_srli_epi32(xo, 8), gain);
   const __m128i b = _mm_add_epi32(mulPositive32(_mm_and_si128(xo, _mm_set1_epi32(255)), gain),
                                   _mm_set1_epi32(1 << (kCordicGainFracBits - 1)));
   const __m128i mag_scaled = _mm_srai_epi32(_mm_add_epi32(a, _mm_srli_epi32(b, 8)), kCordicGainFracBits - 8);
-  const __m128i mag = _mm_cvttps_epi32(_mm_add_ps(_mm_mul_ps(_mm_cvtepi32_ps(mag_scaled), inv), _mm_set1_ps(0.5f)));
+  return _mm_cvttps_epi32(_mm_add_ps(_mm_mul_ps(_mm_cvtepi32_ps(mag_scaled), inv), _mm_set1_ps(0.5f)));
+}
+
+inline void cordic4(__m128i x_in, __m128i y_in, __m128i* mag_angle_out, int32_t lut_sum) {
+  __m128i xo, yo, so, nz, nonzero;
+  __m128 inv;
+  cordicHead4<kCordicIterations>(x_in, y_in, lut_sum, &xo, &yo, &so, &nz, &nonzero, &inv);
+  const __m128i mag = cordicMagnitude4(xo, inv);
   const __m128i both = _mm_packs_epi32(mag, nz);  // magnitude in the low 4 lanes, -z in the high 4
   const __m128i lo = _mm_set_epi16(-kQ13Pi, -kQ13Pi, -kQ13Pi, -kQ13Pi, INT16_MIN, INT16_MIN, INT16_MIN, INT16_MIN);
   const __m128i hi = _mm_set_epi16(kQ13Pi, kQ13Pi, kQ13Pi, kQ13Pi, INT16_MAX, INT16_MAX, INT16_MAX, INT16_MAX);
   *mag_angle_out = _mm_and_si128(_mm_min_epi16(_mm_max_epi16(both, lo), hi), _mm_packs_epi32(nonzero, nonzero));
 }
 
-// Whole groups of 4; returns how many pixels it did (the caller does the rest).
+// Iterations from which y and the angle run on 16-bit lanes (cordic8), and the split of x there.
+constexpr int kCordicWideIterations = 3;
+constexpr int kCordicXSplitBits = 3;
+
+// 8 pixels: the setup and the first kCordicWideIterations iterations on two groups of 4 int32
+// lanes, the other 7 on 8 int16 lanes. Exact, by these bounds (every pair of the row domain,
+// |x|, |y| <= 16384, checked by test_cordic's Cordic.RowKernelIterationRanges):
+//  * after 3 iterations |yo| <= 32766 and it only shrinks after (|yo| <= 15822 after 4): yo fits
+//    int16 from then on; the angle nz stays in [-27141, 27141] (its start, L1 + the LUT sum, less
+//    at most twice that), and every wrapped int16 sum lands on the exact value;
+//  * xo >= 0 grows to at most 152615, 18 bits: it is kept as xo = 8 H + xl, H = xo >> 3 of the
+//    wide phase (<= 18430) and xl = its low 3 bits plus the |yo >> sh| added since (each under
+//    32766 >> 3; the sum stays under 5500), so xo >> sh = (H + (xl >> 3)) >> (sh - 3) for sh >= 3
+//    (nested floor divisions), the final xo = 8 H + xl for the magnitude in 32 bits;
+//  * the angle clamp and the zero case as in cordic4.
+inline void cordic8(const int32_t* ix, const int32_t* iy, int16_t* mag_out, int16_t* theta_out, int32_t lut_sum) {
+  static_assert(kCordicIterations == 10 && kCordicNormBits == 16, "the int16 bounds are for these registers");
+  __m128i xa, ya, sa, nza, nonzero_a, xb, yb, sb, nzb, nonzero_b;
+  __m128 inv_a, inv_b;
+  cordicHead4<kCordicWideIterations>(_mm_loadu_si128(reinterpret_cast<const __m128i*>(ix)),
+                                     _mm_loadu_si128(reinterpret_cast<const __m128i*>(iy)), lut_sum, &xa, &ya, &sa,
+                                     &nza, &nonzero_a, &inv_a);
+  cordicHead4<kCordicWideIterations>(_mm_loadu_si128(reinterpret_cast<const __m128i*>(ix + 4)),
+                                     _mm_loadu_si128(reinterpret_cast<const __m128i*>(iy + 4)), lut_sum, &xb, &yb, &sb,
+                                     &nzb, &nonzero_b, &inv_b);
+  const __m128i low_mask = _mm_set1_epi32((1 << kCordicXSplitBits) - 1);
+  const __m128i h = _mm_packs_epi32(_mm_srli_epi32(xa, kCordicXSplitBits), _mm_srli_epi32(xb, kCordicXSplitBits));
+  __m128i xl = _mm_packs_epi32(_mm_and_si128(xa, low_mask), _mm_and_si128(xb, low_mask));
+  __m128i yo = _mm_packs_epi32(ya, yb);
+  __m128i so = _mm_packs_epi32(sa, sb);
+  __m128i nz = _mm_packs_epi32(nza, nzb);
+#pragma GCC unroll 10
+  for (int it = 3 + kCordicWideIterations; it < 3 + kCordicIterations; ++it) {
+    const int sh = it - 3;
+    __m128i xs = _mm_add_epi16(h, _mm_srli_epi16(xl, kCordicXSplitBits));  // xo >> 3
+    if (sh > kCordicXSplitBits) xs = _mm_srli_epi16(xs, sh - kCordicXSplitBits);
+    xl = _mm_sub_epi16(_mm_add_epi16(xl, _mm_xor_si128(_mm_srai_epi16(yo, sh), so)), so);
+    const __m128i yn = _mm_sub_epi16(_mm_add_epi16(yo, so), _mm_xor_si128(xs, so));
+    so = _mm_srai_epi16(yn, 15);
+    nz = _mm_sub_epi16(nz, _mm_and_si128(so, _mm_set1_epi16(static_cast<int16_t>(2 * kCordicLutQ13[it]))));
+    yo = yn;
+  }
+  const __m128i zero = _mm_setzero_si128();
+  const __m128i xo_a = _mm_add_epi32(_mm_slli_epi32(_mm_unpacklo_epi16(h, zero), kCordicXSplitBits),
+                                     _mm_unpacklo_epi16(xl, zero));
+  const __m128i xo_b = _mm_add_epi32(_mm_slli_epi32(_mm_unpackhi_epi16(h, zero), kCordicXSplitBits),
+                                     _mm_unpackhi_epi16(xl, zero));
+  const __m128i nonzero = _mm_packs_epi32(nonzero_a, nonzero_b);
+  const __m128i mag = _mm_packs_epi32(cordicMagnitude4(xo_a, inv_a), cordicMagnitude4(xo_b, inv_b));
+  const __m128i angle = _mm_min_epi16(_mm_max_epi16(nz, _mm_set1_epi16(static_cast<int16_t>(-kQ13Pi))),
+                                      _mm_set1_epi16(static_cast<int16_t>(kQ13Pi)));
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(mag_out), _mm_and_si128(mag, nonzero));
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(theta_out), _mm_and_si128(angle, nonzero));
+}
+
+// The K multiply on 8 int16 lanes of xo = 8 H + xl (H, xl >= 0, xo < 2^18): floor((xo K + 2^16) /
+// 2^17) in two int32 halves. With q = xo >> 8 and r = xo & 255 as before, each product by K =
+// 14060 + 2 * 32767 is one pmaddwd of the lane pair (v, 2 v) against (14060, 32767) (every factor
+// fits int16: q <= 596, r <= 255).
+inline void cordicScaleK8(__m128i h, __m128i xl, __m128i* lo, __m128i* hi) {
+  static_assert(kCordicGainQ17 == 14060 + 2 * 32767, "pmaddwd split derived for this gain");
+  const __m128i q = _mm_srli_epi16(_mm_add_epi16(h, _mm_srli_epi16(xl, 3)), 5);  // ((8H + xl) >> 3) >> 5
+  const __m128i r = _mm_and_si128(_mm_add_epi16(_mm_slli_epi16(h, 3), xl), _mm_set1_epi16(255));  // low bits, wrapped
+  const __m128i k = _mm_set1_epi32(14060 | (32767 << 16));
+  const __m128i q2 = _mm_add_epi16(q, q);
+  const __m128i r2 = _mm_add_epi16(r, r);
+  const __m128i round = _mm_set1_epi32(1 << (kCordicGainFracBits - 1));
+  const __m128i a_lo = _mm_madd_epi16(_mm_unpacklo_epi16(q, q2), k);
+  const __m128i a_hi = _mm_madd_epi16(_mm_unpackhi_epi16(q, q2), k);
+  const __m128i b_lo = _mm_add_epi32(_mm_madd_epi16(_mm_unpacklo_epi16(r, r2), k), round);
+  const __m128i b_hi = _mm_add_epi32(_mm_madd_epi16(_mm_unpackhi_epi16(r, r2), k), round);
+  *lo = _mm_srai_epi32(_mm_add_epi32(a_lo, _mm_srli_epi32(b_lo, 8)), kCordicGainFracBits - 8);
+  *hi = _mm_srai_epi32(_mm_add_epi32(a_hi, _mm_srli_epi32(b_hi, 8)), kCordicGainFracBits - 8);
+}
+
+// 8 pixels with max(|x|, |y|) < 2^14 each, all on int16 lanes (cordicRow checks the bound and
+// gives other groups to cordic8). Then the normalizing shift s is at least 2: the normalized
+// inputs are 4 A, 4 B with |A|, |B| <= 16383, A = x 2^(s-2) (one pmullw by 2^(s-2), from the float
+// exponent of m as in cordicHead4). The registers are carried as u = v / 2 through the first two
+// iterations, exact because the values are even there (the pre-rotated ones are multiples of 4;
+// after iteration 0, x and y are sums of them; after iteration 1, x1 / 2 and y1 / 2 are even):
+//  * pre-rotation: xo_u = 2 |B|, yo_u = -+2 A (<= 32766);
+//  * iteration 0: x1_u = xo_u + |yo_u| <= 65532 (unsigned from here on), y1_u = yo_u - sgn xo_u;
+//  * iteration 1: x2_u = x1_u + |y1_u >> 1|, y2_u = y1_u - sgn (x1_u >> 1), |y2_u| <= 32766
+//    (the bounds of cordic8 on v = 2 u: |y| <= 65532 after 1 and 2 iterations);
+//  * iteration 2: |y2 >> 2| = |y2_u >> 1| = d, x3 = 2 x2_u + d is kept as 8 H + xl with
+//    H = x2_u >> 2 and xl = 2 (x2_u & 3) + d (xl need not be below 8: xl <= 16389, plus the later
+//    |y >> sh| under 5500); y3 = 2 y2_u - sgn (x2_u >> 1), exact as a wrapped int16 sum because
+//    |y3| <= 32766; then iterations 3..9 as in cordic8;
+//  * the K multiply as cordicScaleK8, the back shift by s as in cordic4.
+inline void cordic8Narrow(__m128i x16, __m128i y16, __m128i m16, int16_t* mag_out, int16_t* theta_out,
+                          int32_t lut_sum) {
+  const __m128i zero = _mm_setzero_si128();
+  // float(m) exponent field E = 127 + floor(log2 m); 2^(s-2) = 2^(13 - floor(log2 m)) has the field
+  // 267 - E, and 2^-s the field E - 15 (for m = 0 both are garbage, and the lane is zeroed).
+  const __m128i e_lo = _mm_and_si128(_mm_castps_si128(_mm_cvtepi32_ps(_mm_unpacklo_epi16(m16, zero))), _mm_set1_epi32(0x7F800000));
+  const __m128i e_hi = _mm_and_si128(_mm_castps_si128(_mm_cvtepi32_ps(_mm_unpackhi_epi16(m16, zero))), _mm_set1_epi32(0x7F800000));
+  const __m128i p_bits = _mm_set1_epi32(static_cast<int32_t>((kCordicNormBits - 3u + 2u * 127u) << 23));
+  const __m128i p = _mm_packs_epi32(_mm_cvttps_epi32(_mm_castsi128_ps(_mm_sub_epi32(p_bits, e_lo))),
+                                    _mm_cvttps_epi32(_mm_castsi128_ps(_mm_sub_epi32(p_bits, e_hi))));
+  const __m128 inv_lo = _mm_castsi128_ps(_mm_sub_epi32(e_lo, _mm_set1_epi32((kCordicNormBits - 1) << 23)));
+  const __m128 inv_hi = _mm_castsi128_ps(_mm_sub_epi32(e_hi, _mm_set1_epi32((kCordicNormBits - 1) << 23)));
+  const __m128i a = _mm_mullo_epi16(x16, p);
+  const __m128i b = _mm_mullo_epi16(y16, p);
+  // Setup: pre-rotation and the first LUT step (nz = -z as in cordicHead4).
+  const __m128i sy = _mm_srai_epi16(b, 15);
+  const __m128i xo = _mm_sub_epi16(_mm_xor_si128(_mm_add_epi16(b, b), sy), sy);
+  __m128i yo = _mm_sub_epi16(sy, _mm_xor_si128(_mm_add_epi16(a, a), sy));
+  __m128i nz = _mm_sub_epi16(_mm_set1_epi16(static_cast<int16_t>(kCordicLutQ13[1] + lut_sum)),
+                             _mm_and_si128(sy, _mm_set1_epi16(static_cast<int16_t>(2 * kCordicLutQ13[1]))));
+  __m128i so = _mm_srai_epi16(yo, 15);
+  nz = _mm_sub_epi16(nz, _mm_and_si128(so, _mm_set1_epi16(static_cast<int16_t>(2 * kCordicLutQ13[2]))));
+  // Iteration 0 (it = 3).
+  const __m128i x1 = _mm_sub_epi16(_mm_add_epi16(xo, _mm_xor_si128(yo, so)), so);
+  __m128i yn = _mm_sub_epi16(_mm_add_epi16(yo, so), _mm_xor_si128(xo, so));
+  so = _mm_srai_epi16(yn, 15);
+  nz = _mm_sub_epi16(nz, _mm_and_si128(so, _mm_set1_epi16(static_cast<int16_t>(2 * kCordicLutQ13[3]))));
+  yo = yn;
+  // Iteration 1 (it = 4): x1_u unsigned.
+  const __m128i x2 = _mm_sub_epi16(_mm_add_epi16(x1, _mm_xor_si128(_mm_srai_epi16(yo, 1), so)), so);
+  yn = _mm_sub_epi16(_mm_add_epi16(yo, so), _mm_xor_si128(_mm_srli_epi16(x1, 1), so));
+  so = _mm_srai_epi16(yn, 15);
+  nz = _mm_sub_epi16(nz, _mm_and_si128(so, _mm_set1_epi16(static_cast<int16_t>(2 * kCordicLutQ13[4]))));
+  yo = yn;
+  // Iteration 2 (it = 5): from here on true units, x as 8 H + xl.
+  const __m128i d = _mm_sub_epi16(_mm_xor_si128(_mm_srai_epi16(yo, 1), so), so);
+  const __m128i h = _mm_srli_epi16(x2, 2);
+  const __m128i x2_low = _mm_and_si128(x2, _mm_set1_epi16(3));
+  __m128i xl = _mm_add_epi16(_mm_add_epi16(x2_low, x2_low), d);
+  yn = _mm_sub_epi16(_mm_add_epi16(_mm_add_epi16(yo, yo), so), _mm_xor_si128(_mm_srli_epi16(x2, 1), so));
+  so = _mm_srai_epi16(yn, 15);
+  nz = _mm_sub_epi16(nz, _mm_and_si128(so, _mm_set1_epi16(static_cast<int16_t>(2 * kCordicLutQ13[5]))));
+  yo = yn;
+#pragma GCC unroll 10
+  for (int it = 3 + kCordicWideIterations; it < 3 + kCordicIterations; ++it) {
+    const int sh = it - 3;
+    __m128i xs = _mm_add_epi16(h, _mm_srli_epi16(xl, kCordicXSplitBits));  // xo >> 3
+    if (sh > kCordicXSplitBits) xs = _mm_srli_epi16(xs, sh - kCordicXSplitBits);
+    xl = _mm_sub_epi16(_mm_add_epi16(xl, _mm_xor_si128(_mm_srai_epi16(yo, sh), so)), so);
+    yn = _mm_sub_epi16(_mm_add_epi16(yo, so), _mm_xor_si128(xs, so));
+    so = _mm_srai_epi16(yn, 15);
+    nz = _mm_sub_epi16(nz, _mm_and_si128(so, _mm_set1_epi16(static_cast<int16_t>(2 * kCordicLutQ13[it]))));
+    yo = yn;
+  }
+  __m128i ms_lo, ms_hi;
+  cordicScaleK8(h, xl, &ms_lo, &ms_hi);
+  const __m128i mag = _mm_packs_epi32(
+      _mm_cvttps_epi32(_mm_add_ps(_mm_mul_ps(_mm_cvtepi32_ps(ms_lo), inv_lo), _mm_set1_ps(0.5f))),
+      _mm_cvttps_epi32(_mm_add_ps(_mm_mul_ps(_mm_cvtepi32_ps(ms_hi), inv_hi), _mm_set1_ps(0.5f))));
+  const __m128i is_zero = _mm_cmpeq_epi16(m16, zero);
+  const __m128i angle = _mm_min_epi16(_mm_max_epi16(nz, _mm_set1_epi16(static_cast<int16_t>(-kQ13Pi))),
+                                      _mm_set1_epi16(static_cast<int16_t>(kQ13Pi)));
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(mag_out), _mm_andnot_si128(is_zero, mag));
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(theta_out), _mm_andnot_si128(is_zero, angle));
+}
+
+// Groups of 8, then of 4; returns how many pixels it did (the caller does the rest).
 inline int cordicRow(const int32_t* ix, const int32_t* iy, int n, int16_t* mag, int16_t* theta, int32_t lut_sum) {
   int i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m128i x16 = _mm_packs_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(ix + i)),
+                                        _mm_loadu_si128(reinterpret_cast<const __m128i*>(ix + i + 4)));
+    const __m128i y16 = _mm_packs_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(iy + i)),
+                                        _mm_loadu_si128(reinterpret_cast<const __m128i*>(iy + i + 4)));
+    const __m128i zero = _mm_setzero_si128();
+    // max(|x|, |y|), saturated at 32767 (packssdw, then -32768 as 32767): every lane under 2^14
+    // takes the int16 form.
+    const __m128i m16 = _mm_max_epi16(_mm_max_epi16(x16, _mm_subs_epi16(zero, x16)),
+                                      _mm_max_epi16(y16, _mm_subs_epi16(zero, y16)));
+    if (_mm_movemask_epi8(_mm_cmpgt_epi16(m16, _mm_set1_epi16((1 << 14) - 1))) == 0)
+      cordic8Narrow(x16, y16, m16, mag + i, theta + i, lut_sum);
+    else
+      cordic8(ix + i, iy + i, mag + i, theta + i, lut_sum);
+  }
   for (; i + 4 <= n; i += 4) {
     __m128i ma;
     cordic4(_mm_loadu_si128(reinterpret_cast<const __m128i*>(ix + i)),
@@ -116,6 +306,40 @@ inline int cordicRow(const int32_t* ix, const int32_t* iy, int n, int16_t* mag, 
     _mm_storeh_pi(reinterpret_cast<__m64*>(theta + i), _mm_castsi128_ps(ma));
   }
   return i;
+}
+
+// kirschRowSumsImpl's block sums (kirsch.cpp) on 8 lanes: the sum and the sum of squares of a row
+// of responses, each pmaddwd (v against 1, v against v) into int32 lanes, folded into the 64-bit
+// sums every 64 groups (a lane then holds at most 64 * 2 * 4095^2 < 2^32 as unsigned). Exact for
+// values under 4096; *or_bits, the OR of every value, tells the caller when one is larger and the
+// row is to be redone in 64 bits. Whole groups of 8; returns how many pixels it did.
+inline int rowSums(const uint16_t* r, int n, uint64_t* sum, uint64_t* sumsq, uint32_t* or_bits) {
+  const __m128i ones = _mm_set1_epi16(1);
+  __m128i orv = _mm_setzero_si128();
+  uint64_t s1 = 0, s2 = 0;
+  int x = 0;
+  while (x + 8 <= n) {
+    const int end = n - x > 8 * 64 ? x + 8 * 64 : n;
+    __m128i a1 = _mm_setzero_si128(), a2 = _mm_setzero_si128();
+    for (; x + 8 <= end; x += 8) {
+      const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(r + x));
+      orv = _mm_or_si128(orv, v);
+      a1 = _mm_add_epi32(a1, _mm_madd_epi16(v, ones));
+      a2 = _mm_add_epi32(a2, _mm_madd_epi16(v, v));
+    }
+    alignas(16) uint32_t l1[4], l2[4];
+    _mm_store_si128(reinterpret_cast<__m128i*>(l1), a1);
+    _mm_store_si128(reinterpret_cast<__m128i*>(l2), a2);
+    s1 += static_cast<uint64_t>(l1[0]) + l1[1] + l1[2] + l1[3];
+    s2 += static_cast<uint64_t>(l2[0]) + l2[1] + l2[2] + l2[3];
+  }
+  orv = _mm_or_si128(orv, _mm_srli_si128(orv, 8));
+  orv = _mm_or_si128(orv, _mm_srli_si128(orv, 4));
+  orv = _mm_or_si128(orv, _mm_srli_si128(orv, 2));
+  *or_bits = static_cast<uint32_t>(_mm_cvtsi128_si32(orv)) & 0xFFFFu;
+  *sum = s1;
+  *sumsq = s2;
+  return x;
 }
 
 // The largest int16 lane (SSE2 has pmaxsw; the halves folded onto the low lane).

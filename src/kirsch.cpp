@@ -14,6 +14,9 @@
 
 #include "ravven_tag/kirsch.h"
 #include "ravven_tag/parallel.h"
+#if HWY_ARCH_X86_64
+#include "src/kernels_sse2.h"
+#endif
 
 HWY_BEFORE_NAMESPACE();
 namespace ravven_tag {
@@ -84,7 +87,14 @@ void kirschRowSumsImpl(const uint16_t* __restrict r, int n, uint64_t* sum, uint6
   constexpr int kBlock = 128;
   uint64_t s1 = 0, s2 = 0;
   uint16_t max_v = 0;
-  for (int x0 = 0; x0 < n; x0 += kBlock) {
+  int start = 0;
+#if RAVVEN_SSE2_KERNELS
+  // GCC's SSE2 code for the loop below took 2.3 instructions a value (kernels_sse2.h: 0.8).
+  uint32_t or_bits = 0;
+  start = sse2::rowSums(r, n, &s1, &s2, &or_bits);
+  if (or_bits >= 4096) max_v = 4096;
+#endif
+  for (int x0 = start; x0 < n; x0 += kBlock) {
     const int x1 = std::min(n, x0 + kBlock);
     uint32_t b1 = 0, b2 = 0;
     for (int x = x0; x < x1; ++x) {

@@ -185,6 +185,99 @@ TEST(Cordic, RowKernelBitIdenticalOverGradientDomain) {
     }
 }
 
+// The row kernel over the rest of its domain (8192 < max(|x|, |y|) <= kCordicRowMaxAbs), where
+// the SSE2 kernel's int16 form (max < 2^14) and its int32 form (any lane at 2^14) take turns:
+// rows of every x at a step of y, and rows that mix both kinds of lanes in one group of 8.
+TEST(Cordic, RowKernelBitIdenticalOverRowDomain) {
+  std::vector<int32_t> ix(2 * kCordicRowMaxAbs + 1), iy(ix.size());
+  std::vector<int16_t> mag(ix.size()), th(ix.size());
+  long mismatches = 0;
+  auto check = [&](const char* what) {
+    cordicRow(ix.data(), iy.data(), static_cast<int>(ix.size()), mag.data(), th.data());
+    for (std::size_t i = 0; i < ix.size(); ++i) {
+      const CordicResult r = cordicAtan2(iy[i], ix[i]);
+      if (r.magnitude_q13 != mag[i] || r.theta_q13 != th[i]) {
+        if (++mismatches < 5) ADD_FAILURE() << what << " (" << ix[i] << ", " << iy[i] << "): row " << mag[i] << "/"
+                                            << th[i] << " scalar " << r.magnitude_q13 << "/" << r.theta_q13;
+      }
+    }
+  };
+  for (std::size_t i = 0; i < ix.size(); ++i) ix[i] = static_cast<int32_t>(i) - kCordicRowMaxAbs;
+  for (int y = -kCordicRowMaxAbs; y <= kCordicRowMaxAbs; y += 127) {
+    std::fill(iy.begin(), iy.end(), y);
+    check("row");
+  }
+  uint32_t state = 12345;
+  auto next = [&state]() {
+    state = state * 1664525u + 1013904223u;
+    return static_cast<int32_t>(state >> 8) % (2 * kCordicRowMaxAbs + 1) - kCordicRowMaxAbs;
+  };
+  for (int round = 0; round < 40; ++round) {
+    for (std::size_t i = 0; i < ix.size(); ++i) {
+      ix[i] = next();
+      iy[i] = next();
+      if (i % 8 == static_cast<std::size_t>(round % 8) && round % 3 == 0) ix[i] = (i & 16) ? kCordicRowMaxAbs : -kCordicRowMaxAbs;
+      if (round % 3 == 1) {  // small values, now and then a lane at the edge of the domain
+        ix[i] /= 64;
+        iy[i] /= 64;
+        if (i % 29 == 0) iy[i] = kCordicRowMaxAbs;
+      }
+    }
+    check("mixed");
+  }
+  EXPECT_EQ(mismatches, 0);
+}
+
+// The value ranges the SSE2 row kernel (kernels_sse2.h, cordic8 and cordic8Narrow) relies on to
+// run part of the iterations on int16 lanes: the scalar model's registers after the normalizing
+// shift, over the whole gradient domain (and, at a step, the rest of the row domain).
+TEST(Cordic, RowKernelIterationRanges) {
+  RAVVEN_NOT_A_KERNEL_TEST();
+  int32_t max_y[kCordicIterations + 1] = {}, max_x[kCordicIterations + 1] = {};
+  int32_t max_tail_sum = 0;  // the sum of |y >> sh| over the iterations sh >= 3
+  long odd = 0;              // values the narrow kernel halves exactly (must be even)
+  auto run = [&](int32_t ix, int32_t iy) {
+    if (ix == 0 && iy == 0) return;
+    const int32_t m = std::max(std::abs(ix), std::abs(iy));
+    const int s = (kCordicNormBits - 1) - (31 - __builtin_clz(static_cast<uint32_t>(m)));
+    const int32_t x = ix * (1 << s), y = iy * (1 << s);
+    int32_t xo = y < 0 ? -y : y;
+    int32_t yo = y < 0 ? x : -x;
+    int32_t tail = 0;
+    for (int sh = 0; sh < kCordicIterations; ++sh) {
+      const int32_t dy = yo < 0 ? -(yo >> sh) : (yo >> sh);
+      const int32_t xn = xo + dy;
+      const int32_t yn = yo - (yo < 0 ? -(xo >> sh) : (xo >> sh));
+      if (sh >= 3) tail += dy;
+      xo = xn;
+      yo = yn;
+      max_y[sh + 1] = std::max(max_y[sh + 1], std::abs(yo));
+      max_x[sh + 1] = std::max(max_x[sh + 1], xo);
+      // With m < 2^14 the narrow kernel carries v / 2: x1, y1 multiples of 4, x2, y2 even.
+      if (m < (1 << 14) && sh < 2 && ((xo | yo) & (sh == 0 ? 3 : 1)) != 0) ++odd;
+    }
+    max_tail_sum = std::max(max_tail_sum, tail);
+  };
+  for (int iy = -kQ13One; iy <= kQ13One; iy += kStep)
+    for (int ix = -kQ13One; ix <= kQ13One; ix += kStep) run(ix, iy);
+  for (int iy = -(kCordicRowMaxAbs - 1); iy < kCordicRowMaxAbs; iy += 3 * kStep)
+    for (int ix = -(kCordicRowMaxAbs - 1); ix < kCordicRowMaxAbs; ix += 3 * kStep)
+      if (std::max(std::abs(ix), std::abs(iy)) > kQ13One) run(ix, iy);
+  std::printf("[cordic] register ranges: |y| <= %d, %d, %d after 1, 2, 3 iterations; x <= %d after 2, %d after 3, "
+              "%d at the end; tail sum %d\n",
+              max_y[1], max_y[2], max_y[3], max_x[2], max_x[3], max_x[kCordicIterations], max_tail_sum);
+  EXPECT_LE(max_y[1], 65532);
+  EXPECT_LE(max_y[2], 65532);
+  EXPECT_LE(max_y[3], 32766);          // int16 from iteration 3 on
+  for (int k = 4; k <= kCordicIterations; ++k) EXPECT_LE(max_y[k], max_y[3]);
+  EXPECT_LE(max_x[2], 2 * 65532);      // x2 / 2 fits uint16
+  EXPECT_LE(max_x[3] >> 3, 32767);     // H
+  EXPECT_LE(max_x[kCordicIterations] >> 3, 32767);
+  EXPECT_LT(max_x[kCordicIterations], 1 << 18);
+  EXPECT_LE(max_tail_sum + 6 + 16383, 32767);  // xl stays a non-negative int16
+  EXPECT_EQ(odd, 0);
+}
+
 // Why the normalizing shift exists: the thesis datapath fed the Q13 gradient in directly.
 TEST(Cordic, ThesisDatapathFailsOnSmallGradients) {
   RAVVEN_NOT_A_KERNEL_TEST();

@@ -143,3 +143,27 @@ TEST(Kirsch, BadInput) {
   EXPECT_FALSE(computeKirsch(ImageView<const uint8_t>(g, 8, 8, 8), views).ok());
   EXPECT_FALSE(computeKirsch(ImageView<const uint8_t>(), views).ok());
 }
+
+// The row sums of the statistics (kirschRowSums, explicit SIMD on SSE2) against 64-bit sums, on
+// rows of every length up to past two of its 512-value blocks, the responses' range (< 4096) and
+// rows with larger values (the 64-bit path).
+TEST(Kirsch, RowSumsEqualPlainSums) {
+  std::mt19937 rng(7);
+  std::vector<uint16_t> row(1200);
+  for (int n = 0; n <= 1100; n += (n < 40 ? 1 : 37)) {
+    for (int big = 0; big < 3; ++big) {
+      const uint32_t top = big == 0 ? 3825 : big == 1 ? 4095 : 65535;
+      for (int x = 0; x < n; ++x) row[x] = static_cast<uint16_t>(rng() % (top + 1));
+      if (big == 1 && n > 0) row[n - 1] = 4095;
+      uint64_t sum = 5, sumsq = 7;  // added to
+      kirschRowSums(row.data(), n, &sum, &sumsq);
+      uint64_t s1 = 5, s2 = 7;
+      for (int x = 0; x < n; ++x) {
+        s1 += row[x];
+        s2 += static_cast<uint64_t>(row[x]) * row[x];
+      }
+      EXPECT_EQ(sum, s1) << "n " << n << " top " << top;
+      EXPECT_EQ(sumsq, s2) << "n " << n << " top " << top;
+    }
+  }
+}
