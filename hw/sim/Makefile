@@ -66,6 +66,20 @@ $(BUILD)/tb_ravven_frontend/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp tb_b
 	  $(RTL) $(abspath tb_ravven_frontend.cpp) -o Vravven_frontend > $(BUILD)/tb_ravven_frontend.build.log 2>&1 \
 	  || { tail -40 $(BUILD)/tb_ravven_frontend.build.log; exit 1; }
 
+# The top at the camera's layout (752 x 480, 4 buffers): the flight slice, the synthetic frames
+# and adversarial frames through the whole core, words and lists.
+VGA_W := 752
+VGA_H := 480
+$(BUILD)/tb_ravven_frontend_vga/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp tb_blob.h $(CORE_LIB)
+	@mkdir -p $(BUILD)
+	@verilator $(VFLAGS) --top-module ravven_frontend -Mdir $(BUILD)/tb_ravven_frontend_vga \
+	  -GWIDTH=$(VGA_W) -GHEIGHT=$(VGA_H) -GNUM_BUFFERS=4 -GSTRIDE_BYTES=$$(( $(VGA_W) * 8 )) \
+	  -GBUFFER_BYTES=$$(( $(VGA_W) * $(VGA_H) * 8 + 4 * 94264 )) \
+	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include -DTB_WIDTH=$(VGA_W) -DTB_HEIGHT=$(VGA_H) -DTB_BUFFERS=4" \
+	  -LDFLAGS "$(CORE_LINK) -lpthread" \
+	  $(RTL) $(abspath tb_ravven_frontend.cpp) -o Vravven_frontend > $(BUILD)/tb_ravven_frontend_vga.build.log 2>&1 \
+	  || { tail -40 $(BUILD)/tb_ravven_frontend_vga.build.log; exit 1; }
+
 # The segmenter (stage 5) alone, on adversarial planes and the planes of the frames below.
 $(BUILD)/tb_segmenter/Vsegmenter: $(ROOT)/hw/rtl/segmenter.v tb_segmenter.cpp tb_blob.h $(CORE_LIB)
 	@mkdir -p $(BUILD)
@@ -92,9 +106,11 @@ $(FRAME_DIR)/.done: $(BUILD)/dump_frames
 	@touch $@
 
 # The testbenches; the second and third one's JUnit beside the first's.
-run: $(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(BUILD)/tb_ravven_frontend/Vravven_frontend $(BUILD)/tb_segmenter/Vsegmenter $(if $(filter 1,$(FRAMES)),$(FRAME_DIR)/.done)
+run: $(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(BUILD)/tb_ravven_frontend/Vravven_frontend $(BUILD)/tb_segmenter/Vsegmenter $(if $(filter 1,$(FRAMES)),$(FRAME_DIR)/.done $(BUILD)/tb_ravven_frontend_vga/Vravven_frontend)
 	@$(if $(JUNIT),mkdir -p $(dir $(JUNIT)))
 	$(BUILD)/tb_ravven_frontend/Vravven_frontend $(if $(JUNIT),--junit $(basename $(JUNIT))_top.xml)
+	$(if $(filter 1,$(FRAMES)),$(BUILD)/tb_ravven_frontend_vga/Vravven_frontend $(if $(JUNIT),--junit $(basename $(JUNIT))_top_vga.xml) \
+	  --frames $(sort $(wildcard $(FRAME_DIR)/flight/*.pgm)) $(wildcard $(FRAME_DIR)/synth_*.pgm))
 	$(BUILD)/tb_frontend_pixels/Vfrontend_pixels $(TB_ARGS)
 	$(BUILD)/tb_segmenter/Vsegmenter $(if $(JUNIT),--junit $(basename $(JUNIT))_segmenter.xml) $(SEG_ARGS)
 

@@ -251,6 +251,19 @@ Tb* g_tb = nullptr;
 std::size_t g_lists_compared = 0;
 std::size_t g_blobs = 0;
 
+// A binary PGM (P5, 8 bit) of TB_WIDTH x TB_HEIGHT.
+bool readPgm(const std::string& path, std::vector<uint8_t>* g) {
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) return false;
+  int w = 0, h = 0, maxv = 0;
+  const bool ok = std::fscanf(f, "P5 %d %d %d", &w, &h, &maxv) == 3 && w == TB_WIDTH && h == TB_HEIGHT && maxv == 255 &&
+                  std::fgetc(f) != EOF;
+  g->assign(static_cast<std::size_t>(TB_WIDTH) * TB_HEIGHT, 0);
+  const bool read = ok && std::fread(g->data(), 1, g->size(), f) == g->size();
+  std::fclose(f);
+  return read;
+}
+
 int compare(const std::vector<uint8_t>& img, FrontEnd& model, const std::vector<uint64_t>& words,
             const std::vector<uint8_t>& codes) {
   FrontEndFrame f;
@@ -308,8 +321,11 @@ int compare(const std::vector<uint8_t>& img, FrontEnd& model, const std::vector<
 
 int main(int argc, char** argv) {
   std::string junit;
-  for (int i = 1; i < argc; ++i)
+  std::vector<std::string> sequence;  // --frames FILES...: PGM frames of TB_WIDTH x TB_HEIGHT, in order
+  for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--junit" && i + 1 < argc) junit = argv[++i];
+    else if (std::string(argv[i]) == "--frames") { while (i + 1 < argc && argv[i + 1][0] != '-') sequence.push_back(argv[++i]); }
+  }
   Tb tb;
   g_tb = &tb;
   tb.reset();
@@ -335,8 +351,9 @@ int main(int argc, char** argv) {
   std::vector<uint8_t> codes;
   int frames = 0, frames_bad = 0;
   uint32_t counter = 0, commit = 0;
+  const std::vector<uint8_t>* next_image = nullptr;  // the frame run() sends (a scene when null)
   auto run = [&](const char* what, bool expect_written, double p_in, double p_out) {
-    const std::vector<uint8_t> img = scene(rng);
+    const std::vector<uint8_t> img = next_image != nullptr ? *next_image : scene(rng);
     const uint32_t fc0 = tb.read(kRegFrameCounter);
     const int irq0 = tb.irqs;
     const bool got = tb.frame(img, p_in, p_out, &words, &codes);
@@ -357,6 +374,32 @@ int main(int argc, char** argv) {
     CHECK(tb.read(regBufferStampLo(static_cast<int>(idx))) != 0, "%s: stamp", what);
     CHECK(tb.irqs == irq0 + ((tb.read(kRegControl) & kControlIrqEnable) ? 1 : 0), "%s: interrupts %d", what, tb.irqs - irq0);
   };
+  if (!sequence.empty()) {
+    // Real frames at this layout (the flight slice) and adversarial ones, one sequence under the
+    // device's reset options: words and lists.
+    std::vector<std::vector<uint8_t>> imgs;
+    for (const std::string& path : sequence) {
+      std::vector<uint8_t> g;
+      if (readPgm(path, &g)) imgs.push_back(g);
+      else std::printf("  skipped %s (not a %dx%d PGM)\n", path.c_str(), TB_WIDTH, TB_HEIGHT);
+    }
+    for (int a = 0; a < 4; ++a) {
+      std::vector<uint8_t> g(TB_WIDTH * TB_HEIGHT);
+      for (int y = 0; y < TB_HEIGHT; ++y)
+        for (int x = 0; x < TB_WIDTH; ++x)
+          g[y * TB_WIDTH + x] = a == 0 ? 0 : a == 1 ? 255 : a == 2 ? static_cast<uint8_t>(rng()) : (((x ^ y) & 1) ? 255 : 0);
+      imgs.push_back(g);
+      if (a == 3) imgs.push_back(g);  // the checkerboard twice: its statistics, then its overflowing lists
+    }
+    writeOptions(tb, opts);
+    tb.write(kRegConfigCommit, ++commit);
+    tb.write(kRegControl, kControlEnable);
+    for (const auto& g : imgs) {
+      next_image = &g;
+      run("sequence", true, 0.9, 0.8);
+    }
+    next_image = nullptr;
+  } else {
   // A disabled device (reset state) writes nothing, and still latches a commit.
   writeOptions(tb, opts);
   tb.write(kRegConfigCommit, ++commit);
@@ -459,6 +502,7 @@ int main(int argc, char** argv) {
     }
   }
 
+  }  // the register-page checks
   // the segment list of frame N complete before frame N+1's first word leaves
   long long min_margin = -1;
   for (std::size_t k = 1; k < tb.first_word_clock.size(); ++k) {
