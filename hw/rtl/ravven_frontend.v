@@ -97,6 +97,8 @@ module ravven_frontend #(
   wire [31:0] dropped;
   wire        w_tvalid, w_tready;   // the words of stages 1-4, before stage 5 takes them too
   wire        frame_complete;       // the frame's words and lists have left: publish
+  reg  [63:0] list_count;           // the counters of the frame's lists (segmenters' frame_done)
+  reg  [87:0] list_overflow;
   // the frame has left the core when its last line's last word is taken
   reg  [11:0] lines_out;
   wire        out_beat = m_axis_tvalid && m_axis_tready;
@@ -117,7 +119,8 @@ module ravven_frontend #(
     .s_axil_bready(s_axil_bready), .s_axil_araddr(s_axil_araddr), .s_axil_arvalid(s_axil_arvalid),
     .s_axil_arready(s_axil_arready), .s_axil_rdata(s_axil_rdata), .s_axil_rresp(s_axil_rresp),
     .s_axil_rvalid(s_axil_rvalid), .s_axil_rready(s_axil_rready),
-    .frame_sof(frame_sof), .frame_written(frame_complete), .enable(enable), .stats_reset(stats_reset),
+    .frame_sof(frame_sof), .frame_written(frame_complete), .list_count(list_count),
+    .list_overflow(list_overflow), .enable(enable), .stats_reset(stats_reset),
     .opt_width_m1(wm1), .opt_height_m1(hm1), .opt_bt601(bt601), .opt_k_lo(k_lo), .opt_k_hi(k_hi),
     .opt_t_mag(t_mag), .opt_split(split), .opt_gate(gate), .opt_min_pixels(min_pixels),
     .opt_shadow_floor(sfloor), .opt_contrast_floor(cfloor), .opt_symmetric(symmetric), .opt_cap(tcap), .irq(irq));
@@ -201,6 +204,14 @@ module ravven_frontend #(
         m_axis_list_tlast <= lw_last[grant];
       end
     end
+  end
+  integer di;
+  always @(posedge aclk) begin
+    for (di = 0; di < 4; di = di + 1)
+      if (seg_done[di]) begin
+        list_count[16 * di +: 16] <= seg_count[di];
+        list_overflow[22 * di +: 22] <= seg_ovf[di];
+      end
   end
   // Publication: the frame's last pixel word and the last beats of its four lists have left.
   reg  [3:0]  lists_out;

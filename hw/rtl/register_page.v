@@ -37,6 +37,8 @@ module register_page #(
   // frame events from the pipeline
   input  wire        frame_sof,       // a frame's first pixel is being taken: latch now
   input  wire        frame_written,   // the frame's last word and its lists have left the core
+  input  wire [63:0] list_count,      // that frame's lists: records of direction d in [16 d +: 16]
+  input  wire [87:0] list_overflow,   // ... and blobs past the capacity in [22 d +: 22]
   // the options in force (for the next frame after frame_sof)
   output wire        enable,
   output reg         stats_reset,     // CONTROL bit 1, at the frame start
@@ -62,6 +64,8 @@ module register_page #(
   // status
   reg [31:0] frame_counter, last_index, error_flags, applied;
   reg [63:0] stamp_end;
+  reg [63:0] seg_count_r;
+  reg [87:0] seg_ovf_r;
   reg [31:0] now_lo, now_hi;   // the stamp counter, ns: the high half takes the low half's carry a clock later
   reg        now_c;
   wire [63:0] now_ns = {now_hi + {31'd0, now_c}, now_lo};
@@ -116,6 +120,7 @@ module register_page #(
       opt_contrast_floor <= 9'd64; opt_symmetric <= 1'b0; opt_cap <= 8'd0;
       opt_width_m1 <= WIDTH[11:0] - 12'd1; opt_height_m1 <= HEIGHT[11:0] - 12'd1;
       frame_counter <= 32'd0; last_index <= 32'hFFFF_FFFF; error_flags <= 32'd0; applied <= 32'd0;
+      seg_count_r <= 64'd0; seg_ovf_r <= 88'd0;
       now_lo <= 32'd0; now_hi <= 32'd0; now_c <= 1'b0; irq <= 1'b0;
       assign_index <= 4'd0; assigned_any <= 1'b0; q_n <= 2'd0;
       buffer_valid <= 16'd0;
@@ -198,6 +203,9 @@ module register_page #(
       // dependence because FRAME_COUNTER is what it polls)
       if (publish) begin
         stamp_end <= now_ns;
+        seg_count_r <= list_count;
+        seg_ovf_r <= list_overflow;
+        if (list_overflow != 88'd0) error_flags <= error_flags | 32'd1;  // segment overflow
         last_index <= {28'd0, q_idx0};
         frame_counter <= next_counter;
         irq <= control[2];
@@ -254,7 +262,11 @@ module register_page #(
       12'h0B8: rd = r_kmode;
       12'h0BC: rd = r_cap;
       default: begin
-        if (ra >= 12'h100 && ra < 12'h140) rd = buffer_valid[ra[5:2]] ? buffer_frame[ra[5:2]] : 32'd0;
+        // the counters of the lists in the last published buffer (DROPPED_PIXELS: 0, no pixel is
+        // ever refused a label)
+        if (ra >= 12'h030 && ra < 12'h040) rd = {10'd0, seg_ovf_r[22 * ra[3:2] +: 22]};
+        else if (ra >= 12'h050 && ra < 12'h060) rd = {16'd0, seg_count_r[16 * ra[3:2] +: 16]};
+        else if (ra >= 12'h100 && ra < 12'h140) rd = buffer_valid[ra[5:2]] ? buffer_frame[ra[5:2]] : 32'd0;
         else if (ra >= 12'h140 && ra < 12'h1C0)
           rd = !buffer_valid[so[6:3]] ? 32'd0 : (so[2] ? buffer_stamp[so[6:3]][63:32] : buffer_stamp[so[6:3]][31:0]);
       end

@@ -250,6 +250,7 @@ void writeOptions(Tb& tb, const FrontEndOptions& o) {
 Tb* g_tb = nullptr;
 std::size_t g_lists_compared = 0;
 std::size_t g_blobs = 0;
+bool g_check_counters = true;  // false while frames run back to back
 
 // A binary PGM (P5, 8 bit) of TB_WIDTH x TB_HEIGHT.
 bool readPgm(const std::string& path, std::vector<uint8_t>* g) {
@@ -311,6 +312,18 @@ int compare(const std::vector<uint8_t>& img, FrontEnd& model, const std::vector<
     if (buffer != static_cast<int>(g_lists_compared % TB_BUFFERS)) {
       ++bad;
       std::printf("  FAIL list of direction %d in buffer %d, want %zu\n", d, buffer, g_lists_compared % TB_BUFFERS);
+    }
+  }
+  // The status registers count the lists of the last published buffer (frames one at a time).
+  if (g_check_counters) {
+    for (int d = 0; d < 4; ++d) {
+      if (g_tb->read(regSegmentCount(d)) != f.segments[d].segments.size() ||
+          g_tb->read(regSegmentOverflow(d)) != f.segments[d].segment_overflow || g_tb->read(regDroppedPixels(d)) != 0) {
+        ++bad;
+        std::printf("  FAIL status counters of direction %d: count %u overflow %u, the model %zu %u\n", d,
+                    g_tb->read(regSegmentCount(d)), g_tb->read(regSegmentOverflow(d)), f.segments[d].segments.size(),
+                    f.segments[d].segment_overflow);
+      }
     }
   }
   ++g_lists_compared;
@@ -480,6 +493,7 @@ int main(int argc, char** argv) {
     std::vector<std::vector<uint8_t>> imgs;
     for (int k = 0; k < 5; ++k) imgs.push_back(scene(rng));
     const bool got = tb.frames(imgs, 0.5, &words, &codes);
+    g_check_counters = false;
     CHECK(got, "back to back: %zu words", words.size());
     model.setOptions(opts);
     for (int k = 0; k < 5 && got; ++k) {
@@ -490,6 +504,7 @@ int main(int argc, char** argv) {
       if (bad) { ++frames_bad; ++g_fail; std::printf("  FAIL back to back frame %d: %d pixels differ\n", k, bad); }
     }
     counter += 5;
+    g_check_counters = true;
     const uint32_t idx = tb.read(kRegLastIndex);
     CHECK(tb.read(kRegFrameCounter) == counter, "back to back: FRAME_COUNTER %u, want %u", tb.read(kRegFrameCounter), counter);
     CHECK(idx == (counter - 1) % TB_BUFFERS, "back to back: LAST_INDEX %u", idx);
