@@ -80,12 +80,14 @@ HWY_INLINE void cordicLanes(D d, V x_in, V y_in, V* mag_out, V* angle_out) {
   *angle_out = hn::IfThenZeroElse(is_zero, angle);
 }
 
-#if HWY_TARGET == HWY_AVX2 || HWY_TARGET == HWY_AVX3
+#if HWY_TARGET == HWY_AVX2
 // kernels_sse2.h's cordic8Narrow on 16 int16 lanes of AVX2 (the same arithmetic and bounds, see
 // there; Highway's int32 form above took about 180 instructions a group of 8): groups of 16 whose
 // max(|x|, |y|) are all under 2^14. Every pack and unpack here works within each 128-bit half; a
 // pack of an unpack restores the order, and the inputs are put in order once after their pack.
-// Returns 0 when a lane is outside, else 16 pixels done.
+// Returns 0 when a lane is outside, else 16 pixels done. Not on AVX3: there Highway's int32 form
+// on 16 lanes was faster (detect, 5 synthetic frames, one thread, alternating: 4.75 ms a frame
+// against 5.34 with this), while on AVX2 this one is (5.76 against 6.51 ms).
 HWY_INLINE int cordic16Narrow(const int32_t* HWY_RESTRICT ix, const int32_t* HWY_RESTRICT iy,
                               int16_t* HWY_RESTRICT mag_out, int16_t* HWY_RESTRICT theta_out, int32_t lut_sum) {
   const __m256i x16 = _mm256_permute4x64_epi64(
@@ -190,7 +192,7 @@ void cordicRowImpl(const int32_t* HWY_RESTRICT ix_q13, const int32_t* HWY_RESTRI
   i = sse2::cordicRow(ix_q13, iy_q13, n, magnitude_q13, theta_q13, cordic_detail::lutSum());
 #endif
   for (; i + lanes <= n; i += lanes) {
-#if HWY_TARGET == HWY_AVX2 || HWY_TARGET == HWY_AVX3
+#if HWY_TARGET == HWY_AVX2
     // 16 pixels on int16 lanes where they are all under 2^14, else one vector of int32 lanes.
     if (i + 16 <= n && cordic16Narrow(ix_q13 + i, iy_q13 + i, magnitude_q13 + i, theta_q13 + i, cordic_detail::lutSum()) != 0) {
       i += 16 - lanes;
