@@ -59,6 +59,7 @@ rc=$?
 set -e
 tail -25 ctest.log | sed 's/^/[arm] /'
 passed=$(grep -cE 'Test +#[0-9]+: .* Passed' ctest.log || true)
-failed=$(grep -cE 'Test +#[0-9]+: .* (\*\*\*Failed|Failed|\*\*\*Exception|\*\*\*Timeout|Not Run)' ctest.log || true)
+# (CTest writes "test_x ....***Failed": no space before the stars)
+failed=$(grep -cE 'Test +#[0-9]+: .*(\*\*\*Failed|\*\*\*Exception|\*\*\*Timeout|Not Run|Failed)' ctest.log || true)
 echo "[arm] tests: $passed passed, $failed failed ($(( $(date +%s) - start )) s in all)"
 [ "$rc" = 0 ] && [ "$passed" -gt 0 ] && [ "$build_ok" = 1 ]
