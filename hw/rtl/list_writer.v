@@ -7,7 +7,7 @@
 // model's list of the same frame.
 //
 // Per blob: segmentFromFeatures (the longest of six extreme-point pairs, first of equals wins:
-// one pair a clock), theta11 = round(theta of max_x * 1024 / pi) (an 11-step restoring divider,
+// one pair a clock, in two stages), theta11 = round(theta of max_x * 1024 / pi) (an 11-step restoring divider,
 // beside the pairs), then 23 words, one a clock while the output takes them. About 34 clocks a
 // record; blob_ready is low meanwhile (the segmenter waits, the FIFOs before it absorb it).
 module list_writer #(
@@ -48,6 +48,9 @@ module list_writer #(
   reg [25:0]  num, dsh;
   reg [10:0]  q;
   reg [15:0]  crc;
+  reg [15:0]  crc_in;      // the word pushed last clock, into the CRC this clock
+  reg         crc_pend;
+  reg [3:0]   fpi;         // feature word 0 .. 15 of the record: point fpi[3:1], y when fpi[0]
   reg [47:0]  acc;         // words 0 .. 2 of the beat being filled
   reg [1:0]   slot;
   reg [19:0]  beats;
@@ -74,15 +77,36 @@ module list_writer #(
     sw = {fc, s, p};
   endfunction
 
+  // Point i's x (y) of the feature vector: an 8:1 multiplexer (a part-select at 40 i would be a
+  // 344-bit shifter).
+  function [11:0] px;
+    input [343:0] v;
+    input [2:0] i;
+    case (i)
+      3'd0: px = v[11:0];    3'd1: px = v[51:40];   3'd2: px = v[91:80];   3'd3: px = v[131:120];
+      3'd4: px = v[171:160]; 3'd5: px = v[211:200]; 3'd6: px = v[251:240]; default: px = v[291:280];
+    endcase
+  endfunction
+  function [11:0] py;
+    input [343:0] v;
+    input [2:0] i;
+    case (i)
+      3'd0: py = v[23:12];   3'd1: py = v[63:52];   3'd2: py = v[103:92];  3'd3: py = v[143:132];
+      3'd4: py = v[183:172]; 3'd5: py = v[223:212]; 3'd6: py = v[263:252]; default: py = v[303:292];
+    endcase
+  endfunction
+
   // the six pairs of segmentFromFeatures: (min_x, max_x), (min_x, min_y), (min_x, max_y),
   // (max_x, min_y), (max_x, max_y), (min_y, max_y)
   wire [2:0] pa = (cnt == 4'd0 || cnt == 4'd1 || cnt == 4'd2) ? 3'd0 : (cnt == 4'd3 || cnt == 4'd4) ? 3'd1 : 3'd2;
   wire [2:0] pb = (cnt == 4'd0) ? 3'd1 : (cnt == 4'd1 || cnt == 4'd3) ? 3'd2 : 3'd3;
-  wire [11:0] ax = f[40 * pa +: 12], ay = f[40 * pa + 12 +: 12];
-  wire [11:0] bx = f[40 * pb +: 12], by = f[40 * pb + 12 +: 12];
+  wire [11:0] ax = px(f, pa), ay = py(f, pa);
+  wire [11:0] bx = px(f, pb), by = py(f, pb);
   wire [11:0] dx = ax >= bx ? ax - bx : bx - ax;
   wire [11:0] dy = ay >= by ? ay - by : by - ay;
-  wire [12:0] len = {1'b0, dx} + {1'b0, dy};
+  // two stages: the differences of pair cnt, then (a clock later) their sum against the best
+  reg  [11:0] dxq, dyq;
+  wire [12:0] len = {1'b0, dxq} + {1'b0, dyq};
   // the record's endpoints: the best pair
   wire [2:0]  ea = (best <= 3'd2) ? 3'd0 : (best <= 3'd4) ? 3'd1 : 3'd2;
   wire [2:0]  eb = (best == 3'd0) ? 3'd1 : (best == 3'd1 || best == 3'd3) ? 3'd2 : 3'd3;
@@ -90,19 +114,19 @@ module list_writer #(
   wire [23:0] pc24 = f[320 +: 24];
   wire [21:0] pc = pc24[23:22] != 2'd0 ? 22'h3FFFFF : pc24[21:0];
   wire [10:0] theta11 = theta[15] ? (~q + 11'd1) : q;
-  wire [3:0]  fp = wi - 5'd5;              // feature word 0 .. 15: point fp[3:1], y when fp[0]
-  wire [11:0] fx = f[40 * fp[3:1] +: 12], fy = f[40 * fp[3:1] + 12 +: 12];
+  wire [11:0] fx = px(f, fpi[3:1]), fy = py(f, fpi[3:1]);
+  wire [11:0] e0x = px(f, ea), e0y = py(f, ea), e1x = px(f, eb), e1y = py(f, eb);
   reg  [15:0] rec_word;
   always @(*) begin
     case (wi)
-      5'd0: rec_word = sw(3'd0, DIR, f[40 * ea +: 11]);
-      5'd1: rec_word = sw(3'd1, DIR, f[40 * ea + 12 +: 11]);
-      5'd2: rec_word = sw(3'd2, DIR, f[40 * eb +: 11]);
-      5'd3: rec_word = sw(3'd3, DIR, f[40 * eb + 12 +: 11]);
+      5'd0: rec_word = sw(3'd0, DIR, e0x[10:0]);
+      5'd1: rec_word = sw(3'd1, DIR, e0y[10:0]);
+      5'd2: rec_word = sw(3'd2, DIR, e1x[10:0]);
+      5'd3: rec_word = sw(3'd3, DIR, e1y[10:0]);
       5'd4: rec_word = sw(3'd4, DIR, theta11);
       5'd21: rec_word = sw(3'd6, DIR, pc[10:0]);
       5'd22: rec_word = sw(3'd6, DIR, pc[21:11]);
-      default: rec_word = fp[0] ? sw(3'd1, DIR, fy[10:0]) : sw(3'd0, DIR, fx[10:0]);
+      default: rec_word = fpi[0] ? sw(3'd1, DIR, fy[10:0]) : sw(3'd0, DIR, fx[10:0]);
     endcase
   end
   wire [21:0] end_v = (dd != DIR || k[2:1] == 2'd2) ? 22'd0 : (k[2:1] == 2'd0 ? count_q : ovf_q);
@@ -111,7 +135,8 @@ module list_writer #(
 
   // the word offered this clock and whether it goes out
   wire        can_push = !b_valid || b_ready;
-  wire        pushing = can_push && (st == S_FMT || st == S_REC || st == S_END || st == S_CHK);
+  // (the check words wait for the CRC of the last end-record word)
+  wire        pushing = can_push && (st == S_FMT || st == S_REC || st == S_END || (st == S_CHK && !crc_pend));
   wire [15:0] word = st == S_FMT ? 16'hF001 : st == S_REC ? rec_word : st == S_END ? end_word : chk_word;
   wire        last_word = st == S_CHK && wi[0];
 
@@ -121,6 +146,7 @@ module list_writer #(
       b_valid <= 1'b0;
       done_pend <= 1'b0;
       slot <= 2'd0;
+      crc_pend <= 1'b0;
     end else begin
       if (seg_done) begin
         done_pend <= 1'b1;
@@ -129,8 +155,13 @@ module list_writer #(
       end
       // the beat register
       if (b_valid && b_ready) b_valid <= 1'b0;
+      crc_pend <= 1'b0;
+      if (crc_pend) crc <= crc_word(crc, crc_in);
       if (pushing) begin
-        if (st != S_CHK) crc <= crc_word(crc, word);
+        if (st != S_CHK) begin
+          crc_in <= word;
+          crc_pend <= 1'b1;
+        end
         if (slot == 2'd3 || last_word) begin
           b_valid <= 1'b1;
           b_data <= slot == 2'd0 ? {48'd0, word} : slot == 2'd1 ? {32'd0, word, acc[15:0]} :
@@ -141,7 +172,11 @@ module list_writer #(
           beats <= beats + 20'd1;
           slot <= 2'd0;
         end else begin
-          acc[16 * slot +: 16] <= word;
+          case (slot)
+            2'd0: acc[15:0] <= word;
+            2'd1: acc[31:16] <= word;
+            default: acc[47:32] <= word;
+          endcase
           slot <= slot + 2'd1;
         end
       end
@@ -170,8 +205,10 @@ module list_writer #(
           end
         end
         S_CALC: begin
-          if (cnt <= 4'd5 && (cnt == 4'd0 || len > best_len)) begin
-            best <= cnt[2:0];
+          dxq <= dx;
+          dyq <= dy;
+          if (cnt >= 4'd1 && cnt <= 4'd6 && (cnt == 4'd1 || len > best_len)) begin
+            best <= cnt[2:0] - 3'd1;
             best_len <= len;
           end
           if (num >= dsh) begin
@@ -185,10 +222,12 @@ module list_writer #(
           if (cnt == 4'd10) begin
             st <= S_REC;
             wi <= 5'd0;
+            fpi <= 4'd0;
           end
         end
         S_REC: if (pushing) begin
           wi <= wi + 5'd1;
+          if (wi >= 5'd5) fpi <= fpi + 4'd1;
           if (wi == 5'd22) st <= S_WAIT;
         end
         S_END: if (pushing) begin

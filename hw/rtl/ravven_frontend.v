@@ -188,6 +188,8 @@ module ravven_frontend #(
   // beats out: the lowest direction with a beat first, through one register
   wire [1:0] grant = lw_valid[0] ? 2'd0 : lw_valid[1] ? 2'd1 : lw_valid[2] ? 2'd2 : 2'd3;
   wire       take = (|lw_valid) && (!m_axis_list_tvalid || m_axis_list_tready);
+  wire [31:0] region_base = grant == 2'd0 ? LIST_OFFSET : grant == 2'd1 ? LIST_OFFSET + LIST_REGION :
+                            grant == 2'd2 ? LIST_OFFSET + 2 * LIST_REGION : LIST_OFFSET + 3 * LIST_REGION;
   always @(*) lw_ready = take ? (4'd1 << grant) : 4'd0;
   always @(posedge aclk) begin
     if (rst) begin
@@ -198,7 +200,7 @@ module ravven_frontend #(
         m_axis_list_tvalid <= 1'b1;
         m_axis_list_tdata <= lw_data[grant];
         m_axis_list_tkeep <= lw_keep[grant];
-        m_axis_list_tuser <= LIST_OFFSET + {30'd0, grant} * LIST_REGION + {9'd0, lw_index[grant], 3'd0};
+        m_axis_list_tuser <= region_base + {9'd0, lw_index[grant], 3'd0};
         m_axis_list_tid <= list_buf;
         m_axis_list_tdest <= grant;
         m_axis_list_tlast <= lw_last[grant];
