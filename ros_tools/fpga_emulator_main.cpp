@@ -10,7 +10,8 @@
 //   rosrun ravven_tag fpga_emulator --bag FILE [--topic T] [--rate max|camera] [--loop]
 // Options: --device FILE (default /tmp/ravven_fpga), --buffers N (1..16, default 4),
 //   --stride-pad W (words of VDMA line padding), --basic (thesis records without the blob
-//   features), faults: --stall-after N --stall-frames M (swallow frames N .. N+M-1),
+//   features), --lists-after-pixels (list layout 1, as the RTL writes it: each frame's lists after
+//   its own pixel words; docs/stream_format.md section 11), faults: --stall-after N --stall-frames M (swallow frames N .. N+M-1),
 //   --flip-every K --flip-bits B (B bits of every K-th list), --truncate-every K --truncate-to W.
 // Faults at run time (tests): std_msgs/String on ~fault: "stall 1", "stall 0", "flip B",
 //   "flip_any B" (any bit, check words too), "truncate W". Published: ~frames (std_msgs/UInt32,
@@ -47,6 +48,7 @@ struct EmulatorArgs {
   int buffers = 4;
   int stride_pad = 0;
   bool basic = false;
+  bool after_pixels = false;
   long stall_after = -1, stall_frames = 0;
   long flip_every = 0, flip_bits = 1;
   long truncate_every = 0, truncate_to = 0;
@@ -122,6 +124,7 @@ class Emulator {
     fpga::EmulatedDeviceOptions o;
     o.stride_words = args_.stride_pad > 0 ? width + args_.stride_pad : 0;
     o.record_format = args_.basic ? fpga::SegmentRecordFormat::kBasic : fpga::SegmentRecordFormat::kWithFeatures;
+    if (args_.after_pixels) o.list_layout = fpga::ListLayout::kAfterPixels;
     const std::string tmp = args_.device + ".tmp";
     Status st = fpga::EmulatedDevice::create(tmp, width, height, args_.buffers, &device_, o);
     if (!st.ok()) return st;
@@ -130,8 +133,9 @@ class Emulator {
       return Status::Error(StatusCode::kIoError, "cannot rename " + tmp + " to " + args_.device);
     }
     device_->setStalled(stalled_);
-    ROS_INFO("fpga_emulator: %dx%d, %d buffers, %s records in %s", width, height, args_.buffers,
-             args_.basic ? "basic" : "extended", args_.device.c_str());
+    ROS_INFO("fpga_emulator: %dx%d, %d buffers, %s in %s", width, height, args_.buffers,
+             args_.after_pixels ? "lists after the pixel words" : args_.basic ? "basic records" : "extended records",
+             args_.device.c_str());
     return Status::Ok();
   }
 
@@ -173,7 +177,7 @@ class Emulator {
 
 void usage() {
   std::fprintf(stderr,
-               "usage: fpga_emulator [--device FILE] [--buffers N] [--stride-pad W] [--basic]\n"
+               "usage: fpga_emulator [--device FILE] [--buffers N] [--stride-pad W] [--basic | --lists-after-pixels]\n"
                "                     [--bag FILE [--topic T] [--rate max|camera] [--loop]]\n"
                "                     [--stall-after N --stall-frames M] [--flip-every K --flip-bits B]\n"
                "                     [--truncate-every K --truncate-to W]\n"
@@ -206,6 +210,7 @@ bool parseArgs(const std::vector<std::string>& a, EmulatorArgs* out) {
     else if (k == "--rate") ok = value(&rate) && (rate == "max" || rate == "camera"), out->rate_max = rate == "max";
     else if (k == "--loop") out->loop = true;
     else if (k == "--basic") out->basic = true;
+    else if (k == "--lists-after-pixels") out->after_pixels = true;
     else if (k == "--buffers") ok = number(&n, 1, fpga::kMaxBuffers), out->buffers = static_cast<int>(n);
     else if (k == "--stride-pad") ok = number(&n, 0, 4096), out->stride_pad = static_cast<int>(n);
     else if (k == "--stall-after") ok = number(&out->stall_after, 0, 1L << 40);
