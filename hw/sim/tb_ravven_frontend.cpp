@@ -434,7 +434,8 @@ int main(int argc, char** argv) {
   opts.binarize.orientation_gate_q13 = 6000;
   opts.binarize.k_lo_q8 = 512;
   opts.segmenter.min_pixels = 1;  // MIN_PIXELS: the segmenters keep the dots too
-  opts.binarize.threshold_cap_q8 = 61;  // THRESHOLD_CAP_Q8 0.24
+  const uint16_t cap_before = opts.binarize.threshold_cap_q8;
+  opts.binarize.threshold_cap_q8 = 40;  // THRESHOLD_CAP_Q8 0.16 (neither off nor the 0.24 of clutter)
   writeOptions(tb, opts);
   // not committed yet: the next frame keeps the old options
   {
@@ -443,7 +444,7 @@ int main(int argc, char** argv) {
     keep.binarize.orientation_gate_q13 = 4289;
     keep.binarize.k_lo_q8 = 768;
     keep.segmenter.min_pixels = 5;
-    keep.binarize.threshold_cap_q8 = 0;
+    keep.binarize.threshold_cap_q8 = cap_before;
     std::swap(keep, opts);
     run("fields written, no commit", true, 0.8, 0.8);
     std::swap(keep, opts);
