@@ -57,8 +57,10 @@ out.append('LUT counts every LUT1-LUT6, every INV (yosys leaves an inverter wher
 out.append('The thesis design (Table 5.16) held the whole front end including its segmenter, whose CCA '
            'never produced correct segments on the board, with a 2-frame delay. This netlist has stages 1-4 '
            '(preprocess, gradient + CORDIC, kirsch, binarize with its statistics engine), the register page, '
-           'the output FIFO and stage 5 (four `segmenter` instances, sized for the width: 1024 labels, 512 runs); '
-           'the segment-list writer is not in it yet (hw/README.md). The per-module table counts `segmenter` '
+           'the output FIFO and stage 5 (four `segmenter` instances, sized for the width: 1024 labels, 512 runs) '
+           'and the four `list_writer`s of list layout 1 (each frame\'s lists after its pixel words, '
+           'docs/stream_format.md section 11, out on `m_axis_list`); the AXI4 writer of `m_axis_list` into DDR '
+           'is not in it (hw/README.md). The per-module table counts `segmenter` '
            'once; the totals above count all four instances.\n')
 out.append('## Per module\n')
 out.append('| module | LUT (logic + INV) | LUT RAM + SRL (LUTs) | FF | RAMB36 / RAMB18 | DSP48E1 | CARRY4 |')
