@@ -8,7 +8,8 @@
 # CTEST_REGEX: only the tests whose names match it (grep -E; all when empty); only their binaries
 # and the tools are built.
 # GTEST_FILTER (environment, gtest's own): e.g. "-Cordic.ExhaustiveOverGradientDomain" leaves
-# out tests too slow for CI under the emulator. Log: BUILD_DIR/ctest.log; the last line is
+# out tests too slow for CI under the emulator. ARM_TEST_TIMEOUT (environment): a test's time
+# limit in seconds (default 3600). Log: BUILD_DIR/ctest.log; the last line is
 # "[arm] tests: N passed, N failed".
 set -euo pipefail
 SYSROOT=${1:?usage: arm_test.sh SYSROOT BUILD_DIR [CTEST_REGEX]}
@@ -54,7 +55,9 @@ echo "[arm] $(qemu-arm-static -L "$SYSROOT" "$BUILD/detect" --simd best --help 2
 cd "$BUILD"
 [ -z "${GTEST_FILTER:-}" ] || echo "[arm] GTEST_FILTER=$GTEST_FILTER"
 set +e
-ctest --output-on-failure -j"$JOBS" --timeout 1500 ${ctest_regex:+-R "$ctest_regex"} > ctest.log 2>&1
+# A test's time limit (ARM_TEST_TIMEOUT, seconds): test_localizer needs over 1500 s under qemu
+# (its ResidualSigmaFollowsTheRealNoise alone about 18 minutes on a loaded host).
+ctest --output-on-failure -j"$JOBS" --timeout "${ARM_TEST_TIMEOUT:-3600}" ${ctest_regex:+-R "$ctest_regex"} > ctest.log 2>&1
 rc=$?
 set -e
 tail -25 ctest.log | sed 's/^/[arm] /'
