@@ -5,10 +5,12 @@
 // before 12.3). So a CPU without SSSE3, and the x86-64 baseline build (-march=x86-64
 // -DHWY_COMPILE_ONLY_STATIC), would run cordicRow and thresholdRow one pixel at a time: GCC does
 // not vectorize them for SSE2 (per-lane variable shifts, unsigned 16-bit compares). These two are
-// the front end's heaviest kernels; the others vectorize from their plain loops. Same arithmetic
-// as the plain forms (cordic.cpp, binarize.cpp), same bits: SSE2 is guaranteed on x86-64, and the
+// the front end's heaviest kernels; the others vectorize from their plain loops, and a few of
+// those are written here too where GCC's SSE2 code was poor (the difference and vertical Gaussian
+// rows, the Kirsch row sums). Same arithmetic as the plain forms (cordic.cpp, binarize.cpp,
+// gradient.cpp, preprocess.cpp, kirsch.cpp), same bits: SSE2 is guaranteed on x86-64, and the
 // kernel tests run these as the "SSE2" target. Included by those files only, inside the
-// HWY_SCALAR copy of the kernels on x86-64.
+// HWY_SCALAR copy of the kernels on x86-64 (and the SSSE3 / SSE4 copies, RAVVEN_SSE2_KERNELS).
 #pragma once
 
 #include <emmintrin.h>

@@ -26,7 +26,9 @@ CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13);
 
 // The same function over a row, bit-identical to cordicAtan2 for |ix|, |iy| <= kCordicRowMaxAbs
 // (so that the magnitude fits int16; test_cordic checks every pair of the gradient domain on every
-// SIMD target): explicit SIMD (Highway on SSSE3 .. AVX-512 and NEON, SSE2 by hand; simd.h).
+// SIMD target): explicit SIMD (Highway on SSSE3 .. AVX-512 and NEON, SSE2 by hand; simd.h). On
+// SSE2, SSSE3, SSE4 and AVX2 the rows whose inputs are under 2^14 run on int16 lanes
+// (src/kernels_sse2.h, cordic8Narrow, says why that is exact).
 // Undefined results outside that domain.
 void cordicRow(const int32_t* ix_q13, const int32_t* iy_q13, int n, int16_t* magnitude_q13,
                int16_t* theta_q13);
