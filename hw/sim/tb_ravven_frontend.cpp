@@ -72,6 +72,7 @@ struct Tb {
   std::vector<uint64_t> seg_done_clock[4];
   std::vector<uint64_t> first_word_clock;
   int beat_errors = 0;
+  uint64_t last_frame_clocks = 0;  // frame(): from its first pixel offered to its last word taken
   double p_seg = 0.7;  // m_axis_list_tready
   std::uniform_real_distribution<double> useg{0, 1};
   void tick() {
@@ -201,6 +202,8 @@ struct Tb {
     bool offering = false;
     int idle = 0;
     // a disabled device takes the pixels and writes nothing: stop when all were taken
+    const uint64_t c_first = clocks;
+    uint64_t c_last = clocks;
     while (words->size() < n) {
       if (!offering && next < n && u(rng) < p_in) offering = true;
       t->s_axis_video_tvalid = offering;
@@ -214,6 +217,7 @@ struct Tb {
         words->push_back(t->m_axis_tdata);
         codes->push_back(t->dbg_codes);
         idle = 0;
+        c_last = clocks;
       } else if (++idle > 20000) {
         break;
       }
@@ -221,6 +225,7 @@ struct Tb {
       if (in) { ++next; offering = false; }
     }
     t->s_axis_video_tvalid = 0;
+    last_frame_clocks = c_last - c_first;
     // let the publication happen
     for (int i = 0; i < 50; ++i) tick();
     return words->size() == n;
@@ -407,11 +412,26 @@ int main(int argc, char** argv) {
     writeOptions(tb, opts);
     tb.write(kRegConfigCommit, ++commit);
     tb.write(kRegControl, kControlEnable);
-    for (const auto& g : imgs) {
-      next_image = &g;
-      run("sequence", true, 0.9, 0.8);
+    // every other frame at full rate (no input gap, no back-pressure): the clocks it takes beyond
+    // one a pixel (setup, drain, and any push-back of the segmenters and list writers)
+    uint64_t worst_extra = 0, worst_adversarial = 0;
+    int full_rate = 0;
+    const std::size_t real_frames = imgs.size() - 5;  // the files; then black, white, noise, checkerboard x 2
+    for (std::size_t k = 0; k < imgs.size(); ++k) {
+      next_image = &imgs[k];
+      const bool full = k % 2 == 0;
+      run("sequence", true, full ? 1.0 : 0.9, full ? 1.0 : 0.8);
+      if (full) {
+        ++full_rate;
+        uint64_t& w = k < real_frames ? worst_extra : worst_adversarial;
+        w = std::max<uint64_t>(w, tb.last_frame_clocks - uint64_t{TB_WIDTH} * TB_HEIGHT);
+      }
     }
     next_image = nullptr;
+    std::printf("  %d frames at full rate: the real ones at most %llu clocks beyond one a pixel (%d x %d = %d pixels; "
+                "setup and drain take about 2 W + 2,800), the adversarial ones %llu\n", full_rate,
+                static_cast<unsigned long long>(worst_extra), TB_WIDTH, TB_HEIGHT, TB_WIDTH * TB_HEIGHT,
+                static_cast<unsigned long long>(worst_adversarial));
   } else {
   // A disabled device (reset state) writes nothing, and still latches a commit.
   writeOptions(tb, opts);
