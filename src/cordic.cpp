@@ -88,8 +88,50 @@ HWY_INLINE void cordicLanes(D d, V x_in, V y_in, V* mag_out, V* angle_out) {
 // Returns 0 when a lane is outside, else 16 pixels done. Not on AVX3: there Highway's int32 form
 // on 16 lanes was faster (detect, 5 synthetic frames, one thread, alternating: 4.75 ms a frame
 // against 5.34 with this), while on AVX2 this one is (5.76 against 6.51 ms).
+// The constants of cordic16Narrow, made once a row (GCC rebuilt each broadcast from a general
+// register inside the loop, three instructions each, 14 of them a group of 16; the empty asm
+// keeps it from folding them back into immediates).
+struct Narrow16Constants {
+  __m256i step[3 + kCordicIterations];
+  __m256i half;
+  __m256i two14;  // int16 1 << 14
+  __m256i two14_less1;  // int16 (1 << 14) - 1
+  __m256i angle_start;  // int16 static_cast<int16_t>(kCordicLutQ13[1] + lut_sum)
+  __m256i three;  // int16 3
+  __m256i low8;  // int16 255
+  __m256i minus_pi;  // int16 static_cast<int16_t>(-kQ13Pi)
+  __m256i pi;  // int16 static_cast<int16_t>(kQ13Pi)
+  __m256i exponent_mask;  // int32 0x7F800000
+  __m256i p_bits;  // int32 static_cast<int32_t>((kCordicNormBits - 3u + 2u * 127u) << 23)
+  __m256i inv_offset;  // int32 (kCordicNormBits - 1) << 23
+  __m256i gain_pair;  // int32 14060 | (32767 << 16)
+  __m256i gain_round;  // int32 1 << (kCordicGainFracBits - 1)
+  explicit Narrow16Constants(int32_t lut_sum) {
+    for (int it = 1; it < 3 + kCordicIterations; ++it) step[it] = opaque(_mm256_set1_epi16(static_cast<int16_t>(2 * kCordicLutQ13[it])));
+    step[0] = step[1];
+    half = opaque(_mm256_castps_si256(_mm256_set1_ps(0.5f)));
+    two14 = opaque(_mm256_set1_epi16(1 << 14));
+    two14_less1 = opaque(_mm256_set1_epi16((1 << 14) - 1));
+    angle_start = opaque(_mm256_set1_epi16(static_cast<int16_t>(kCordicLutQ13[1] + lut_sum)));
+    three = opaque(_mm256_set1_epi16(3));
+    low8 = opaque(_mm256_set1_epi16(255));
+    minus_pi = opaque(_mm256_set1_epi16(static_cast<int16_t>(-kQ13Pi)));
+    pi = opaque(_mm256_set1_epi16(static_cast<int16_t>(kQ13Pi)));
+    exponent_mask = opaque(_mm256_set1_epi32(0x7F800000));
+    p_bits = opaque(_mm256_set1_epi32(static_cast<int32_t>((kCordicNormBits - 3u + 2u * 127u) << 23)));
+    inv_offset = opaque(_mm256_set1_epi32((kCordicNormBits - 1) << 23));
+    gain_pair = opaque(_mm256_set1_epi32(14060 | (32767 << 16)));
+    gain_round = opaque(_mm256_set1_epi32(1 << (kCordicGainFracBits - 1)));
+  }
+  static __m256i opaque(__m256i v) {
+    asm("" : "+x"(v));
+    return v;
+  }
+};
+
 HWY_INLINE int cordic16Narrow(const int32_t* HWY_RESTRICT ix, const int32_t* HWY_RESTRICT iy,
-                              int16_t* HWY_RESTRICT mag_out, int16_t* HWY_RESTRICT theta_out, int32_t lut_sum) {
+                              int16_t* HWY_RESTRICT mag_out, int16_t* HWY_RESTRICT theta_out,
+                              const Narrow16Constants& c) {
   const __m256i x16 = _mm256_permute4x64_epi64(
       _mm256_packs_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(ix)),
                          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(ix + 8))), 0xD8);
@@ -98,45 +140,44 @@ HWY_INLINE int cordic16Narrow(const int32_t* HWY_RESTRICT ix, const int32_t* HWY
                          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(iy + 8))), 0xD8);
   const __m256i zero = _mm256_setzero_si256();
   const __m256i m16 = _mm256_max_epu16(_mm256_abs_epi16(x16), _mm256_abs_epi16(y16));  // |-32768| reads 32768 as unsigned
-  if (_mm256_movemask_epi8(_mm256_cmpgt_epi16(_mm256_min_epu16(m16, _mm256_set1_epi16(1 << 14)),
-                                              _mm256_set1_epi16((1 << 14) - 1))) != 0)
+  if (_mm256_movemask_epi8(_mm256_cmpgt_epi16(_mm256_min_epu16(m16, c.two14),
+                                              c.two14_less1)) != 0)
     return 0;
   const __m256i e_lo = _mm256_and_si256(_mm256_castps_si256(_mm256_cvtepi32_ps(_mm256_unpacklo_epi16(m16, zero))),
-                                        _mm256_set1_epi32(0x7F800000));
+                                        c.exponent_mask);
   const __m256i e_hi = _mm256_and_si256(_mm256_castps_si256(_mm256_cvtepi32_ps(_mm256_unpackhi_epi16(m16, zero))),
-                                        _mm256_set1_epi32(0x7F800000));
-  const __m256i p_bits = _mm256_set1_epi32(static_cast<int32_t>((kCordicNormBits - 3u + 2u * 127u) << 23));
+                                        c.exponent_mask);
+  const __m256i p_bits = c.p_bits;
   const __m256i p = _mm256_packs_epi32(_mm256_cvttps_epi32(_mm256_castsi256_ps(_mm256_sub_epi32(p_bits, e_lo))),
                                        _mm256_cvttps_epi32(_mm256_castsi256_ps(_mm256_sub_epi32(p_bits, e_hi))));
-  const __m256 inv_lo = _mm256_castsi256_ps(_mm256_sub_epi32(e_lo, _mm256_set1_epi32((kCordicNormBits - 1) << 23)));
-  const __m256 inv_hi = _mm256_castsi256_ps(_mm256_sub_epi32(e_hi, _mm256_set1_epi32((kCordicNormBits - 1) << 23)));
+  const __m256 inv_lo = _mm256_castsi256_ps(_mm256_sub_epi32(e_lo, c.inv_offset));
+  const __m256 inv_hi = _mm256_castsi256_ps(_mm256_sub_epi32(e_hi, c.inv_offset));
   const __m256i a = _mm256_mullo_epi16(x16, p);
   const __m256i b = _mm256_mullo_epi16(y16, p);
-  auto step = [](int it) { return _mm256_set1_epi16(static_cast<int16_t>(2 * kCordicLutQ13[it])); };
-  const __m256i sy = _mm256_srai_epi16(b, 15);
+    const __m256i sy = _mm256_srai_epi16(b, 15);
   const __m256i xo = _mm256_sub_epi16(_mm256_xor_si256(_mm256_add_epi16(b, b), sy), sy);
   __m256i yo = _mm256_sub_epi16(sy, _mm256_xor_si256(_mm256_add_epi16(a, a), sy));
-  __m256i nz = _mm256_sub_epi16(_mm256_set1_epi16(static_cast<int16_t>(kCordicLutQ13[1] + lut_sum)),
-                                _mm256_and_si256(sy, step(1)));
+  __m256i nz = _mm256_sub_epi16(c.angle_start,
+                                _mm256_and_si256(sy, c.step[1]));
   __m256i so = _mm256_srai_epi16(yo, 15);
-  nz = _mm256_sub_epi16(nz, _mm256_and_si256(so, step(2)));
+  nz = _mm256_sub_epi16(nz, _mm256_and_si256(so, c.step[2]));
   const __m256i x1 = _mm256_sub_epi16(_mm256_add_epi16(xo, _mm256_xor_si256(yo, so)), so);
   __m256i yn = _mm256_sub_epi16(_mm256_add_epi16(yo, so), _mm256_xor_si256(xo, so));
   so = _mm256_srai_epi16(yn, 15);
-  nz = _mm256_sub_epi16(nz, _mm256_and_si256(so, step(3)));
+  nz = _mm256_sub_epi16(nz, _mm256_and_si256(so, c.step[3]));
   yo = yn;
   const __m256i x2 = _mm256_sub_epi16(_mm256_add_epi16(x1, _mm256_xor_si256(_mm256_srai_epi16(yo, 1), so)), so);
   yn = _mm256_sub_epi16(_mm256_add_epi16(yo, so), _mm256_xor_si256(_mm256_srli_epi16(x1, 1), so));
   so = _mm256_srai_epi16(yn, 15);
-  nz = _mm256_sub_epi16(nz, _mm256_and_si256(so, step(4)));
+  nz = _mm256_sub_epi16(nz, _mm256_and_si256(so, c.step[4]));
   yo = yn;
   const __m256i d = _mm256_sub_epi16(_mm256_xor_si256(_mm256_srai_epi16(yo, 1), so), so);
   const __m256i h = _mm256_srli_epi16(x2, 2);
-  const __m256i x2_low = _mm256_and_si256(x2, _mm256_set1_epi16(3));
+  const __m256i x2_low = _mm256_and_si256(x2, c.three);
   __m256i xl = _mm256_add_epi16(_mm256_add_epi16(x2_low, x2_low), d);
   yn = _mm256_sub_epi16(_mm256_add_epi16(_mm256_add_epi16(yo, yo), so), _mm256_xor_si256(_mm256_srli_epi16(x2, 1), so));
   so = _mm256_srai_epi16(yn, 15);
-  nz = _mm256_sub_epi16(nz, _mm256_and_si256(so, step(5)));
+  nz = _mm256_sub_epi16(nz, _mm256_and_si256(so, c.step[5]));
   yo = yn;
 #pragma GCC unroll 10
   for (int it = 6; it < 3 + kCordicIterations; ++it) {
@@ -146,16 +187,16 @@ HWY_INLINE int cordic16Narrow(const int32_t* HWY_RESTRICT ix, const int32_t* HWY
     xl = _mm256_sub_epi16(_mm256_add_epi16(xl, _mm256_xor_si256(_mm256_srai_epi16(yo, sh), so)), so);
     yn = _mm256_sub_epi16(_mm256_add_epi16(yo, so), _mm256_xor_si256(xs, so));
     so = _mm256_srai_epi16(yn, 15);
-    nz = _mm256_sub_epi16(nz, _mm256_and_si256(so, step(it)));
+    nz = _mm256_sub_epi16(nz, _mm256_and_si256(so, c.step[it]));
     yo = yn;
   }
   // K as in cordicScaleK8: K = 14060 + 2 * 32767, one pmaddwd of (v, 2 v) a product.
   const __m256i q = _mm256_srli_epi16(_mm256_add_epi16(h, _mm256_srli_epi16(xl, 3)), 5);
-  const __m256i r = _mm256_and_si256(_mm256_add_epi16(_mm256_slli_epi16(h, 3), xl), _mm256_set1_epi16(255));
-  const __m256i k = _mm256_set1_epi32(14060 | (32767 << 16));
+  const __m256i r = _mm256_and_si256(_mm256_add_epi16(_mm256_slli_epi16(h, 3), xl), c.low8);
+  const __m256i k = c.gain_pair;
   const __m256i q2 = _mm256_add_epi16(q, q);
   const __m256i r2 = _mm256_add_epi16(r, r);
-  const __m256i round = _mm256_set1_epi32(1 << (kCordicGainFracBits - 1));
+  const __m256i round = c.gain_round;
   const __m256i ms_lo = _mm256_srai_epi32(
       _mm256_add_epi32(_mm256_madd_epi16(_mm256_unpacklo_epi16(q, q2), k),
                        _mm256_srli_epi32(_mm256_add_epi32(_mm256_madd_epi16(_mm256_unpacklo_epi16(r, r2), k), round), 8)),
@@ -164,13 +205,13 @@ HWY_INLINE int cordic16Narrow(const int32_t* HWY_RESTRICT ix, const int32_t* HWY
       _mm256_add_epi32(_mm256_madd_epi16(_mm256_unpackhi_epi16(q, q2), k),
                        _mm256_srli_epi32(_mm256_add_epi32(_mm256_madd_epi16(_mm256_unpackhi_epi16(r, r2), k), round), 8)),
       kCordicGainFracBits - 8);
-  const __m256 half = _mm256_set1_ps(0.5f);
+  const __m256 half = _mm256_castsi256_ps(c.half);
   const __m256i mag = _mm256_packs_epi32(
       _mm256_cvttps_epi32(_mm256_add_ps(_mm256_mul_ps(_mm256_cvtepi32_ps(ms_lo), inv_lo), half)),
       _mm256_cvttps_epi32(_mm256_add_ps(_mm256_mul_ps(_mm256_cvtepi32_ps(ms_hi), inv_hi), half)));
   const __m256i is_zero = _mm256_cmpeq_epi16(m16, zero);
-  const __m256i angle = _mm256_min_epi16(_mm256_max_epi16(nz, _mm256_set1_epi16(static_cast<int16_t>(-kQ13Pi))),
-                                         _mm256_set1_epi16(static_cast<int16_t>(kQ13Pi)));
+  const __m256i angle = _mm256_min_epi16(_mm256_max_epi16(nz, c.minus_pi),
+                                         c.pi);
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(mag_out), _mm256_andnot_si256(is_zero, mag));
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(theta_out), _mm256_andnot_si256(is_zero, angle));
   return 16;
@@ -191,10 +232,13 @@ void cordicRowImpl(const int32_t* HWY_RESTRICT ix_q13, const int32_t* HWY_RESTRI
   // kernel (kernels_sse2.h), which does the groups of 4 there.
   i = sse2::cordicRow(ix_q13, iy_q13, n, magnitude_q13, theta_q13, cordic_detail::lutSum());
 #endif
+#if HWY_TARGET == HWY_AVX2
+  const Narrow16Constants narrow(cordic_detail::lutSum());
+#endif
   for (; i + lanes <= n; i += lanes) {
 #if HWY_TARGET == HWY_AVX2
     // 16 pixels on int16 lanes where they are all under 2^14, else one vector of int32 lanes.
-    if (i + 16 <= n && cordic16Narrow(ix_q13 + i, iy_q13 + i, magnitude_q13 + i, theta_q13 + i, cordic_detail::lutSum()) != 0) {
+    if (i + 16 <= n && cordic16Narrow(ix_q13 + i, iy_q13 + i, magnitude_q13 + i, theta_q13 + i, narrow) != 0) {
       i += 16 - lanes;
       continue;
     }
