@@ -28,7 +28,7 @@ def add_binarize(gen, to, statistics_default=1,
                  current_frame_help="thresholds from the frame itself (software, no lag)", threshold_cap=True):
     """Stages 3-4 `kirsch` and `binarize` (KirschOptions, BinarizeOptions; thesis 4.3.4, 5.4).
     statistics_default: 1 (current frame) for the CPU, 0 (previous frame) for the FPGA's reset.
-    threshold_cap: False where the device has no register for it (the FPGA)."""
+    threshold_cap: False for a front end without the THRESHOLD_CAP_Q8 register (every backend has it now)."""
     modes = gen.enum([gen.const("previous_frame", int_t, 0, "thresholds from frame N-1 (hardware, one frame of lag)"),
                       gen.const("current_frame", int_t, 1, current_frame_help)],
                      "Which frame gives the Kirsch statistics for the thresholds")
@@ -44,7 +44,7 @@ def add_binarize(gen, to, statistics_default=1,
     to.add("shadow_floor", double_t, 0, "Shadow compensation: lowest scale of the low threshold in a tile darker than the frame's whites (1 = off)", 0.5, 0.004, 1.0)
     to.add("contrast_floor", double_t, 0, "Contrast compensation: lowest scale of the magnitude gate t_mag in a frame whose gray range is below 90% of the scale (1 = off)", 0.25, 0.004, 1.0)
     if threshold_cap:
-        to.add("threshold_cap", double_t, 0, "Cluttered frames: thresholds at most this fraction of a step edge's response over the frame's gray range (0 = off; 0.22 for checkerboard or tiled floors, grids, fine texture)", 0.0, 0.0, 0.5)
+        to.add("threshold_cap", double_t, 0, "Cluttered frames (checkerboard or tiled floors, grids, fine texture): thresholds at most this fraction of a step edge's response over the frame's gray range (0 = off)", 0.24, 0.0, 0.5)
     to.add("symmetric_kirsch", bool_t, 0, "Kirsch: each plane the larger of its mask and the opposite one (the same for both polarities and every orientation); false = the thesis", False)
 
 

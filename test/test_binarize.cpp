@@ -145,6 +145,7 @@ BinarizeOptions faithfulOptions() {
   o.split_polarity = false;
   o.orientation_gate_q13 = 0;
   o.contrast_floor_q8 = 256;
+  o.threshold_cap_q8 = 0;  // the thesis has no cap
   return o;
 }
 const BinarizeOptions faithful = faithfulOptions();

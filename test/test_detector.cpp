@@ -340,9 +340,9 @@ TEST(Detector, SegmentCapacityGrowsWithTheImage) {
   EXPECT_EQ(det->options().front_end.segmenter.segment_capacity, static_cast<int>(most / 2));
 }
 
-// BinarizeOptions::threshold_cap_q8 over a checkerboard floor (sim/dataset.h's clutter): the
-// floor's edges set mean + k sigma above the tags' own edges; with the cap more of the tags are
-// found, none falsely. The device has no register for it and refuses it (register_map.h).
+// BinarizeOptions::threshold_cap_q8 (on by default) over a checkerboard floor (sim/dataset.h's
+// clutter): the floor's edges set mean + k sigma above the tags' own edges; with the cap more of
+// the tags are found, none falsely.
 TEST(Detector, ThresholdCapFindsMoreTagsOverACheckerboardFloor) {
   sim::DatasetSpec spec;
   spec.seed = 3;
@@ -352,7 +352,8 @@ TEST(Detector, ThresholdCapFindsMoreTagsOverACheckerboardFloor) {
   spec.max_distance_m = 3.0;
   const std::vector<sim::DatasetFrame> set = sim::makeSyntheticSet(spec);
   DetectorOptions plain, capped;
-  capped.front_end.binarize.threshold_cap_q8 = 56;
+  plain.front_end.binarize.threshold_cap_q8 = 0;
+  EXPECT_EQ(capped.front_end.binarize.threshold_cap_q8, 61);  // the default
   std::unique_ptr<Detector> a, b;
   ASSERT_TRUE(Detector::create(plain, &a).ok());
   ASSERT_TRUE(Detector::create(capped, &b).ok());

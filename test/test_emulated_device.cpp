@@ -339,6 +339,7 @@ TEST_F(EmulatedDeviceTest, ControlRegistersChangeTheOutput) {
   // 158 at k_hi = 7, 400 at 9), so the test asserts that the output changes, equals the CPU front
   // end with the same options each time, and vanishes for a threshold nothing reaches.
   o.binarize.t_mag_q13 = 32767;
+  o.binarize.threshold_cap_q8 = 0;  // with the cap (default 0.24) no threshold is out of reach
   listsWith(o, &base);
   o.binarize.k_hi_q8 = 9 * 256;
   listsWith(o, &high);

@@ -227,6 +227,9 @@ TEST(FrontEnd, ShadowCompensationKeepsShadowedEdges) {
   off.binarize.shadow_floor_q8 = 256;
   ASSERT_EQ(on.binarize.shadow_floor_q8, 128);  // the default is on
   on.segmenter.min_pixels = off.segmenter.min_pixels = 1;  // count the shadowed edges' every blob
+  // The threshold cap (default 0.24) also keeps some shadowed edges: off here, to see the
+  // compensation alone.
+  on.binarize.threshold_cap_q8 = off.binarize.threshold_cap_q8 = 0;
   FrontEnd fe_on(on), fe_off(off);
   FrontEndFrame f_on, f_off;
   ASSERT_TRUE(fe_on.process(view, PixelFormat::kMono8, &f_on).ok());

@@ -85,8 +85,9 @@ struct BinarizeOptions {
   // fragments. With a cap, the low threshold is at most threshold_cap_q8 / 256 of the response
   // of an ideal step edge of the statistics' frame contrast (15 (gray_max - gray_min) Kirsch
   // units), the high one at most twice that. One multiply and two minimums per frame. Range
-  // 0 .. 128.
-  uint16_t threshold_cap_q8 = 0;
+  // 0 .. 128. Default 61 (0.24): on frames with few edges mean + k sigma stays below it and
+  // nothing changes; over clutter it keeps the tags' edges whole (docs/design.md).
+  uint16_t threshold_cap_q8 = 61;
 };
 
 // Tile edge of the shadow compensation, pixels.

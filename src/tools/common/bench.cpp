@@ -1461,7 +1461,7 @@ struct Args {
   bool callgrind = false;
   bool quick = false;
   bool symmetric_kirsch = false;
-  int threshold_cap_q8 = 0;  // --threshold-cap F
+  int threshold_cap_q8 = BinarizeOptions().threshold_cap_q8;  // --threshold-cap F
   bool help = false;
   std::string child_run, child_dir;
 };
@@ -1509,7 +1509,8 @@ void printUsage(std::ostream& os) {
         "                           mask and the opposite one)\n"
         "  --threshold-cap F        ravven with BinarizeOptions::threshold_cap_q8 = F x 256 (0..0.5:\n"
         "                           the binarize thresholds at most F of a step edge's response over\n"
-        "                           the frame's gray range; for floors, grids and fine texture)\n"
+        "                           the frame's gray range; for floors, grids and fine texture;\n"
+        "                           default 0.24, 0 = off)\n"
         "  (--callgrind counts the default options)\n";
 }
 

@@ -37,7 +37,7 @@ struct Args {
   int threads = 1;
   int decimate = -1;  // --decimate N; -1: each backend's default
   bool symmetric_kirsch = false;
-  int threshold_cap_q8 = 0;  // --threshold-cap F, Q8
+  int threshold_cap_q8 = BinarizeOptions().threshold_cap_q8;  // --threshold-cap F, Q8
   int max_quads = -1;        // --max-quads N; -1: QuadOptions' default
   bool json = false;
   bool help = false;
@@ -60,7 +60,7 @@ void printUsage(std::ostream& os) {
         "  --symmetric-kirsch: ravven's Kirsch planes the same in every orientation (KirschOptions).\n"
         "  --threshold-cap F: ravven's binarize thresholds at most F (0..0.5) of a step edge's response\n"
         "  over the frame's gray range (BinarizeOptions::threshold_cap_q8): for frames full of edges\n"
-        "  (checkerboard or tiled floors, grids, fine texture); 0 (default) = off.\n"
+        "  (checkerboard or tiled floors, grids, fine texture); default 0.24, 0 = off.\n"
         "  --max-quads N: ravven's most quads a frame (QuadOptions::max_quads, default 1024). A frame\n"
         "  that reaches it, or the segment or label capacity, gets a note on stderr.\n"
         "  Families: ";
