@@ -33,8 +33,10 @@
 //     a line through them (total least squares, once more without the points far off the first
 //     fit) and intersect neighbouring lines again.
 //  Step 1 also splits a long segment that fails the contrast test into the stretches along which
-//  the contrast holds (a tag edge that the blob continues past), and step 4 lets a segment run on
-//  past a corner by up to max_overshoot_fraction of its length.
+//  the contrast holds (a tag edge that the blob continues past), and a blob that bends at a corner
+//  into its two legs (the corner from its eight extrema, or, for a flat corner between the same
+//  extrema as both legs, from the edge located across its line in the gray image); step 4 lets a
+//  segment run on past a corner by up to max_overshoot_fraction of its length.
 #pragma once
 
 #include <array>

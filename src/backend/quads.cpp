@@ -659,6 +659,64 @@ std::vector<std::pair<Point2d, Point2d>> contrastRuns(const ImageView<const uint
 
 }  // namespace
 
+// Shortest blob line whose bend bendByGray looks for, pixels.
+constexpr double kMinBendSearchPx = 40.0;
+
+// A bend that no extremum of the eight reaches: a flat corner (165 degrees and more) of a tag
+// seen nearly edge-on, whose two legs run between the same extrema, so that the blob's line is
+// the chord from one acute corner to the other. Such a chord lies inside the tag (a convex
+// outline), so the edge lies on its bright side: it is located at five points across the chord
+// a -> b, from 2 px behind it to a sixth of the length ahead along the blob's gradient direction
+// `theta`, as the outermost dark-to-bright rise of at least half the strongest (the border's
+// outer edge; a tag's data cells are inside it). The point farthest off the chord is the corner
+// when it stands off by `wanted` or more and the others lie on the two legs from it to the ends.
+bool bendByGray(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double theta, double wanted,
+                Point2d* corner) {
+  const Point2d d = sub(b, a);
+  const double len = norm(d);
+  Point2d n{-d.y / len, d.x / len};
+  if (dot(n, Point2d{std::cos(theta), std::sin(theta)}) < 0) n = {-n.x, -n.y};  // dark -> bright
+  constexpr double kStep = 0.5;
+  constexpr int kBehind = 4;  // samples behind the chord (2 px)
+  const int ahead = static_cast<int>(std::min(len / 6, 24.0) / kStep);
+  const int np = kBehind + ahead + 1;
+  std::array<double, 2 * kBehind + 2 * 48 + 3> v{};
+  if (np > static_cast<int>(v.size())) return false;
+  std::array<double, 5> off{};
+  std::array<Point2d, 5> at{};
+  for (int k = 0; k < 5; ++k) {
+    const double t = (k + 1) / 6.0;
+    at[k] = {a.x + t * d.x, a.y + t * d.y};
+    for (int i = 0; i < np; ++i) {
+      const double s = (i - kBehind) * kStep;
+      if (!sampleGray(g, at[k].x + s * n.x, at[k].y + s * n.y, &v[static_cast<std::size_t>(i)])) return false;
+    }
+    double strongest = 0;
+    for (int i = 1; i + 1 < np; ++i) strongest = std::max(strongest, v[i + 1] - v[i - 1]);
+    if (strongest < 8.0) return false;  // no edge there
+    int outer = -1;
+    for (int i = np - 2; i >= 1 && outer < 0; --i) {
+      const double r = v[i + 1] - v[i - 1];
+      if (r >= 0.5 * strongest && r >= v[i + 2 < np ? i + 2 : i + 1] - v[i]) outer = i;
+    }
+    off[k] = (outer - kBehind) * kStep;
+  }
+  int k = 0;
+  for (int j = 1; j < 5; ++j)
+    if (off[j] > off[k]) k = j;
+  if (k == 0 || k == 4 || off[k] < wanted) return false;
+  // Two straight legs from the chord's ends to the corner: the offset falls linearly to 0 at
+  // both ends. An edge parallel to the chord, or one that wanders, is no bend of this blob.
+  const double tk = (k + 1) / 6.0;
+  for (int j = 0; j < 5; ++j) {
+    const double tj = (j + 1) / 6.0;
+    const double expected = off[k] * (j < k ? tj / tk : (1 - tj) / (1 - tk));
+    if (std::fabs(off[j] - expected) > std::max(1.5, 0.25 * off[k])) return false;
+  }
+  *corner = {at[k].x + off[k] * n.x, at[k].y + off[k] * n.y};
+  return true;
+}
+
 // The segments of one direction's list (and the legs of its L-shaped blobs), oriented and
 // filtered, appended to *raw in list order.
 void orientList(const SegmentList& list, std::size_t first, std::size_t end, ImageView<const uint8_t> gray,
@@ -722,14 +780,20 @@ void orientList(const SegmentList& list, std::size_t first, std::size_t end, Ima
       // before, the 150-degree corners of tags tilted past 70 degrees were lost: 7 tags of the
       // synthetic set that AprilTag 3 finds; every leg still has to pass the contrast test.)
       int corner = -1;
-      double best = std::max(3.0, (straight ? 0.06 : 0.08) * len);
+      const double wanted = std::max(3.0, (straight ? 0.06 : 0.08) * len);
+      double best = wanted;
       for (const Point2d& q : ext) {
         const double off = std::fabs(cross(d, sub(q, a))) / len;
         if (off > best) best = off, corner = static_cast<int>(&q - ext);
       }
-      if (corner < 0) continue;
-      add(a, ext[corner], q13ToDouble(s.theta_q13), true);
-      add(ext[corner], b, q13ToDouble(s.theta_q13), true);
+      Point2d c{};
+      if (corner >= 0) {
+        c = ext[corner];
+      } else if (len < kMinBendSearchPx || !bendByGray(gray, a, b, q13ToDouble(s.theta_q13), wanted, &c)) {
+        continue;
+      }
+      add(a, c, q13ToDouble(s.theta_q13), true);
+      add(c, b, q13ToDouble(s.theta_q13), true);
     }
   }
 }
