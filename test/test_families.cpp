@@ -164,6 +164,59 @@ TEST(Families, EveryFamilyAsLibapriltagDrawsItIsFoundOnEveryPath) {
   }
 }
 
+// The layouts with data bits outside the border, at the frame's edge: a tag whose border square
+// is in the image while a few of its outer data cells (1 to 3 cell centres) lie beyond the left
+// edge still reads, those cells decoded as erasures (decode.h), with the right id.
+TEST(Families, OuterDataCellsBeyondTheFrameEdgeAreErasures) {
+  for (const std::string& name : TagFamily::knownNames()) {
+    TagFamily fam;
+    ASSERT_TRUE(TagFamily::create(name, &fam).ok());
+    const apriltag_family_t& f = *fam.get();
+    if (!f.reversed_border) continue;
+    SCOPED_TRACE(name);
+    Detector* det = detectorsFor(name).ravven.get();
+    AprilTag3Detector* at3 = detectorsFor(name).at3.get();
+    ASSERT_TRUE(det != nullptr && at3 != nullptr);
+    const double side = 110, roll = 25;
+    const int n = f.total_width;
+    const double cell = side / f.width_at_border, r = roll * M_PI / 180;
+    // Pixel x of cell (u, v)'s centre, as drawTag places it (no tilt), relative to cx.
+    auto xOf = [&](double u, double v) { return std::cos(r) * (u - 0.5 * n) * cell - std::sin(r) * (v - 0.5 * n) * cell; };
+    int tried = 0;
+    for (int id : {3, 11}) {
+      // The leftmost cx at which the border square keeps 4 px inside and at most 3 data cells
+      // lie beyond x = 0; at least one must.
+      double cx = -1;
+      for (double x = 400; x > 0; x -= 0.5) {
+        int out = 0;
+        // libapriltag's bit coordinates count cells from the border square's corner (negative,
+        // stored as unsigned, outside it).
+        for (uint32_t i = 0; i < f.nbits; ++i)
+          out += x + xOf(static_cast<int32_t>(f.bit_x[i]) + 0.5 * (n - f.width_at_border) + 0.5,
+                         static_cast<int32_t>(f.bit_y[i]) + 0.5 * (n - f.width_at_border) + 0.5) < 0;
+        const double b0 = 0.5 * (n - f.width_at_border), b1 = b0 + f.width_at_border;
+        const double border_left = x + std::min(std::min(xOf(b0, b0), xOf(b1, b0)), std::min(xOf(b0, b1), xOf(b1, b1)));
+        if (out > 3 || border_left < 4) break;
+        if (out >= 1) cx = x;
+      }
+      ASSERT_GT(cx, 0) << "no placement with 1..3 data cells outside";
+      std::array<Point2d, 4> truth;
+      const cv::Mat frame = drawTag(f, id, side, roll, 0, cx, 240.3, &truth);
+      DetectionResult res;
+      ASSERT_TRUE(det->detect(viewOf(frame), PixelFormat::kMono8, nullptr, &res).ok());
+      ASSERT_EQ(res.detections.size(), 1u) << "cx " << cx;
+      EXPECT_EQ(res.detections[0].id, id);
+      EXPECT_LT(worstCornerError(res.detections[0], truth), 1.0);
+      std::vector<Detection> ref;
+      ASSERT_TRUE(at3->detect(viewOf(frame), &ref).ok());
+      std::printf("[families] %-17s id %d at the left edge (cx %.1f): ravven %s, AprilTag 3 %zu detection(s)\n",
+                  name.c_str(), id, cx, res.detections.empty() ? "-" : std::to_string(res.detections[0].id).c_str(), ref.size());
+      ++tried;
+    }
+    EXPECT_EQ(tried, 2);
+  }
+}
+
 // A detector for classic and reversed families at once looks for quads of both polarities.
 TEST(Families, MixedFamiliesFindBothLayouts) {
   DetectorOptions o;

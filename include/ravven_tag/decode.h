@@ -45,8 +45,12 @@
 // border ("standard", "circle" and "custom" layouts, reversed_border = true): tag16h5, tag25h9,
 // tag36h10, tag36h11, tagCircle21h7, tagCircle49h12, tagCustom48h12, tagStandard41h12,
 // tagStandard52h13. For the reversed layouts the quad is the inner edge of the dark ring (the
-// `quads` stage must find quads whose inside is lighter), and the data bits outside the quad,
-// up to 1.6 tag units from the centre for tagStandard41h12, must lie inside the image.
+// `quads` stage must find quads whose inside is lighter). Their data bits outside the quad reach
+// 1.6 tag units from the centre (tagStandard41h12), so a tag near the frame's edge can have some
+// beyond it: up to 6 such cells are decoded as erasures (any value), a match with d errors on the
+// known bits taken when it is no likelier by chance than a match within max_hamming of a whole
+// word (V(n - e, d) 2^e <= V(n, max_hamming), V the Hamming ball: 41 bits, max_hamming 2: 6
+// erasures at d = 0, 4 at d = 1).
 //
 // Hamming lookup: a multi-index ("pigeonhole") table per family, built once in the Decoder's
 // constructor and immutable afterwards. The code is cut into max_hamming + 1 disjoint chunks of

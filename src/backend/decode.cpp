@@ -466,6 +466,50 @@ std::array<double, 9> mul3(const std::array<double, 9>& a, const std::array<doub
   return r;
 }
 
+// Data cells of the layouts with bits outside the border that may lie outside the image.
+constexpr int kMaxErasures = 6;
+
+// Words within d bits of a word of n bits.
+double ballVolume(int n, int d) {
+  double v = 0, term = 1;  // C(n, k)
+  for (int k = 0; k <= d && k <= n; ++k) {
+    v += term;
+    term = term * (n - k) / (k + 1);
+  }
+  return v;
+}
+
+// The code nearest to `word` whose `unknown` bits (`erasures` of them, read as 0 in `word`) may
+// be anything: the Hamming distance over the known bits, *hamming, minimised over every filling
+// of the unknown ones (at most 2^kMaxErasures lookups). A match of d errors on the n - e known
+// bits is as likely by chance as V(n - e, d) 2^e words of n bits (V: the Hamming ball); it is
+// taken when that is at most V(n, max_hamming), the chance a word without erasures is given:
+// tagStandard41h12 (41 bits, 2): up to kMaxErasures at d = 0, 4 at d = 1, none at 2. -1 when none
+// qualifies, or when two codes tie.
+int nearestWithErasures(const Decoder::FamilyTable& t, uint64_t word, uint64_t unknown, int erasures, int* hamming) {
+  int best = -1, best_d = t.max_hamming + 1;
+  bool tie = false;
+  // Every subset of the unknown bits (the standard sub-mask walk).
+  uint64_t fill = unknown;
+  while (true) {
+    int d = 0;
+    const int idx = t.nearest(word | fill, &d);
+    if (idx >= 0) {
+      if (d < best_d) {
+        best_d = d, best = idx, tie = false;
+      } else if (d == best_d && idx != best) {
+        tie = true;
+      }
+    }
+    if (fill == 0) break;
+    fill = (fill - 1) & unknown;
+  }
+  if (best < 0 || tie) return -1;
+  if (ballVolume(t.nbits - erasures, best_d) * std::ldexp(1.0, erasures) > ballVolume(t.nbits, t.max_hamming)) return -1;
+  *hamming = best_d;
+  return best;
+}
+
 // Decodes one family; true and *det filled when the quad holds one of its tags.
 bool decodeFamily(const Decoder::FamilyTable& t, const DecoderOptions& opt,
                   const ImageView<const uint8_t>& img, const Quad& quad,
@@ -473,6 +517,8 @@ bool decodeFamily(const Decoder::FamilyTable& t, const DecoderOptions& opt,
   const int n = static_cast<int>(t.sample_x.size());
   double values[kMaxSamples];
   bool inside[kMaxSamples];
+  bool erased[kMaxGridCells] = {};
+  int erasures = 0;
   GrayModel outer_model, inner_model;
   for (int s = 0; s < n; ++s) {
     const double tx = t.sample_x[s];
@@ -485,10 +531,15 @@ bool decodeFamily(const Decoder::FamilyTable& t, const DecoderOptions& opt,
       inside[s] = sampleBilinear(img, px, py, &values[s]);
     }
     const bool outer = s < t.ring_count && t.ring_outer[s];
-    // Only the ring outside the quad may leave the image (a tag touching the frame edge).
+    // Only the ring outside the quad and, in the layouts with data outside the border, up to
+    // kMaxErasures data cells may leave the image (a tag touching the frame edge); those cells
+    // are erasures of the code word (below).
     if (!inside[s]) {
       if (outer) continue;
-      return false;
+      if (s < t.ring_count || erasures == kMaxErasures) return false;
+      erased[t.sample_cell[s]] = true;
+      ++erasures;
+      continue;
     }
     if (s < t.ring_count) (outer ? outer_model : inner_model).add(tx, ty, values[s]);
   }
@@ -533,6 +584,7 @@ bool decodeFamily(const Decoder::FamilyTable& t, const DecoderOptions& opt,
   double white_score = 0, black_score = 0;
   double white_count = 1, black_count = 1;
   for (int i = 0; i < t.nbits; ++i) {
+    if (erased[t.sample_cell[t.ring_count + i]]) continue;
     const double v = sharp[t.sample_cell[t.ring_count + i]];
     if (v > 0) {
       white_score += v;
@@ -548,11 +600,14 @@ bool decodeFamily(const Decoder::FamilyTable& t, const DecoderOptions& opt,
   int best_idx = -1, best_rot = -1, best_d = t.max_hamming + 1;
   bool tie = false;
   for (int r = 0; r < 4; ++r) {
-    uint64_t word = 0;
+    uint64_t word = 0, unknown = 0;
     const std::vector<int>& cells = t.rotated_cell[r];
-    for (int i = 0; i < t.nbits; ++i) word = (word << 1) | (sharp[cells[i]] > 0.0 ? 1u : 0u);
+    for (int i = 0; i < t.nbits; ++i) {
+      word = (word << 1) | (sharp[cells[i]] > 0.0 ? 1u : 0u);
+      unknown = (unknown << 1) | (erased[cells[i]] ? 1u : 0u);
+    }
     int d = 0;
-    const int idx = t.nearest(word, &d);
+    const int idx = erasures == 0 ? t.nearest(word, &d) : nearestWithErasures(t, word & ~unknown, unknown, erasures, &d);
     if (idx < 0) continue;
     if (d < best_d) {
       best_d = d;
