@@ -679,25 +679,27 @@ bool bendByGray(const ImageView<const uint8_t>& g, const Point2d& a, const Point
   constexpr double kStep = 0.5;
   constexpr int kBehind = 4;  // samples behind the chord (2 px)
   const int ahead = static_cast<int>(std::min(len / 6, 24.0) / kStep);
-  const int np = kBehind + ahead + 1;
-  std::array<double, 2 * kBehind + 2 * 48 + 3> v{};
-  if (np > static_cast<int>(v.size())) return false;
+  const int np = kBehind + ahead + 1;  // at most kBehind + 48 + 1
+  std::array<double, kBehind + 48 + 1> v{};
   std::array<double, 5> off{};
   std::array<Point2d, 5> at{};
   for (int k = 0; k < 5; ++k) {
     const double t = (k + 1) / 6.0;
     at[k] = {a.x + t * d.x, a.y + t * d.y};
-    for (int i = 0; i < np; ++i) {
-      const double s = (i - kBehind) * kStep;
-      if (!sampleGray(g, at[k].x + s * n.x, at[k].y + s * n.y, &v[static_cast<std::size_t>(i)])) return false;
-    }
+    // The profile's ends inside the image: every point between is (as in refineEdge).
+    const double s0 = -kBehind * kStep, s1 = ahead * kStep;
+    if (!insideForSampling(g, at[k].x + s0 * n.x, at[k].y + s0 * n.y) ||
+        !insideForSampling(g, at[k].x + s1 * n.x, at[k].y + s1 * n.y))
+      return false;
+    sampleLineInside(g, at[k], n, kBehind, kStep, 0, np - 1, v.data());
     double strongest = 0;
     for (int i = 1; i + 1 < np; ++i) strongest = std::max(strongest, v[i + 1] - v[i - 1]);
     if (strongest < 8.0) return false;  // no edge there
     int outer = -1;
     for (int i = np - 2; i >= 1 && outer < 0; --i) {
       const double r = v[i + 1] - v[i - 1];
-      if (r >= 0.5 * strongest && r >= v[i + 2 < np ? i + 2 : i + 1] - v[i]) outer = i;
+      const double next = i + 2 < np ? v[i + 2] - v[i] : 0;  // the rise one step further out
+      if (r >= 0.5 * strongest && r >= next) outer = i;
     }
     off[k] = (outer - kBehind) * kStep;
   }
