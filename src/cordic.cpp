@@ -129,15 +129,10 @@ struct Narrow16Constants {
   }
 };
 
-HWY_INLINE int cordic16Narrow(const int32_t* HWY_RESTRICT ix, const int32_t* HWY_RESTRICT iy,
-                              int16_t* HWY_RESTRICT mag_out, int16_t* HWY_RESTRICT theta_out,
-                              const Narrow16Constants& c) {
-  const __m256i x16 = _mm256_permute4x64_epi64(
-      _mm256_packs_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(ix)),
-                         _mm256_loadu_si256(reinterpret_cast<const __m256i*>(ix + 8))), 0xD8);
-  const __m256i y16 = _mm256_permute4x64_epi64(
-      _mm256_packs_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(iy)),
-                         _mm256_loadu_si256(reinterpret_cast<const __m256i*>(iy + 8))), 0xD8);
+// 16 pixels from their int16 inputs (saturated: a lane at 2^14 or beyond, saturated or not, sends
+// the group back), in order.
+HWY_INLINE int cordic16NarrowFrom16(__m256i x16, __m256i y16, int16_t* HWY_RESTRICT mag_out,
+                                    int16_t* HWY_RESTRICT theta_out, const Narrow16Constants& c) {
   const __m256i zero = _mm256_setzero_si256();
   const __m256i m16 = _mm256_max_epu16(_mm256_abs_epi16(x16), _mm256_abs_epi16(y16));  // |-32768| reads 32768 as unsigned
   if (_mm256_movemask_epi8(_mm256_cmpgt_epi16(_mm256_min_epu16(m16, c.two14),
@@ -216,6 +211,18 @@ HWY_INLINE int cordic16Narrow(const int32_t* HWY_RESTRICT ix, const int32_t* HWY
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(theta_out), _mm256_andnot_si256(is_zero, angle));
   return 16;
 }
+
+HWY_INLINE int cordic16Narrow(const int32_t* HWY_RESTRICT ix, const int32_t* HWY_RESTRICT iy,
+                              int16_t* HWY_RESTRICT mag_out, int16_t* HWY_RESTRICT theta_out,
+                              const Narrow16Constants& c) {
+  const __m256i x16 = _mm256_permute4x64_epi64(
+      _mm256_packs_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(ix)),
+                         _mm256_loadu_si256(reinterpret_cast<const __m256i*>(ix + 8))), 0xD8);
+  const __m256i y16 = _mm256_permute4x64_epi64(
+      _mm256_packs_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(iy)),
+                         _mm256_loadu_si256(reinterpret_cast<const __m256i*>(iy + 8))), 0xD8);
+  return cordic16NarrowFrom16(x16, y16, mag_out, theta_out, c);
+}
 #endif
 
 // int32 lanes in, int16 out (both fit: |magnitude| < 2^15 in the row domain, |angle| <= pi).
@@ -265,6 +272,48 @@ void cordicRowImpl(const int32_t* HWY_RESTRICT ix_q13, const int32_t* HWY_RESTRI
       theta_q13[i + k] = bt[k];
     }
   }
+}
+
+// cordicRow of the central differences of three smoothed rows, dx = mid[i + 1] - mid[i - 1] and
+// dy = dn[i] - up[i], with no 32-bit row between them (gradient.cpp's difference row and the
+// loads and packs of cordicRow's int16 form, about 1.8 M instructions a 752x480 frame on SSE2):
+// the differences are taken saturated on int16 lanes, exact wherever they are under 2^15, and a
+// group goes the int16 way only when every lane is under 2^14 (a saturated lane is not). Stops
+// at the first group that is not; the last partial group is the one that ends at n. Returns how
+// many leading pixels it did (0 on the targets without the int16 form), the caller does the rest
+// as before.
+int cordicDifferenceRowImpl(const int16_t* HWY_RESTRICT up, const int16_t* HWY_RESTRICT mid,
+                            const int16_t* HWY_RESTRICT dn, int n, int16_t* HWY_RESTRICT magnitude_q13,
+                            int16_t* HWY_RESTRICT theta_q13) {
+  int i = 0;
+#if RAVVEN_SSE2_KERNELS
+  i = sse2::cordicDifferenceRow(up, mid, dn, n, magnitude_q13, theta_q13, cordic_detail::lutSum());
+#elif HWY_TARGET == HWY_AVX2
+  const Narrow16Constants narrow(cordic_detail::lutSum());
+  for (; i + 16 <= n; i += 16) {
+    const __m256i x16 = _mm256_subs_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(mid + i + 1)),
+                                          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(mid + i - 1)));
+    const __m256i y16 = _mm256_subs_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(dn + i)),
+                                          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(up + i)));
+    if (cordic16NarrowFrom16(x16, y16, magnitude_q13 + i, theta_q13 + i, narrow) == 0) return i;
+  }
+  if (i < n && n >= 16) {  // the last partial group as the one ending at n (shared pixels written again)
+    const int j = n - 16;
+    const __m256i x16 = _mm256_subs_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(mid + j + 1)),
+                                          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(mid + j - 1)));
+    const __m256i y16 = _mm256_subs_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(dn + j)),
+                                          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(up + j)));
+    if (cordic16NarrowFrom16(x16, y16, magnitude_q13 + j, theta_q13 + j, narrow) != 0) i = n;
+  }
+#else
+  (void)up;
+  (void)mid;
+  (void)dn;
+  (void)n;
+  (void)magnitude_q13;
+  (void)theta_q13;
+#endif
+  return i;
 }
 
 }  // namespace HWY_NAMESPACE
@@ -348,6 +397,12 @@ CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13) {
 }
 
 RAVVEN_SIMD_EXPORT(cordicRowImpl);
+RAVVEN_SIMD_EXPORT(cordicDifferenceRowImpl);
+
+int cordicDifferenceRow(const int16_t* up, const int16_t* mid, const int16_t* dn, int n, int16_t* magnitude_q13,
+                        int16_t* theta_q13) {
+  return RAVVEN_SIMD_DISPATCH(cordicDifferenceRowImpl)(up, mid, dn, n, magnitude_q13, theta_q13);
+}
 
 void cordicRow(const int32_t* ix_q13, const int32_t* iy_q13, int n, int16_t* magnitude_q13, int16_t* theta_q13) {
   RAVVEN_SIMD_DISPATCH(cordicRowImpl)(ix_q13, iy_q13, n, magnitude_q13, theta_q13);

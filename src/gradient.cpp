@@ -146,21 +146,27 @@ Status computeGradient(ImageView<const int16_t> s, ImageView<int16_t> ix_q13, Im
     mag[0] = mag[w - 1] = th[0] = th[w - 1] = 0;
     if (gx) gx[0] = gx[w - 1] = 0;
     if (gy) gy[0] = gy[w - 1] = 0;
-    // Differences into 32-bit row buffers, then the CORDIC over the row in one vectorized call.
+    // Without the ix / iy planes, the CORDIC straight from the smoothed rows where the target
+    // has that form (cordicDifferenceRow: the leading pixels it did, x0 - 1 of them); the rest
+    // of the row (all of it elsewhere) as differences into 32-bit row buffers, then the CORDIC
+    // over them in one vectorized call.
+    const int x0 = (gx || gy) ? 1 : 1 + cordicDifferenceRow(up + 1, mid + 1, dn + 1, w - 2, mag + 1, th + 1);
+    if (x0 >= w - 1) continue;
+    const int n = w - 1 - x0;
     int32_t max_abs = 0;
     if (gx && gy) {
       max_abs = differenceRowStore(up + 1, mid + 1, dn + 1, w - 2, dx_row.data() + 1, dy_row.data() + 1, gx + 1,
                                    gy + 1);
     } else {
-      max_abs = differenceRow(up + 1, mid + 1, dn + 1, w - 2, dx_row.data() + 1, dy_row.data() + 1);
+      max_abs = differenceRow(up + x0, mid + x0, dn + x0, n, dx_row.data() + x0, dy_row.data() + x0);
       if (gx) narrowRow(dx_row.data() + 1, w - 2, gx + 1);
       if (gy) narrowRow(dy_row.data() + 1, w - 2, gy + 1);
     }
     if (max_abs <= kCordicRowMaxAbs) {
-      cordicRow(dx_row.data() + 1, dy_row.data() + 1, w - 2, mag + 1, th + 1);
+      cordicRow(dx_row.data() + x0, dy_row.data() + x0, n, mag + x0, th + x0);
     } else {
       // Only reachable with smoothed values outside [0, 1]: the scalar model handles any input.
-      for (int x = 1; x < w - 1; ++x) {
+      for (int x = x0; x < w - 1; ++x) {
         const CordicResult r = cordicAtan2(dy_row[x], dx_row[x]);
         mag[x] = static_cast<int16_t>(std::min(r.magnitude_q13, 32767));
         th[x] = static_cast<int16_t>(r.theta_q13);

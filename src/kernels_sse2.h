@@ -310,6 +310,95 @@ inline int cordicRow(const int32_t* ix, const int32_t* iy, int n, int16_t* mag, 
   return i;
 }
 
+// cordicDifferenceRowImpl (cordic.cpp) on 8 lanes: the central differences of three int16 rows
+// (dx = mid[i + 1] - mid[i - 1], dy = dn[i] - up[i]) taken saturated, the exact value wherever it is
+// under 2^15 in magnitude, so a group whose lanes are all under 2^14 (max(|dx|, |dy|) from the
+// saturated values as in cordicRow: a saturated lane is 32767) is the group cordicRow would give
+// to cordic8Narrow with the same x16, y16. Stops at the first other group; returns how many
+// leading pixels it did (the whole row when every group, the last one ending at n, is such).
+inline int cordicDifferenceRow(const int16_t* up, const int16_t* mid, const int16_t* dn, int n, int16_t* mag,
+                               int16_t* theta, int32_t lut_sum) {
+  const __m128i zero = _mm_setzero_si128();
+  const __m128i limit = _mm_set1_epi16((1 << 14) - 1);
+  int i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m128i x16 = _mm_subs_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + i + 1)),
+                                       _mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + i - 1)));
+    const __m128i y16 = _mm_subs_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(dn + i)),
+                                       _mm_loadu_si128(reinterpret_cast<const __m128i*>(up + i)));
+    const __m128i m16 = _mm_max_epi16(_mm_max_epi16(x16, _mm_subs_epi16(zero, x16)),
+                                      _mm_max_epi16(y16, _mm_subs_epi16(zero, y16)));
+    if (_mm_movemask_epi8(_mm_cmpgt_epi16(m16, limit)) != 0) return i;
+    cordic8Narrow(x16, y16, m16, mag + i, theta + i, lut_sum);
+  }
+  // The row's last partial group as the group that ends at n: the pixels it shares with the one
+  // before are written again with the same values.
+  if (i < n && n >= 8) {
+    const int j = n - 8;
+    const __m128i x16 = _mm_subs_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + j + 1)),
+                                       _mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + j - 1)));
+    const __m128i y16 = _mm_subs_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(dn + j)),
+                                       _mm_loadu_si128(reinterpret_cast<const __m128i*>(up + j)));
+    const __m128i m16 = _mm_max_epi16(_mm_max_epi16(x16, _mm_subs_epi16(zero, x16)),
+                                      _mm_max_epi16(y16, _mm_subs_epi16(zero, y16)));
+    if (_mm_movemask_epi8(_mm_cmpgt_epi16(m16, limit)) != 0) return i;
+    cordic8Narrow(x16, y16, m16, mag + j, theta + j, lut_sum);
+    i = n;
+  }
+  return i;
+}
+
+// kirschRowImpl (kirsch.cpp) on 8 lanes with the four planes' row sums of kirschRowSumsImpl taken
+// on the way (kirschRowSummedImpl), so the planes are not read again for the frame statistics.
+// The responses as kirschCell / kirschMagnitude: A sums and T of the unpacked bytes, |8A - 3T|
+// <= 3825 (exact on int16 lanes), each summed and squared by pmaddwd into uint32 lanes folded into
+// the 64-bit sums every 64 groups (a lane then holds at most 64 * 2 * 3825^2 < 2^32). Pixels 1..n
+// of the row in whole groups of 8; returns the first pixel it did not do.
+inline int kirschRowSummed(const uint8_t* a, const uint8_t* b, const uint8_t* c, int n, uint16_t* const* o,
+                           uint64_t* sum, uint64_t* sumsq) {
+  const __m128i zero = _mm_setzero_si128();
+  const __m128i ones = _mm_set1_epi16(1);
+  auto bytes = [zero](const uint8_t* p) {
+    return _mm_unpacklo_epi8(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p)), zero);
+  };
+  auto fold = [](__m128i v) {
+    alignas(16) uint32_t l[4];
+    _mm_store_si128(reinterpret_cast<__m128i*>(l), v);
+    return static_cast<uint64_t>(l[0]) + l[1] + l[2] + l[3];
+  };
+  int x = 1;
+  while (x + 8 <= n + 1) {
+    const int end = n + 1 - x > 8 * 64 ? x + 8 * 64 : n + 1;
+    __m128i s1[4] = {zero, zero, zero, zero}, s2[4] = {zero, zero, zero, zero};
+    for (; x + 8 <= end; x += 8) {
+      const __m128i al = bytes(a + x - 1), am = bytes(a + x), ar = bytes(a + x + 1);
+      const __m128i bl = bytes(b + x - 1), br = bytes(b + x + 1);
+      const __m128i cl = bytes(c + x - 1), cm = bytes(c + x), cr = bytes(c + x + 1);
+      const __m128i p = _mm_add_epi16(al, am);
+      const __m128i q = _mm_add_epi16(bl, cl);
+      __m128i A[4];
+      A[0] = _mm_add_epi16(p, ar);   // N
+      A[1] = _mm_add_epi16(p, bl);   // NW
+      A[2] = _mm_add_epi16(al, q);   // W
+      A[3] = _mm_add_epi16(q, cm);   // SW
+      const __m128i t = _mm_add_epi16(_mm_add_epi16(A[0], A[3]), _mm_add_epi16(br, cr));  // the eight neighbours
+      const __m128i t3 = _mm_add_epi16(_mm_add_epi16(t, t), t);
+      for (int d = 0; d < 4; ++d) {
+        const __m128i v = _mm_sub_epi16(_mm_slli_epi16(A[d], 3), t3);
+        const __m128i m = _mm_max_epi16(v, _mm_sub_epi16(zero, v));
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(o[d] + x), m);
+        s1[d] = _mm_add_epi32(s1[d], _mm_madd_epi16(m, ones));
+        s2[d] = _mm_add_epi32(s2[d], _mm_madd_epi16(m, m));
+      }
+    }
+    for (int d = 0; d < 4; ++d) {
+      sum[d] += fold(s1[d]);
+      sumsq[d] += fold(s2[d]);
+    }
+  }
+  return x;
+}
+
 // kirschRowSumsImpl's block sums (kirsch.cpp) on 8 lanes: the sum and the sum of squares of a row
 // of responses, each pmaddwd (v against 1, v against v) into int32 lanes, folded into the 64-bit
 // sums every 64 groups (a lane then holds at most 64 * 2 * 4095^2 < 2^32 as unsigned). Exact for

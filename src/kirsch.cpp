@@ -119,6 +119,32 @@ void kirschRowSumsImpl(const uint16_t* __restrict r, int n, uint64_t* sum, uint6
   *sumsq += s2;
 }
 
+// kirschRowImpl with kirschRowSumsImpl of its four rows in the same pass (the planes are not read
+// again; about 2 M instructions a 752x480 frame less on SSE2): where the SSE2 kernels run
+// (kernels_sse2.h, kirschRowSummed), the groups of 8 there and the rest here; false (nothing done)
+// on the other targets, where the caller runs the two. Same responses, same exact sums.
+bool kirschRowSummedImpl(const uint8_t* __restrict a, const uint8_t* __restrict b, const uint8_t* __restrict c,
+                         int n, uint16_t* __restrict on, uint16_t* __restrict onw, uint16_t* __restrict ow,
+                         uint16_t* __restrict osw, uint64_t* sum, uint64_t* sumsq) {
+#if RAVVEN_SSE2_KERNELS
+  uint16_t* const o[4] = {on, onw, ow, osw};
+  for (int x = sse2::kirschRowSummed(a, b, c, n, o, sum, sumsq); x <= n; ++x) {
+    const KirschCell k = kirschCell(a, b, c, x);
+    const int cell[4] = {k.n, k.nw, k.w, k.sw};
+    for (int d = 0; d < 4; ++d) {
+      const uint16_t v = kirschMagnitude(cell[d], k.t3);
+      o[d][x] = v;
+      sum[d] += v;
+      sumsq[d] += static_cast<uint64_t>(v) * v;
+    }
+  }
+  return true;
+#else
+  (void)a, (void)b, (void)c, (void)n, (void)on, (void)onw, (void)ow, (void)osw, (void)sum, (void)sumsq;
+  return false;
+#endif
+}
+
 }  // namespace HWY_NAMESPACE
 }  // namespace ravven_tag
 HWY_AFTER_NAMESPACE();
@@ -148,6 +174,7 @@ const std::array<std::array<int, 9>, kNumDirections> kKirschMasks = {{
 RAVVEN_SIMD_EXPORT(kirschRowImpl);
 RAVVEN_SIMD_EXPORT(kirschRowSymmetricImpl);
 RAVVEN_SIMD_EXPORT(kirschRowSumsImpl);
+RAVVEN_SIMD_EXPORT(kirschRowSummedImpl);
 
 void kirschRowSums(const uint16_t* r, int n, uint64_t* sum, uint64_t* sumsq) {
   RAVVEN_SIMD_DISPATCH(kirschRowSumsImpl)(r, n, sum, sumsq);
@@ -188,8 +215,15 @@ void kirschBands(ImageView<const uint8_t> g, int threads, const KirschOptions& o
     KirschSums band;
     for (int y = y_begin; y < y_end; ++y) {
       const std::array<uint16_t*, kNumDirections> rows = rows_of(y, &buffer);
+      const bool interior = y != 0 && y != h - 1 && w >= 3;
+      if (sums != nullptr && interior && !options.symmetric) {
+        for (int d = 0; d < kNumDirections; ++d) rows[d][0] = rows[d][w - 1] = 0;
+        if (RAVVEN_SIMD_DISPATCH(kirschRowSummedImpl)(g.row(y - 1), g.row(y), g.row(y + 1), w - 2, rows[0], rows[1],
+                                                      rows[2], rows[3], band.sum.data(), band.sumsq.data()))
+          continue;
+      }
       kirschRows(g, y, options, rows.data());
-      if (sums == nullptr || y == 0 || y == h - 1 || w < 3) continue;  // border rows add nothing
+      if (sums == nullptr || !interior) continue;  // border rows add nothing
       for (int d = 0; d < kNumDirections; ++d) kirschRowSums(rows[d] + 1, w - 2, &band.sum[d], &band.sumsq[d]);
     }
     if (sums != nullptr) {

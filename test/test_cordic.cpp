@@ -3,13 +3,16 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <cmath>
 #include <cstdio>
 #include <thread>
+#include <string>
 #include <vector>
 
 #include "ravven_tag/cordic.h"
 #include "ravven_tag/fixed_point.h"
+#include "ravven_tag/simd.h"
 #include "support/simd_targets.h"
 
 using namespace ravven_tag;
@@ -226,6 +229,69 @@ TEST(Cordic, RowKernelBitIdenticalOverRowDomain) {
     check("mixed");
   }
   EXPECT_EQ(mismatches, 0);
+}
+
+// The CORDIC of three rows' central differences (cordicDifferenceRow) against the scalar model of
+// those differences: rows of the pipeline's domain (smoothed values in [0, 1]), of small values,
+// of the whole int16 range (differences that saturate in 16 bits, where it must stop), and rows
+// of the pipeline's domain with one far lane now and then. It does whole groups from the start and
+// stops only at a group with a difference of 2^14 or more.
+TEST(Cordic, DifferenceRowBitIdenticalToTheModel) {
+  const int w = 1003;
+  std::vector<int16_t> up(w), mid(w), dn(w), mag(w), th(w);
+  uint32_t state = 777;
+  auto next = [&state]() {
+    state = state * 1664525u + 1013904223u;
+    return state >> 8;
+  };
+  long checked = 0, mismatches = 0;
+  bool some_full_row = false;
+  for (int round = 0; round < 400; ++round) {
+    const int kind = round % 4;
+    for (int x = 0; x < w; ++x) {
+      for (int16_t* r : {&up[x], &mid[x], &dn[x]}) {
+        if (kind == 0 || kind == 3) *r = static_cast<int16_t>(next() % (kQ13One + 1));
+        else if (kind == 1) *r = static_cast<int16_t>(4000 + next() % 9);
+        else *r = static_cast<int16_t>(static_cast<int32_t>(next() % 65536) - 32768);
+      }
+    }
+    const int far = 1 + static_cast<int>(next() % (w - 2));
+    if (kind == 3) mid[far] = static_cast<int16_t>(round % 8 == 3 ? -32768 : 32767);
+    std::fill(mag.begin(), mag.end(), int16_t{-1});
+    const int n = w - 2;
+    const int done = cordicDifferenceRow(up.data() + 1, mid.data() + 1, dn.data() + 1, n, mag.data() + 1, th.data() + 1);
+    ASSERT_GE(done, 0);
+    ASSERT_LE(done, n);
+    ASSERT_TRUE(done % 8 == 0 || done == n) << done;
+    int32_t first_far = n;  // the first pixel whose difference is 2^14 or more
+    for (int i = 0; i < n; ++i) {
+      const int x = i + 1;
+      const int32_t dx = mid[x + 1] - mid[x - 1], dy = dn[x] - up[x];
+      if (std::max(std::abs(dx), std::abs(dy)) >= (1 << 14)) {
+        first_far = std::min(first_far, i);
+        continue;
+      }
+      if (i >= done) continue;
+      ++checked;
+      const CordicResult r = cordicAtan2(dy, dx);
+      if (r.magnitude_q13 != mag[x] || r.theta_q13 != th[x]) {
+        if (++mismatches < 5) ADD_FAILURE() << "round " << round << " x " << x << " (" << dx << ", " << dy << "): row "
+                                            << mag[x] << "/" << th[x] << " scalar " << r.magnitude_q13 << "/" << r.theta_q13;
+      }
+    }
+    EXPECT_LE(done, first_far) << "round " << round;  // never a group with a far lane
+    if (done > 0) {  // it stops at the first such group
+      EXPECT_GT(done + 16, std::min(first_far, n)) << "round " << round;
+    }
+    for (int x = 1 + done; x < w - 1; ++x) ASSERT_EQ(mag[x], -1) << "wrote beyond what it did, round " << round;
+    if (done > 0 && first_far == n) some_full_row = true;
+  }
+  EXPECT_EQ(mismatches, 0);
+  const std::string target = currentSimdTarget().name;
+  if (target == "SSE2" || target == "SSSE3" || target == "SSE4" || target == "AVX2") {
+    EXPECT_TRUE(some_full_row) << "the int16 form did not run on " << target;
+    EXPECT_GT(checked, 0);
+  }
 }
 
 // The value ranges the SSE2 row kernel (kernels_sse2.h, cordic8 and cordic8Narrow) relies on to

@@ -28,7 +28,9 @@ void runAndCompare(const cv::Mat& gray, bool symmetric) {
   }
   KirschOptions o;
   o.symmetric = symmetric;
-  ASSERT_TRUE(computeKirsch(ImageView<const uint8_t>(gray.data, w, h, gray.step), views, 1, o).ok());
+  KirschSums sums, sums_alone;
+  ASSERT_TRUE(computeKirsch(ImageView<const uint8_t>(gray.data, w, h, gray.step), views, 1, o, &sums).ok());
+  ASSERT_TRUE(kirschSums(ImageView<const uint8_t>(gray.data, w, h, gray.step), 2, o, &sums_alone).ok());
   for (int d = 0; d < kNumDirections; ++d) {
     cv::Mat kernel(3, 3, CV_32S);
     for (int i = 0; i < 9; ++i) kernel.at<int>(i / 3, i % 3) = kKirschMasks[d][i];
@@ -47,6 +49,18 @@ void runAndCompare(const cv::Mat& gray, bool symmetric) {
                                               << "," << y << ") of " << w << "x" << h;
         ASSERT_LE(out[d].at(x, y), kKirschMax);
       }
+    // The statistics' sums (taken in the same pass on SSE2) are those of the interior responses.
+    uint64_t s1 = 0, s2 = 0;
+    for (int y = 1; y < h - 1; ++y)
+      for (int x = 1; x < w - 1; ++x) {
+        const uint64_t v = out[d].at(x, y);
+        s1 += v;
+        s2 += v * v;
+      }
+    EXPECT_EQ(sums.sum[d], s1) << directionName(static_cast<Direction>(d)) << " of " << w << "x" << h;
+    EXPECT_EQ(sums.sumsq[d], s2) << directionName(static_cast<Direction>(d)) << " of " << w << "x" << h;
+    EXPECT_EQ(sums_alone.sum[d], s1) << directionName(static_cast<Direction>(d)) << " of " << w << "x" << h;
+    EXPECT_EQ(sums_alone.sumsq[d], s2) << directionName(static_cast<Direction>(d)) << " of " << w << "x" << h;
   }
 }
 
@@ -78,6 +92,13 @@ TEST(Kirsch, EqualsFilter2DOnRandomImages) {
   cv::randu(big, 0, 256);
   runAndCompare(big, false);
   runAndCompare(big, true);
+  // Wider than one 512-pixel block of the row sums, full-scale steps among the noise.
+  cv::Mat wide(40, 1301, CV_8U);
+  cv::randu(wide, 0, 256);
+  for (int y = 0; y < wide.rows; ++y)
+    for (int x = 0; x < wide.cols; x += 7) wide.at<uint8_t>(y, x) = (x / 7 + y) % 2 ? 255 : 0;
+  runAndCompare(wide, false);
+  runAndCompare(wide, true);
 }
 
 // Symmetric planes of an image rotated by 180 degrees are the planes rotated (the same plane:
