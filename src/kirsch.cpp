@@ -15,6 +15,8 @@
 #include "ravven_tag/kirsch.h"
 #include "ravven_tag/parallel.h"
 #if HWY_ARCH_X86_64
+#include <immintrin.h>
+
 #include "src/kernels_sse2.h"
 #endif
 
@@ -120,15 +122,71 @@ void kirschRowSumsImpl(const uint16_t* __restrict r, int n, uint64_t* sum, uint6
 }
 
 // kirschRowImpl with kirschRowSumsImpl of its four rows in the same pass (the planes are not read
-// again; about 2 M instructions a 752x480 frame less on SSE2): where the SSE2 kernels run
-// (kernels_sse2.h, kirschRowSummed), the groups of 8 there and the rest here; false (nothing done)
-// on the other targets, where the caller runs the two. Same responses, same exact sums.
+// again): where the SSE2 kernels run (kernels_sse2.h, kirschRowSummed) and on AVX2
+// (kirschRowSummed16), the whole groups there and the rest here; false (nothing done) on the
+// other targets, where the caller runs the two. Same responses, same exact sums. callgrind,
+// the bench's synthetic frames: Kirsch and its sums 5.66 -> 4.41 M instructions a frame on SSE2.
+#if HWY_TARGET == HWY_AVX2
+// kernels_sse2.h's kirschRowSummed on 16 lanes of AVX2 (the same arithmetic and bounds): pixels
+// 1..n in whole groups of 16, returns the first pixel it did not do.
+HWY_INLINE int kirschRowSummed16(const uint8_t* a, const uint8_t* b, const uint8_t* c, int n, uint16_t* const* o,
+                                 uint64_t* sum, uint64_t* sumsq) {
+  const __m256i zero = _mm256_setzero_si256();
+  const __m256i ones = _mm256_set1_epi16(1);
+  auto bytes = [](const uint8_t* p) {
+    return _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+  };
+  auto fold = [](__m256i v) {
+    alignas(32) uint32_t l[8];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(l), v);
+    uint64_t t = 0;
+    for (int i = 0; i < 8; ++i) t += l[i];
+    return t;
+  };
+  int x = 1;
+  while (x + 16 <= n + 1) {
+    const int end = n + 1 - x > 16 * 64 ? x + 16 * 64 : n + 1;
+    __m256i s1[4] = {zero, zero, zero, zero}, s2[4] = {zero, zero, zero, zero};
+    for (; x + 16 <= end; x += 16) {
+      const __m256i al = bytes(a + x - 1), am = bytes(a + x), ar = bytes(a + x + 1);
+      const __m256i bl = bytes(b + x - 1), br = bytes(b + x + 1);
+      const __m256i cl = bytes(c + x - 1), cm = bytes(c + x), cr = bytes(c + x + 1);
+      const __m256i p = _mm256_add_epi16(al, am);
+      const __m256i q = _mm256_add_epi16(bl, cl);
+      __m256i A[4];
+      A[0] = _mm256_add_epi16(p, ar);  // N
+      A[1] = _mm256_add_epi16(p, bl);  // NW
+      A[2] = _mm256_add_epi16(al, q);  // W
+      A[3] = _mm256_add_epi16(q, cm);  // SW
+      const __m256i t = _mm256_add_epi16(_mm256_add_epi16(A[0], A[3]), _mm256_add_epi16(br, cr));
+      const __m256i t3 = _mm256_add_epi16(_mm256_add_epi16(t, t), t);
+      for (int d = 0; d < 4; ++d) {
+        const __m256i m = _mm256_abs_epi16(_mm256_sub_epi16(_mm256_slli_epi16(A[d], 3), t3));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(o[d] + x), m);
+        s1[d] = _mm256_add_epi32(s1[d], _mm256_madd_epi16(m, ones));
+        s2[d] = _mm256_add_epi32(s2[d], _mm256_madd_epi16(m, m));
+      }
+    }
+    for (int d = 0; d < 4; ++d) {
+      sum[d] += fold(s1[d]);
+      sumsq[d] += fold(s2[d]);
+    }
+  }
+  return x;
+}
+#endif
+
 bool kirschRowSummedImpl(const uint8_t* __restrict a, const uint8_t* __restrict b, const uint8_t* __restrict c,
                          int n, uint16_t* __restrict on, uint16_t* __restrict onw, uint16_t* __restrict ow,
                          uint16_t* __restrict osw, uint64_t* sum, uint64_t* sumsq) {
-#if RAVVEN_SSE2_KERNELS
+#if RAVVEN_SSE2_KERNELS || HWY_TARGET == HWY_AVX2
   uint16_t* const o[4] = {on, onw, ow, osw};
-  for (int x = sse2::kirschRowSummed(a, b, c, n, o, sum, sumsq); x <= n; ++x) {
+#if HWY_TARGET == HWY_AVX2
+  const int x0 = kirschRowSummed16(a, b, c, n, o, sum, sumsq);
+#else
+  const int x0 = sse2::kirschRowSummed(a, b, c, n, o, sum, sumsq);
+#endif
+  for (int x = x0; x <= n; ++x) {
     const KirschCell k = kirschCell(a, b, c, x);
     const int cell[4] = {k.n, k.nw, k.w, k.sw};
     for (int d = 0; d < 4; ++d) {
