@@ -114,10 +114,11 @@ module register_page #(
       aw_h <= 1'b0; w_h <= 1'b0;
       control <= 32'd0; commit <= 32'd0; err_clear <= 32'd0;
       r_gray <= 0; r_klo <= 768; r_khi <= 1792; r_tmag <= 655; r_smode <= 0; r_flags <= 1;
-      r_gate <= 4289; r_minpix <= 1; r_sfloor <= 128; r_cfloor <= 64; r_kmode <= 0; r_cap <= 0;
+      // the fields and the options in force reset to deviceResetOptions() (register_map.cpp)
+      r_gate <= 4289; r_minpix <= 5; r_sfloor <= 128; r_cfloor <= 64; r_kmode <= 0; r_cap <= 61;
       opt_bt601 <= 1'b0; opt_k_lo <= 16'd768; opt_k_hi <= 16'd1792; opt_t_mag <= 15'd655;
       opt_split <= 1'b1; opt_gate <= 14'd4289; opt_min_pixels <= 31'd5; opt_shadow_floor <= 9'd128;
-      opt_contrast_floor <= 9'd64; opt_symmetric <= 1'b0; opt_cap <= 8'd0;
+      opt_contrast_floor <= 9'd64; opt_symmetric <= 1'b0; opt_cap <= 8'd61;
       opt_width_m1 <= WIDTH[11:0] - 12'd1; opt_height_m1 <= HEIGHT[11:0] - 12'd1;
       frame_counter <= 32'd0; last_index <= 32'hFFFF_FFFF; error_flags <= 32'd0; applied <= 32'd0;
       seg_count_r <= 64'd0; seg_ovf_r <= 88'd0;

@@ -361,6 +361,14 @@ int main(int argc, char** argv) {
             tb.read(kRegBufferBytes) >= tb.read(kRegListOffsetBytes) + 4 * tb.read(kRegListDirectionBytes),
         "list layout registers");
   CHECK(tb.read(0x0FC) == 0 && tb.read(0x400) == 0, "unlisted offsets read 0");
+  {
+    // the fields after reset: deviceResetOptions() as the register map writes it
+    FrontEndRegisters want;
+    if (!frontEndRegistersFromOptions(deviceResetOptions(), &want).ok()) ++g_fail;
+    for (const FrontEndRegisterField& f : kFrontEndRegisterFields)
+      CHECK(tb.read(f.offset) == want.*(f.field), "reset value of %03x: %u, deviceResetOptions %u", f.offset,
+            tb.read(f.offset), want.*(f.field));
+  }
 
   FrontEndOptions opts = deviceResetOptions();
   opts.keep_kirsch = true;
