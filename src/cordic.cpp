@@ -274,6 +274,28 @@ void cordicRowImpl(const int32_t* HWY_RESTRICT ix_q13, const int32_t* HWY_RESTRI
   }
 }
 
+#if HWY_TARGET == HWY_AVX2
+// 16 pixels with |x|, |y| <= kCordicSmallMax from the model's table (cordicSmallTable): the
+// indices (y + M) (2M + 1) + x + M fit uint16 (at most 65024), two gathers of 8, the low and high
+// halves of each entry packed into the two rows.
+HWY_INLINE void cordicLookup16(__m256i x16, __m256i y16, const uint32_t* table, int16_t* HWY_RESTRICT mag_out,
+                               int16_t* HWY_RESTRICT theta_out) {
+  constexpr int kSide = 2 * kCordicSmallMax + 1;
+  const __m256i idx = _mm256_add_epi16(_mm256_add_epi16(_mm256_mullo_epi16(y16, _mm256_set1_epi16(kSide)), x16),
+                                       _mm256_set1_epi16(static_cast<int16_t>(kCordicSmallMax * kSide + kCordicSmallMax)));
+  const __m256i lo = _mm256_i32gather_epi32(reinterpret_cast<const int*>(table),
+                                            _mm256_cvtepu16_epi32(_mm256_castsi256_si128(idx)), 4);
+  const __m256i hi = _mm256_i32gather_epi32(reinterpret_cast<const int*>(table),
+                                            _mm256_cvtepu16_epi32(_mm256_extracti128_si256(idx, 1)), 4);
+  // packs works within 128-bit halves: (lo0 hi0 lo1 hi1) by 64-bit lanes, put in order after.
+  const __m256i mag = _mm256_packs_epi32(_mm256_srai_epi32(_mm256_slli_epi32(lo, 16), 16),
+                                         _mm256_srai_epi32(_mm256_slli_epi32(hi, 16), 16));
+  const __m256i theta = _mm256_packs_epi32(_mm256_srai_epi32(lo, 16), _mm256_srai_epi32(hi, 16));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(mag_out), _mm256_permute4x64_epi64(mag, 0xD8));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(theta_out), _mm256_permute4x64_epi64(theta, 0xD8));
+}
+#endif
+
 // cordicRow of the central differences of three smoothed rows, dx = mid[i + 1] - mid[i - 1] and
 // dy = dn[i] - up[i], with no 32-bit row between them (gradient.cpp's difference row and the
 // loads and packs of cordicRow's int16 form, about 1.8 M instructions a 752x480 frame on SSE2):
@@ -287,24 +309,27 @@ int cordicDifferenceRowImpl(const int16_t* HWY_RESTRICT up, const int16_t* HWY_R
                             int16_t* HWY_RESTRICT theta_q13) {
   int i = 0;
 #if RAVVEN_SSE2_KERNELS
-  i = sse2::cordicDifferenceRow(up, mid, dn, n, magnitude_q13, theta_q13, cordic_detail::lutSum());
+  i = sse2::cordicDifferenceRow(up, mid, dn, n, magnitude_q13, theta_q13, cordic_detail::lutSum(), cordicSmallTable());
 #elif HWY_TARGET == HWY_AVX2
   const Narrow16Constants narrow(cordic_detail::lutSum());
-  for (; i + 16 <= n; i += 16) {
-    const __m256i x16 = _mm256_subs_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(mid + i + 1)),
-                                          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(mid + i - 1)));
-    const __m256i y16 = _mm256_subs_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(dn + i)),
-                                          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(up + i)));
-    if (cordic16NarrowFrom16(x16, y16, magnitude_q13 + i, theta_q13 + i, narrow) == 0) return i;
-  }
-  if (i < n && n >= 16) {  // the last partial group as the one ending at n (shared pixels written again)
-    const int j = n - 16;
+  const uint32_t* small = cordicSmallTable();
+  // One group of 16 at j: looked up when every lane is within the table, else the int16 form.
+  auto group = [&](int j) {
     const __m256i x16 = _mm256_subs_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(mid + j + 1)),
                                           _mm256_loadu_si256(reinterpret_cast<const __m256i*>(mid + j - 1)));
     const __m256i y16 = _mm256_subs_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(dn + j)),
                                           _mm256_loadu_si256(reinterpret_cast<const __m256i*>(up + j)));
-    if (cordic16NarrowFrom16(x16, y16, magnitude_q13 + j, theta_q13 + j, narrow) != 0) i = n;
-  }
+    const __m256i m16 = _mm256_max_epu16(_mm256_abs_epi16(x16), _mm256_abs_epi16(y16));
+    if (_mm256_movemask_epi8(_mm256_cmpgt_epi16(_mm256_min_epu16(m16, narrow.two14),
+                                                _mm256_set1_epi16(kCordicSmallMax))) == 0) {
+      cordicLookup16(x16, y16, small, magnitude_q13 + j, theta_q13 + j);
+      return 16;
+    }
+    return cordic16NarrowFrom16(x16, y16, magnitude_q13 + j, theta_q13 + j, narrow);
+  };
+  for (; i + 16 <= n; i += 16)
+    if (group(i) == 0) return i;
+  if (i < n && n >= 16 && group(n - 16) != 0) i = n;  // the last partial group as the one ending at n
 #else
   (void)up;
   (void)mid;
@@ -329,13 +354,13 @@ namespace {
 
 // zsign (Fig. 5.14): the sign with zero counted as positive. In hardware the MSB selects between
 // v and -v; here a conditional negate.
-inline int32_t applyZsign(int32_t value, int32_t of) { return of < 0 ? -value : value; }
+constexpr int32_t applyZsign(int32_t value, int32_t of) { return of < 0 ? -value : value; }
 
-inline int floorLog2(uint32_t v) { return 31 - __builtin_clz(v); }
+constexpr int floorLog2(uint32_t v) { return 31 - __builtin_clz(v); }
 
 // Setup (Fig. 5.13), 10 iterations (Fig. 5.15) and data fixing (Fig. 5.16) on registers already
 // scaled; returns x (before K) and the angle.
-inline void rotate(int32_t x_in, int32_t y_in, int32_t* x_out, int32_t* angle_q13) {
+constexpr void rotate(int32_t x_in, int32_t y_in, int32_t* x_out, int32_t* angle_q13) {
   // Pre-rotation by -90 deg (y >= 0) or +90 deg (y < 0) brings the vector into the right half
   // plane, where the shift-add rotations converge; the first LUT step is taken with it.
   int32_t xo = applyZsign(y_in, y_in);   // iy * zsign(iy)
@@ -358,14 +383,13 @@ inline void rotate(int32_t x_in, int32_t y_in, int32_t* x_out, int32_t* angle_q1
   *angle_q13 = angle;
 }
 
-inline int32_t scaleByK(int32_t x) {
+constexpr int32_t scaleByK(int32_t x) {
   return static_cast<int32_t>((static_cast<int64_t>(x) * kCordicGainQ17 + (1 << (kCordicGainFracBits - 1))) >>
                               kCordicGainFracBits);
 }
 
-}  // namespace
-
-CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13) {
+// cordicAtan2's body, constexpr for the table of small inputs below.
+constexpr CordicResult cordicModel(int32_t iy_q13, int32_t ix_q13) {
   if (ix_q13 == 0 && iy_q13 == 0) return {0, 0};  // special case (Fig. 5.12)
   // Outside the documented domain (|v| <= kCordicInputMaxAbs) inputs are clamped to +-2^29 so
   // that no input is undefined behaviour.
@@ -395,6 +419,46 @@ CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13) {
   const int32_t magnitude = (mag_scaled + (1 << (shift - 1))) >> shift;
   return {magnitude, angle};
 }
+
+// The model's values for |ix|, |iy| <= kCordicSmallMax, made by the compiler (in parts: each
+// constexpr evaluation stays under GCC's default operation limit), combined into one table.
+constexpr int kSmallSide = 2 * kCordicSmallMax + 1;
+constexpr int kSmallPartRows = 64;
+struct SmallPart {
+  uint32_t v[kSmallPartRows * kSmallSide];
+};
+constexpr SmallPart smallPart(int first_row) {
+  SmallPart p{};
+  for (int r = 0; r < kSmallPartRows && first_row + r < kSmallSide; ++r)
+    for (int c = 0; c < kSmallSide; ++c) {
+      const CordicResult m = cordicModel(first_row + r - kCordicSmallMax, c - kCordicSmallMax);
+      p.v[r * kSmallSide + c] =
+          static_cast<uint32_t>(static_cast<uint16_t>(m.magnitude_q13)) | (static_cast<uint32_t>(static_cast<uint16_t>(m.theta_q13)) << 16);
+    }
+  return p;
+}
+static_assert(kSmallSide <= 4 * kSmallPartRows, "four parts cover the table");
+constexpr SmallPart kSmall0 = smallPart(0), kSmall1 = smallPart(kSmallPartRows), kSmall2 = smallPart(2 * kSmallPartRows),
+                    kSmall3 = smallPart(3 * kSmallPartRows);
+struct SmallTable {
+  uint32_t v[kSmallSide * kSmallSide];
+};
+constexpr SmallTable smallTable() {
+  SmallTable t{};
+  const SmallPart* parts[4] = {&kSmall0, &kSmall1, &kSmall2, &kSmall3};
+  for (int i = 0; i < kSmallSide * kSmallSide; ++i) {
+    const int part = i / (kSmallPartRows * kSmallSide);
+    t.v[i] = parts[part]->v[i - part * kSmallPartRows * kSmallSide];
+  }
+  return t;
+}
+alignas(64) constexpr SmallTable kSmallTable = smallTable();
+
+}  // namespace
+
+CordicResult cordicAtan2(int32_t iy_q13, int32_t ix_q13) { return cordicModel(iy_q13, ix_q13); }
+
+const uint32_t* cordicSmallTable() { return kSmallTable.v; }
 
 RAVVEN_SIMD_EXPORT(cordicRowImpl);
 RAVVEN_SIMD_EXPORT(cordicDifferenceRowImpl);

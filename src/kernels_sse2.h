@@ -17,6 +17,7 @@
 
 #include <cstdint>
 
+#include "ravven_tag/cordic.h"
 #include "ravven_tag/fixed_point.h"
 
 // Where the kernels of this file run: the x86-64 baseline (Highway's HWY_SCALAR there), and also
@@ -314,37 +315,48 @@ inline int cordicRow(const int32_t* ix, const int32_t* iy, int n, int16_t* mag, 
 // (dx = mid[i + 1] - mid[i - 1], dy = dn[i] - up[i]) taken saturated, the exact value wherever it is
 // under 2^15 in magnitude, so a group whose lanes are all under 2^14 (max(|dx|, |dy|) from the
 // saturated values as in cordicRow: a saturated lane is 32767) is the group cordicRow would give
-// to cordic8Narrow with the same x16, y16. Stops at the first other group; returns how many
-// leading pixels it did (the whole row when every group, the last one ending at n, is such).
+// to cordic8Narrow with the same x16, y16; a group whose lanes are all within the model's table
+// (max(|dx|, |dy|) <= kCordicSmallMax) is looked up there instead. Stops at the first group with a
+// lane at 2^14 or more; returns how many leading pixels it did (the whole row when every group,
+// the last one ending at n, is such).
 inline int cordicDifferenceRow(const int16_t* up, const int16_t* mid, const int16_t* dn, int n, int16_t* mag,
-                               int16_t* theta, int32_t lut_sum) {
+                               int16_t* theta, int32_t lut_sum, const uint32_t* small) {
   const __m128i zero = _mm_setzero_si128();
   const __m128i limit = _mm_set1_epi16((1 << 14) - 1);
-  int i = 0;
-  for (; i + 8 <= n; i += 8) {
-    const __m128i x16 = _mm_subs_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + i + 1)),
-                                       _mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + i - 1)));
-    const __m128i y16 = _mm_subs_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(dn + i)),
-                                       _mm_loadu_si128(reinterpret_cast<const __m128i*>(up + i)));
-    const __m128i m16 = _mm_max_epi16(_mm_max_epi16(x16, _mm_subs_epi16(zero, x16)),
-                                      _mm_max_epi16(y16, _mm_subs_epi16(zero, y16)));
-    if (_mm_movemask_epi8(_mm_cmpgt_epi16(m16, limit)) != 0) return i;
-    cordic8Narrow(x16, y16, m16, mag + i, theta + i, lut_sum);
-  }
-  // The row's last partial group as the group that ends at n: the pixels it shares with the one
-  // before are written again with the same values.
-  if (i < n && n >= 8) {
-    const int j = n - 8;
+  const __m128i small_limit = _mm_set1_epi16(kCordicSmallMax);
+  constexpr int kSide = 2 * kCordicSmallMax + 1;
+  // One group of 8 at j; false when a lane is at 2^14 or beyond.
+  auto group = [&](int j) {
     const __m128i x16 = _mm_subs_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + j + 1)),
                                        _mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + j - 1)));
     const __m128i y16 = _mm_subs_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(dn + j)),
                                        _mm_loadu_si128(reinterpret_cast<const __m128i*>(up + j)));
     const __m128i m16 = _mm_max_epi16(_mm_max_epi16(x16, _mm_subs_epi16(zero, x16)),
                                       _mm_max_epi16(y16, _mm_subs_epi16(zero, y16)));
-    if (_mm_movemask_epi8(_mm_cmpgt_epi16(m16, limit)) != 0) return i;
+    if (_mm_movemask_epi8(_mm_cmpgt_epi16(m16, small_limit)) == 0) {
+      // Every lane within the model's table (cordicSmallTable): the index (y + M) (2M + 1) + x + M
+      // fits uint16 (at most 65024); each entry holds the magnitude and the angle.
+      alignas(16) uint16_t idx[8];
+      _mm_store_si128(reinterpret_cast<__m128i*>(idx),
+                      _mm_add_epi16(_mm_add_epi16(_mm_mullo_epi16(y16, _mm_set1_epi16(kSide)), x16),
+                                    _mm_set1_epi16(static_cast<int16_t>(kCordicSmallMax * kSide + kCordicSmallMax))));
+      for (int k = 0; k < 8; ++k) {
+        const uint32_t v = small[idx[k]];
+        mag[j + k] = static_cast<int16_t>(v & 0xFFFFu);
+        theta[j + k] = static_cast<int16_t>(v >> 16);
+      }
+      return true;
+    }
+    if (_mm_movemask_epi8(_mm_cmpgt_epi16(m16, limit)) != 0) return false;
     cordic8Narrow(x16, y16, m16, mag + j, theta + j, lut_sum);
-    i = n;
-  }
+    return true;
+  };
+  int i = 0;
+  for (; i + 8 <= n; i += 8)
+    if (!group(i)) return i;
+  // The row's last partial group as the group that ends at n: the pixels it shares with the one
+  // before are written again with the same values.
+  if (i < n && n >= 8 && group(n - 8)) i = n;
   return i;
 }
 

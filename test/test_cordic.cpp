@@ -231,10 +231,26 @@ TEST(Cordic, RowKernelBitIdenticalOverRowDomain) {
   EXPECT_EQ(mismatches, 0);
 }
 
+// The table of small inputs is the model, entry for entry.
+TEST(Cordic, SmallTableIsTheModel) {
+  RAVVEN_NOT_A_KERNEL_TEST();
+  const uint32_t* t = cordicSmallTable();
+  const int side = 2 * kCordicSmallMax + 1;
+  long mismatches = 0;
+  for (int iy = -kCordicSmallMax; iy <= kCordicSmallMax; ++iy)
+    for (int ix = -kCordicSmallMax; ix <= kCordicSmallMax; ++ix) {
+      const uint32_t v = t[(iy + kCordicSmallMax) * side + ix + kCordicSmallMax];
+      const CordicResult r = cordicAtan2(iy, ix);
+      if (static_cast<int16_t>(v & 0xFFFFu) != r.magnitude_q13 || static_cast<int16_t>(v >> 16) != r.theta_q13) ++mismatches;
+    }
+  EXPECT_EQ(mismatches, 0);
+}
+
 // The CORDIC of three rows' central differences (cordicDifferenceRow) against the scalar model of
 // those differences: rows of the pipeline's domain (smoothed values in [0, 1]), of small values,
-// of the whole int16 range (differences that saturate in 16 bits, where it must stop), and rows
-// of the pipeline's domain with one far lane now and then. It does whole groups from the start and
+// of the whole int16 range (differences that saturate in 16 bits, where it must stop), rows of
+// the pipeline's domain with one far lane now and then, and rows whose differences go up to the
+// small-input table's edge and now and then past it (groups looked up and rotated in turn). It does whole groups from the start and
 // stops only at a group with a difference of 2^14 or more.
 TEST(Cordic, DifferenceRowBitIdenticalToTheModel) {
   const int w = 1003;
@@ -246,12 +262,14 @@ TEST(Cordic, DifferenceRowBitIdenticalToTheModel) {
   };
   long checked = 0, mismatches = 0;
   bool some_full_row = false;
-  for (int round = 0; round < 400; ++round) {
-    const int kind = round % 4;
+  for (int round = 0; round < 500; ++round) {
+    const int kind = round % 5;
     for (int x = 0; x < w; ++x) {
       for (int16_t* r : {&up[x], &mid[x], &dn[x]}) {
         if (kind == 0 || kind == 3) *r = static_cast<int16_t>(next() % (kQ13One + 1));
         else if (kind == 1) *r = static_cast<int16_t>(4000 + next() % 9);
+        else if (kind == 4)  // differences up to the table's edge, now and then past it
+          *r = static_cast<int16_t>(4000 + next() % (kCordicSmallMax + 1) + (next() % 97 == 0 ? 60 : 0));
         else *r = static_cast<int16_t>(static_cast<int32_t>(next() % 65536) - 32768);
       }
     }

@@ -41,6 +41,13 @@ void cordicRow(const int32_t* ix_q13, const int32_t* iy_q13, int n, int16_t* mag
 // differences.
 int cordicDifferenceRow(const int16_t* up, const int16_t* mid, const int16_t* dn, int n, int16_t* magnitude_q13,
                         int16_t* theta_q13);
+// The model's results (cordicAtan2) for |ix|, |iy| <= kCordicSmallMax, computed by the compiler:
+// entry (iy + M) (2M + 1) + ix + M holds the magnitude in its low 16 bits and the angle in its
+// high 16 (M = kCordicSmallMax). cordicDifferenceRow looks up groups whose differences are all
+// that small (on the bench's noisy synthetic frames 75-98% of the groups of 8) instead of
+// rotating them: one load a pixel instead of about 35 instructions.
+constexpr int kCordicSmallMax = 127;
+const uint32_t* cordicSmallTable();
 // The thesis's datapath without the normalizing shift (for the comparison in the tests and the
 // README only; not used by the pipeline).
 CordicResult cordicAtan2Unnormalized(int32_t iy_q13, int32_t ix_q13);
