@@ -11,7 +11,10 @@
 // Options: --device FILE (default /tmp/ravven_fpga), --buffers N (1..16, default 4),
 //   --stride-pad W (words of VDMA line padding), --basic (thesis records without the blob
 //   features), --lists-after-pixels (list layout 1, as the RTL writes it: each frame's lists after
-//   its own pixel words; docs/stream_format.md section 11), faults: --stall-after N --stall-frames M (swallow frames N .. N+M-1),
+//   its own pixel words; docs/stream_format.md section 11), --rtl (the Verilated RTL of hw/rtl
+//   writes the file instead of the C++ model: frames through its AXI4-Stream input, the host's
+//   control registers through its AXI4-Lite page, its words and lists into the ring; list layout
+//   1, mono8 at the layout it was built for, no list faults; hw/sim/rtl_device.h), faults: --stall-after N --stall-frames M (swallow frames N .. N+M-1),
 //   --flip-every K --flip-bits B (B bits of every K-th list), --truncate-every K --truncate-to W.
 // Faults at run time (tests): std_msgs/String on ~fault: "stall 1", "stall 0", "flip B",
 //   "flip_any B" (any bit, check words too), "truncate W". Published: ~frames (std_msgs/UInt32,
@@ -35,6 +38,9 @@
 
 #include "common/ros_conversions.h"
 #include "ravven_tag/fpga/emulated_device.h"
+#ifdef RAVVEN_WITH_RTL
+#include "rtl_device.h"
+#endif
 
 namespace ravven_tag {
 namespace {
@@ -49,6 +55,7 @@ struct EmulatorArgs {
   int stride_pad = 0;
   bool basic = false;
   bool after_pixels = false;
+  bool rtl = false;
   long stall_after = -1, stall_frames = 0;
   long flip_every = 0, flip_bits = 1;
   long truncate_every = 0, truncate_to = 0;
@@ -70,7 +77,7 @@ class Emulator {
       ROS_ERROR_THROTTLE(1.0, "fpga_emulator: image refused: %s", st.message.c_str());
       return;
     }
-    if (!device_) {
+    if (!device_ && !haveRtl()) {
       st = create(in.width, in.height);
       if (!st.ok()) {
         ROS_ERROR_THROTTLE(1.0, "fpga_emulator: %s", st.message.c_str());
@@ -78,16 +85,31 @@ class Emulator {
       }
     }
     scheduledFaults();
-    fpga::EmulatedFrameReport rep;
-    st = device_->writeFrame(in, format, &rep, msg.header.stamp.toNSec());
+    bool written = false;
+    uint32_t counter = 0;
+#ifdef RAVVEN_WITH_RTL
+    if (rtl_) {
+      rtl::RtlFrameReport rep;
+      st = rtl_->writeFrame(in, format, &rep, msg.header.stamp.toNSec());
+      written = rep.written;
+      counter = rep.frame_counter;
+      if (written) ROS_DEBUG("fpga_emulator: RTL frame %u, %llu clocks", counter, static_cast<unsigned long long>(rep.clocks));
+    } else
+#endif
+    {
+      fpga::EmulatedFrameReport rep;
+      st = device_->writeFrame(in, format, &rep, msg.header.stamp.toNSec());
+      written = rep.written;
+      counter = rep.frame_counter;
+    }
     ++images_;
     if (!st.ok()) {
       ROS_ERROR_THROTTLE(1.0, "fpga_emulator: frame refused: %s", st.message.c_str());
       return;
     }
-    if (rep.written) {
+    if (written) {
       std_msgs::UInt32 n;
-      n.data = rep.frame_counter;
+      n.data = counter;
       frames_pub_.publish(n);
     }
   }
@@ -104,7 +126,10 @@ class Emulator {
     const std::string w = what;
     if (w == "stall") {
       stalled_ = value != 0;
-      if (device_) device_->setStalled(stalled_);
+      setStalled(stalled_);
+    } else if (args_.rtl) {
+      ROS_ERROR("fpga_emulator: --rtl takes no list faults ('%s')", w.c_str());
+      return;
     } else if (w == "flip" || w == "flip_any") {
       pending_flip_ = static_cast<int>(value);
       pending_flip_any_ = w == "flip_any";
@@ -120,7 +145,23 @@ class Emulator {
   long images() const { return images_; }
 
  private:
+  bool haveRtl() const {
+#ifdef RAVVEN_WITH_RTL
+    return rtl_ != nullptr;
+#else
+    return false;
+#endif
+  }
+
+  void setStalled(bool stalled) {
+    if (device_) device_->setStalled(stalled);
+#ifdef RAVVEN_WITH_RTL
+    if (rtl_) rtl_->setStalled(stalled);
+#endif
+  }
+
   Status create(int width, int height) {
+    if (args_.rtl) return createRtl(width, height);
     fpga::EmulatedDeviceOptions o;
     o.stride_words = args_.stride_pad > 0 ? width + args_.stride_pad : 0;
     o.record_format = args_.basic ? fpga::SegmentRecordFormat::kBasic : fpga::SegmentRecordFormat::kWithFeatures;
@@ -139,13 +180,34 @@ class Emulator {
     return Status::Ok();
   }
 
+  Status createRtl(int width, int height) {
+#ifdef RAVVEN_WITH_RTL
+    const std::string tmp = args_.device + ".tmp";
+    Status st = rtl::RtlDevice::create(tmp, width, height, args_.buffers, &rtl_);
+    if (!st.ok()) return st;
+    if (std::rename(tmp.c_str(), args_.device.c_str()) != 0) {
+      rtl_.reset();
+      return Status::Error(StatusCode::kIoError, "cannot rename " + tmp + " to " + args_.device);
+    }
+    rtl_->setStalled(stalled_);
+    ROS_INFO("fpga_emulator: the RTL (hw/rtl, Verilated), %dx%d, %d buffers, lists after the pixel words in %s",
+             width, height, args_.buffers, args_.device.c_str());
+    return Status::Ok();
+#else
+    (void)width;
+    (void)height;
+    return Status::Error(StatusCode::kInvalidArgument, "--rtl: this fpga_emulator was built without Verilator");
+#endif
+  }
+
   // The command-line faults, by image number (counted whether or not the device writes it).
   void scheduledFaults() {
     const long n = images_;
     if (args_.stall_after >= 0) {
       const bool in_window = n >= args_.stall_after && n < args_.stall_after + args_.stall_frames;
-      device_->setStalled(stalled_ || in_window);
+      setStalled(stalled_ || in_window);
     }
+    if (!device_) return;  // the RTL: stalls only
     if (args_.flip_every > 0 && n % args_.flip_every == args_.flip_every - 1) {
       device_->flipBitsInNextList(static_cast<int>(args_.flip_bits), static_cast<uint64_t>(n));
     }
@@ -167,6 +229,9 @@ class Emulator {
   EmulatorArgs args_;
   std::mutex mutex_;
   std::unique_ptr<fpga::EmulatedDevice> device_;
+#ifdef RAVVEN_WITH_RTL
+  std::unique_ptr<rtl::RtlDevice> rtl_;
+#endif
   ros::Publisher frames_pub_;
   long images_ = 0;
   bool stalled_ = false;
@@ -177,7 +242,7 @@ class Emulator {
 
 void usage() {
   std::fprintf(stderr,
-               "usage: fpga_emulator [--device FILE] [--buffers N] [--stride-pad W] [--basic | --lists-after-pixels]\n"
+               "usage: fpga_emulator [--device FILE] [--buffers N] [--stride-pad W] [--basic | --lists-after-pixels | --rtl]\n"
                "                     [--bag FILE [--topic T] [--rate max|camera] [--loop]]\n"
                "                     [--stall-after N --stall-frames M] [--flip-every K --flip-bits B]\n"
                "                     [--truncate-every K --truncate-to W]\n"
@@ -211,6 +276,7 @@ bool parseArgs(const std::vector<std::string>& a, EmulatorArgs* out) {
     else if (k == "--loop") out->loop = true;
     else if (k == "--basic") out->basic = true;
     else if (k == "--lists-after-pixels") out->after_pixels = true;
+    else if (k == "--rtl") out->rtl = true;
     else if (k == "--buffers") ok = number(&n, 1, fpga::kMaxBuffers), out->buffers = static_cast<int>(n);
     else if (k == "--stride-pad") ok = number(&n, 0, 4096), out->stride_pad = static_cast<int>(n);
     else if (k == "--stall-after") ok = number(&out->stall_after, 0, 1L << 40);
@@ -229,6 +295,17 @@ bool parseArgs(const std::vector<std::string>& a, EmulatorArgs* out) {
       return false;
     }
   }
+  if (out->rtl && (out->basic || out->stride_pad != 0 || out->flip_every != 0 || out->truncate_every != 0)) {
+    std::fprintf(stderr, "fpga_emulator: --rtl writes extended lists after the pixel words without line padding or list faults "
+                         "(--basic, --stride-pad, --flip-every, --truncate-every do not apply)\n");
+    return false;
+  }
+#ifndef RAVVEN_WITH_RTL
+  if (out->rtl) {
+    std::fprintf(stderr, "fpga_emulator: --rtl: built without Verilator (install verilator and rebuild)\n");
+    return false;
+  }
+#endif
   return true;
 }
 
