@@ -124,10 +124,22 @@ HWY_INLINE void thresholdVector(DU du, const uint16_t* const* k, const int16_t* 
   hn::Vec<decltype(di)> tc = hn::Zero(di);
   if (kCodes) tc = hn::Min(hn::Max(hn::LoadU(di, th), hn::Set(di, -kQ13Pi)), hn::Set(di, kQ13Pi));
   (void)tc_u;
+  using M = hn::Mask<DU>;
+  M sets[kNumDirections];
   for (int d = 0; d < kNumDirections; ++d) {
     const VU kv = hn::LoadU(du, k[d]);
     const VU lov = kStride ? hn::LoadU(du, lo[d]) : lo_v[d];
-    const auto set = hn::Or(hn::Gt(kv, hi_v[d]), hn::And(hn::Gt(kv, lov), gate));
+    sets[d] = hn::Or(hn::Gt(kv, hi_v[d]), hn::And(hn::Gt(kv, lov), gate));
+  }
+  // No pixel passes in any plane: the codes would multiply zeros (exact skip). Not on vectors of
+  // 32 lanes (AVX-512), where such vectors are rarer: that code is unchanged.
+  if (kCodes && HWY_LANES(uint16_t) <= 16 &&
+      hn::AllFalse(du, hn::Or(hn::Or(sets[0], sets[1]), hn::Or(sets[2], sets[3])))) {
+    for (int d = 0; d < kNumDirections; ++d) hn::StoreU(hn::Zero(d8), d8, o[d]);
+    return;
+  }
+  for (int d = 0; d < kNumDirections; ++d) {
+    const auto set = sets[d];
     VU value = hn::Set(du, 1);
     if (kCodes) {
       const auto s = hn::Set(di, p.side[d]);

@@ -547,15 +547,26 @@ inline int thresholdRow(const uint16_t* const* k, const int16_t* m, const int16_
   int x = 0;
   for (; x + 8 <= n; x += 8) {
     const __m128i gate_m = _mm_cmpgt_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(m + x)), t_mag_v);
+    __m128i sets[4];
+    __m128i any = _mm_setzero_si128();
+    for (int d = 0; d < 4; ++d) {
+      const __m128i kv = _mm_loadu_si128(reinterpret_cast<const __m128i*>(k[d] + x));
+      const __m128i lov = kStride ? _mm_loadu_si128(reinterpret_cast<const __m128i*>(lo[d] + x)) : lo_v[d];
+      sets[d] = _mm_or_si128(gtU16(kv, hi_v[d]), _mm_and_si128(gtU16(kv, lov), gate_m));
+      any = _mm_or_si128(any, sets[d]);
+    }
+    if (kCodes && _mm_movemask_epi8(any) == 0) {
+      // No pixel of the group passes in any plane: the codes would multiply zeros (exact skip).
+      for (int d = 0; d < 4; ++d) _mm_storel_epi64(reinterpret_cast<__m128i*>(out[d] + x), _mm_setzero_si128());
+      continue;
+    }
     __m128i tc = _mm_setzero_si128();
     if (kCodes)
       tc = _mm_min_epi16(_mm_max_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(th + x)),
                                        _mm_set1_epi16(static_cast<int16_t>(-kQ13Pi))),
                          _mm_set1_epi16(static_cast<int16_t>(kQ13Pi)));
     for (int d = 0; d < 4; ++d) {
-      const __m128i kv = _mm_loadu_si128(reinterpret_cast<const __m128i*>(k[d] + x));
-      const __m128i lov = kStride ? _mm_loadu_si128(reinterpret_cast<const __m128i*>(lo[d] + x)) : lo_v[d];
-      const __m128i set = _mm_or_si128(gtU16(kv, hi_v[d]), _mm_and_si128(gtU16(kv, lov), gate_m));
+      const __m128i set = sets[d];
       __m128i value = one;
       if (kCodes) {
         const __m128i u = _mm_sub_epi16(_mm_max_epi16(tc, side_v[d]), _mm_min_epi16(tc, side_v[d]));

@@ -259,6 +259,43 @@ TEST(Binarize, PerPixelCodesEqualTheTable) {
     }
 }
 
+// Sparse edges, as on a frame: most vectors of the row kernel have no pixel that passes in any
+// plane (where the kernels skip the codes), the others a few. The planes with the codes are the
+// planes without them times OrientationCodes' table, on every pixel.
+TEST(Binarize, SparseEdgesCodesAreThePlainPlanesTimesTheTable) {
+  std::mt19937 rng(23);
+  const int w = 1001, h = 23;
+  Planes p(w, h), q(w, h);
+  Image<int16_t> th(w, h, 0);
+  for (int y = 1; y < h - 1; ++y)
+    for (int x = 1; x < w - 1; ++x) {
+      const bool edge = rng() % 61 == 0;
+      for (int d = 0; d < kNumDirections; ++d)
+        p.k[d].at(x, y) = static_cast<uint16_t>(edge && rng() % 2 ? 1500 + rng() % 2000 : rng() % 60);
+      p.mag.at(x, y) = static_cast<int16_t>(rng() % 3000);
+      th.at(x, y) = static_cast<int16_t>(static_cast<int>(rng() % 51473) - 25736);
+    }
+  const FrameStatistics s = computeStatistics(p.kv());
+  BinarizeOptions coded;
+  coded.contrast_floor_q8 = 256;
+  BinarizeOptions plain = coded;
+  plain.split_polarity = false;
+  plain.orientation_gate_q13 = 0;
+  ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), th.cview(), s, coded, p.bwv()).ok());
+  ASSERT_TRUE(binarize(p.kv(), p.mag.cview(), th.cview(), s, plain, q.bwv()).ok());
+  const OrientationCodes table(coded.orientation_gate_q13, coded.split_polarity);
+  int passing = 0;
+  for (int d = 0; d < kNumDirections; ++d)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const int expect = q.bw[d].at(x, y) ? (table.code(th.at(x, y)) >> (2 * d)) & 3 : 0;
+        ASSERT_EQ(p.bw[d].at(x, y), expect) << "plane " << d << " at " << x << "," << y;
+        passing += q.bw[d].at(x, y) != 0;
+      }
+  EXPECT_GT(passing, 100);
+  EXPECT_LT(passing, w * h);
+}
+
 TEST(Binarize, InvalidStatisticsGiveEmptyPlanes) {
   std::mt19937 rng(9);
   Planes p(20, 20);
