@@ -363,13 +363,17 @@ inline int cordicDifferenceRow(const int16_t* up, const int16_t* mid, const int1
 // kirschRowImpl (kirsch.cpp) on 8 lanes with the four planes' row sums of kirschRowSumsImpl taken
 // on the way (kirschRowSummedImpl), so the planes are not read again for the frame statistics.
 // The responses as kirschCell / kirschMagnitude: A sums and T of the unpacked bytes, |8A - 3T|
-// <= 3825 (exact on int16 lanes), each summed and squared by pmaddwd into uint32 lanes folded into
-// the 64-bit sums every 64 groups (a lane then holds at most 64 * 2 * 3825^2 < 2^32). Pixels 1..n
-// of the row in whole groups of 8; returns the first pixel it did not do.
+// <= 3825 (exact on int16 lanes). The sums: the responses added on int16 lanes for 8 groups at
+// most (8 * 3825 < 2^15), then into int32 lanes by pmaddwd against 1; the squares by pmaddwd into
+// uint32 lanes; both folded into the 64-bit sums every 64 groups (a lane then holds at most
+// 64 * 2 * 3825^2 < 2^32). The row's last partial group is the group that ends at n, its lanes
+// before the first pixel not yet done left out of the sums. Pixels 1..n of the row; returns the
+// first pixel it did not do (n + 1 but for rows under 8 pixels).
 inline int kirschRowSummed(const uint8_t* a, const uint8_t* b, const uint8_t* c, int n, uint16_t* const* o,
                            uint64_t* sum, uint64_t* sumsq) {
   const __m128i zero = _mm_setzero_si128();
   const __m128i ones = _mm_set1_epi16(1);
+  alignas(16) static constexpr int16_t kKeepFrom[16] = {0, 0, 0, 0, 0, 0, 0, 0, -1, -1, -1, -1, -1, -1, -1, -1};
   auto bytes = [zero](const uint8_t* p) {
     return _mm_unpacklo_epi8(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p)), zero);
   };
@@ -378,36 +382,57 @@ inline int kirschRowSummed(const uint8_t* a, const uint8_t* b, const uint8_t* c,
     _mm_store_si128(reinterpret_cast<__m128i*>(l), v);
     return static_cast<uint64_t>(l[0]) + l[1] + l[2] + l[3];
   };
-  int x = 1;
-  while (x + 8 <= n + 1) {
-    const int end = n + 1 - x > 8 * 64 ? x + 8 * 64 : n + 1;
-    __m128i s1[4] = {zero, zero, zero, zero}, s2[4] = {zero, zero, zero, zero};
-    for (; x + 8 <= end; x += 8) {
-      const __m128i al = bytes(a + x - 1), am = bytes(a + x), ar = bytes(a + x + 1);
-      const __m128i bl = bytes(b + x - 1), br = bytes(b + x + 1);
-      const __m128i cl = bytes(c + x - 1), cm = bytes(c + x), cr = bytes(c + x + 1);
-      const __m128i p = _mm_add_epi16(al, am);
-      const __m128i q = _mm_add_epi16(bl, cl);
-      __m128i A[4];
-      A[0] = _mm_add_epi16(p, ar);   // N
-      A[1] = _mm_add_epi16(p, bl);   // NW
-      A[2] = _mm_add_epi16(al, q);   // W
-      A[3] = _mm_add_epi16(q, cm);   // SW
-      const __m128i t = _mm_add_epi16(_mm_add_epi16(A[0], A[3]), _mm_add_epi16(br, cr));  // the eight neighbours
-      const __m128i t3 = _mm_add_epi16(_mm_add_epi16(t, t), t);
-      for (int d = 0; d < 4; ++d) {
-        const __m128i v = _mm_sub_epi16(_mm_slli_epi16(A[d], 3), t3);
-        const __m128i m = _mm_max_epi16(v, _mm_sub_epi16(zero, v));
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(o[d] + x), m);
-        s1[d] = _mm_add_epi32(s1[d], _mm_madd_epi16(m, ones));
-        s2[d] = _mm_add_epi32(s2[d], _mm_madd_epi16(m, m));
-      }
+  __m128i s16[4] = {zero, zero, zero, zero}, s1[4] = {zero, zero, zero, zero}, s2[4] = {zero, zero, zero, zero};
+  // The responses of pixels x..x + 7 into the planes, and those of the lanes `keep` into the sums.
+  auto group = [&](int x, __m128i keep) {
+    const __m128i al = bytes(a + x - 1), am = bytes(a + x), ar = bytes(a + x + 1);
+    const __m128i bl = bytes(b + x - 1), br = bytes(b + x + 1);
+    const __m128i cl = bytes(c + x - 1), cm = bytes(c + x), cr = bytes(c + x + 1);
+    const __m128i p = _mm_add_epi16(al, am);
+    const __m128i q = _mm_add_epi16(bl, cl);
+    __m128i A[4];
+    A[0] = _mm_add_epi16(p, ar);   // N
+    A[1] = _mm_add_epi16(p, bl);   // NW
+    A[2] = _mm_add_epi16(al, q);   // W
+    A[3] = _mm_add_epi16(q, cm);   // SW
+    const __m128i t = _mm_add_epi16(_mm_add_epi16(A[0], A[3]), _mm_add_epi16(br, cr));  // the eight neighbours
+    const __m128i t3 = _mm_add_epi16(_mm_add_epi16(t, t), t);
+    for (int d = 0; d < 4; ++d) {
+      const __m128i v = _mm_sub_epi16(_mm_slli_epi16(A[d], 3), t3);
+      const __m128i m = _mm_max_epi16(v, _mm_sub_epi16(zero, v));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(o[d] + x), m);
+      const __m128i mk = _mm_and_si128(m, keep);
+      s16[d] = _mm_add_epi16(s16[d], mk);
+      s2[d] = _mm_add_epi32(s2[d], _mm_madd_epi16(mk, mk));
     }
+  };
+  auto flush16 = [&]() {
+    for (int d = 0; d < 4; ++d) {
+      s1[d] = _mm_add_epi32(s1[d], _mm_madd_epi16(s16[d], ones));
+      s16[d] = zero;
+    }
+  };
+  auto flush64 = [&]() {
+    flush16();
     for (int d = 0; d < 4; ++d) {
       sum[d] += fold(s1[d]);
       sumsq[d] += fold(s2[d]);
+      s1[d] = s2[d] = zero;
     }
+  };
+  const __m128i all = _mm_set1_epi16(-1);
+  int x = 1, groups = 0;
+  for (; x + 8 <= n + 1; x += 8) {
+    group(x, all);
+    ++groups;
+    if (groups % 8 == 0) flush16();  // at most 7 groups and the last one unflushed
+    if (groups % 64 == 0) flush64();
   }
+  if (x <= n && n >= 8) {
+    group(n + 1 - 8, _mm_loadu_si128(reinterpret_cast<const __m128i*>(kKeepFrom + (n + 1 - x))));
+    x = n + 1;
+  }
+  flush64();
   return x;
 }
 

@@ -127,12 +127,15 @@ void kirschRowSumsImpl(const uint16_t* __restrict r, int n, uint64_t* sum, uint6
 // other targets, where the caller runs the two. Same responses, same exact sums. callgrind,
 // the bench's synthetic frames: Kirsch and its sums 5.66 -> 4.41 M instructions a frame on SSE2.
 #if HWY_TARGET == HWY_AVX2
-// kernels_sse2.h's kirschRowSummed on 16 lanes of AVX2 (the same arithmetic and bounds): pixels
-// 1..n in whole groups of 16, returns the first pixel it did not do.
+// kernels_sse2.h's kirschRowSummed on 16 lanes of AVX2 (the same arithmetic and bounds, the last
+// partial group the one that ends at n): pixels 1..n, returns the first pixel it did not do.
 HWY_INLINE int kirschRowSummed16(const uint8_t* a, const uint8_t* b, const uint8_t* c, int n, uint16_t* const* o,
                                  uint64_t* sum, uint64_t* sumsq) {
   const __m256i zero = _mm256_setzero_si256();
   const __m256i ones = _mm256_set1_epi16(1);
+  alignas(32) static constexpr int16_t kKeepFrom[32] = {0,  0,  0,  0,  0,  0,  0,  0,  0,  0,  0,
+                                                        0,  0,  0,  0,  0,  -1, -1, -1, -1, -1, -1,
+                                                        -1, -1, -1, -1, -1, -1, -1, -1, -1, -1};
   auto bytes = [](const uint8_t* p) {
     return _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
   };
@@ -143,35 +146,55 @@ HWY_INLINE int kirschRowSummed16(const uint8_t* a, const uint8_t* b, const uint8
     for (int i = 0; i < 8; ++i) t += l[i];
     return t;
   };
-  int x = 1;
-  while (x + 16 <= n + 1) {
-    const int end = n + 1 - x > 16 * 64 ? x + 16 * 64 : n + 1;
-    __m256i s1[4] = {zero, zero, zero, zero}, s2[4] = {zero, zero, zero, zero};
-    for (; x + 16 <= end; x += 16) {
-      const __m256i al = bytes(a + x - 1), am = bytes(a + x), ar = bytes(a + x + 1);
-      const __m256i bl = bytes(b + x - 1), br = bytes(b + x + 1);
-      const __m256i cl = bytes(c + x - 1), cm = bytes(c + x), cr = bytes(c + x + 1);
-      const __m256i p = _mm256_add_epi16(al, am);
-      const __m256i q = _mm256_add_epi16(bl, cl);
-      __m256i A[4];
-      A[0] = _mm256_add_epi16(p, ar);  // N
-      A[1] = _mm256_add_epi16(p, bl);  // NW
-      A[2] = _mm256_add_epi16(al, q);  // W
-      A[3] = _mm256_add_epi16(q, cm);  // SW
-      const __m256i t = _mm256_add_epi16(_mm256_add_epi16(A[0], A[3]), _mm256_add_epi16(br, cr));
-      const __m256i t3 = _mm256_add_epi16(_mm256_add_epi16(t, t), t);
-      for (int d = 0; d < 4; ++d) {
-        const __m256i m = _mm256_abs_epi16(_mm256_sub_epi16(_mm256_slli_epi16(A[d], 3), t3));
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(o[d] + x), m);
-        s1[d] = _mm256_add_epi32(s1[d], _mm256_madd_epi16(m, ones));
-        s2[d] = _mm256_add_epi32(s2[d], _mm256_madd_epi16(m, m));
-      }
+  __m256i s16[4] = {zero, zero, zero, zero}, s1[4] = {zero, zero, zero, zero}, s2[4] = {zero, zero, zero, zero};
+  auto group = [&](int x, __m256i keep) {
+    const __m256i al = bytes(a + x - 1), am = bytes(a + x), ar = bytes(a + x + 1);
+    const __m256i bl = bytes(b + x - 1), br = bytes(b + x + 1);
+    const __m256i cl = bytes(c + x - 1), cm = bytes(c + x), cr = bytes(c + x + 1);
+    const __m256i p = _mm256_add_epi16(al, am);
+    const __m256i q = _mm256_add_epi16(bl, cl);
+    __m256i A[4];
+    A[0] = _mm256_add_epi16(p, ar);  // N
+    A[1] = _mm256_add_epi16(p, bl);  // NW
+    A[2] = _mm256_add_epi16(al, q);  // W
+    A[3] = _mm256_add_epi16(q, cm);  // SW
+    const __m256i t = _mm256_add_epi16(_mm256_add_epi16(A[0], A[3]), _mm256_add_epi16(br, cr));
+    const __m256i t3 = _mm256_add_epi16(_mm256_add_epi16(t, t), t);
+    for (int d = 0; d < 4; ++d) {
+      const __m256i m = _mm256_abs_epi16(_mm256_sub_epi16(_mm256_slli_epi16(A[d], 3), t3));
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(o[d] + x), m);
+      const __m256i mk = _mm256_and_si256(m, keep);
+      s16[d] = _mm256_add_epi16(s16[d], mk);
+      s2[d] = _mm256_add_epi32(s2[d], _mm256_madd_epi16(mk, mk));
     }
+  };
+  auto flush16 = [&]() {
+    for (int d = 0; d < 4; ++d) {
+      s1[d] = _mm256_add_epi32(s1[d], _mm256_madd_epi16(s16[d], ones));
+      s16[d] = zero;
+    }
+  };
+  auto flush64 = [&]() {
+    flush16();
     for (int d = 0; d < 4; ++d) {
       sum[d] += fold(s1[d]);
       sumsq[d] += fold(s2[d]);
+      s1[d] = s2[d] = zero;
     }
+  };
+  const __m256i all = _mm256_set1_epi16(-1);
+  int x = 1, groups = 0;
+  for (; x + 16 <= n + 1; x += 16) {
+    group(x, all);
+    ++groups;
+    if (groups % 8 == 0) flush16();
+    if (groups % 64 == 0) flush64();
   }
+  if (x <= n && n >= 16) {
+    group(n + 1 - 16, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kKeepFrom + (n + 1 - x))));
+    x = n + 1;
+  }
+  flush64();
   return x;
 }
 #endif
