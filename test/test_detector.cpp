@@ -157,6 +157,7 @@ TEST(Detector, ThreadsGiveTheSameDetections) {
       EXPECT_EQ(x.quads, y.quads) << frames[i].name;
       EXPECT_EQ(x.rejected, y.rejected) << frames[i].name;
       EXPECT_EQ(x.duplicates, y.duplicates) << frames[i].name;
+      EXPECT_EQ(x.no_border, y.no_border) << frames[i].name;
     }
     total += static_cast<int>(a.detections.size());
   }

@@ -36,7 +36,8 @@ struct Result {
   size_t quads = 0;
 };
 
-Result runScene(const sim::SceneSpec& spec, bool verbose, const FrontEndOptions& options = FrontEndOptions()) {
+Result runScene(const sim::SceneSpec& spec, bool verbose, const FrontEndOptions& options = FrontEndOptions(),
+                const QuadOptions& quad_options = QuadOptions()) {
   sim::RenderedScene scene;
   Result r;
   if (!sim::renderScene(spec, &scene).ok()) return r;
@@ -47,7 +48,7 @@ Result runScene(const sim::SceneSpec& spec, bool verbose, const FrontEndOptions&
     return r;
   std::vector<Quad> quads;
   QuadCounters c;
-  EXPECT_TRUE(findQuads(f.segments, f.gray.cview(), QuadOptions(), &quads, &c).ok());
+  EXPECT_TRUE(findQuads(f.segments, f.gray.cview(), quad_options, &quads, &c).ok());
   r.quads = quads.size();
   if (const char* dir = std::getenv("RAVVEN_DEBUG_DIR")) {
     cv::Mat vis;
@@ -177,14 +178,14 @@ TEST(Quads, OrientationPutsDarkOnTheLeft) {
 
 namespace {
 
-QuadCounters gridCounters(int n, int pitch, bool dark_lines) {
+QuadCounters gridCounters(int n, int pitch, bool dark_lines, const QuadOptions& options = QuadOptions()) {
   const cv::Mat img = test::drawGrid(n, pitch, 3, dark_lines);
   FrontEnd fe{FrontEndOptions()};
   FrontEndFrame f;
   QuadCounters c;
   EXPECT_TRUE(fe.process(ImageView<const uint8_t>(img.data, img.cols, img.rows, img.step), PixelFormat::kMono8, &f).ok());
   std::vector<Quad> quads;
-  EXPECT_TRUE(findQuads(f.segments, f.gray.cview(), QuadOptions(), &quads, &c).ok());
+  EXPECT_TRUE(findQuads(f.segments, f.gray.cview(), options, &quads, &c).ok());
   return c;
 }
 
@@ -206,4 +207,37 @@ TEST(Quads, GridCandidatesGrowWithItsCells) {
       EXPECT_LE(per_cell, 50.0);
     }
   }
+}
+
+// The border-ring test (QuadOptions::border_cells): a grid's quads, whose edges are pieces of
+// several lines, lack the one-tone rings a tag's border and margin give on both sides of its
+// edges and are dropped after the first pass of refinement; every tag of the demo scene and of
+// the pose sweep keeps its quad, at the same precision.
+TEST(Quads, BorderRingDropsGridQuadsNotTags) {
+  QuadOptions ring;
+  ring.border_cells = 8;  // tag36h11
+  for (bool dark_lines : {true, false}) {
+    const QuadCounters off = gridCounters(6, 18, dark_lines);
+    const QuadCounters on = gridCounters(6, 18, dark_lines, ring);
+    std::printf("[ring] %s lines: %u quads without the test, %u with it (%u dropped by it)\n",
+                dark_lines ? "dark" : "light", off.quads, on.quads, on.no_border);
+    EXPECT_EQ(off.no_border, 0u);
+    EXPECT_GT(on.no_border, 0u);
+    EXPECT_LE(on.quads * 3, off.quads * 2);  // measured: 116 of 328 (dark lines), 123 of 240 (light)
+  }
+  const Result demo = runScene(sim::defaultDemoScene(), true, FrontEndOptions(), ring);
+  EXPECT_EQ(demo.found, demo.tags);
+  EXPECT_LT(std::sqrt(demo.sum_sq / std::max(1, demo.corners)), 0.5);
+  int tags = 0, found = 0;
+  for (int i = 0; i < 40; ++i) {
+    const Result a = runScene(sweepScene(i), false);
+    const Result b = runScene(sweepScene(i), true, FrontEndOptions(), ring);
+    tags += b.tags;
+    found += b.found;
+    EXPECT_EQ(b.found, a.found) << "pose " << i;
+  }
+  std::printf("[ring] pose sweep: %d/%d tags with the test\n", found, tags);
+  QuadOptions bad;
+  bad.border_cells = -1;
+  EXPECT_FALSE(checkQuadOptions(bad).ok());
 }

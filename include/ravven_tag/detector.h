@@ -121,6 +121,7 @@ class Detector {
   Image<uint8_t> full_gray_, decimated_;  // decimation only
   int last_decimation_ = 1;
   bool classic_layout_ = true;  // every family has its data inside the black border
+  int border_cells_ = 0;        // QuadOptions::border_cells: the families' largest width_at_border
   QuadPolarity polarity_ = QuadPolarity::kDarkInside;  // of the families' borders (create())
 };
 

@@ -102,6 +102,17 @@ struct QuadOptions {
   // stage's time. 0 = off; the Detector turns it off for other layouts (tagStandard*, tagCircle*).
   // Default 0.25.
   double min_interior_range_fraction = 0.25;
+  // The tag's side in cells along the edge the quads follow (the family's width_at_border: 8
+  // for tag36h11; the Detector sets it from its families, the largest of them). When > 0,
+  // refinement checks after its first pass that the cell rings on both sides of that edge are
+  // there: at 8 points along each side, half a cell (0.5 / border_cells of the side) inside and
+  // outside, the inside must be darker (lighter for a light inside) by min_contrast / 2. A side
+  // where 2 or more of the 8 are not drops the quad before the second pass (counted in
+  // no_border). On a tag of any layout both rings are one tone (the border and the margin or
+  // ring around it); the quads that grids, tiled floors and text make from pieces of several
+  // edges cross other tones there: on line grids three quarters of the quads that refine.
+  // 0 = off. Default 0.
+  int border_cells = 0;
   // Polarity of the quads looked for (QuadPolarity). Default kDarkInside; each polarity is its own
   // loop search over the same oriented segments (the segments turned round for kLightInside).
   QuadPolarity polarity = QuadPolarity::kDarkInside;
@@ -123,6 +134,7 @@ struct QuadCounters {
   uint32_t rejected = 0;        // non-convex, tiny, degenerate or duplicate
   uint32_t no_contrast = 0;     // dropped before refinement: a side without the border's contrast
   uint32_t flat_interior = 0;   // dropped before refinement: one tone inside (min_interior_range_fraction)
+  uint32_t no_border = 0;       // dropped in refinement: no border ring (border_cells)
   uint32_t duplicates = 0;      // candidates with another's corners (groupTolerance), refined only if it failed
   uint32_t dropped = 0;         // beyond max_quads
   uint32_t inside_tag = 0;      // candidate groups not refined: inside (or, completions, covered by) a quad the visitor read as a tag

@@ -35,8 +35,10 @@ Status Detector::create(const DetectorOptions& options, std::unique_ptr<Detector
   // The flat-interior test of stage 6 holds for the classic layout only (quads.h); the quads'
   // polarity follows the families' borders (QuadPolarity).
   bool classic = true, dark_inside = false, light_inside = false;
+  int border_cells = 0;
   for (const TagFamily& f : families) {
     const apriltag_family_t* a = f.get();
+    border_cells = std::max(border_cells, static_cast<int>(a->width_at_border));
     classic = classic && !a->reversed_border && a->total_width == a->width_at_border + 2;
     (a->reversed_border ? light_inside : dark_inside) = true;
   }
@@ -44,6 +46,7 @@ Status Detector::create(const DetectorOptions& options, std::unique_ptr<Detector
   if (!decoder.status().ok()) return decoder.status();
   out->reset(new Detector(options, std::move(decoder)));
   (*out)->classic_layout_ = classic;
+  (*out)->border_cells_ = border_cells;
   (*out)->polarity_ = dark_inside && light_inside ? QuadPolarity::kBoth
                       : light_inside             ? QuadPolarity::kLightInside
                                                  : QuadPolarity::kDarkInside;
@@ -148,6 +151,7 @@ Status Detector::backEnd(const std::array<SegmentList, kNumDirections>& segments
   StageClock clock(&out->timings);
   QuadOptions quad_options = options_.quads;
   if (!classic_layout_) quad_options.min_interior_range_fraction = 0;
+  quad_options.border_cells = border_cells_;
   quad_options.polarity = polarity_;
   // Each quad is decoded as findQuads outputs it, so that it can skip the pieces of a tag it has
   // read (classic layouts only: other layouts may hold a tag inside a tag). Each batch it is

@@ -342,13 +342,13 @@ struct EdgeScratch {
 };
 
 bool refineEdge(const ImageView<const uint8_t>& g, const Point2d& a, const Point2d& b, double search,
-                double extent, double sign, EdgeScratch* scratch, Line* out) {
+                double extent, double sign, int max_samples, EdgeScratch* scratch, Line* out) {
   const Point2d d = sub(b, a);
   const double len = norm(d);
   if (len < 4) return false;
   const Point2d u{d.x / len, d.y / len};
   const Point2d n_out{-u.y, u.x};  // from the inside to the outside
-  const int samples = std::clamp(static_cast<int>(len / 2), 6, 48);
+  const int samples = std::clamp(static_cast<int>(len / 2), 6, max_samples);
   constexpr double kStep = 0.5;
   const int steps = static_cast<int>(search / kStep);
   // The profile reaches `extent` (>= search) each side: the peak is looked for within the
@@ -1013,6 +1013,7 @@ Status checkQuadOptions(const QuadOptions& q) {
       !(q.merge_gap_px >= 0) || !(q.merge_angle_deg >= 0) || !(q.min_contrast >= 0) ||
       !(q.max_overshoot_fraction >= 0.5 && q.max_overshoot_fraction < 1) || q.threads < 1 ||
       !(q.min_interior_range_fraction >= 0 && q.min_interior_range_fraction <= 1) ||
+      q.border_cells < 0 || q.border_cells > 64 ||
       q.threads > kMaxThreads) {
     return Status::Error(StatusCode::kInvalidArgument, "quads: an option is out of range");
   }
@@ -1021,8 +1022,64 @@ Status checkQuadOptions(const QuadOptions& q) {
 
 // Half-width of the widest ramp refinement follows, pixels: a 12 px motion smear.
 constexpr double kMaxRampHalfWidthPx = 6.0;
+// Points located per edge (one every 2 px of it, at least 6): at most 20 in the first pass, whose
+// lines only start the second, at most 48 in the second. The first pass is most quads' last on
+// frames of grids and tiles (they fail it, or the border-ring test after it). 20 there instead
+// of 48 finds the same tags on the flight bag, the peer photos and the synthetic frames, with
+// corners as close to the truth within noise (flight bag mean error 0.0762 -> 0.0764 px), and
+// saves a tenth to a fifth of the instructions of frames full of grid or tile edges.
+constexpr int kFirstPassSamples = 20;
+constexpr int kSecondPassSamples = 48;
 
-bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad, int first_edge) {
+constexpr double kBorderRingUndecidedPx = 1.0;
+
+// For each side (edge i from p[i] to p[i + 1]), how many of 8 points along it lack the contrast
+// between the cell rings `depth` (of the side) inside and outside it (QuadOptions::border_cells);
+// points outside the image, or too near the edge to tell, count as having it.
+std::array<int, 4> borderRingGaps(const ImageView<const uint8_t>& g, const Quad& q, double depth, double min_contrast) {
+  std::array<int, 4> gaps_of_side{8, 8, 8, 8};
+  std::array<double, 9> h;
+  if (!squareToQuad(q, &h)) return gaps_of_side;
+  const double sign = q.light_inside ? -1.0 : 1.0;
+  for (int k = 0; k < 4; ++k) {
+    int gaps = 0;
+    for (int j = 0; j < 8; ++j) {
+      const double t = (j + 0.5) / 8;
+      const double ring[4][4] = {{t, -depth, t, depth},
+                                 {1 + depth, t, 1 - depth, t},
+                                 {t, 1 + depth, t, 1 - depth},
+                                 {-depth, t, depth, t}};
+      const double* r = ring[k];
+      const double wo = h[6] * r[0] + h[7] * r[1] + h[8], wi = h[6] * r[2] + h[7] * r[3] + h[8];
+      if (!(wo > 0) || !(wi > 0)) continue;
+      const double xo = (h[0] * r[0] + h[1] * r[1] + h[2]) / wo, yo = (h[3] * r[0] + h[4] * r[1] + h[5]) / wo;
+      const double xi = (h[0] * r[2] + h[1] * r[3] + h[2]) / wi, yi = (h[3] * r[2] + h[4] * r[3] + h[5]) / wi;
+      // A point whose rings lie within kBorderRingUndecidedPx of the edge (a cell of under two
+      // pixels: a small or foreshortened tag) cannot tell: the edge's blur is there.
+      if (0.5 * std::hypot(xo - xi, yo - yi) < kBorderRingUndecidedPx) continue;
+      double o = 0, i = 0;
+      if (!sampleGrayPair(g, xo, yo, xi, yi, &o, &i)) continue;
+      gaps += !(sign * (o - i) > min_contrast);
+    }
+    gaps_of_side[k] = gaps;
+  }
+  return gaps_of_side;
+}
+
+// A side of 8 ring points with this many gaps lacks the border (QuadOptions::border_cells).
+constexpr int kBorderRingMaxGaps = 2;
+// How many sides lack it: after the first pass (whose corners can still be a few pixels off
+// where a side was a guess), two or more drop the quad; after the second, one does.
+int sidesWithoutBorder(const std::array<int, 4>& gaps) {
+  return static_cast<int>(std::count_if(gaps.begin(), gaps.end(), [](int n) { return n >= kBorderRingMaxGaps; }));
+}
+
+namespace {
+enum class Refined { kOk, kNoEdge, kNoBorder };
+
+// refineQuad; with border_cells > 0, the border-ring test after the first pass.
+Refined refineQuadChecked(ImageView<const uint8_t> gray, double search_px, Quad* quad, int first_edge,
+                          int border_cells, double min_contrast) {
   thread_local EdgeScratch scratch;
   Quad q = *quad;
   // Across edge i the search stays within a sixth of the two sides next to it: the black border
@@ -1040,6 +1097,7 @@ bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad, int
     walk[i] = std::max(2 * search_px + 2,
                        0.1 * std::max(dist(q.p[(i + 3) % 4], q.p[i]), dist(q.p[i], q.p[(i + 1) % 4])));
   // Two passes: the second starts from the first's corners with half the search range.
+  bool first_pass = true;
   for (double search : {search_px, std::max(1.0, search_px / 2)}) {
     std::array<Line, 4> lines;
     for (int k = 0; k < 4; ++k) {
@@ -1048,18 +1106,28 @@ bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad, int
       // The rise around the peak may be followed for up to a border cell (an eighth of the tag)
       // each side: a smeared edge's ramp, but not on into the data cells.
       const double extent = std::clamp(0.75 * cap[i], s, kMaxRampHalfWidthPx);
-      if (!refineEdge(gray, q.p[i], q.p[(i + 1) % 4], s, extent, q.light_inside ? -1.0 : 1.0, &scratch, &lines[i]))
-        return false;
+      if (!refineEdge(gray, q.p[i], q.p[(i + 1) % 4], s, extent, q.light_inside ? -1.0 : 1.0,
+                      first_pass ? kFirstPassSamples : kSecondPassSamples, &scratch, &lines[i]))
+        return Refined::kNoEdge;
     }
     Quad r = q;
     for (int i = 0; i < 4; ++i) {
-      if (!intersect(lines[(i + 3) % 4], lines[i], &r.p[i])) return false;
-      if (dist(r.p[i], quad->p[i]) > walk[i]) return false;  // walked away
+      if (!intersect(lines[(i + 3) % 4], lines[i], &r.p[i])) return Refined::kNoEdge;
+      if (dist(r.p[i], quad->p[i]) > walk[i]) return Refined::kNoEdge;  // walked away
     }
+    if (border_cells > 0 &&
+        sidesWithoutBorder(borderRingGaps(gray, r, 0.5 / border_cells, 0.5 * min_contrast)) >= (first_pass ? 2 : 1))
+      return Refined::kNoBorder;
     q = r;
+    first_pass = false;
   }
   *quad = q;
-  return true;
+  return Refined::kOk;
+}
+}  // namespace
+
+bool refineQuad(ImageView<const uint8_t> gray, double search_px, Quad* quad, int first_edge) {
+  return refineQuadChecked(gray, search_px, quad, first_edge, 0, 0) == Refined::kOk;
 }
 
 namespace {
@@ -1472,6 +1540,8 @@ void refineAndEmit(const std::vector<Quad>& quads, std::size_t complete_quads, I
   // Refines each listed group's members in order until one refines (its winner); a group none
   // of whose members refined: a loop (four segments) stands unrefined, a completion needed the
   // confirmation and is dropped.
+  std::atomic<uint32_t> no_border{0};
+  constexpr int kNoBorderGroup = -2;
   auto refineGroups = [&](const std::vector<int>& list) {
     forChunks(static_cast<int>(list.size()), o.threads, 8 * o.threads, [&](int begin, int end) {
       for (int li = begin; li < end; ++li) {
@@ -1482,7 +1552,16 @@ void refineAndEmit(const std::vector<Quad>& quads, std::size_t complete_quads, I
           // (most completions are chains that do not close on a tag), and the order of the
           // edges does not change the result.
           const int first = static_cast<std::size_t>(qi) < complete_quads ? 0 : 3;
-          if (refineQuad(gray, o.refine_search_px, &r, first) && convexCcw(r, o.min_area_px2)) {
+          const Refined how = refineQuadChecked(gray, o.refine_search_px, &r, first, o.border_cells, o.min_contrast);
+          // The group's other members have the same corners (groupTolerance), the ring the same
+          // tones: they would refine to this quad again. The group is dropped, not output
+          // unrefined as one without edges is.
+          if (how == Refined::kNoBorder) {
+            ++no_border;
+            winner[static_cast<std::size_t>(gi)] = kNoBorderGroup;
+            break;
+          }
+          if (how == Refined::kOk && convexCcw(r, o.min_area_px2)) {
             refined[qi] = r;
             winner[static_cast<std::size_t>(gi)] = qi;
             break;
@@ -1492,9 +1571,17 @@ void refineAndEmit(const std::vector<Quad>& quads, std::size_t complete_quads, I
     });
     std::vector<int> kept;
     for (int gi : list) {
+      if (winner[static_cast<std::size_t>(gi)] == kNoBorderGroup) continue;
       if (winner[static_cast<std::size_t>(gi)] < 0) {
         for (int qi : members(gi)) {
           if (static_cast<std::size_t>(qi) < complete_quads) {
+            // Unrefined, its corners are the segments' (a pixel or so off): two sides without
+            // the border's rings drop it, as after the first pass.
+            if (o.border_cells > 0 &&
+                sidesWithoutBorder(borderRingGaps(gray, quads[qi], 0.5 / o.border_cells, 0.5 * o.min_contrast)) >= 2) {
+              ++no_border;
+              break;
+            }
             winner[static_cast<std::size_t>(gi)] = qi;
             break;
           }
@@ -1541,6 +1628,7 @@ void refineAndEmit(const std::vector<Quad>& quads, std::size_t complete_quads, I
   std::sort(completion_winners.begin(), completion_winners.end());
   emitter.emit(refined, completion_winners, &tags);
   if (!wave2.empty()) emitter.emit(refined, refineGroups(awayFromTags(wave2, false)), nullptr);
+  c.no_border += no_border;
 }
 
 // Steps 4-7 of findQuads for one polarity of the border (Quad::light_inside): `segs` are
