@@ -131,9 +131,8 @@ HWY_INLINE void thresholdVector(DU du, const uint16_t* const* k, const int16_t* 
     const VU lov = kStride ? hn::LoadU(du, lo[d]) : lo_v[d];
     sets[d] = hn::Or(hn::Gt(kv, hi_v[d]), hn::And(hn::Gt(kv, lov), gate));
   }
-  // No pixel passes in any plane: the codes would multiply zeros (exact skip). Not on vectors of
-  // 32 lanes (AVX-512), where such vectors are rarer: that code is unchanged.
-  if (kCodes && HWY_LANES(uint16_t) <= 16 &&
+  // No pixel passes in any plane: the codes would multiply zeros (exact skip).
+  if (kCodes &&
       hn::AllFalse(du, hn::Or(hn::Or(sets[0], sets[1]), hn::Or(sets[2], sets[3])))) {
     for (int d = 0; d < kNumDirections; ++d) hn::StoreU(hn::Zero(d8), d8, o[d]);
     return;

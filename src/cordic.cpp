@@ -80,7 +80,7 @@ HWY_INLINE void cordicLanes(D d, V x_in, V y_in, V* mag_out, V* angle_out) {
   *angle_out = hn::IfThenZeroElse(is_zero, angle);
 }
 
-#if HWY_TARGET == HWY_AVX2
+#if (HWY_TARGET == HWY_AVX2 || HWY_TARGET == HWY_AVX3)
 // kernels_sse2.h's cordic8Narrow on 16 int16 lanes of AVX2 (the same arithmetic and bounds, see
 // there; Highway's int32 form above took about 180 instructions a group of 8): groups of 16 whose
 // max(|x|, |y|) are all under 2^14. Every pack and unpack here works within each 128-bit half; a
@@ -274,7 +274,7 @@ void cordicRowImpl(const int32_t* HWY_RESTRICT ix_q13, const int32_t* HWY_RESTRI
   }
 }
 
-#if HWY_TARGET == HWY_AVX2
+#if (HWY_TARGET == HWY_AVX2 || HWY_TARGET == HWY_AVX3)
 // 16 pixels with |x|, |y| <= kCordicSmallMax from the model's table (cordicSmallTable): the
 // indices (y + M) (2M + 1) + x + M fit uint16 (at most 65024), two gathers of 8, the low and high
 // halves of each entry packed into the two rows.
@@ -302,15 +302,17 @@ HWY_INLINE void cordicLookup16(__m256i x16, __m256i y16, const uint32_t* table, 
 // the differences are taken saturated on int16 lanes, exact wherever they are under 2^15, and a
 // group goes the int16 way only when every lane is under 2^14 (a saturated lane is not). Stops
 // at the first group that is not; the last partial group is the one that ends at n. Returns how
-// many leading pixels it did (0 on the targets without the int16 form), the caller does the rest
-// as before.
+// many leading pixels it did (0 on the targets without the int16 form; AVX3 runs AVX2's: with the
+// table the groups of 16 cost less there than Highway's int32 form, frontend_bench's fastest frame
+// 1.24 -> 1.00 ms with this, the Kirsch sums and the threshold skip), the caller does the rest as
+// before.
 int cordicDifferenceRowImpl(const int16_t* HWY_RESTRICT up, const int16_t* HWY_RESTRICT mid,
                             const int16_t* HWY_RESTRICT dn, int n, int16_t* HWY_RESTRICT magnitude_q13,
                             int16_t* HWY_RESTRICT theta_q13) {
   int i = 0;
 #if RAVVEN_SSE2_KERNELS
   i = sse2::cordicDifferenceRow(up, mid, dn, n, magnitude_q13, theta_q13, cordic_detail::lutSum(), cordicSmallTable());
-#elif HWY_TARGET == HWY_AVX2
+#elif (HWY_TARGET == HWY_AVX2 || HWY_TARGET == HWY_AVX3)
   const Narrow16Constants narrow(cordic_detail::lutSum());
   const uint32_t* small = cordicSmallTable();
   // One group of 16 at j: looked up when every lane is within the table, else the int16 form.

@@ -122,11 +122,11 @@ void kirschRowSumsImpl(const uint16_t* __restrict r, int n, uint64_t* sum, uint6
 }
 
 // kirschRowImpl with kirschRowSumsImpl of its four rows in the same pass (the planes are not read
-// again): where the SSE2 kernels run (kernels_sse2.h, kirschRowSummed) and on AVX2
-// (kirschRowSummed16), the whole groups there and the rest here; false (nothing done) on the
+// again): where the SSE2 kernels run (kernels_sse2.h, kirschRowSummed) and on AVX2 and AVX3
+// (kirschRowSummed16, AVX2 instructions), the whole groups there and the rest here; false (nothing done) on the
 // other targets, where the caller runs the two. Same responses, same exact sums. callgrind,
 // the bench's synthetic frames: Kirsch and its sums 5.66 -> 4.41 M instructions a frame on SSE2.
-#if HWY_TARGET == HWY_AVX2
+#if (HWY_TARGET == HWY_AVX2 || HWY_TARGET == HWY_AVX3)
 // kernels_sse2.h's kirschRowSummed on 16 lanes of AVX2 (the same arithmetic and bounds, the last
 // partial group the one that ends at n): pixels 1..n, returns the first pixel it did not do.
 HWY_INLINE int kirschRowSummed16(const uint8_t* a, const uint8_t* b, const uint8_t* c, int n, uint16_t* const* o,
@@ -202,9 +202,9 @@ HWY_INLINE int kirschRowSummed16(const uint8_t* a, const uint8_t* b, const uint8
 bool kirschRowSummedImpl(const uint8_t* __restrict a, const uint8_t* __restrict b, const uint8_t* __restrict c,
                          int n, uint16_t* __restrict on, uint16_t* __restrict onw, uint16_t* __restrict ow,
                          uint16_t* __restrict osw, uint64_t* sum, uint64_t* sumsq) {
-#if RAVVEN_SSE2_KERNELS || HWY_TARGET == HWY_AVX2
+#if RAVVEN_SSE2_KERNELS || (HWY_TARGET == HWY_AVX2 || HWY_TARGET == HWY_AVX3)
   uint16_t* const o[4] = {on, onw, ow, osw};
-#if HWY_TARGET == HWY_AVX2
+#if (HWY_TARGET == HWY_AVX2 || HWY_TARGET == HWY_AVX3)
   const int x0 = kirschRowSummed16(a, b, c, n, o, sum, sumsq);
 #else
   const int x0 = sse2::kirschRowSummed(a, b, c, n, o, sum, sumsq);

@@ -306,7 +306,7 @@ TEST(Cordic, DifferenceRowBitIdenticalToTheModel) {
   }
   EXPECT_EQ(mismatches, 0);
   const std::string target = currentSimdTarget().name;
-  if (target == "SSE2" || target == "SSSE3" || target == "SSE4" || target == "AVX2") {
+  if (target == "SSE2" || target == "SSSE3" || target == "SSE4" || target == "AVX2" || target == "AVX3") {
     EXPECT_TRUE(some_full_row) << "the int16 form did not run on " << target;
     EXPECT_GT(checked, 0);
   }

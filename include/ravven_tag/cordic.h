@@ -35,7 +35,7 @@ void cordicRow(const int32_t* ix_q13, const int32_t* iy_q13, int n, int16_t* mag
 
 // cordicRow of the central differences of three int16 rows, dx = mid[i + 1] - mid[i - 1] and
 // dy = dn[i] - up[i] (mid[-1] and mid[n] are read), with no 32-bit rows in between: where the
-// int16 form runs (SSE2, SSSE3, SSE4, AVX2), the leading groups whose differences are all under
+// int16 form runs (SSE2, SSSE3, SSE4, AVX2 and AVX3, which runs AVX2's), the leading groups whose differences are all under
 // 2^14 (the row's last group is the one that ends at n); it stops at the first other group. Returns how many leading pixels it did (0 on the
 // other targets); the caller does the rest of the row. Bit-identical to cordicAtan2 of the
 // differences.
