@@ -165,7 +165,11 @@ class Emulator {
     fpga::EmulatedDeviceOptions o;
     o.stride_words = args_.stride_pad > 0 ? width + args_.stride_pad : 0;
     o.record_format = args_.basic ? fpga::SegmentRecordFormat::kBasic : fpga::SegmentRecordFormat::kWithFeatures;
-    if (args_.after_pixels) o.list_layout = fpga::ListLayout::kAfterPixels;
+    if (args_.after_pixels) {
+      // the regions hold the library's default capacity (4096), as the RTL's
+      o.list_layout = fpga::ListLayout::kAfterPixels;
+      o.initial.segmenter.segment_capacity = kDefaultSegmentCapacity;
+    }
     const std::string tmp = args_.device + ".tmp";
     Status st = fpga::EmulatedDevice::create(tmp, width, height, args_.buffers, &device_, o);
     if (!st.ok()) return st;

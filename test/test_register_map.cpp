@@ -96,10 +96,16 @@ TEST(RegisterMap, DefaultsRoundTrip) {
     EXPECT_EQ(r.t_mag_q13, 655u);
     EXPECT_EQ(r.binarize_flags, kBinarizeFlagSplitPolarity);
     FrontEndOptions back;
-    ASSERT_TRUE(frontEndOptionsFromRegisters(r, kLabelCapacity, kSegmentCapacity, &back).ok());
+    // the capacities are the device's (status registers), not fields
+    ASSERT_TRUE(frontEndOptionsFromRegisters(r, kLabelCapacity, static_cast<uint32_t>(o.segmenter.segment_capacity),
+                                             &back).ok());
     EXPECT_TRUE(sameOptions(o, back));
   }
   EXPECT_EQ(deviceResetOptions().binarize.statistics_mode, StatisticsMode::kPreviousFrame);
+  // the library's default capacity is list layout 1's (4096); a device after reset, as the
+  // default emulated device (layout 0), holds the results BRAM's 2048
+  EXPECT_EQ(FrontEndOptions().segmenter.segment_capacity, kDefaultSegmentCapacity);
+  EXPECT_EQ(deviceResetOptions().segmenter.segment_capacity, kSegmentCapacity);
 }
 
 TEST(RegisterMap, RandomOptionsRoundTripBothWays) {

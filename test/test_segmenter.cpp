@@ -582,10 +582,10 @@ TEST(Segmenter, LabelCapacityAtFullWidth) {
 // ---- segment overflow ---------------------------------------------------------------------------
 
 Planes isolatedPixels(int n) {
-  // 256x64 with a grid of spacing 2 in both axes: 128 * 32 = 4096 slots, filled in raster order.
-  Planes p(256, 64);
+  // 256x128 with a grid of spacing 2 in both axes: 128 * 64 = 8192 slots, filled in raster order.
+  Planes p(256, 128);
   int placed = 0;
-  for (int y = 0; y < 64 && placed < n; y += 2) {
+  for (int y = 0; y < 128 && placed < n; y += 2) {
     for (int x = 0; x < 256 && placed < n; x += 2, ++placed) p.set(x, y);
   }
   p.positionTheta();
@@ -593,30 +593,35 @@ Planes isolatedPixels(int n) {
 }
 
 TEST(Segmenter, SegmentOverflow) {
+  EXPECT_EQ(SegmenterOptions().segment_capacity, kDefaultSegmentCapacity);
+  EXPECT_EQ(kDefaultSegmentCapacity, 4096);
   Segmenter seg;
-  for (auto nc :
-       {std::pair<int, uint32_t>{2047, 0}, {2048, 0}, {2049, 1}, {3000, 952}, {4096, 2048}}) {
-    const Planes p = isolatedPixels(nc.first);
-    ASSERT_EQ(p.foreground(), static_cast<uint32_t>(nc.first));
-    SegmentList out;
-    SegmenterOptions every_blob;  // single-pixel blobs
-    every_blob.min_pixels = 1;
-    ASSERT_TRUE(seg.run(p.bwView(), p.thetaView(), Direction::kW, every_blob, &out).ok());
-    EXPECT_EQ(out.segments.size(), static_cast<std::size_t>(std::min(nc.first, 2048)));
-    EXPECT_EQ(out.features.size(), out.segments.size());
-    EXPECT_EQ(out.segment_overflow, nc.second) << nc.first << " blobs";
-    EXPECT_EQ(out.dropped_pixels, 0u);
-    // The kept blobs are the first 2048 in raster order.
-    for (std::size_t i = 0; i < out.segments.size(); ++i) {
-      const int x = static_cast<int>(i % 128) * 2;
-      const int y = static_cast<int>(i / 128) * 2;
-      if (out.segments[i].x0 != x || out.segments[i].y0 != y) {
-        ADD_FAILURE() << "blob " << i << " at " << out.segments[i].x0 << "," << out.segments[i].y0;
-        break;
+  // The default (4096, list layout 1's regions) and the thesis's results BRAM (2048, layout 0).
+  for (const int cap : {kDefaultSegmentCapacity, kSegmentCapacity}) {
+    for (const int n : {cap - 1, cap, cap + 1, cap + 952, 2 * cap}) {
+      const Planes p = isolatedPixels(n);
+      ASSERT_EQ(p.foreground(), static_cast<uint32_t>(n));
+      SegmentList out;
+      SegmenterOptions every_blob;  // single-pixel blobs
+      every_blob.min_pixels = 1;
+      every_blob.segment_capacity = cap;
+      ASSERT_TRUE(seg.run(p.bwView(), p.thetaView(), Direction::kW, every_blob, &out).ok());
+      EXPECT_EQ(out.segments.size(), static_cast<std::size_t>(std::min(n, cap)));
+      EXPECT_EQ(out.features.size(), out.segments.size());
+      EXPECT_EQ(out.segment_overflow, static_cast<uint32_t>(std::max(0, n - cap))) << n << " blobs, capacity " << cap;
+      EXPECT_EQ(out.dropped_pixels, 0u);
+      // The kept blobs are the first `cap` in raster order.
+      for (std::size_t i = 0; i < out.segments.size(); ++i) {
+        const int x = static_cast<int>(i % 128) * 2;
+        const int y = static_cast<int>(i / 128) * 2;
+        if (out.segments[i].x0 != x || out.segments[i].y0 != y) {
+          ADD_FAILURE() << "blob " << i << " at " << out.segments[i].x0 << "," << out.segments[i].y0;
+          break;
+        }
       }
+      EXPECT_TRUE(matchesOracle(&seg, p, Direction::kW, every_blob,
+                                std::to_string(n) + " isolated pixels, capacity " + std::to_string(cap)));
     }
-    EXPECT_TRUE(matchesOracle(&seg, p, Direction::kW, SegmenterOptions(),
-                              std::to_string(nc.first) + " isolated pixels"));
   }
 }
 

@@ -16,9 +16,9 @@ module ravven_frontend #(
   parameter [31:0] HEIGHT = 480,
   parameter [31:0] STRIDE_BYTES = 752 * 8,
   parameter [31:0] NUM_BUFFERS = 4,
-  parameter [31:0] BUFFER_BYTES = 3264736,      // 752 x 480 x 8 pixel bytes + 4 list regions of 2048 records
+  parameter [31:0] BUFFER_BYTES = 3641568,      // 752 x 480 x 8 pixel bytes + 4 list regions of 4096 records
   parameter [31:0] NS_PER_CLOCK = 7,
-  parameter [15:0] SEGMENT_CAPACITY = 2048  // records a direction's list region holds (1 .. 65535)
+  parameter [15:0] SEGMENT_CAPACITY = 4096  // records a direction's list region holds (1 .. 65535; the C++ default, kDefaultSegmentCapacity)
 ) (
   input  wire        aclk,
   input  wire        aresetn,

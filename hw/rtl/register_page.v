@@ -8,11 +8,11 @@ module register_page #(
   parameter [31:0] HEIGHT = 480,
   parameter [31:0] STRIDE_BYTES = 752 * 8,
   parameter [31:0] NUM_BUFFERS = 4,
-  parameter [31:0] BUFFER_BYTES = 3264736,      // 752 x 480 x 8 pixel bytes + 4 list regions of 2048 records
+  parameter [31:0] BUFFER_BYTES = 3641568,      // 752 x 480 x 8 pixel bytes + 4 list regions of 4096 records
   parameter [31:0] NS_PER_CLOCK = 7,      // the stamp counter's step (ns per clock, rounded)
-  parameter [31:0] SEGMENT_CAPACITY = 2048,
+  parameter [31:0] SEGMENT_CAPACITY = 4096,
   parameter [31:0] LIST_OFFSET = 752 * 8 * 480,  // list layout 1: the regions after the pixel words
-  parameter [31:0] LIST_REGION = 94264
+  parameter [31:0] LIST_REGION = 188472
 ) (
   input  wire        clk,
   input  wire        rst,

@@ -52,6 +52,9 @@ $(BUILD)/tb_frontend_pixels/Vfrontend_pixels: $(RTL) tb_frontend_pixels.cpp $(CO
 	  $(RTL) $(abspath tb_frontend_pixels.cpp) -o Vfrontend_pixels > $(BUILD)/tb_frontend_pixels.build.log 2>&1 \
 	  || { tail -40 $(BUILD)/tb_frontend_pixels.build.log; exit 1; }
 
+# SEGMENT_CAPACITY of the tops (the C++ default, kDefaultSegmentCapacity) and a list region's bytes
+CAP    ?= 4096
+REGION := $$(( (2 * (23 * $(CAP) + 27) + 7) / 8 * 8 ))
 # The top at one layout (64 x 48, 3 buffers): the register page and the words.
 TOP_W := 64
 TOP_H := 48
@@ -60,8 +63,8 @@ $(BUILD)/tb_ravven_frontend/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp tb_b
 	@mkdir -p $(BUILD)
 	@verilator $(VFLAGS) --top-module ravven_frontend -Mdir $(BUILD)/tb_ravven_frontend \
 	  -GWIDTH=$(TOP_W) -GHEIGHT=$(TOP_H) -GNUM_BUFFERS=$(TOP_N) -GSTRIDE_BYTES=$$(( $(TOP_W) * 8 )) \
-	  -GBUFFER_BYTES=$$(( $(TOP_W) * $(TOP_H) * 8 + 4 * 94264 )) \
-	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include -DTB_WIDTH=$(TOP_W) -DTB_HEIGHT=$(TOP_H) -DTB_BUFFERS=$(TOP_N)" \
+	  -GBUFFER_BYTES=$$(( $(TOP_W) * $(TOP_H) * 8 + 4 * $(REGION) )) -GSEGMENT_CAPACITY=$(CAP) \
+	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include -DTB_WIDTH=$(TOP_W) -DTB_HEIGHT=$(TOP_H) -DTB_BUFFERS=$(TOP_N) -DTB_CAPACITY=$(CAP)" \
 	  -LDFLAGS "$(CORE_LINK) -lpthread" \
 	  $(RTL) $(abspath tb_ravven_frontend.cpp) -o Vravven_frontend > $(BUILD)/tb_ravven_frontend.build.log 2>&1 \
 	  || { tail -40 $(BUILD)/tb_ravven_frontend.build.log; exit 1; }
@@ -74,8 +77,8 @@ $(BUILD)/tb_ravven_frontend_vga/Vravven_frontend: $(RTL) tb_ravven_frontend.cpp 
 	@mkdir -p $(BUILD)
 	@verilator $(VFLAGS) --top-module ravven_frontend -Mdir $(BUILD)/tb_ravven_frontend_vga \
 	  -GWIDTH=$(VGA_W) -GHEIGHT=$(VGA_H) -GNUM_BUFFERS=4 -GSTRIDE_BYTES=$$(( $(VGA_W) * 8 )) \
-	  -GBUFFER_BYTES=$$(( $(VGA_W) * $(VGA_H) * 8 + 4 * 94264 )) \
-	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include -DTB_WIDTH=$(VGA_W) -DTB_HEIGHT=$(VGA_H) -DTB_BUFFERS=4" \
+	  -GBUFFER_BYTES=$$(( $(VGA_W) * $(VGA_H) * 8 + 4 * $(REGION) )) -GSEGMENT_CAPACITY=$(CAP) \
+	  -CFLAGS "-std=c++17 -O2 -I$(ROOT)/include -DTB_WIDTH=$(VGA_W) -DTB_HEIGHT=$(VGA_H) -DTB_BUFFERS=4 -DTB_CAPACITY=$(CAP)" \
 	  -LDFLAGS "$(CORE_LINK) -lpthread" \
 	  $(RTL) $(abspath tb_ravven_frontend.cpp) -o Vravven_frontend > $(BUILD)/tb_ravven_frontend_vga.build.log 2>&1 \
 	  || { tail -40 $(BUILD)/tb_ravven_frontend_vga.build.log; exit 1; }

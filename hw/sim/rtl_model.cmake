@@ -4,7 +4,7 @@
 set(RAVVEN_RTL_WIDTH 752)
 set(RAVVEN_RTL_HEIGHT 480)
 set(RAVVEN_RTL_BUFFERS 4)
-set(RAVVEN_RTL_SEGMENT_CAPACITY 2048)
+set(RAVVEN_RTL_SEGMENT_CAPACITY 4096)  # the C++ default (kDefaultSegmentCapacity)
 # list layout 1: the four regions after the pixel words (docs/stream_format.md section 11)
 math(EXPR RAVVEN_RTL_REGION "(2 * (23 * ${RAVVEN_RTL_SEGMENT_CAPACITY} + 27) + 7) / 8 * 8")
 math(EXPR RAVVEN_RTL_STRIDE "${RAVVEN_RTL_WIDTH} * 8")

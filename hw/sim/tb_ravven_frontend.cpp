@@ -42,6 +42,9 @@ using namespace ravven_tag::fpga;
 #ifndef TB_BUFFERS
 #define TB_BUFFERS 3
 #endif
+#ifndef TB_CAPACITY
+#define TB_CAPACITY 4096  // SEGMENT_CAPACITY the top is built with (the C++ default)
+#endif
 
 namespace {
 
@@ -81,10 +84,10 @@ struct Tb {
     t->eval();
     if (t->m_axis_list_tvalid && t->m_axis_list_tready) {
       const int d = t->m_axis_list_tdest;
-      const uint64_t base = uint64_t{TB_WIDTH} * 8 * TB_HEIGHT + uint64_t(d) * directionRegionBytes(2048);
+      const uint64_t base = uint64_t{TB_WIDTH} * 8 * TB_HEIGHT + uint64_t(d) * directionRegionBytes(TB_CAPACITY);
       const uint64_t off = t->m_axis_list_tuser;
       const unsigned keep = t->m_axis_list_tkeep;
-      if (off < base || off + 8 > base + directionRegionBytes(2048) || off % 8 != 0 ||
+      if (off < base || off + 8 > base + directionRegionBytes(TB_CAPACITY) || off % 8 != 0 ||
           !(keep == 0x03 || keep == 0x0F || keep == 0x3F || keep == 0xFF)) {
         ++beat_errors;
       } else {
@@ -255,6 +258,8 @@ void writeOptions(Tb& tb, const FrontEndOptions& o) {
 Tb* g_tb = nullptr;
 std::size_t g_lists_compared = 0;
 std::size_t g_blobs = 0;
+uint64_t g_overflow = 0;  // the model's blobs past SEGMENT_CAPACITY, all frames compared
+int g_overflow_frames = 0;
 bool g_check_counters = true;  // false while frames run back to back
 
 // A binary PGM (P5, 8 bit) of TB_WIDTH x TB_HEIGHT.
@@ -300,10 +305,16 @@ int compare(const std::vector<uint8_t>& img, FrontEnd& model, const std::vector<
     if (g_tb->seg_lists[d].size() <= g_lists_compared) { ++bad; std::printf("  FAIL no segment list, direction %d\n", d); continue; }
     const std::vector<uint16_t>& got = g_tb->seg_lists[d][g_lists_compared];
     std::vector<uint16_t> want;
-    const Status st = encodeDirectionList(f.segments[d], d, 2048, &want);
+    const Status st = encodeDirectionList(f.segments[d], d, TB_CAPACITY, &want);
     std::size_t first_diff = 0;
     while (first_diff < got.size() && first_diff < want.size() && got[first_diff] == want[first_diff]) ++first_diff;
     g_blobs += f.segments[d].segments.size();
+    g_overflow += f.segments[d].segment_overflow;
+    if (d == 0) {
+      uint64_t o = 0;
+      for (int e = 0; e < 4; ++e) o += f.segments[e].segment_overflow;
+      if (o != 0) ++g_overflow_frames;
+    }
     if (!st.ok() || got != want) {
       ++bad;
       std::printf("  FAIL list of direction %d: %zu words, the model %zu, first difference at word %zu\n", d,
@@ -312,7 +323,7 @@ int compare(const std::vector<uint8_t>& img, FrontEnd& model, const std::vector<
         std::printf("    word %zu: got %04X want %04X\n", k, got[k], want[k]);
     }
     SegmentList back;
-    if (got == want && !decodeDirectionList(got.data(), got.size(), d, 2048, TB_WIDTH, TB_HEIGHT, &back).ok()) ++bad;
+    if (got == want && !decodeDirectionList(got.data(), got.size(), d, TB_CAPACITY, TB_WIDTH, TB_HEIGHT, &back).ok()) ++bad;
     const int buffer = g_tb->seg_buffer[d][g_lists_compared];
     if (buffer != static_cast<int>(g_lists_compared % TB_BUFFERS)) {
       ++bad;
@@ -355,9 +366,9 @@ int main(int argc, char** argv) {
   CHECK(tb.read(kRegWidth) == TB_WIDTH && tb.read(kRegHeight) == TB_HEIGHT, "layout");
   CHECK(tb.read(kRegNumBuffers) == TB_BUFFERS, "NUM_BUFFERS");
   CHECK(tb.read(kRegFrameCounter) == 0 && tb.read(kRegLastIndex) == kNoBuffer, "before the first frame");
-  CHECK(tb.read(kRegLabelCapacity) == 2048 && tb.read(kRegSegmentCapacity) == 2048, "capacities");
+  CHECK(tb.read(kRegLabelCapacity) == 2048 && tb.read(kRegSegmentCapacity) == TB_CAPACITY, "capacities");
   CHECK(tb.read(kRegListLayout) == 1 && tb.read(kRegListOffsetBytes) == TB_WIDTH * 8 * TB_HEIGHT &&
-            tb.read(kRegListDirectionBytes) == directionRegionBytes(2048) &&
+            tb.read(kRegListDirectionBytes) == directionRegionBytes(TB_CAPACITY) &&
             tb.read(kRegBufferBytes) >= tb.read(kRegListOffsetBytes) + 4 * tb.read(kRegListDirectionBytes),
         "list layout registers");
   CHECK(tb.read(0x0FC) == 0 && tb.read(0x400) == 0, "unlisted offsets read 0");
@@ -371,6 +382,7 @@ int main(int argc, char** argv) {
   }
 
   FrontEndOptions opts = deviceResetOptions();
+  opts.segmenter.segment_capacity = TB_CAPACITY;  // the core's SEGMENT_CAPACITY (list layout 1)
   opts.keep_kirsch = true;
   FrontEnd model(opts);
   std::vector<uint64_t> words;
@@ -563,8 +575,9 @@ int main(int argc, char** argv) {
   }
   CHECK(tb.beat_errors == 0, "%d list beats outside their region or with other byte enables", tb.beat_errors);
   std::printf("tb_ravven_frontend: stage 5: %zu frames' lists of 4 directions compared word for word with the model's "
-              "(encodeDirectionList, %zu segments); each list complete before the next frame's first word (least margin %lld clocks)\n",
-              g_lists_compared, g_blobs, min_margin);
+              "(encodeDirectionList, %zu segments, capacity %d: %llu past it on %d frames); each list complete before the next "
+              "frame's first word (least margin %lld clocks)\n",
+              g_lists_compared, g_blobs, TB_CAPACITY, static_cast<unsigned long long>(g_overflow), g_overflow_frames, min_margin);
   std::printf("tb_ravven_frontend (%dx%d): %d frames compared word for word through the register page, %d differ; %d check failures: %s\n",
               TB_WIDTH, TB_HEIGHT, frames, frames_bad, g_fail, g_fail ? "FAIL" : "PASS");
   if (!junit.empty()) {

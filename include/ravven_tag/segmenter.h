@@ -72,14 +72,21 @@ struct LineSegment {
   }
 };
 
+// The default SegmenterOptions::segment_capacity, what a direction's list region of the FPGA
+// (list layout 1, docs/stream_format.md section 11) holds by default.
+constexpr int kDefaultSegmentCapacity = 4096;
+
 // Longest of the six lines between the four extrema (see above).
 LineSegment segmentFromFeatures(const BlobFeatures& f, Direction d);
 
 struct SegmenterOptions {
   // Open labels at once, 1 .. 65535. Default 2048 (the thesis's 11-bit BRAM addresses).
   int label_capacity = kLabelCapacity;
-  // Segments kept per direction per frame, 0 .. 65535. Default 2048 (results BRAM).
-  int segment_capacity = kSegmentCapacity;
+  // Segments kept per direction per frame, 0 .. 65535. Default kDefaultSegmentCapacity (4096):
+  // the FPGA's lists live in DDR (list layout 1), sized for it; fine textures overflow 2048. The
+  // thesis's results BRAM (and list layout 0, the list in the pixel words' segment fields) holds
+  // kSegmentCapacity (2048), the most an emulated device of layout 0 keeps.
+  int segment_capacity = kDefaultSegmentCapacity;
   // Blobs with fewer pixels are dropped before they take a segment slot (not counted as
   // overflow). 1 keeps all (the thesis). Default 5: a 4-connected blob of n pixels spans at
   // most n - 1 pixels (|dx| + |dy|), so a blob of under 5 can give no segment of the `quads`

@@ -30,6 +30,19 @@ uint64_t monotonicNs() {
 
 std::size_t roundUp(std::size_t v, std::size_t to) { return (v + to - 1) / to * to; }
 
+// Up to `count` distinct entries of `candidates` (bit positions 16 * word + bit), drawn by a
+// partial Fisher-Yates shuffle seeded with `seed`; `flip` is called with each, in draw order.
+template <typename Flip>
+void flipDistinctBits(std::vector<std::size_t>* candidates, int count, uint64_t seed, Flip flip) {
+  std::mt19937_64 rng(seed);
+  const std::size_t n = std::min(candidates->size(), static_cast<std::size_t>(std::max(0, count)));
+  for (std::size_t i = 0; i < n; ++i) {
+    std::uniform_int_distribution<std::size_t> pick(i, candidates->size() - 1);
+    std::swap((*candidates)[i], (*candidates)[pick(rng)]);
+    flip((*candidates)[i]);
+  }
+}
+
 }  // namespace
 
 Status EmulatedDevice::create(const std::string& path, int width, int height, int buffers,
@@ -54,16 +67,24 @@ Status EmulatedDevice::create(const std::string& path, int width, int height, in
   if (options.list_layout != ListLayout::kInFields && !after_pixels) {
     return Status::Error(StatusCode::kInvalidArgument, "EmulatedDevice: unknown list layout");
   }
-  const int capacity = options.initial.segmenter.segment_capacity;
+  // Layout 0 carries a list in the next frame's segment fields, at most
+  // kMaxStreamSegmentsPerDirection (2048) records a direction: a larger capacity (the library's
+  // default is 4096) is that. Layout 1's regions hold the capacity asked for.
+  FrontEndOptions initial = options.initial;
+  if (!after_pixels) {
+    initial.segmenter.segment_capacity =
+        std::min(initial.segmenter.segment_capacity, kMaxStreamSegmentsPerDirection);
+  }
+  const int capacity = initial.segmenter.segment_capacity;
   if (after_pixels && (capacity < 1 || static_cast<uint32_t>(capacity) > kMaxListCapacity)) {
     return Status::Error(StatusCode::kInvalidArgument,
                          "EmulatedDevice: lists after the pixel words need a segment capacity of 1 .. " +
                              std::to_string(kMaxListCapacity));
   }
   FrontEndRegisters initial_regs;
-  st = frontEndRegistersFromOptions(options.initial, &initial_regs);
+  st = frontEndRegistersFromOptions(initial, &initial_regs);
   if (!st.ok()) return st;
-  if ((requiredCapabilities(options.initial) & ~options.capabilities) != 0) {
+  if ((requiredCapabilities(initial) & ~options.capabilities) != 0) {
     return Status::Error(StatusCode::kInvalidArgument,
                          "EmulatedDevice: initial options need capabilities the device lacks");
   }
@@ -113,8 +134,8 @@ Status EmulatedDevice::create(const std::string& path, int width, int height, in
   dev->writeRegister(kRegStrideBytes, static_cast<uint32_t>(stride * sizeof(uint64_t)));
   dev->writeRegister(kRegNumBuffers, static_cast<uint32_t>(buffers));
   dev->writeRegister(kRegBufferBytes, static_cast<uint32_t>(dev->buffer_bytes_));
-  dev->writeRegister(kRegLabelCapacity, static_cast<uint32_t>(options.initial.segmenter.label_capacity));
-  dev->writeRegister(kRegSegmentCapacity, static_cast<uint32_t>(options.initial.segmenter.segment_capacity));
+  dev->writeRegister(kRegLabelCapacity, static_cast<uint32_t>(initial.segmenter.label_capacity));
+  dev->writeRegister(kRegSegmentCapacity, static_cast<uint32_t>(initial.segmenter.segment_capacity));
   dev->writeRegister(kRegListLayout, after_pixels ? 1u : 0u);
   dev->writeRegister(kRegListOffsetBytes, static_cast<uint32_t>(dev->list_offset_bytes_));
   dev->writeRegister(kRegListDirectionBytes, static_cast<uint32_t>(dev->region_bytes_));
@@ -124,7 +145,7 @@ Status EmulatedDevice::create(const std::string& path, int width, int height, in
   dev->writeRegister(kRegConfigCommit, 0);
   dev->writeRegister(kRegConfigApplied, 0);
   dev->writeRegister(kRegControl, options.enabled ? kControlEnable : 0u);
-  dev->front_end_.setOptions(options.initial);
+  dev->front_end_.setOptions(initial);
   // The ID last: a reader that sees it sees a complete page.
   dev->writeRegister(kRegId, kDeviceId);
   *out = std::move(dev);
@@ -189,16 +210,10 @@ void EmulatedDevice::applyFaults(std::size_t list_words, EmulatedFrameReport* re
     } else {
       for (std::size_t b = 0; b < 16 * list_words; ++b) candidates.push_back(b);
     }
-    std::mt19937_64 rng(flip_seed_);
-    const std::size_t n = std::min(candidates.size(), static_cast<std::size_t>(flip_count_));
-    // Partial Fisher-Yates: n distinct positions.
-    for (std::size_t i = 0; i < n; ++i) {
-      std::uniform_int_distribution<std::size_t> pick(i, candidates.size() - 1);
-      std::swap(candidates[i], candidates[pick(rng)]);
-      const std::size_t bit = candidates[i];
+    flipDistinctBits(&candidates, flip_count_, flip_seed_, [&](std::size_t bit) {
       words_[bit / 16] ^= 1ull << (kPixelSegmentShift + bit % 16);
       report->flipped_bits.push_back(bit);
-    }
+    });
   }
   if (truncate_ && truncate_keep_ < list_words) {
     for (std::size_t w = truncate_keep_; w < list_words; ++w) {
@@ -223,15 +238,10 @@ void EmulatedDevice::applyListFaults(EmulatedFrameReport* report) {
         for (int b = 0; b < bits; ++b) candidates.push_back(16 * w + static_cast<std::size_t>(b));
       }
     }
-    std::mt19937_64 rng(flip_seed_);
-    const std::size_t n = std::min(candidates.size(), static_cast<std::size_t>(flip_count_));
-    for (std::size_t i = 0; i < n; ++i) {
-      std::uniform_int_distribution<std::size_t> pick(i, candidates.size() - 1);
-      std::swap(candidates[i], candidates[pick(rng)]);
-      const std::size_t bit = candidates[i];
+    flipDistinctBits(&candidates, flip_count_, flip_seed_, [&](std::size_t bit) {
       lists_[bit / 16] = static_cast<uint16_t>(lists_[bit / 16] ^ (1u << (bit % 16)));
       report->flipped_bits.push_back(bit);
-    }
+    });
   }
   if (truncate_ && truncate_keep_ < lists_.size()) {
     std::fill(lists_.begin() + static_cast<std::ptrdiff_t>(truncate_keep_), lists_.end(), kIdleWord);

@@ -114,6 +114,7 @@ uint32_t requiredCapabilities(const FrontEndOptions& options) {
 FrontEndOptions deviceResetOptions() {
   FrontEndOptions o;
   o.binarize.statistics_mode = StatisticsMode::kPreviousFrame;
+  o.segmenter.segment_capacity = kSegmentCapacity;
   return o;
 }
 

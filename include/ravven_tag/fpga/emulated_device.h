@@ -42,7 +42,9 @@ struct EmulatedDeviceOptions {
   uint32_t capabilities = kCapCurrentFrameStatistics | kCapBt601;
   // CONTROL.enable after create(). (The bitstream resets to 0; the emulator starts streaming.)
   bool enabled = true;
-  // The configuration in the control registers after create(), already latched.
+  // The configuration in the control registers after create(), already latched. Its segment
+  // capacity (SEGMENT_CAPACITY; default 4096, kDefaultSegmentCapacity) is what layout 1's regions
+  // hold; layout 0 keeps at most kMaxStreamSegmentsPerDirection (2048) of it.
   FrontEndOptions initial = deviceResetOptions();
   // Segment records with the blob features (stream_format.h extended form), so that the back end
   // on decoded lists gives the CPU chain's detections; kBasic emulates a thesis-only bitstream.

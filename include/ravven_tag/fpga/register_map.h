@@ -196,7 +196,10 @@ Status frontEndOptionsFromRegisters(const FrontEndRegisters& registers, uint32_t
 uint32_t requiredCapabilities(const FrontEndOptions& options);
 
 // The options of a device after reset: the FrontEndOptions defaults, but with the hardware's
-// previous-frame statistics (no frame buffer in the FPGA, thesis 4.3.4.2).
+// previous-frame statistics (no frame buffer in the FPGA, thesis 4.3.4.2) and the segment
+// capacity of list layout 0 (kSegmentCapacity, 2048: the results BRAM; EmulatedDevice's default
+// layout). A device of list layout 1 has its own capacity (SEGMENT_CAPACITY; the RTL's and
+// fpga_emulator's default kDefaultSegmentCapacity, 4096): the host takes it from the register.
 FrontEndOptions deviceResetOptions();
 
 // Frame counter after n (skips 0, which means "no frame").
