@@ -65,7 +65,7 @@ def add_quads(gen, to):
     to.add("max_gap_fraction", double_t, 0, "Largest end-to-start gap, fraction of the shorter segment", 0.5, 0.0, 10.0)
     to.add("min_gap_px", double_t, 0, "Gap always allowed, px", 6.0, 0.0, 100.0)
     to.add("max_overshoot_fraction", double_t, 0, "How far a segment may run on past a corner, fraction of its length", 0.75, 0.5, 0.99)
-    to.add("min_turn_deg", double_t, 0, "Smallest turn between consecutive sides, degrees", 15.0, 0.0, 90.0)
+    to.add("min_turn_deg", double_t, 0, "Smallest turn between consecutive sides, degrees", 12.0, 0.0, 90.0)
     to.add("merge_angle_deg", double_t, 0, "Collinear merge: largest angle, degrees", 12.0, 0.0, 90.0)
     to.add("merge_gap_px", double_t, 0, "Collinear merge: largest gap, px", 6.0, 0.0, 100.0)
     to.add("min_area_px2", double_t, 0, "Smallest quad area, px^2", 64.0, 0.0, 1.0e6)

@@ -78,9 +78,11 @@ struct QuadOptions {
   // the tag's own side is then only a part of it. 0.5 finds fewer tags on the peer photos.
   double max_overshoot_fraction = 0.75;
   // Smallest turn between consecutive sides, degrees (the largest interior angle is 180 minus
-  // this). Default 15: strongly foreshortened tags have interior angles near 160 degrees;
-  // AprilTag 3 allows 170.
-  double min_turn_deg = 15.0;
+  // this). Default 12: a tag seen from 80-85 degrees off its normal within a metre, long and
+  // thin with its near end wider, has interior angles of 160-168 degrees (the bench's 0.3-1 m,
+  // 75-85 degree cell: 8 of 15 tags found with 15, 11 with 12; 12 costs 1% more candidates on
+  // clutter and finds the same tags everywhere else); AprilTag 3 allows 170.
+  double min_turn_deg = 12.0;
   // Collinear merge: pieces within this angle (degrees) and gap (px) become one segment.
   double merge_angle_deg = 12.0;
   double merge_gap_px = 6.0;
