@@ -7,7 +7,7 @@
 // combs and nested U shapes whose merges make long chains, stripes, a spiral, the smallest and
 // largest sizes). Each plane goes in with random px_valid gaps while the blob output sees random
 // back-pressure, under several segmenter option sets (min_pixels 0, 1, 2, 5, 40, 70000, 2^31 - 1;
-// segment capacity 2048, 65535, 100, 7, 0); every blob's eight feature points, thetas and pixel count, their order, the
+// segment capacity 4096 (the default), 2048, 65535, 100, 7, 0); every blob's eight feature points, thetas and pixel count, their order, the
 // segment count and the overflow count must equal the model's.
 //
 // Usage: tb_segmenter [--full] [--seed N] [--junit FILE] [--sequence DIR]... [--images FILES...]
@@ -275,7 +275,8 @@ int main(int argc, char** argv) {
 
   struct Opt { std::string name; SegmenterOptions o; };
   std::vector<Opt> opts;
-  { Opt s{"default (min_pixels 5, capacity 2048)", {}}; opts.push_back(s); }
+  { Opt s{"default (min_pixels 5, capacity 4096)", {}}; opts.push_back(s); }
+  { Opt s{"capacity 2048 (list layout 0's)", {}}; s.o.segment_capacity = 2048; opts.push_back(s); }
   { Opt s{"thesis (min_pixels 1)", {}}; s.o.min_pixels = 1; opts.push_back(s); }
   { Opt s{"min_pixels 0, capacity 7", {}}; s.o.min_pixels = 0; s.o.segment_capacity = 7; opts.push_back(s); }
   { Opt s{"min_pixels 40, capacity 0", {}}; s.o.min_pixels = 40; s.o.segment_capacity = 0; opts.push_back(s); }
