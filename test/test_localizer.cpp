@@ -227,7 +227,13 @@ std::unique_ptr<Localizer> makeLocalizer(const TagMap& map, LocalizerOptions opt
 // A random pose in the room looking at a wall or down at the floor.
 Pose randomCamera(std::mt19937_64& rng) {
   PortableUniform u(-1.0, 1.0);
-  const Vec3 position(2.0 * u(rng), 2.0 * u(rng), 1.5 + 0.5 * u(rng));
+  // One draw a statement: the order in which a call's arguments are evaluated is unspecified, and
+  // GCC takes them right to left on x86-64 and left to right on ARM (a Vec3 of three draws put
+  // the same numbers in other coordinates there: every NEES figure then differed).
+  const double pz = u(rng);  // z, y, x: the order x86-64's GCC took, so its figures stay
+  const double py = u(rng);
+  const double px = u(rng);
+  const Vec3 position(2.0 * px, 2.0 * py, 1.5 + 0.5 * pz);
   const double yaw = kPi * u(rng);
   const double pitch = u(rng) > 0.6 ? -(50 + 30 * std::fabs(u(rng))) * kDeg : (-10 + 15 * u(rng)) * kDeg;
   Vec3 forward(std::cos(yaw) * std::cos(pitch), std::sin(yaw) * std::cos(pitch), std::sin(pitch));
