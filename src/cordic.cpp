@@ -302,10 +302,10 @@ HWY_INLINE void cordicLookup16(__m256i x16, __m256i y16, const uint32_t* table, 
 // the differences are taken saturated on int16 lanes, exact wherever they are under 2^15, and a
 // group goes the int16 way only when every lane is under 2^14 (a saturated lane is not). Stops
 // at the first group that is not; the last partial group is the one that ends at n. Returns how
-// many leading pixels it did (0 on the targets without the int16 form; AVX3 runs AVX2's: with the
-// table the groups of 16 cost less there than Highway's int32 form, frontend_bench's fastest frame
-// 1.24 -> 1.00 ms with this, the Kirsch sums and the threshold skip), the caller does the rest as
-// before.
+// many leading pixels it did (0 on the targets without the table), the caller does the rest as
+// before. AVX3 looks up as AVX2 does and rotates the other groups with Highway's int32 form on 16
+// lanes (AVX2's int16 form was slower there: on a peer photo the gradient stage took 0.60 ms with
+// the int32 form alone, 0.86 with the table and the int16 form, 0.65 with this).
 int cordicDifferenceRowImpl(const int16_t* HWY_RESTRICT up, const int16_t* HWY_RESTRICT mid,
                             const int16_t* HWY_RESTRICT dn, int n, int16_t* HWY_RESTRICT magnitude_q13,
                             int16_t* HWY_RESTRICT theta_q13) {
@@ -327,7 +327,24 @@ int cordicDifferenceRowImpl(const int16_t* HWY_RESTRICT up, const int16_t* HWY_R
       cordicLookup16(x16, y16, small, magnitude_q13 + j, theta_q13 + j);
       return 16;
     }
+#if HWY_TARGET == HWY_AVX3
+    // AVX3: Highway's int32 form on 16 lanes, faster there than the int16 one (the differences
+    // are exact below 2^15, so their widening is; beyond the row domain the caller takes over).
+    if (_mm256_movemask_epi8(_mm256_cmpgt_epi16(_mm256_min_epu16(m16, _mm256_set1_epi16(kCordicRowMaxAbs + 1)),
+                                                _mm256_set1_epi16(kCordicRowMaxAbs))) != 0)
+      return 0;
+    const hn::ScalableTag<int32_t> d;
+    const hn::Rebind<int16_t, decltype(d)> d16;
+    static_assert(hn::MaxLanes(d) == 16, "one group of 16 a vector");
+    hn::Vec<decltype(d)> mag, angle;
+    cordicLanes(d, hn::Vec<decltype(d)>{_mm512_cvtepi16_epi32(x16)}, hn::Vec<decltype(d)>{_mm512_cvtepi16_epi32(y16)},
+                &mag, &angle);
+    hn::StoreU(hn::DemoteTo(d16, mag), d16, magnitude_q13 + j);
+    hn::StoreU(hn::DemoteTo(d16, angle), d16, theta_q13 + j);
+    return 16;
+#else
     return cordic16NarrowFrom16(x16, y16, magnitude_q13 + j, theta_q13 + j, narrow);
+#endif
   };
   for (; i + 16 <= n; i += 16)
     if (group(i) == 0) return i;
