@@ -1068,10 +1068,19 @@ std::array<int, 4> borderRingGaps(const ImageView<const uint8_t>& g, const Quad&
 
 // A side of 8 ring points with this many gaps lacks the border (QuadOptions::border_cells).
 constexpr int kBorderRingMaxGaps = 2;
-// How many sides lack it: after the first pass (whose corners can still be a few pixels off
-// where a side was a guess), two or more drop the quad; after the second, one does.
+// How many sides lack it: after the second pass one drops the quad, after the first too when
+// every side is at least kStrictRingSidePx long. A smaller quad's first-pass corners can still be
+// a few pixels off where a side was a guess (on the peer photos, tags of 16-40 px seen at an
+// angle): there two sides drop it.
 int sidesWithoutBorder(const std::array<int, 4>& gaps) {
   return static_cast<int>(std::count_if(gaps.begin(), gaps.end(), [](int n) { return n >= kBorderRingMaxGaps; }));
+}
+constexpr double kStrictRingSidePx = 24.0;
+int sidesThatDrop(const Quad& q, bool first_pass) {
+  if (!first_pass) return 1;
+  double shortest = 1e300;
+  for (int k = 0; k < 4; ++k) shortest = std::min(shortest, dist(q.p[k], q.p[(k + 1) % 4]));
+  return shortest >= kStrictRingSidePx ? 1 : 2;
 }
 
 namespace {
@@ -1116,7 +1125,7 @@ Refined refineQuadChecked(ImageView<const uint8_t> gray, double search_px, Quad*
       if (dist(r.p[i], quad->p[i]) > walk[i]) return Refined::kNoEdge;  // walked away
     }
     if (border_cells > 0 &&
-        sidesWithoutBorder(borderRingGaps(gray, r, 0.5 / border_cells, 0.5 * min_contrast)) >= (first_pass ? 2 : 1))
+        sidesWithoutBorder(borderRingGaps(gray, r, 0.5 / border_cells, 0.5 * min_contrast)) >= sidesThatDrop(r, first_pass))
       return Refined::kNoBorder;
     q = r;
     first_pass = false;
