@@ -7,6 +7,9 @@
 #include <hwy/foreach_target.h>  // IWYU pragma: keep
 #include <hwy/highway.h>
 
+#include <cstddef>
+#include <utility>
+
 #include "ravven_tag/cordic.h"
 #include "ravven_tag/fixed_point.h"
 #if HWY_ARCH_X86_64
@@ -439,10 +442,12 @@ constexpr CordicResult cordicModel(int32_t iy_q13, int32_t ix_q13) {
   return {magnitude, angle};
 }
 
-// The model's values for |ix|, |iy| <= kCordicSmallMax, made by the compiler (in parts: each
-// constexpr evaluation stays under GCC's default operation limit), combined into one table.
+// The model's values for |ix|, |iy| <= kCordicSmallMax, made by the compiler in parts of 16 rows
+// (each part a constexpr evaluation of its own, under the compilers' default limits: clang allows
+// 2^20 steps an evaluation, a part takes about 0.7 M), then combined into one table.
 constexpr int kSmallSide = 2 * kCordicSmallMax + 1;
-constexpr int kSmallPartRows = 64;
+constexpr int kSmallPartRows = 16;
+constexpr int kSmallParts = (kSmallSide + kSmallPartRows - 1) / kSmallPartRows;
 struct SmallPart {
   uint32_t v[kSmallPartRows * kSmallSide];
 };
@@ -456,22 +461,20 @@ constexpr SmallPart smallPart(int first_row) {
     }
   return p;
 }
-static_assert(kSmallSide <= 4 * kSmallPartRows, "four parts cover the table");
-constexpr SmallPart kSmall0 = smallPart(0), kSmall1 = smallPart(kSmallPartRows), kSmall2 = smallPart(2 * kSmallPartRows),
-                    kSmall3 = smallPart(3 * kSmallPartRows);
+template <int P>
+constexpr SmallPart kSmallPart = smallPart(P * kSmallPartRows);
 struct SmallTable {
   uint32_t v[kSmallSide * kSmallSide];
 };
-constexpr SmallTable smallTable() {
+template <std::size_t... P>
+constexpr SmallTable smallTableOf(std::index_sequence<P...>) {
   SmallTable t{};
-  const SmallPart* parts[4] = {&kSmall0, &kSmall1, &kSmall2, &kSmall3};
-  for (int i = 0; i < kSmallSide * kSmallSide; ++i) {
-    const int part = i / (kSmallPartRows * kSmallSide);
-    t.v[i] = parts[part]->v[i - part * kSmallPartRows * kSmallSide];
-  }
+  const SmallPart* parts[] = {&kSmallPart<static_cast<int>(P)>...};
+  constexpr int kPartSize = kSmallPartRows * kSmallSide;
+  for (int i = 0; i < kSmallSide * kSmallSide; ++i) t.v[i] = parts[i / kPartSize]->v[i % kPartSize];
   return t;
 }
-alignas(64) constexpr SmallTable kSmallTable = smallTable();
+alignas(64) constexpr SmallTable kSmallTable = smallTableOf(std::make_index_sequence<kSmallParts>{});
 
 }  // namespace
 
