@@ -156,7 +156,7 @@ module ravven_frontend #(
   genvar d;
   generate
     for (d = 0; d < 4; d = d + 1) begin : g_seg
-      segmenter #(.LB(SEG_LB), .RB(SEG_RB), .FB(SEG_RB)) u_seg (
+      segmenter #(.LB(SEG_LB), .RB(SEG_RB), .FB(SEG_RB), .THETAS(8'h02)) u_seg (
         .clk(aclk), .rst(rst), .frame_start(seg_start), .cfg_width_m1(wm1), .cfg_height_m1(hm1),
         .cfg_min_pixels(min_pixels), .cfg_segment_capacity(SEGMENT_CAPACITY),
         .px_valid(w_tvalid && m_axis_tready && seg_all), .px_ready(seg_ready[d]),

@@ -28,7 +28,11 @@
 module segmenter #(
   parameter LB = 11,          // label address bits: LABELS = 2^LB
   parameter RB = 10,          // run buffer address bits (runs of one row: ceil(W/2) <= 2^RB)
-  parameter FB = 10           // run FIFO address bits
+  parameter FB = 10,          // run FIFO address bits
+  // the points whose theta the feature memory keeps (bit i: point i); the others' theta reads 0
+  // on blob_features. The list writer reads only max_x's (point 1): the top keeps 8'h02, which
+  // takes 112 of the 344 bits out of the memory.
+  parameter [7:0] THETAS = 8'hFF
 ) (
   input  wire         clk,
   input  wire         rst,
@@ -63,6 +67,17 @@ module segmenter #(
   localparam RUNS = 1 << RB;
   localparam FIFO = 1 << FB;
   localparam FEAT = 344;
+  // where point i starts in a stored feature vector: 24 bits of (y, x) a point, 16 more for a
+  // theta THETAS keeps; the pixel count at feat_off(8)
+  function integer feat_off;
+    input integer i;
+    integer j;
+    begin
+      feat_off = 0;
+      for (j = 0; j < i; j = j + 1) feat_off = feat_off + 24 + (THETAS[j] ? 16 : 0);
+    end
+  endfunction
+  localparam FEATM = feat_off(8) + 24;
 
   // ------------------------------------------------------------------ feature functions
   function automatic better;
@@ -255,7 +270,7 @@ module segmenter #(
   reg [LB-1:0] parent [0:LABELS-1];
   reg [23:0]   order  [0:LABELS-1];
   reg          seen   [0:LABELS-1];
-  reg [FEAT-1:0] feat [0:LABELS-1];
+  reg [FEATM-1:0] feat [0:LABELS-1];
   reg [LB-1:0] free_stack [0:LABELS-1];
   reg [LB:0]   free_sp;       // labels on the stack
   reg [LB:0]   fresh;         // labels never handed out: fresh .. LABELS-1
@@ -268,16 +283,34 @@ module segmenter #(
   reg [1:0]    run_v [0:2*RUNS-1];
   reg [LB-1:0] run_l [0:2*RUNS-1];
 
-  // feature memory: synchronous read
+  // feature memory: synchronous read, FEATM bits a label (the thetas THETAS leaves out are not
+  // stored and read 0)
   reg [LB-1:0]   feat_raddr;
-  reg [FEAT-1:0] feat_q;
+  wire [FEAT-1:0] feat_q;
   reg            feat_we;
   reg [LB-1:0]   feat_waddr;
   reg [FEAT-1:0] feat_wdata;
+  reg [FEATM-1:0] feat_mq;
+  wire [FEATM-1:0] feat_mw;
   always @(posedge clk) begin
-    feat_q <= feat[feat_raddr];
-    if (feat_we) feat[feat_waddr] <= feat_wdata;
+    feat_mq <= feat[feat_raddr];
+    if (feat_we) feat[feat_waddr] <= feat_mw;
   end
+  genvar gp;
+  generate
+    for (gp = 0; gp < 8; gp = gp + 1) begin : g_pack
+      assign feat_mw[feat_off(gp) +: 24] = feat_wdata[40 * gp +: 24];
+      assign feat_q[40 * gp +: 24] = feat_mq[feat_off(gp) +: 24];
+      if (THETAS[gp]) begin : g_theta
+        assign feat_mw[feat_off(gp) + 24 +: 16] = feat_wdata[40 * gp + 24 +: 16];
+        assign feat_q[40 * gp + 24 +: 16] = feat_mq[feat_off(gp) + 24 +: 16];
+      end else begin : g_zero
+        assign feat_q[40 * gp + 24 +: 16] = 16'd0;
+      end
+    end
+  endgenerate
+  assign feat_mw[feat_off(8) +: 24] = feat_wdata[320 +: 24];
+  assign feat_q[320 +: 24] = feat_mq[feat_off(8) +: 24];
 
   // ------------------------------------------------------------------ labeller
   localparam L_IDLE = 4'd0, L_FETCH = 4'd1, L_SKIP = 4'd2, L_SCAN = 4'd3, L_FIND = 4'd4, L_FEAT = 4'd5,
