@@ -49,12 +49,12 @@ def add_binarize(gen, to, statistics_default=1,
 
 
 def add_segmenter(gen, to, capacities=True):
-    """Stage 5 `segmenter` (SegmenterOptions; the hardware's 11-bit capacities).
+    """Stage 5 `segmenter` (SegmenterOptions; labels: the hardware's 11-bit capacity; segments: 4096, what a direction's list region in DDR holds).
     capacities: False where the bitstream fixes them (the FPGA)."""
     to.add("min_pixels", int_t, 0, "Blobs with fewer pixels are dropped (1 = keep all, the thesis; 5 = none the quads stage can use is lost)", 5, 0, 100000)
     if capacities:
         to.add("label_capacity", int_t, 0, "Labels open at once per direction", 2048, 1, 65535)
-        to.add("segment_capacity", int_t, 0, "Segments kept per direction per frame (the rest count as overflow)", 2048, 0, 65535)
+        to.add("segment_capacity", int_t, 0, "Segments kept per direction per frame (the rest count as overflow)", 4096, 0, 65535)
 
 
 def add_quads(gen, to):
