@@ -461,6 +461,7 @@ void printPerSet(const BenchResult& r, std::ostream& out) {
   sets.push_back({"small tags (6-8 m, 12-16 px)", [](const sim::DatasetFrame& f) { return f.name.rfind("small_", 0) == 0; }});
   sets.push_back({"steep tags (75-85 deg)", [](const sim::DatasetFrame& f) { return f.name.rfind("steep_", 0) == 0; }});
   bool header = false;
+  int compared = 0, sets_below = 0;
   for (const SetRow& set : sets) {
     std::vector<char> in(r.frames.size());
     int frames = 0;
@@ -485,7 +486,34 @@ void printPerSet(const BenchResult& r, std::ostream& out) {
               fmt("%.2f", ms / frames) + " ms");
     }
     out << "\n";
+    // The distance and tilt bins of this set where ravven finds fewer tags than the reference
+    // (the second run: AprilTag 3 dec 1).
+    const DetectorRun* rv = findRun(r, "ravven");
+    if (rv == nullptr || r.runs.size() < 2 || r.runs[1].tags.size() != rv->tags.size()) continue;
+    std::string below;
+    auto compareBins = [&](int bins, const std::function<int(const TagOutcome&)>& bin_of,
+                           const std::function<std::string(int)>& label) {
+      for (int b = 0; b < bins; ++b) {
+        auto sel = [&](const TagOutcome& o) { return in[static_cast<std::size_t>(o.frame)] != 0 && bin_of(o) == b; };
+        const Summary a = summarize(*rv, sel), ref = summarize(r.runs[1], sel);
+        if (a.found < ref.found)
+          below += " " + label(b) + " " + std::to_string(a.found) + "/" + std::to_string(a.counted) + " vs " +
+                   std::to_string(ref.found);
+      }
+    };
+    compareBins(static_cast<int>(sim::distanceBinEdges().size()) - 1, [](const TagOutcome& o) { return o.distance_bin; },
+                sim::distanceBinLabel);
+    compareBins(static_cast<int>(sim::angleBinEdges().size()) - 1, [](const TagOutcome& o) { return o.angle_bin; },
+                sim::angleBinLabel);
+    ++compared;
+    if (!below.empty()) {
+      ++sets_below;
+      out << "    bins below " << displayName(r.runs[1].name) << ":" << below << "\n";
+    }
   }
+  if (compared > 0)
+    out << "  sets with a distance or tilt bin where ravven finds fewer tags than " << displayName(r.runs[1].name)
+        << ": " << sets_below << " of " << compared << "\n";
 }
 
 void printSynthetic(const BenchConfig& cfg, const BenchResult& r, double wall_s,
