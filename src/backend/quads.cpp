@@ -764,7 +764,7 @@ void orientList(const SegmentList& list, std::size_t first, std::size_t end, Ima
       const LineSegment& s = list.segments[i];
       const Point2d a{static_cast<double>(s.x0), static_cast<double>(s.y0)};
       const Point2d b{static_cast<double>(s.x1), static_cast<double>(s.y1)};
-      const bool straight = add(a, b, q13ToDouble(s.theta_q13), true);
+      add(a, b, q13ToDouble(s.theta_q13), true);
       if (!have_features || gray.empty()) continue;
       // An L-shaped blob: two edges joined at a corner whose normals fall in one plane's window
       // (an obtuse corner of a strongly foreshortened tag). Its longest line is the hypotenuse;
@@ -777,12 +777,14 @@ void orientList(const SegmentList& list, std::size_t first, std::size_t end, Ima
       if (len < 2 * o.min_segment_length) continue;
       // A bend of a few pixels on a long blob can still pass the contrast test as one line (a
       // flat corner of a strongly tilted tag): then the legs are added beside it. The corner must
-      // stand off the hypotenuse by 6% of its length when the hypotenuse passed, 8% when it did
-      // not: two equal legs meeting at 160 degrees stand off by 9%. (At 15%, a threshold from
-      // before, the 150-degree corners of tags tilted past 70 degrees were lost: 7 tags of the
-      // synthetic set that AprilTag 3 finds; every leg still has to pass the contrast test.)
+      // stand off the hypotenuse by 6% of its length (and 3 px): two equal legs meeting at 160
+      // degrees stand off by 9%, a tag's 162-degree corner between legs of 66 and 146 px seen
+      // from 83 degrees within a metre by 6.9%. (At 15%, a threshold from before, the 150-degree
+      // corners of tags tilted past 70 degrees were lost: 7 tags of the synthetic set that
+      // AprilTag 3 finds; at 8% where the hypotenuse failed the contrast test, 2 of the bench's
+      // 15 steepest tags within a metre. Every leg still has to pass the contrast test.)
       int corner = -1;
-      const double wanted = std::max(3.0, (straight ? 0.06 : 0.08) * len);
+      const double wanted = std::max(3.0, 0.06 * len);
       double best = wanted;
       for (const Point2d& q : ext) {
         const double off = std::fabs(cross(d, sub(q, a))) / len;
