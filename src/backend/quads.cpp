@@ -1088,7 +1088,7 @@ int sidesThatDrop(const Quad& q, bool first_pass) {
 namespace {
 enum class Refined { kOk, kNoEdge, kNoBorder };
 
-// refineQuad; with border_cells > 0, the border-ring test after the first pass.
+// refineQuad; with border_cells > 0, the border-ring test after each pass (sidesThatDrop).
 Refined refineQuadChecked(ImageView<const uint8_t> gray, double search_px, Quad* quad, int first_edge,
                           int border_cells, double min_contrast) {
   thread_local EdgeScratch scratch;
