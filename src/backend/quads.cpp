@@ -911,6 +911,16 @@ bool squareToQuad(const Quad& q, std::array<double, 9>* h) {
   return true;
 }
 
+// The image point of the unit-square point (u, v) under squareToQuad's map h; false behind the
+// camera (w <= 0).
+inline bool squareToImage(const std::array<double, 9>& h, double u, double v, double* x, double* y) {
+  const double w = h[6] * u + h[7] * v + h[8];
+  if (!(w > 0)) return false;
+  *x = (h[0] * u + h[1] * v + h[2]) / w;
+  *y = (h[3] * u + h[4] * v + h[5]) / w;
+  return true;
+}
+
 // A square seen in perspective: opposite sides within a factor kMinOppositeRatio of each other
 // (the far side of a tag at 3x the near side's depth), and no side under kMinAspect of the
 // longest (a tag seen 84 degrees off its normal). Slivers and near-triangles that close through a
@@ -949,14 +959,7 @@ constexpr double kRingUndecidedPx = 2.0;
 bool interiorHasTwoTones(const ImageView<const uint8_t>& g, const Quad& q, double fraction, double min_contrast) {
   std::array<double, 9> h;
   if (!squareToQuad(q, &h)) return true;
-  // The image point of the tag-square point (u, v); false behind the camera (w <= 0).
-  auto toImage = [&](double u, double v, double* x, double* y) {
-    const double w = h[6] * u + h[7] * v + h[8];
-    if (!(w > 0)) return false;
-    *x = (h[0] * u + h[1] * v + h[2]) / w;
-    *y = (h[3] * u + h[4] * v + h[5]) / w;
-    return true;
-  };
+  auto toImage = [&](double u, double v, double* x, double* y) { return squareToImage(h, u, v, x, y); };
   auto at = [&](double u, double v, double* out) {
     double x = 0, y = 0;
     return toImage(u, v, &x, &y) && sampleGray(g, x, y, out);
@@ -1052,10 +1055,8 @@ std::array<int, 4> borderRingGaps(const ImageView<const uint8_t>& g, const Quad&
                                  {t, 1 + depth, t, 1 - depth},
                                  {-depth, t, depth, t}};
       const double* r = ring[k];
-      const double wo = h[6] * r[0] + h[7] * r[1] + h[8], wi = h[6] * r[2] + h[7] * r[3] + h[8];
-      if (!(wo > 0) || !(wi > 0)) continue;
-      const double xo = (h[0] * r[0] + h[1] * r[1] + h[2]) / wo, yo = (h[3] * r[0] + h[4] * r[1] + h[5]) / wo;
-      const double xi = (h[0] * r[2] + h[1] * r[3] + h[2]) / wi, yi = (h[3] * r[2] + h[4] * r[3] + h[5]) / wi;
+      double xo = 0, yo = 0, xi = 0, yi = 0;
+      if (!squareToImage(h, r[0], r[1], &xo, &yo) || !squareToImage(h, r[2], r[3], &xi, &yi)) continue;
       // A point whose rings lie within kBorderRingUndecidedPx of the edge (a cell of under two
       // pixels: a small or foreshortened tag) cannot tell: the edge's blur is there.
       if (0.5 * std::hypot(xo - xi, yo - yi) < kBorderRingUndecidedPx) continue;
